@@ -1,0 +1,70 @@
+"""The ``wmra`` command: fk (JSON and table), demo, and one-line errors with exit code 2."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from wmra.cli import main
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_fk_json_check_point(capsys):
+    code, out, _ = run(
+        capsys, "fk", "wmra", "--arm", "45,90,90,90,0,0,90", "--base", "0,0,-14.1", "--json"
+    )
+    assert code == 0
+    doc = json.loads(out)
+    assert doc["robot"] == "wmra" and doc["dof"] == 9
+    np.testing.assert_allclose(doc["ee"]["position"], [0.6292, 0.3178, 1.1495], atol=2e-4)
+    assert np.array(doc["ee"]["rotation"]).shape == (3, 3)
+    assert doc["platform"] == {"x": 0.0, "y": 0.0, "phi": pytest.approx(np.deg2rad(-14.1))}
+    J = np.array(doc["jacobian"])
+    assert J.shape == (6, 9)
+    assert doc["manipulability"] == pytest.approx(np.sqrt(np.linalg.det(J @ J.T)), rel=1e-9)
+
+
+def test_fk_table(capsys):
+    code, out, _ = run(capsys, "fk", "pmm", "--arm", "0,60,100", "--base", "1,2,-35")
+    assert code == 0
+    assert "robot pmm: 5 DoF" in out
+    assert "end-effector position [m]" in out
+    assert "S_dot" in out and "manipulability" in out
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["fk", "r2d2"], "unknown robot 'r2d2'; valid robots: 'pmm', 'wmra', 'tiago'"),
+        (["fk", "wmra", "--arm", "1,2,3"], "--arm needs 7 angles"),
+        (["fk", "pmm", "--arm", "a,b,c"], "--arm must be comma-separated numbers"),
+        (["fk", "pmm", "--base", "0,0"], "--base needs X,Y,PHI_DEG"),
+        (["fk", "pmm", "--base", "0,nan,0"], "finite"),
+        (["frobnicate"], "invalid choice"),
+    ],
+)
+def test_bad_input_one_line_exit_2(capsys, argv, needle):
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert needle in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_demo_runs_as_installed_command():
+    proc = subprocess.run(
+        [sys.executable, "-m", "wmra", "demo"], capture_output=True, text=True, check=False
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "robot wmra: 9 DoF" in proc.stdout
+    assert "x = 0.6292, y = 0.3178, z = 1.1495" in proc.stdout

@@ -1,0 +1,7 @@
+"""``python -m wmra`` runs the ``wmra`` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())
