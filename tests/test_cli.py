@@ -68,3 +68,15 @@ def test_demo_runs_as_installed_command():
     assert proc.returncode == 0, proc.stderr
     assert "robot wmra: 9 DoF" in proc.stdout
     assert "x = 0.6292, y = 0.3178, z = 1.1495" in proc.stdout
+
+
+def test_closed_pipe_is_not_a_traceback():
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "wmra", "fk", "tiago", "--json"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    proc.stdout.read(10)
+    proc.stdout.close()
+    _, err = proc.communicate(timeout=60)
+    assert b"Traceback" not in err
