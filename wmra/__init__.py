@@ -9,6 +9,7 @@ from __future__ import annotations
 import logging
 
 from .base import DiffDrive, EncoderOdometry, integrate_odometry, odometry_increment
+from .controller import Binding, Controller
 from .errors import (
     DimensionError,
     FrameError,
@@ -25,6 +26,8 @@ from .robot import Kinematics, MobileManipulator, State, manipulability
 __version__ = "0.1.0"
 
 __all__ = [
+    "Binding",
+    "Controller",
     "DiffDrive",
     "DimensionError",
     "EncoderOdometry",

@@ -702,6 +702,17 @@ class MobileManipulator:
         self._stamp += 1
         return Kinematics(self, state.copy(), q, self._stamp)
 
+    def clone(self) -> MobileManipulator:
+        """A copy sharing the model but with its own Pinocchio data.
+
+        Use it to evaluate other states (e.g. finite differences) without making the
+        :class:`Kinematics` of this robot stale.
+        """
+        other = copy.copy(self)
+        other.data = self.model.createData()
+        other._stamp = 0
+        return other
+
     def velocity_to_pinocchio(self, qdot: Sequence[float] | np.ndarray) -> np.ndarray:
         """Pinocchio velocity (model.nv values) of ``[θ̇.., Ṡ, φ̇]`` with v_y = 0."""
         v = self._check_velocity(qdot)
@@ -736,6 +747,8 @@ class Kinematics:
         self.q = q
         self._stamp = stamp
         self._jacobians: dict[int, np.ndarray] = {}
+        self._hessians: dict[int, np.ndarray] = {}
+        self._hessians_ready = False
 
     def _fresh(self) -> None:
         if self._stamp != self.robot._stamp:
@@ -763,6 +776,33 @@ class Kinematics:
             J.flags.writeable = False
             self._jacobians[fid] = J
         return J
+
+    def jacobian_derivative(self, frame: str | int) -> np.ndarray:
+        """Derivative of a frame's world-aligned Jacobian along each velocity direction.
+
+        Returns:
+            H, shape (6, n+2, n+2), with ``H[:, j, k]`` = ∂J[:, j]/∂q_k, the change of
+            column j when the robot moves along velocity direction k (Pinocchio's frame
+            kinematic Hessian, LOCAL_WORLD_ALIGNED; cached, read-only).
+        """
+        self._fresh()
+        fid = frame if isinstance(frame, int) else self.robot.frame_id(frame)
+        H = self._hessians.get(fid)
+        if H is None:
+            model, data = self.robot.model, self.robot.data
+            if not self._hessians_ready:
+                pin.computeJointKinematicHessians(model, data, self.q)
+                self._hessians_ready = True
+            raw = pin.getFrameKinematicHessian(
+                model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+            )
+            # pin 4.1 hands the (6, nv, nv) tensor over with a column-major buffer
+            full = raw.ravel().reshape((6, model.nv, model.nv), order="F")
+            cols = self.robot._v_cols
+            H = full[:, cols][:, :, cols]
+            H.flags.writeable = False
+            self._hessians[fid] = H
+        return H
 
     @property
     def T_world_ee(self) -> pin.SE3:

@@ -1,0 +1,103 @@
+"""What a solve did, level by level."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["LevelReport", "SolveReport"]
+
+
+@dataclass
+class LevelReport:
+    """One priority level of one solve.
+
+    Attributes:
+        name: Level label.
+        units: Unit of each row.
+        error: Task error before the step, e [row units].
+        desired: Desired task velocity ṙ [row units / s].
+        achieved: Task velocity J q̇ of the returned (capped) solution [row units / s].
+        error_after: Predicted error after the step, e − J q̇ dt (None without dt).
+        damping: SR factor k used on this level's projected Jacobian.
+        manipulability: Manipulability of the projected Jacobian Ĵ_k.
+        rank: Numerical rank of Ĵ_k.
+        met: Whether ‖ṙ − J q̇‖ ≤ tolerance (1 + ‖ṙ‖).
+    """
+
+    name: str
+    units: tuple[str, ...]
+    error: np.ndarray
+    desired: np.ndarray
+    achieved: np.ndarray
+    error_after: np.ndarray | None
+    damping: float
+    manipulability: float
+    rank: int
+    met: bool
+
+    @property
+    def residual(self) -> float:
+        """‖ṙ − J q̇‖: how much this level gave way [row units / s]."""
+        return float(np.linalg.norm(self.desired - self.achieved))
+
+    @property
+    def error_norm(self) -> float:
+        """‖e‖ before the step."""
+        return float(np.linalg.norm(self.error))
+
+
+@dataclass
+class SolveReport:
+    """The result of :func:`wmra.solver.solve` besides the velocity.
+
+    Attributes:
+        levels: One report per active level, in priority order.
+        scale: Uniform factor (≤ 1) applied to respect the speed caps.
+        weights: Diagonal of the joint weights W_q in the solver's space (ones without
+            joint-limit avoidance).
+        objective: Value of the manipulability objective (None without one).
+        gradient: Its gradient in the solver's space (None without one).
+        qdot_reduced: The solution in the solver's space ([θ̇.., Ṡ] on a track).
+    """
+
+    levels: list[LevelReport]
+    scale: float
+    weights: np.ndarray
+    objective: float | None = None
+    gradient: np.ndarray | None = None
+    qdot_reduced: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def gave_way(self) -> int | None:
+        """Index of the first level that was not met (None if all were)."""
+        for i, lv in enumerate(self.levels):
+            if not lv.met:
+                return i
+        return None
+
+    @property
+    def gave_way_by(self) -> float:
+        """Residual of the level that gave way (0 if none did)."""
+        i = self.gave_way
+        return 0.0 if i is None else self.levels[i].residual
+
+    @property
+    def singular(self) -> bool:
+        """Whether SR damping was active on any level."""
+        return any(lv.damping > 0.0 for lv in self.levels)
+
+    def summary(self) -> str:
+        """A few readable lines, one per level."""
+        lines = []
+        for i, lv in enumerate(self.levels):
+            unit = ",".join(sorted(set(lv.units)))
+            lines.append(
+                f"level {i + 1} {lv.name}: |e| = {lv.error_norm:.3g} [{unit}], residual = "
+                f"{lv.residual:.3g} [{unit}/s], k = {lv.damping:.3g}, "
+                f"w = {lv.manipulability:.3g}, {'met' if lv.met else 'GAVE WAY'}"
+            )
+        if self.scale < 1.0:
+            lines.append(f"speed caps: solution scaled by {self.scale:.4f}")
+        return "\n".join(lines)

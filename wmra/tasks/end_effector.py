@@ -1,0 +1,126 @@
+"""End-effector pose task."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import InvalidValueError, choices
+from ..robot import Kinematics
+from .task import Task
+
+__all__ = ["EndEffectorTask", "orientation_error"]
+
+ROWS = ("x", "y", "z", "wx", "wy", "wz")
+_UNITS = ("m", "m", "m", "rad", "rad", "rad")
+ORIENTATION_ERRORS = ("luh", "log3")
+
+
+def orientation_error(R_world_ee: np.ndarray, R_world_target: np.ndarray, kind: str) -> np.ndarray:
+    """Orientation error in world coordinates [rad].
+
+    Args:
+        R_world_ee: Current end-effector rotation.
+        R_world_target: Desired rotation.
+        kind: ``"luh"``: e_o = ½(n×n_d + s×s_d + a×a_d), the dissertation's choice (after
+            Luh et al.; n, s, a the columns); ``"log3"``: log₃(R_d Rᵀ). Both equal the
+            rotation vector to first order.
+    """
+    if kind == "luh":
+        return 0.5 * np.cross(R_world_ee.T, R_world_target.T).sum(axis=0)
+    if kind == "log3":
+        return pin.log3(R_world_target @ R_world_ee.T)
+    raise InvalidValueError(
+        f"unknown orientation error {kind!r}; valid choices: {choices(ORIENTATION_ERRORS)}"
+    )
+
+
+class EndEffectorTask(Task):
+    """Pose of a frame (default the robot's end-effector) in the world.
+
+    e = [p_d − p ; e_o(R, R_d)] restricted to ``rows``; J = the matching rows of the
+    world-aligned frame Jacobian J_GE (Eq. 3.38).
+
+    Args:
+        target: Desired placement T_world_target (``pin.SE3`` or a 4×4 matrix).
+        rows: Which of ``"x", "y", "z", "wx", "wy", "wz"`` to control (e.g. ``("x", "y")``
+            for the planar PMM).
+        frame: Controlled frame; default the robot's end-effector.
+        orientation: ``"luh"`` or ``"log3"`` (see :func:`orientation_error`).
+        gain: Feedback gain [1/s].
+        name: Report label.
+    """
+
+    def __init__(
+        self,
+        target: pin.SE3 | np.ndarray | None = None,
+        *,
+        rows: Sequence[str] = ROWS,
+        frame: str | None = None,
+        orientation: str = "luh",
+        gain: float = 1.0,
+        name: str | None = None,
+    ) -> None:
+        rows = tuple(rows)
+        bad = [r for r in rows if r not in ROWS]
+        if bad or not rows or len(set(rows)) != len(rows):
+            raise InvalidValueError(
+                f"EndEffectorTask rows {list(rows)}: each once, from {choices(ROWS)}"
+            )
+        if orientation not in ORIENTATION_ERRORS:
+            raise InvalidValueError(
+                f"unknown orientation error {orientation!r}; valid choices: "
+                f"{choices(ORIENTATION_ERRORS)}"
+            )
+        self.rows = rows
+        self._index = np.array([ROWS.index(r) for r in rows])
+        self.units = tuple(_UNITS[i] for i in self._index)
+        self.frame = frame
+        self.orientation = orientation
+        super().__init__(gain=gain, name=name or "end_effector")
+        self._target = pin.SE3.Identity()
+        if target is not None:
+            self.set_target(target)
+
+    @property
+    def dim(self) -> int:
+        return len(self.rows)
+
+    @property
+    def target(self) -> pin.SE3:
+        """Desired placement T_world_target (a copy)."""
+        return pin.SE3(self._target)
+
+    def set_target(self, target: pin.SE3 | np.ndarray) -> None:
+        """Set the desired placement (stored as a copy)."""
+        if isinstance(target, pin.SE3):
+            M = target.homogeneous
+        else:
+            M = self._finite("EndEffectorTask target", target, (4, 4))
+        M = self._finite("EndEffectorTask target", M, (4, 4))
+        R = M[:3, :3]
+        if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+            raise InvalidValueError("EndEffectorTask target rotation is not a rotation matrix")
+        self._target = pin.SE3(R.copy(), M[:3, 3].copy())
+
+    def set_target_from(self, kin: Kinematics) -> None:
+        """Take the frame's current placement as target."""
+        self.set_target(kin.placement(self._frame(kin)))
+
+    def _frame(self, kin: Kinematics) -> str:
+        return self.frame or kin.robot.ee_frame
+
+    def compute_error(self, kin: Kinematics) -> np.ndarray:
+        T = kin.placement(self._frame(kin))
+        e = np.empty(6)
+        e[:3] = self._target.translation - T.translation
+        e[3:] = orientation_error(T.rotation, self._target.rotation, self.orientation)
+        return e[self._index]
+
+    def compute_jacobian(self, kin: Kinematics) -> np.ndarray:
+        return kin.jacobian(self._frame(kin))[self._index]
+
+    def compute_jacobian_derivative(self, kin: Kinematics) -> np.ndarray:
+        return kin.jacobian_derivative(self._frame(kin))[self._index]

@@ -1,0 +1,105 @@
+"""Manipulability objective for gradient projection (Eq. 4.7, 6.6-6.8)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from ..errors import InvalidValueError, choices
+from .end_effector import ROWS
+
+__all__ = ["MEASURES", "METHODS", "ManipulabilityObjective"]
+
+MEASURES = ("arm", "ee", "stack")
+METHODS = ("analytic", "fd")
+
+
+class ManipulabilityObjective:
+    """Maximise w = √det(J Jᵀ) in the null space of the task levels: H = k ∇w.
+
+    The Jacobian J is chosen by ``measure``:
+
+    - ``"arm"``: the arm columns of the end-effector Jacobian (J_GE_A), rows ``rows``;
+    - ``"ee"``: the end-effector Jacobian over all DoFs (J_GE), rows ``rows``;
+    - ``"stack"``: all active task levels stacked (e.g. J_AS of Eq. 6.20 on a track).
+
+    The gradient over the solver's velocity directions k is
+
+        ∂w/∂q_k = w · Σ_ij (J⁺ᵀ)_ij (∂J/∂q_k)_ij        (d det A = det A tr(A⁻¹ dA)),
+
+    analytic with ∂J/∂q_k from Pinocchio's kinematic Hessians, or by central finite
+    differences of w along each velocity direction (the reference).
+
+    Args:
+        measure: ``"arm"``, ``"ee"`` or ``"stack"``.
+        gain: k ≥ 0 (Eq. 6.8) [units of q̇ per unit of w-gradient].
+        method: ``"analytic"`` or ``"fd"``.
+        rows: End-effector rows for ``"arm"`` / ``"ee"`` (default all six).
+        step: Finite-difference step [rad or m].
+    """
+
+    def __init__(
+        self,
+        measure: str = "stack",
+        *,
+        gain: float = 1.0,
+        method: str = "analytic",
+        rows: Sequence[str] = ROWS,
+        step: float = 1e-6,
+    ) -> None:
+        if measure not in MEASURES:
+            raise InvalidValueError(
+                f"unknown manipulability measure {measure!r}; valid choices: {choices(MEASURES)}"
+            )
+        if method not in METHODS:
+            raise InvalidValueError(
+                f"unknown gradient method {method!r}; valid choices: {choices(METHODS)}"
+            )
+        gain = float(gain)
+        if not math.isfinite(gain) or gain < 0:
+            raise InvalidValueError(f"manipulability gain must be finite and >= 0, got {gain}")
+        bad = [r for r in rows if r not in ROWS]
+        if bad or not rows:
+            raise InvalidValueError(f"manipulability rows {list(rows)}: from {choices(ROWS)}")
+        self.measure = measure
+        self.gain = gain
+        self.method = method
+        self.rows = tuple(rows)
+        self.row_index = np.array([ROWS.index(r) for r in self.rows])
+        self.step = float(step)
+
+    @staticmethod
+    def value(J: np.ndarray) -> float:
+        """w = √det(J Jᵀ) (0 when J has more rows than columns or is rank-deficient)."""
+        if J.shape[0] > J.shape[1]:
+            return 0.0
+        det = float(np.linalg.det(J @ J.T))
+        return math.sqrt(det) if det > 0.0 else 0.0
+
+    @staticmethod
+    def analytic_gradient(J: np.ndarray, dJ: np.ndarray) -> np.ndarray:
+        """∇w from J (m × k) and dJ (m × k × k, dJ[:, :, i] = ∂J/∂q_i)."""
+        w = ManipulabilityObjective.value(J)
+        if w == 0.0:
+            return np.zeros(J.shape[1])
+        A_inv_J = np.linalg.solve(J @ J.T, J)  # (J Jᵀ)⁻¹ J = J⁺ᵀ
+        return w * np.einsum("ij,ijk->k", A_inv_J, dJ)
+
+    @staticmethod
+    def fd_gradient(
+        jacobian_at: Callable[[int, float], np.ndarray], dim: int, step: float
+    ) -> np.ndarray:
+        """∇w by central differences; ``jacobian_at(k, h)`` is J after a step h along k."""
+        value = ManipulabilityObjective.value
+        g = np.empty(dim)
+        for k in range(dim):
+            g[k] = (value(jacobian_at(k, step)) - value(jacobian_at(k, -step))) / (2.0 * step)
+        return g
+
+    def __repr__(self) -> str:
+        return (
+            f"ManipulabilityObjective(measure={self.measure!r}, gain={self.gain:g}, "
+            f"method={self.method!r}, rows={self.rows})"
+        )

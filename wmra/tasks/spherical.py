@@ -1,0 +1,215 @@
+"""Spherical control variables D, α, β of the end-effector seen from the platform (ch. 5)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from ..errors import InvalidValueError, choices
+from ..robot import Kinematics
+from .platform import wrap_angle
+from .task import Task
+
+__all__ = ["COMPONENTS", "SphericalTask", "reach_limit"]
+
+COMPONENTS = ("D", "alpha", "beta")
+_UNITS = {"D": "m", "alpha": "rad", "beta": "rad"}
+
+
+def reach_limit(l_max: float, l_a: float) -> Callable[[float], float]:
+    """The PMM's stretch limit D_max(α) = √(L_max² − l_A² sin²α) + l_A cos α (Eq. 5.17).
+
+    Args:
+        l_max: Full stretch of the arm L_max [m].
+        l_a: Offset of the arm base along the platform x-axis l_A [m].
+    """
+    if not (l_max > 0 and l_max >= abs(l_a)):
+        raise InvalidValueError(f"reach_limit needs l_max > |l_a| >= 0 [m], got {l_max}, {l_a}")
+
+    def d_max(alpha: float) -> float:
+        s = l_a * math.sin(alpha)
+        return math.sqrt(l_max * l_max - s * s) + l_a * math.cos(alpha)
+
+    return d_max
+
+
+class SphericalTask(Task):
+    """Any subset of D, α, β (Eq. 5.6-5.8).
+
+    With Δ = p_E − p_P in world coordinates (P the platform frame, at axle height):
+    D = |Δ|, α = atan2(Δy, Δx) − φ wrapped to (−π, π], β = atan2(Δz, √(Δx² + Δy²)).
+    Their Jacobians follow from J_Δ = J_pos(E) − J_pos(P) by the chain rule
+    (SPEC section 6; Errata 2 corrects the dissertation's ∂D):
+
+        ∇D = Δᵀ J_Δ / D,   ∇α = (Δx ∇Δy − Δy ∇Δx)/ρ² − ∇φ,
+        ∇β = (ρ ∇Δz − Δz ∇ρ)/D²,   ρ = √(Δx² + Δy²),  ∇ρ = (Δx ∇Δx + Δy ∇Δy)/ρ.
+
+    At D < ``eps`` the D row, at ρ < ``eps`` the α and β rows are set to zero (their
+    directions are undefined there) and the error of those rows to zero.
+
+    Args:
+        components: Which of ``"D", "alpha", "beta"``, in row order.
+        target: Desired values, one per component [m, rad, rad].
+        d_max: Stretch limit for the desired D [m]: a number, or a function of the
+            desired α (e.g. :func:`reach_limit`); the target D is capped at it.
+        planar: Measure D in the horizontal plane (the PMM's D, Eq. 5.23).
+        eps: Guard distance [m].
+        gain: Feedback gain [1/s].
+        name: Report label.
+    """
+
+    def __init__(
+        self,
+        components: Sequence[str] = ("D", "alpha"),
+        target: Sequence[float] | None = None,
+        *,
+        d_max: float | Callable[[float], float] | None = None,
+        planar: bool = False,
+        eps: float = 1e-9,
+        gain: float = 1.0,
+        name: str | None = None,
+    ) -> None:
+        components = tuple(components)
+        bad = [c for c in components if c not in COMPONENTS]
+        if bad or not components or len(set(components)) != len(components):
+            raise InvalidValueError(
+                f"SphericalTask components {list(components)}: each once, from "
+                f"{choices(COMPONENTS)}"
+            )
+        if planar and "beta" in components:
+            raise InvalidValueError("SphericalTask: 'beta' is undefined with planar=True")
+        self.components = components
+        self.units = tuple(_UNITS[c] for c in components)
+        self.planar = bool(planar)
+        self.eps = float(eps)
+        self.d_max = d_max
+        super().__init__(gain=gain, name=name or "spherical_" + "".join(c[0] for c in components))
+        self._target = np.zeros(len(components))
+        if target is not None:
+            self.set_target(target)
+
+    @property
+    def dim(self) -> int:
+        return len(self.components)
+
+    @property
+    def target(self) -> np.ndarray:
+        """Desired values (after the D cap) [m, rad, rad] (a copy)."""
+        return self._target.copy()
+
+    def set_target(self, target: Sequence[float] | np.ndarray) -> None:
+        """Set the desired values, capping D at the stretch limit (stored as a copy)."""
+        arr = self._finite("SphericalTask target", target, (self.dim,)).copy()
+        if "D" in self.components and self.d_max is not None:
+            i = self.components.index("D")
+            if callable(self.d_max):
+                alpha = arr[self.components.index("alpha")] if "alpha" in self.components else 0.0
+                cap = float(self.d_max(alpha))
+            else:
+                cap = float(self.d_max)
+            arr[i] = min(arr[i], cap)
+        self._target = arr
+
+    # -- geometry -------------------------------------------------------------------------
+    def _delta(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+        robot = kin.robot
+        delta = (
+            kin.placement(robot._ee_id).translation - kin.placement(robot._platform_id).translation
+        )
+        J_delta = kin.jacobian(robot._ee_id)[:3] - kin.jacobian(robot._platform_id)[:3]
+        if self.planar:
+            delta = delta.copy()
+            delta[2] = 0.0
+            J_delta = J_delta.copy()
+            J_delta[2] = 0.0
+        return delta, J_delta
+
+    def values(self, kin: Kinematics) -> np.ndarray:
+        """Current (D, α, β) for the task's components [m, rad, rad]."""
+        delta, _ = self._delta(kin)
+        rho = math.hypot(delta[0], delta[1])
+        out = {
+            "D": float(np.linalg.norm(delta)),
+            "alpha": wrap_angle(math.atan2(delta[1], delta[0]) - kin.state.phi),
+            "beta": math.atan2(delta[2], rho),
+        }
+        return np.array([out[c] for c in self.components])
+
+    def compute_error(self, kin: Kinematics) -> np.ndarray:
+        delta, _ = self._delta(kin)
+        D = float(np.linalg.norm(delta))
+        rho = math.hypot(delta[0], delta[1])
+        cur = self.values(kin)
+        e = self._target - cur
+        for i, c in enumerate(self.components):
+            if c == "alpha":
+                e[i] = wrap_angle(e[i])
+            if (c == "D" and D < self.eps) or (c != "D" and rho < self.eps):
+                e[i] = 0.0
+        return e
+
+    def compute_jacobian(self, kin: Kinematics) -> np.ndarray:
+        delta, J_delta = self._delta(kin)
+        nv = kin.robot.nv
+        D = float(np.linalg.norm(delta))
+        rho = math.hypot(delta[0], delta[1])
+        dx, dy, dz = delta
+        J = np.zeros((self.dim, nv))
+        for i, c in enumerate(self.components):
+            if c == "D":
+                if D >= self.eps:
+                    J[i] = delta @ J_delta / D
+            elif rho >= self.eps:
+                if c == "alpha":
+                    J[i] = (dx * J_delta[1] - dy * J_delta[0]) / (rho * rho)
+                    J[i, nv - 1] -= 1.0  # − ∇φ
+                else:
+                    grad_rho = (dx * J_delta[0] + dy * J_delta[1]) / rho
+                    J[i] = (rho * J_delta[2] - dz * grad_rho) / (D * D)
+        return J
+
+    def compute_jacobian_derivative(self, kin: Kinematics) -> np.ndarray:
+        """∂J/∂q_k from the position Hessians of E and P (see class docstring)."""
+        robot = kin.robot
+        delta, Jd = self._delta(kin)
+        Hd = (
+            kin.jacobian_derivative(robot._ee_id)[:3]
+            - kin.jacobian_derivative(robot._platform_id)[:3]
+        )
+        if self.planar:
+            Hd = Hd.copy()
+            Hd[2] = 0.0
+        nv = robot.nv
+        D = float(np.linalg.norm(delta))
+        rho = math.hypot(delta[0], delta[1])
+        dx, dy, dz = delta
+        out = np.zeros((self.dim, nv, nv))
+        # G[j, k] = J_Δ[:, j] · J_Δ[:, k];  dH[j, k] = Δ · H_Δ[:, j, k]
+        G = Jd.T @ Jd
+        dH = np.einsum("a,ajk->jk", delta, Hd)
+        for i, c in enumerate(self.components):
+            if c == "D":
+                if D >= self.eps:
+                    g = delta @ Jd  # D ∇D
+                    out[i] = (G + dH) / D - np.outer(g, g) / D**3
+            elif rho >= self.eps:
+                r2 = rho * rho
+                if c == "alpha":
+                    num = dx * Jd[1] - dy * Jd[0]
+                    dnum = np.outer(Jd[1], Jd[0]) - np.outer(Jd[0], Jd[1]) + dx * Hd[1] - dy * Hd[0]
+                    dr2 = 2.0 * (dx * Jd[0] + dy * Jd[1])
+                    out[i] = dnum / r2 - np.outer(num, dr2) / (r2 * r2)
+                else:
+                    g_rho = (dx * Jd[0] + dy * Jd[1]) / rho
+                    dg_rho = (
+                        np.outer(Jd[0], Jd[0]) + np.outer(Jd[1], Jd[1]) + dx * Hd[0] + dy * Hd[1]
+                    ) / rho - np.outer(g_rho, g_rho) / rho
+                    num = rho * Jd[2] - dz * g_rho
+                    dnum = (
+                        np.outer(Jd[2], g_rho) + rho * Hd[2] - np.outer(g_rho, Jd[2]) - dz * dg_rho
+                    )
+                    dD2 = 2.0 * (delta @ Jd)
+                    out[i] = dnum / (D * D) - np.outer(num, dD2) / D**4
+        return out

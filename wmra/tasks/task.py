@@ -1,0 +1,125 @@
+"""Base class of all tasks.
+
+A task computes only its error e(q) = target − value(q) and its Jacobian J(q) over the
+robot's velocity vector ``[θ̇_1..θ̇_n, Ṡ, φ̇]`` (so that ė = −J q̇ while the target is
+still), and holds its target (a copy), its gain and an optional feed-forward velocity.
+Priorities, weights and damping belong to the :class:`wmra.solver.Stack` that composes
+tasks. The task velocity a solver asks for is
+
+    ṙ = feed-forward + gain · e          (resolved-rate feedback, SPEC section 5)
+
+With the feed-forward off and gain = 1/dt this is the dissertation's waypoint-error
+scheme (each step corrects the whole error to the next waypoint, Eq. 9.4).
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..errors import DimensionError, InvalidValueError
+from ..robot import Kinematics
+
+__all__ = ["Task"]
+
+
+class Task(ABC):
+    """A control objective with an error and a Jacobian.
+
+    Args:
+        gain: Feedback gain [1/s] applied to the error.
+        name: Label used in solver reports.
+    """
+
+    #: Unit of each error row, for reports.
+    units: tuple[str, ...] = ()
+
+    def __init__(self, *, gain: float = 1.0, name: str | None = None) -> None:
+        self.gain = gain
+        self.name = name or type(self).__name__
+        self._feedforward: np.ndarray | None = None
+
+    # -- configuration ----------------------------------------------------------------
+    @property
+    def gain(self) -> float:
+        """Feedback gain [1/s]."""
+        return self._gain
+
+    @gain.setter
+    def gain(self, value: float) -> None:
+        value = float(value)
+        if not math.isfinite(value) or value < 0.0:
+            raise InvalidValueError(f"task gain must be a finite number >= 0 [1/s], got {value}")
+        self._gain = value
+
+    @property
+    def feedforward(self) -> np.ndarray | None:
+        """Feed-forward task velocity (same rows and units as the error, per second)."""
+        return None if self._feedforward is None else self._feedforward.copy()
+
+    @feedforward.setter
+    def feedforward(self, value: Sequence[float] | np.ndarray | None) -> None:
+        if value is None:
+            self._feedforward = None
+            return
+        v = np.array(value, dtype=float).reshape(-1)
+        if v.size != self.dim:
+            raise DimensionError(
+                f"{self.name}: feed-forward needs {self.dim} values ({', '.join(self.units)}), "
+                f"got {v.size}"
+            )
+        if not np.all(np.isfinite(v)):
+            raise InvalidValueError(f"{self.name}: feed-forward must be finite, got {v.tolist()}")
+        self._feedforward = v
+
+    @property
+    @abstractmethod
+    def dim(self) -> int:
+        """Number of task rows."""
+
+    # -- the task's mathematics ---------------------------------------------------------
+    @abstractmethod
+    def compute_error(self, kin: Kinematics) -> np.ndarray:
+        """Task error e = target − value, shape (dim,)."""
+
+    @abstractmethod
+    def compute_jacobian(self, kin: Kinematics) -> np.ndarray:
+        """Task Jacobian J = ∂value/∂q over ``[θ̇.., Ṡ, φ̇]``, shape (dim, n+2)."""
+
+    def compute_jacobian_derivative(self, kin: Kinematics) -> np.ndarray | None:
+        """∂J/∂q_k along each velocity direction k, shape (dim, n+2, n+2), or ``None``
+        when the task has no analytic derivative (then gradients fall back to finite
+        differences).
+        """
+        return None
+
+    def task_velocity(self, kin: Kinematics, error: np.ndarray | None = None) -> np.ndarray:
+        """Desired task velocity ṙ = feed-forward + gain · e.
+
+        Args:
+            kin: Kinematics of the current state.
+            error: The task error if already computed.
+        """
+        e = self.compute_error(kin) if error is None else error
+        rdot = self.gain * e
+        if self._feedforward is not None:
+            rdot = rdot + self._feedforward
+        return rdot
+
+    @staticmethod
+    def _finite(name: str, value: object, shape: tuple[int, ...] | None = None) -> np.ndarray:
+        try:
+            arr = np.array(value, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InvalidValueError(f"{name} must be numbers, got {value!r}") from exc
+        if shape is not None and arr.shape != shape:
+            raise DimensionError(f"{name} must have shape {shape}, got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise InvalidValueError(f"{name} must be finite, got {arr.tolist()}")
+        return arr
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(name={self.name!r}, dim={self.dim}, gain={self.gain})"

@@ -1,0 +1,5 @@
+"""Trajectories and tracks for the end-effector and the platform."""
+
+from .track import GraphTrack, SineTrack, Track
+
+__all__ = ["GraphTrack", "SineTrack", "Track"]
