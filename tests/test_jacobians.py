@@ -115,3 +115,172 @@ def test_manipulability_is_sqrt_det(wmra_robot):
         np.prod(np.linalg.svd(J[:, :7], compute_uv=False)), rel=1e-10
     )
     assert wmra.manipulability(np.zeros((2, 4))) == 0.0
+
+
+# ---------------------------------------------------------------------------------------
+# Tasks: ė = −J q̇, so d(error)/dq along each velocity direction must equal −J.
+# ---------------------------------------------------------------------------------------
+from wmra.tasks import (  # noqa: E402
+    EndEffectorTask,
+    ManipulabilityObjective,
+    PlatformTask,
+    SphericalTask,
+    TrackConstraint,
+    TrackProgressTask,
+)
+from wmra.trajectories import SineTrack  # noqa: E402
+
+
+def fd_task_jacobian(robot, state, task, integrate=None, dim=None):
+    """−d e/dq by central differences along each velocity direction."""
+    integrate = integrate or robot.integrate
+    scratch = robot.clone()
+    dim = dim or robot.nv
+    J = np.zeros((task.dim, dim))
+    for j in range(dim):
+        e = np.zeros(dim)
+        e[j] = 1.0
+        ep = task.compute_error(scratch.forward(integrate(state, e, H)))
+        em = task.compute_error(scratch.forward(integrate(state, e, -H)))
+        J[:, j] = -(ep - em) / (2 * H)
+    return J
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_end_effector_task_jacobian(robots, name):
+    robot = robots[name]
+    rng = np.random.default_rng(21)
+    for orientation in ("luh", "log3"):
+        task = EndEffectorTask(orientation=orientation)
+        for _ in range(3):
+            state = robot.random_state(rng)
+            kin = robot.forward(state)
+            task.set_target_from(kin)  # orientation errors are exact at e = 0
+            np.testing.assert_allclose(
+                task.compute_jacobian(kin), fd_task_jacobian(robot, state, task), atol=1e-6
+            )
+    # position rows anywhere (not only at the target)
+    task = EndEffectorTask(np.eye(4), rows=("x", "y", "z"))
+    state = robot.random_state(rng)
+    kin = robot.forward(state)
+    np.testing.assert_allclose(
+        task.compute_jacobian(kin), fd_task_jacobian(robot, state, task), atol=1e-6
+    )
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_spherical_task_jacobian(robots, name):
+    robot = robots[name]
+    rng = np.random.default_rng(22)
+    planar = name == "pmm"
+    components = ("D", "alpha") if planar else ("D", "alpha", "beta")
+    task = SphericalTask(components, np.zeros(len(components)) + 0.3, planar=planar)
+    for _ in range(5):
+        state = robot.random_state(rng)
+        kin = robot.forward(state)
+        np.testing.assert_allclose(
+            task.compute_jacobian(kin), fd_task_jacobian(robot, state, task), atol=1e-6
+        )
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_platform_task_jacobian_is_the_platform_velocity(robots, name):
+    """Rows [0 … 0 | I₂]: forward displacement and heading change per unit velocity."""
+    robot = robots[name]
+    rng = np.random.default_rng(23)
+    state = robot.random_state(rng)
+    J = PlatformTask([1.0, 2.0]).compute_jacobian(robot.forward(state))
+    fd = np.zeros((2, robot.nv))
+    heading = np.array([np.cos(state.phi), np.sin(state.phi)])
+    for j in range(robot.nv):
+        e = np.zeros(robot.nv)
+        e[j] = 1.0
+        a, b = robot.integrate(state, e, H), robot.integrate(state, e, -H)
+        fd[0, j] = heading @ (a.base[:2] - b.base[:2]) / (2 * H)
+        fd[1, j] = (a.phi - b.phi) / (2 * H)
+    np.testing.assert_allclose(J, fd, atol=1e-8)
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_track_column_and_progress_row(robots, name):
+    """J B's last column J_S + κ J_φ equals the end-effector's motion along the track."""
+    robot = robots[name]
+    rng = np.random.default_rng(24)
+    track = SineTrack(0.2, -0.5, 1.7, -3.0, 6.0)  # strong, signed curvature
+    constraint = TrackConstraint(track)
+    ee = EndEffectorTask(np.eye(4), rows=("x", "y", "z"))
+    progress = TrackProgressTask(constraint, 2.0)
+    for s in (0.7, 3.3, 5.9):
+        state = constraint.state_at(robot, robot.random_state(rng).arm, s)
+        kin = robot.forward(state)
+        B = constraint.basis(kin)
+        assert B[-1, -1] == pytest.approx(track.curvature(s))
+        for task in (ee, progress):
+            fd = fd_task_jacobian(
+                robot,
+                state,
+                task,
+                integrate=lambda st, e, h: constraint.integrate(robot, st, e, h),
+                dim=robot.nv - 1,
+            )
+            np.testing.assert_allclose(task.compute_jacobian(kin) @ B, fd, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_task_jacobian_derivatives(robots, name):
+    """∂J/∂q_k of the tasks against finite differences of their Jacobians."""
+    robot = robots[name]
+    rng = np.random.default_rng(25)
+    planar = name == "pmm"
+    tasks = [
+        EndEffectorTask(np.eye(4)),
+        SphericalTask(
+            ("D", "alpha") if planar else ("D", "alpha", "beta"),
+            [0.1, 0.1] if planar else [0.1, 0.1, 0.1],
+            planar=planar,
+        ),
+    ]
+    scratch = robot.clone()
+    for _ in range(2):
+        state = robot.random_state(rng)
+        kin = robot.forward(state)
+        for task in tasks:
+            dJ = task.compute_jacobian_derivative(kin)
+            for k in range(robot.nv):
+                e = np.zeros(robot.nv)
+                e[k] = 1.0
+                Jp = task.compute_jacobian(scratch.forward(robot.integrate(state, e, H)))
+                Jm = task.compute_jacobian(scratch.forward(robot.integrate(state, e, -H)))
+                np.testing.assert_allclose(dJ[:, :, k], (Jp - Jm) / (2 * H), atol=2e-6)
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+@pytest.mark.parametrize("measure", ["arm", "ee", "stack"])
+@pytest.mark.parametrize("on_track", [False, True])
+def test_manipulability_gradient_analytic_equals_fd(robots, name, measure, on_track):
+    from wmra.solver import Level, Stack, solve
+
+    robot = robots[name]
+    rng = np.random.default_rng(26)
+    rows = ("x", "y") if name == "pmm" else ("x", "y", "z", "wx", "wy", "wz")
+    constraint = TrackConstraint(SineTrack(0.0, 0.6, 2.5, -3.0, 6.0)) if on_track else None
+    planar = name == "pmm"
+    sph = SphericalTask(("D", "alpha"), [1.0, 0.2], planar=planar)
+    grads = {}
+    state = robot.random_state(rng)
+    if constraint is not None:
+        state = constraint.state_at(robot, state.arm, 2.2)
+    for method in ("analytic", "fd"):
+        ee = EndEffectorTask(np.eye(4), rows=rows)
+        levels = [Level(ee)] if on_track else [Level(ee), Level(sph)]
+        stack = Stack(
+            levels,
+            objective=ManipulabilityObjective(measure, method=method, rows=rows),
+            basis=constraint,
+            max_joint_speed=None,
+            max_wheel_speed=None,
+        )
+        _, report = solve(robot, robot.forward(state), stack)
+        grads[method] = report.gradient
+    assert np.linalg.norm(grads["fd"]) > 1e-4  # a real gradient, not a zero
+    np.testing.assert_allclose(grads["analytic"], grads["fd"], atol=2e-6)
