@@ -39,11 +39,13 @@ class Binding:
 class Controller:
     """One control step: targets from the trajectories, then one stack solve.
 
-    At time t the targets are the trajectories' values at the next waypoint t + dt, and
-    each task asks for ṙ = feed-forward + gain · e (see :class:`wmra.tasks.Task`). With
-    ``feedforward=False`` and gains 1/dt this is the dissertation's scheme (the whole
-    error to the next waypoint is corrected in one period); with ``feedforward=True``
-    each task adds its trajectory's velocity at t + dt.
+    Each task asks for ṙ = feed-forward + gain · e (see :class:`wmra.tasks.Task`).
+
+    - ``feedforward=False`` (the dissertation's waypoint-error scheme): the targets are
+      the trajectories' values at the next waypoint t + dt; with gains 1/dt the whole
+      error to the next waypoint is corrected in one period (Eq. 9.4).
+    - ``feedforward=True``: ṙ = v_d(t) + gain · (x_d(t) − x(t)), the targets and
+      velocities taken at t; the error then decays by (1 − gain·dt) per period.
 
     Only the caller's state and time enter a step: the controller keeps no memory
     between steps.
@@ -84,10 +86,11 @@ class Controller:
 
     def step(self, state: State, t: float) -> tuple[np.ndarray, SolveReport]:
         """Velocity ``[θ̇.., Ṡ, φ̇]`` for the period starting at time t [s], and the report."""
-        t_next = float(t) + self.dt
+        # waypoint scheme: aim at the next waypoint; feed-forward: track x_d(t), v_d(t)
+        t_target = float(t) if self.feedforward else float(t) + self.dt
         for b in self.bindings:
-            b.task.set_target(b.target(t_next))
-            b.task.feedforward = b.velocity(t_next) if self.feedforward else None
+            b.task.set_target(b.target(t_target))
+            b.task.feedforward = b.velocity(t_target) if self.feedforward else None
         kin = self.robot.forward(state)
         return solve(self.robot, kin, self.stack, dt=self.dt)
 
