@@ -337,3 +337,23 @@ def test_spherical_target_cap_eq_5_17():
     task = SphericalTask(("D", "alpha"), [5.0, np.pi / 2], d_max=d_max)
     assert task.target[0] == pytest.approx(np.sqrt(1.8**2 - 0.4**2))
     assert SphericalTask(("D",), [3.0], d_max=2.0).target[0] == 2.0
+
+
+def test_spherical_guards_give_zero_rows_not_nan():
+    robot = wmra.load_robot("wmra")
+    kin = robot.forward(robot.state())
+    # with a guard distance larger than the arm, every row is in its guarded region
+    task = SphericalTask(("D", "alpha", "beta"), [1.0, 0.5, 0.2], eps=10.0)
+    np.testing.assert_array_equal(task.compute_jacobian(kin), 0.0)
+    np.testing.assert_array_equal(task.compute_error(kin), 0.0)
+    qdot, report = solve(robot, kin, Stack([task]))
+    assert np.all(np.isfinite(qdot)) and report.levels[0].rank == 0
+
+
+def test_alpha_error_is_wrapped():
+    robot = wmra.load_robot("wmra")
+    kin = robot.forward(robot.state())
+    task = SphericalTask(("alpha",), [0.0])
+    alpha = task.values(kin)[0]
+    task.set_target([alpha + 2 * np.pi - 0.1])
+    assert task.compute_error(kin)[0] == pytest.approx(-0.1)
