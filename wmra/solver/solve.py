@@ -57,9 +57,13 @@ def stack_jacobian(stack: Stack, kin: Kinematics, basis: np.ndarray | None = Non
     return J if basis is None else J @ basis
 
 
-def _measure_jacobian(stack: Stack, kin: Kinematics, basis: np.ndarray | None) -> np.ndarray:
+def _measure_jacobian(
+    stack: Stack, kin: Kinematics, basis: np.ndarray | None, J_stack: np.ndarray | None = None
+) -> np.ndarray:
     obj = stack.objective
     if obj.measure == "stack":
+        if J_stack is not None:
+            return J_stack if basis is None else J_stack @ basis
         return stack_jacobian(stack, kin, basis)
     J = kin.J_world_ee[obj.row_index]
     if obj.measure == "arm":
@@ -68,21 +72,20 @@ def _measure_jacobian(stack: Stack, kin: Kinematics, basis: np.ndarray | None) -
 
 
 def _measure_derivative(
-    stack: Stack, kin: Kinematics, basis: np.ndarray | None
+    stack: Stack, kin: Kinematics, basis: np.ndarray | None, J_stack: np.ndarray
 ) -> np.ndarray | None:
     """∂J_measure/∂q_k in the solver's space, or None if a task has no derivative."""
     obj = stack.objective
     n = kin.robot.n
     if obj.measure == "stack":
-        parts, Js = [], []
+        parts = []
         for lv in stack.active_levels:
             for t in lv.tasks:
                 d = t.compute_jacobian_derivative(kin)
                 if d is None:
                     return None
                 parts.append(d)
-                Js.append(t.compute_jacobian(kin))
-        dJ, J = np.concatenate(parts), np.vstack(Js)
+        dJ, J = np.concatenate(parts), J_stack
     else:
         dJ = kin.jacobian_derivative(kin.robot._ee_id)[obj.row_index]
         J = kin.J_world_ee[obj.row_index]
@@ -101,14 +104,19 @@ def _measure_derivative(
 
 
 def _objective_gradient(
-    robot: MobileManipulator, kin: Kinematics, stack: Stack, basis: np.ndarray | None
+    robot: MobileManipulator,
+    kin: Kinematics,
+    stack: Stack,
+    basis: np.ndarray | None,
+    J_stack: np.ndarray,
 ) -> tuple[float, np.ndarray]:
+    """Objective value and gradient; J_stack: the levels' Jacobians, full space."""
     obj = stack.objective
-    J = _measure_jacobian(stack, kin, basis)
+    J = _measure_jacobian(stack, kin, basis, J_stack)
     w = obj.value(J)
     dim = robot.nv if basis is None else robot.nv - 1
     if obj.method == "analytic":
-        dJ = _measure_derivative(stack, kin, basis)
+        dJ = _measure_derivative(stack, kin, basis, J_stack)
         if dJ is not None:
             g = obj.analytic_gradient(J, dJ)
             if g.size < dim:  # "arm" without a basis: no platform directions
@@ -187,10 +195,11 @@ def solve(
     B = None if stack.basis is None else stack.basis.basis(kin)
     dim = robot.nv if B is None else B.shape[1]
 
-    errors, Js, rdots = [], [], []
+    errors, Js_full, Js, rdots = [], [], [], []
     for level in levels:
         e, J, rdot = _level_terms(level, kin)
         errors.append(e)
+        Js_full.append(J)
         Js.append(J if B is None else J @ B)
         rdots.append(rdot)
 
@@ -206,7 +215,7 @@ def solve(
 
     objective_value = gradient = None
     if stack.uses_objective:
-        objective_value, gradient = _objective_gradient(robot, kin, stack, B)
+        objective_value, gradient = _objective_gradient(robot, kin, stack, B, np.vstack(Js_full))
         u = u + N @ (stack.objective.gain * inv_sqrt_w * gradient)
 
     qdot_s = inv_sqrt_w * u

@@ -126,23 +126,24 @@ class SphericalTask(Task):
             J_delta[2] = 0.0
         return delta, J_delta
 
-    def values(self, kin: Kinematics) -> np.ndarray:
-        """Current (D, α, β) for the task's components [m, rad, rad]."""
-        delta, _ = self._delta(kin)
+    def _values(self, delta: np.ndarray, phi: float) -> np.ndarray:
         rho = math.hypot(delta[0], delta[1])
         out = {
             "D": float(np.linalg.norm(delta)),
-            "alpha": wrap_angle(math.atan2(delta[1], delta[0]) - kin.state.phi),
+            "alpha": wrap_angle(math.atan2(delta[1], delta[0]) - phi),
             "beta": math.atan2(delta[2], rho),
         }
         return np.array([out[c] for c in self.components])
+
+    def values(self, kin: Kinematics) -> np.ndarray:
+        """Current (D, α, β) for the task's components [m, rad, rad]."""
+        return self._values(self._delta(kin)[0], kin.state.phi)
 
     def compute_error(self, kin: Kinematics) -> np.ndarray:
         delta, _ = self._delta(kin)
         D = float(np.linalg.norm(delta))
         rho = math.hypot(delta[0], delta[1])
-        cur = self.values(kin)
-        e = self._target - cur
+        e = self._target - self._values(delta, kin.state.phi)
         for i, c in enumerate(self.components):
             if c == "alpha":
                 e[i] = wrap_angle(e[i])
