@@ -12,6 +12,7 @@ from __future__ import annotations
 import importlib.metadata
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -61,13 +62,14 @@ class RobotSpec:
     """How to build one embedded robot with :meth:`MobileManipulator.from_urdf`."""
 
     description: str
+    locate: Callable[[], Path]
     kwargs: dict[str, Any] = field(default_factory=dict)
+    #: levels above the file of the directory that resolves its package:// meshes
+    package_root_up: int | None = None
 
-    def path(self, name: str) -> Path:
-        """The robot's URDF/xacro file."""
-        if name == "tiago":
-            return tiago_urdf()
-        return description_dir() / f"{name}.urdf.xacro"
+
+def _shipped(name: str) -> Callable[[], Path]:
+    return lambda: description_dir() / f"{name}.urdf.xacro"
 
 
 _DEG = math.pi / 180
@@ -75,6 +77,7 @@ _DEG = math.pi / 180
 ROBOTS: dict[str, RobotSpec] = {
     "pmm": RobotSpec(
         "planar mobile manipulator: 3R planar arm on a differential drive (SPEC section 3)",
+        _shipped("pmm"),
         dict(
             ee_frame="ee_link",
             arm_joints=["joint_1", "joint_2", "joint_3"],
@@ -86,6 +89,7 @@ ROBOTS: dict[str, RobotSpec] = {
     ),
     "wmra": RobotSpec(
         "wheelchair-mounted 7-DoF robotic arm (USF WMRA, SPEC section 3)",
+        _shipped("wmra"),
         dict(
             ee_frame="ee_link",
             arm_joints=[f"joint_{i}" for i in range(1, 8)],
@@ -97,6 +101,7 @@ ROBOTS: dict[str, RobotSpec] = {
     ),
     "tiago": RobotSpec(
         "PAL TIAGo (example-robot-data tiago_no_hand.urdf), torso and head locked",
+        tiago_urdf,
         dict(
             ee_frame="arm_tool_link",
             arm_joints=[f"arm_{i}_joint" for i in range(1, 8)],
@@ -106,6 +111,8 @@ ROBOTS: dict[str, RobotSpec] = {
             arm_base_frame="torso_lift_link",
             home=[0.2, -1.34, -0.2, 1.94, -1.57, 1.37, 0.0],
         ),
+        # package://example-robot-data/robots/... resolves against the share directory
+        package_root_up=3,
     ),
 }
 
@@ -131,8 +138,7 @@ def load_robot(name: str, **overrides: Any) -> MobileManipulator:
         raise UnknownRobotError(f"unknown robot {name!r}; valid robots: {choices(ROBOTS)}")
     kwargs = {**spec.kwargs, **overrides}
     kwargs.setdefault("name", name)
-    if name == "tiago" and "package_dirs" not in kwargs:
-        path = spec.path(name)
-        # package://example-robot-data/robots/... resolves against the share directory
-        kwargs["package_dirs"] = [path.parents[3]]
-    return MobileManipulator.from_urdf(spec.path(name), **kwargs)
+    path = spec.locate()
+    if spec.package_root_up is not None and "package_dirs" not in kwargs:
+        kwargs["package_dirs"] = [path.parents[spec.package_root_up]]
+    return MobileManipulator.from_urdf(path, **kwargs)

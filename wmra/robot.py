@@ -68,11 +68,14 @@ def manipulability(J: np.ndarray) -> float:
         J: Jacobian, m × k with m ≤ k.
 
     Returns:
-        w ≥ 0 (a tiny negative determinant from round-off counts as 0).
+        w ≥ 0; 0 when J has more rows than columns (J Jᵀ is singular) or a round-off
+        negative determinant.
     """
     J = np.asarray(J, dtype=float)
     if J.ndim != 2:
         raise DimensionError(f"manipulability needs a 2-D Jacobian, got shape {J.shape}")
+    if J.shape[0] > J.shape[1]:
+        return 0.0
     det = float(np.linalg.det(J @ J.T))
     return math.sqrt(det) if det > 0.0 else 0.0
 

@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from ..errors import DimensionError, InvalidValueError
+from ..robot import manipulability
 
 __all__ = ["damped_inverse", "pinv", "sr_damping", "sr_inverse", "weighted_least_norm"]
 
@@ -54,7 +55,7 @@ def sr_inverse(J: np.ndarray, k0: float, w0: float) -> tuple[np.ndarray, float, 
         ``(J_star, k_SR, w)``: the inverse, the factor used and J's manipulability.
     """
     J = np.asarray(J, dtype=float)
-    w = math.sqrt(max(float(np.linalg.det(J @ J.T)), 0.0)) if J.shape[0] <= J.shape[1] else 0.0
+    w = manipulability(J)
     k = sr_damping(w, k0, w0)
     return damped_inverse(J, k), k, w
 

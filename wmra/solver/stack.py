@@ -14,6 +14,7 @@ from ..tasks.joint_limits import JointLimitAvoidance
 from ..tasks.manipulability import ManipulabilityObjective
 from ..tasks.task import Task
 from ..tasks.track import TrackConstraint
+from .inverses import sr_damping
 
 __all__ = ["Level", "SRDamping", "Stack"]
 
@@ -38,10 +39,8 @@ class SRDamping:
                 raise InvalidValueError(f"SRDamping.{name} must be finite and >= 0, got {v}")
 
     def factor(self, w: float) -> float:
-        """k_SR for manipulability w."""
-        if self.w0 <= 0.0 or w >= self.w0:
-            return 0.0
-        return self.k0 * (1.0 - w / self.w0) ** 2
+        """k_SR for manipulability w (:func:`wmra.solver.sr_damping`)."""
+        return sr_damping(w, self.k0, self.w0)
 
 
 class Level:

@@ -95,10 +95,7 @@ class EndEffectorTask(Task):
 
     def set_target(self, target: pin.SE3 | np.ndarray) -> None:
         """Set the desired placement (stored as a copy)."""
-        if isinstance(target, pin.SE3):
-            M = target.homogeneous
-        else:
-            M = self._finite("EndEffectorTask target", target, (4, 4))
+        M = target.homogeneous if isinstance(target, pin.SE3) else target
         M = self._finite("EndEffectorTask target", M, (4, 4))
         R = M[:3, :3]
         if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:

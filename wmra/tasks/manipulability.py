@@ -8,6 +8,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from ..errors import InvalidValueError, choices
+from ..robot import manipulability
 from .end_effector import ROWS
 
 __all__ = ["MEASURES", "METHODS", "ManipulabilityObjective"]
@@ -72,11 +73,8 @@ class ManipulabilityObjective:
 
     @staticmethod
     def value(J: np.ndarray) -> float:
-        """w = √det(J Jᵀ) (0 when J has more rows than columns or is rank-deficient)."""
-        if J.shape[0] > J.shape[1]:
-            return 0.0
-        det = float(np.linalg.det(J @ J.T))
-        return math.sqrt(det) if det > 0.0 else 0.0
+        """w = √det(J Jᵀ) (:func:`wmra.manipulability`)."""
+        return manipulability(J)
 
     @staticmethod
     def analytic_gradient(J: np.ndarray, dJ: np.ndarray) -> np.ndarray:
