@@ -187,7 +187,12 @@ def _limit_run(jla: bool):
     robot = base.with_joint_limits(np.deg2rad([-180, -180, 90]), np.deg2rad([180, 180, 180]))
     state = robot.state(np.deg2rad([0, 60, 100]), [0, 0, 0])
     ee = EndEffectorTask(rows=("x", "y"), gain=1 / DT)
-    stack = Stack([ee], joint_limits=JointLimitAvoidance() if jla else None, **NO_CAPS)
+    stack = Stack(
+        [ee],
+        joint_limits=JointLimitAvoidance() if jla else None,
+        position_limits=False,
+        **NO_CAPS,
+    )
     p0 = robot.forward(state).T_world_ee.translation.copy()
     lowest, worst = np.inf, 0.0
     for i in range(100):
@@ -205,6 +210,42 @@ def test_joint_limit_avoidance_keeps_joints_inside():
     assert without < 85.0  # least norm drives joint 3 below its 90 deg limit
     assert with_jla > 92.0  # JLA keeps it inside with margin
     assert err_jla < 0.011 and err_ln < 0.011  # both track the end-effector path
+
+
+def test_position_limits_are_a_hard_bound():
+    # the same run as above without JLA: the rate bound stops joint 3 exactly at 90 deg
+    base = wmra.load_robot("pmm")
+    robot = base.with_joint_limits(np.deg2rad([-180, -180, 90]), np.deg2rad([180, 180, 180]))
+    state = robot.state(np.deg2rad([0, 60, 100]), [0, 0, 0])
+    ee = EndEffectorTask(rows=("x", "y"), gain=1 / DT)
+    stack = Stack([ee], **NO_CAPS)
+    p0 = robot.forward(state).T_world_ee.translation.copy()
+    lowest = np.inf
+    for i in range(100):
+        ee.set_target(pin.SE3(np.eye(3), p0 + [-0.01 * (i + 1), 0.004 * (i + 1), 0]))
+        qdot, _ = solve(robot, robot.forward(state), stack, dt=DT)
+        state = stack.integrate(robot, state, qdot, DT)
+        lowest = min(lowest, state.arm[2])
+    assert np.rad2deg(lowest) >= 90.0 - 1e-9
+    assert np.rad2deg(lowest) < 90.5  # it did reach the limit: the bound was active
+
+
+def test_caps_give_up_the_lower_level_first():
+    robot = wmra.load_robot("pmm")
+    state = robot.state(np.deg2rad([0, 60, 100]), [0, 0, np.deg2rad(-35)])
+    kin = robot.forward(state)
+    ee = EndEffectorTask(rows=("x", "y"), gain=1 / DT)
+    ee.set_target(pin.SE3(np.eye(3), kin.T_world_ee.translation + [0.005, 0.0, 0.0]))
+    plat = PlatformTask([1.0, 0.5], gain=1 / DT)  # far: asks for a fast platform
+    stack = Stack([ee, plat], max_joint_speed=2.0, max_wheel_speed=5.0)
+    qdot, report = solve(robot, kin, stack, dt=DT)
+    left, right = robot.drive.wheel_rates(qdot[-2], qdot[-1])
+    assert max(abs(left), abs(right)) <= 5.0 + 1e-9
+    assert np.all(np.abs(qdot[:3]) <= 2.0 + 1e-9)
+    # level 1 exact, level 2 shortened
+    np.testing.assert_allclose(report.levels[0].achieved, report.levels[0].desired, atol=1e-9)
+    assert report.scale == 1.0 and 0.0 < report.levels[1].scale < 1.0
+    assert report.capped
 
 
 def test_jla_weights_eq_4_23():

@@ -24,6 +24,8 @@ class LevelReport:
         manipulability: Manipulability of the projected Jacobian Ĵ_k.
         rank: Numerical rank of Ĵ_k.
         met: Whether ‖ṙ − J q̇‖ ≤ tolerance (1 + ‖ṙ‖).
+        scale: Fraction of this level's contribution kept under the speed caps (level
+            1: the uniform factor of the whole solution).
     """
 
     name: str
@@ -36,6 +38,7 @@ class LevelReport:
     manipulability: float
     rank: int
     met: bool
+    scale: float = 1.0
 
     @property
     def residual(self) -> float:
@@ -60,6 +63,7 @@ class SolveReport:
         objective: Value of the manipulability objective (None without one).
         gradient: Its gradient in the solver's space (None without one).
         qdot_reduced: The solution in the solver's space ([θ̇.., Ṡ] on a track).
+        objective_scale: Fraction of the gradient-projection term kept under the caps.
     """
 
     levels: list[LevelReport]
@@ -68,6 +72,16 @@ class SolveReport:
     objective: float | None = None
     gradient: np.ndarray | None = None
     qdot_reduced: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    objective_scale: float = 1.0
+
+    @property
+    def capped(self) -> bool:
+        """Whether a speed cap shortened any term."""
+        return (
+            self.scale < 1.0
+            or self.objective_scale < 1.0
+            or any(lv.scale < 1.0 for lv in self.levels)
+        )
 
     @property
     def gave_way(self) -> int | None:
@@ -100,4 +114,11 @@ class SolveReport:
             )
         if self.scale < 1.0:
             lines.append(f"speed caps: solution scaled by {self.scale:.4f}")
+        cut = [
+            f"{i + 1}: {lv.scale:.3f}" for i, lv in enumerate(self.levels[1:], 1) if lv.scale < 1.0
+        ]
+        if cut:
+            lines.append("speed caps: lower levels kept " + ", ".join(cut))
+        if self.objective_scale < 1.0:
+            lines.append(f"speed caps: gradient term kept {self.objective_scale:.3f}")
         return "\n".join(lines)

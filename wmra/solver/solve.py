@@ -11,8 +11,13 @@ velocity space, after the optional basis B and joint weights W_q^(−½)):
 
 which for two levels is Nakamura's Eq. 4.25 / 5.10 (Ĵ_2 = J_2 (I − J_1#J_1)); λ_k is the
 SR factor of Eq. 4.9 from Ĵ_k's own manipulability. The weighted least norm of Eq. 4.19
-is the same solve in u = W_q^½ q̇. Finally the speed caps scale the whole solution
-uniformly, keeping its direction.
+is the same solve in u = W_q^½ q̇.
+
+Speed caps (joint and wheel rates) are met by giving up the lowest-priority terms
+first: each increment u_k − u_{k−1} (and the gradient term) lies in the null space of
+the levels above it, so it is shortened by the largest factor c ∈ [0, 1] that fits the
+caps, or dropped, without disturbing the levels above. Only when level 1 alone exceeds
+a cap is the whole solution scaled uniformly, keeping its direction.
 """
 
 from __future__ import annotations
@@ -136,16 +141,73 @@ def _objective_gradient(
     return w, obj.fd_gradient(jacobian_at, dim, obj.step)
 
 
+def _bound_rows(
+    robot: MobileManipulator,
+    kin: Kinematics,
+    stack: Stack,
+    B: np.ndarray | None,
+    inv_sqrt_w: np.ndarray,
+    dt: float | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Speed caps and position limits as lo <= A u <= hi on u (q̇ = B W^-1/2 u).
+
+    Arm rates are capped by the joint speed caps and, when ``dt`` is given and the stack
+    keeps position limits, by what keeps each joint inside its limits over one period:
+    (q_min − q)/dt <= θ̇ <= (q_max − q)/dt (never excluding θ̇ = 0). Wheel rates are
+    capped by the wheel speed cap.
+    """
+    n = robot.n
+    M = (np.eye(robot.nv) if B is None else B) * inv_sqrt_w[None, :]
+    caps = stack.joint_caps(robot)
+    lo, hi = -caps, caps.copy()
+    if dt is not None and stack.position_limits:
+        q = kin.state.arm
+        lo = np.maximum(lo, np.minimum(0.0, (robot.lower - q) / dt))
+        hi = np.minimum(hi, np.maximum(0.0, (robot.upper - q) / dt))
+    rows, los, his = [], [], []
+    keep = np.isfinite(lo) | np.isfinite(hi)
+    if np.any(keep):
+        rows.append(M[:n][keep])
+        los.append(lo[keep])
+        his.append(hi[keep])
+    wheel_cap = stack.wheel_cap(robot)
+    if math.isfinite(wheel_cap):
+        W = np.array([robot.drive.wheel_rates(1.0, 0.0), robot.drive.wheel_rates(0.0, 1.0)]).T
+        rows.append(W @ M[n:])
+        los.append(np.full(2, -wheel_cap))
+        his.append(np.full(2, wheel_cap))
+    if not rows:
+        return np.zeros((0, M.shape[1])), np.zeros(0), np.zeros(0)
+    return np.vstack(rows), np.concatenate(los), np.concatenate(his)
+
+
+def _fits(a: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    tol = 1e-12 * (1.0 + np.abs(a))
+    return bool(np.all(a >= lo - tol) and np.all(a <= hi + tol))
+
+
+def _max_step(a0: np.ndarray, a1: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
+    """Largest c in [0, 1] with lo <= a0 + c a1 <= hi, given lo <= a0 <= hi."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        up = np.where(a1 > 0, (hi - a0) / a1, np.inf)
+        down = np.where(a1 < 0, (lo - a0) / a1, np.inf)
+    return max(
+        0.0, min(1.0, float(np.min(up, initial=np.inf)), float(np.min(down, initial=np.inf)))
+    )
+
+
 def _prioritised(
     levels_J: list[np.ndarray],
     rdots: list[np.ndarray],
     levels: tuple[Level, ...],
     inv_sqrt_w: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, list[tuple[float, float, int]]]:
+) -> tuple[np.ndarray, np.ndarray, list[tuple[float, float, int]], list[np.ndarray]]:
+    """Recursive null-space solution; also the cumulative solution after each level."""
     dim = inv_sqrt_w.size
     u = np.zeros(dim)
     N = np.eye(dim)
     info = []
+    partial = []
     for level, J, rdot in zip(levels, levels_J, rdots, strict=True):
         Jw = J * inv_sqrt_w[None, :]
         Jh = Jw @ N
@@ -165,7 +227,8 @@ def _prioritised(
         V = Vt[:rank]
         N = N - V.T @ V
         info.append((k, w, rank))
-    return u, N, info
+        partial.append(u.copy())
+    return u, N, info, partial
 
 
 def solve(
@@ -204,46 +267,51 @@ def solve(
         rdots.append(rdot)
 
     weights = np.ones(dim)
-    u, N, info = _prioritised(Js, rdots, levels, weights)
+    u, N, info, partial = _prioritised(Js, rdots, levels, weights)
     if stack.joint_limits is not None:
         # Eq. 4.24 decided on the unweighted candidate: weight joints moving outward
         candidate = u if B is None else B @ u
         w_full = stack.joint_limits.weights(robot, kin.state, candidate)
         weights = w_full if B is None else np.concatenate([w_full[: robot.n], [1.0]])
-        u, N, info = _prioritised(Js, rdots, levels, 1.0 / np.sqrt(weights))
+        u, N, info, partial = _prioritised(Js, rdots, levels, 1.0 / np.sqrt(weights))
     inv_sqrt_w = 1.0 / np.sqrt(weights)
 
     objective_value = gradient = None
     if stack.uses_objective:
         objective_value, gradient = _objective_gradient(robot, kin, stack, B, np.vstack(Js_full))
         u = u + N @ (stack.objective.gain * inv_sqrt_w * gradient)
+        partial.append(u)
 
+    # speed caps and position limits, lo <= A u <= hi: give up the lowest-priority
+    # terms first (each term's increment lies in the null space of the terms above it,
+    # so shortening it leaves them intact); if level 1 alone does not fit, scale it
+    # uniformly (direction kept; u = 0 always fits)
+    A, lo, hi = _bound_rows(robot, kin, stack, B, 1.0 / np.sqrt(weights), dt)
+    term_scale = [1.0] * len(partial)
+    scale = 1.0
+    if A.shape[0] and not _fits(A @ u, lo, hi):
+        u = partial[0]
+        for j in range(len(partial) - 1, 0, -1):
+            base = partial[j - 1]
+            if _fits(A @ base, lo, hi):
+                c = _max_step(A @ base, A @ (partial[j] - base), lo, hi)
+                u = base + c * (partial[j] - base)
+                term_scale[j] = c
+                break
+            term_scale[j] = 0.0
+        else:
+            scale = _max_step(np.zeros(len(lo)), A @ u, lo, hi)
+            u = u * scale
     qdot_s = inv_sqrt_w * u
     qdot = qdot_s if B is None else B @ qdot_s
-
-    # speed caps: one uniform factor keeps the direction
-    scale = 1.0
-    caps = stack.joint_caps(robot)
-    arm = np.abs(qdot[: robot.n])
-    with np.errstate(divide="ignore"):
-        ratios = np.where(arm > 0, caps / arm, np.inf)
-    scale = min(scale, float(np.min(ratios)) if ratios.size else 1.0)
-    wheel_cap = stack.wheel_cap(robot)
-    if math.isfinite(wheel_cap):
-        left, right = robot.drive.wheel_rates(qdot[-2], qdot[-1])
-        fastest = max(abs(left), abs(right))
-        if fastest > wheel_cap:
-            scale = min(scale, wheel_cap / fastest)
-    scale = min(scale, 1.0)
-    if scale < 1.0:
-        qdot = qdot * scale
-        qdot_s = qdot_s * scale
     if not np.all(np.isfinite(qdot)):
         raise InvalidValueError("the solve produced a non-finite velocity")
 
     reports = []
     tol = stack.tolerance
-    for level, e, J, rdot, (k, w, rank) in zip(levels, errors, Js, rdots, info, strict=True):
+    for i, (level, e, J, rdot, (k, w, rank)) in enumerate(
+        zip(levels, errors, Js, rdots, info, strict=True)
+    ):
         achieved = J @ qdot_s
         residual = float(np.linalg.norm(rdot - achieved))
         reports.append(
@@ -258,6 +326,7 @@ def solve(
                 manipulability=w,
                 rank=rank,
                 met=residual <= tol * (1.0 + float(np.linalg.norm(rdot))),
+                scale=scale if i == 0 else term_scale[i],
             )
         )
     report = SolveReport(
@@ -267,5 +336,6 @@ def solve(
         objective=objective_value,
         gradient=gradient,
         qdot_reduced=qdot_s,
+        objective_scale=term_scale[-1] if stack.uses_objective else 1.0,
     )
     return qdot, report

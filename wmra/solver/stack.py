@@ -108,6 +108,9 @@ class Stack:
         max_wheel_speed: Wheel speed cap [rad/s]: a number, ``"urdf"`` or ``None``.
         tolerance: A level counts as met when its residual ‖ṙ − J q̇‖ ≤ tolerance ·
             (1 + ‖ṙ‖).
+        position_limits: When the solve is given dt, bound each arm rate so the joint
+            stays inside its position limits over the period (like the speed caps, the
+            lowest-priority terms give way first).
     """
 
     def __init__(
@@ -121,6 +124,7 @@ class Stack:
         max_joint_speed: float | Sequence[float] | str | None = "urdf",
         max_wheel_speed: float | str | None = "urdf",
         tolerance: float = 1e-6,
+        position_limits: bool = True,
     ) -> None:
         self.levels = tuple(lv if isinstance(lv, Level) else Level(lv) for lv in levels)
         if not self.levels:
@@ -143,6 +147,7 @@ class Stack:
         self.max_joint_speed = max_joint_speed
         self.max_wheel_speed = max_wheel_speed
         self.tolerance = float(tolerance)
+        self.position_limits = bool(position_limits)
 
     @property
     def active_levels(self) -> tuple[Level, ...]:

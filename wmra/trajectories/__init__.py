@@ -1,5 +1,25 @@
 """Trajectories and tracks for the end-effector and the platform."""
 
+from .dual import PLATFORM_TIMING, DualTrajectory, sample_dual, spherical_targets
+from .orientation import OrientationProfile
+from .path import Path, SinePath
+from .segment_track import SegmentTrack
+from .segments import Arc, Line, SegmentPath
 from .track import GraphTrack, SineTrack, Track
 
-__all__ = ["GraphTrack", "SineTrack", "Track"]
+__all__ = [
+    "PLATFORM_TIMING",
+    "Arc",
+    "DualTrajectory",
+    "GraphTrack",
+    "Line",
+    "OrientationProfile",
+    "Path",
+    "SegmentPath",
+    "SegmentTrack",
+    "SinePath",
+    "SineTrack",
+    "Track",
+    "sample_dual",
+    "spherical_targets",
+]

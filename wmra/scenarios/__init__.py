@@ -1,0 +1,30 @@
+"""The dissertation's experiments as data, one shared runner, logs and metrics."""
+
+from .build import Setup, build, scenario_robot
+from .config import Gains, Scenario, SegmentSpec, SineSpec
+from .library import SCENARIOS, get_scenario, scenario_names
+from .log import LogError, LogWriter, RunLog
+from .metrics import METRIC_KEYS, compute_metrics, count_reversals
+from .runner import RunResult, log_fields, run
+
+__all__ = [
+    "METRIC_KEYS",
+    "SCENARIOS",
+    "Gains",
+    "LogError",
+    "LogWriter",
+    "RunLog",
+    "RunResult",
+    "Scenario",
+    "SegmentSpec",
+    "Setup",
+    "SineSpec",
+    "build",
+    "compute_metrics",
+    "count_reversals",
+    "get_scenario",
+    "log_fields",
+    "run",
+    "scenario_names",
+    "scenario_robot",
+]

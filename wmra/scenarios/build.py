@@ -1,0 +1,205 @@
+"""Turn a :class:`Scenario` into a robot, a start state, sampled trajectories and a stack."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InvalidValueError
+from ..models import load_robot
+from ..robot import MobileManipulator, State
+from ..solver.stack import Level, SRDamping, Stack
+from ..tasks.end_effector import EndEffectorTask
+from ..tasks.joint_limits import JointLimitAvoidance
+from ..tasks.manipulability import ManipulabilityObjective
+from ..tasks.platform import PlatformTask
+from ..tasks.spherical import SphericalTask
+from ..tasks.track import TrackConstraint
+from ..tasks.track_progress import TrackProgressTask
+from ..trajectories.dual import DualTrajectory, sample_dual
+from ..trajectories.path import Path, SinePath
+from ..trajectories.segment_track import SegmentTrack
+from ..trajectories.segments import SegmentPath
+from ..trajectories.track import SineTrack, Track
+from .config import Scenario, SegmentSpec, SineSpec
+
+__all__ = ["PICK_PLACE_LIMITS_DEG", "TRACK_MARGIN", "Setup", "build", "scenario_robot"]
+
+#: §9.6.2's joint limits of the pick-and-place run (SPEC section 3) [deg]
+PICK_PLACE_LIMITS_DEG = (
+    (-170.0, -75.0, -170.0, -270.0, -170.0, -100.0, -200.0),
+    (270.0, 170.0, 170.0, 170.0, 170.0, 100.0, 200.0),
+)
+#: Extra length of a sinusoidal track before its start and after its end [m], so a free
+#: platform is not stopped by the track's end.
+TRACK_MARGIN = (1.0, 2.0)
+ROTATION_ROWS = ("wx", "wy", "wz")
+
+
+def scenario_robot(scenario: Scenario) -> MobileManipulator:
+    """Load the scenario's robot with its joint limits."""
+    robot = load_robot(scenario.robot)
+    if scenario.joint_limits == "pick-place":
+        lo, hi = np.radians(PICK_PLACE_LIMITS_DEG)
+        robot = robot.with_joint_limits(lo, hi)
+    return robot
+
+
+@dataclass
+class Setup:
+    """Everything a run needs, built once.
+
+    Attributes:
+        scenario: The (variant) configuration.
+        robot: The robot.
+        state0: Initial state.
+        trajectory: Sampled waypoints of both trajectories.
+        track: The platform's path / track.
+        stack: The stack of tasks.
+        spherical_targets: (N, 3) desired D, α, β (D capped).
+        ee_task: End-effector task (pose rows of the scenario).
+        spherical_task: D/α/β task (spherical control), else None.
+        platform_task: Platform waypoint task (platform-first), else None.
+        orientation_task: End-effector orientation rows in level 2 (platform-first on a
+            6-D end-effector), else None.
+        progress_task: Arc-length task (predefined translation), else None.
+        constraint: Track constraint (track control), else None.
+    """
+
+    scenario: Scenario
+    robot: MobileManipulator
+    state0: State
+    trajectory: DualTrajectory
+    track: Track
+    stack: Stack
+    spherical_targets: np.ndarray
+    ee_task: EndEffectorTask
+    spherical_task: SphericalTask | None = None
+    platform_task: PlatformTask | None = None
+    orientation_task: EndEffectorTask | None = None
+    progress_task: TrackProgressTask | None = None
+    constraint: TrackConstraint | None = None
+
+    @property
+    def platform_height(self) -> float:
+        """Height of the platform frame P [m]."""
+        return float(self.robot.forward(self.state0).T_world_platform.translation[2])
+
+    def set_targets(self, k: int) -> None:
+        """Point every task at waypoint k."""
+        traj = self.trajectory
+        T = traj.ee_placement(k)
+        self.ee_task.set_target(T)
+        if self.orientation_task is not None:
+            self.orientation_task.set_target(T)
+        if self.spherical_task is not None:
+            idx = [("D", "alpha", "beta").index(c) for c in self.spherical_task.components]
+            self.spherical_task.set_target(self.spherical_targets[k, idx])
+        if self.platform_task is not None:
+            self.platform_task.set_target(traj.platform_pose[k])
+        if self.progress_task is not None:
+            self.progress_task.set_target(float(traj.track_s[k]))
+
+
+def _track(spec: SineSpec | SegmentSpec, xy: tuple[float, float], control: str) -> Track:
+    if isinstance(spec, SegmentSpec):
+        return SegmentTrack(xy, 0.0, spec.segments)
+    a, f = spec.y if spec.y is not None else (0.0, 1.0)
+    before, after = TRACK_MARGIN if control == "track" else (0.0, 0.0)
+    # SineTrack's phase is absolute x: the track starts at x = 0 as in the dissertation
+    if xy[0] != 0.0:
+        raise InvalidValueError(f"a sinusoidal track starts at x = 0, got platform_xy {xy}")
+    return SineTrack(xy[1], a, f, -before, spec.length + after)
+
+
+def _ee_path(spec: SineSpec | SegmentSpec, start: np.ndarray) -> Path:
+    if isinstance(spec, SegmentSpec):
+        return SegmentPath(start, (1.0, 0.0, 0.0), spec.segments)
+    y = None if spec.y is None else (start[1], *spec.y)
+    z = None if spec.z is None else (start[2], *spec.z)
+    return SinePath(start[0], spec.length, y=y, z=z, y0=start[1], z0=start[2])
+
+
+def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
+    """Build the run of a scenario (its variant already applied).
+
+    Args:
+        scenario: The configuration.
+        robot: A robot to reuse (must be the scenario's, with its limits); default load.
+    """
+    sc = scenario
+    robot = robot or scenario_robot(sc)
+    track = _track(sc.track, sc.platform_xy, sc.control)
+    s0 = track.arclength_of(*sc.platform_xy)
+    state0 = robot.state(np.radians(sc.arm_deg), track.pose(s0))
+    kin0 = robot.forward(state0)
+    T0 = kin0.T_world_ee
+    path = _ee_path(sc.ee, T0.translation.copy())
+    timing = sc.platform_timing if isinstance(sc.track, SineSpec) else "uniform"
+    traj = sample_dual(path, track, sc.step, T0.rotation.copy(), platform_timing=timing)
+    height = float(kin0.T_world_platform.translation[2])
+    sph = traj.spherical(height, sc.d_max, sc.planar)
+
+    g = sc.gains
+    gain = g.task if g.task is not None else 1.0 / sc.dt
+    upper = SRDamping(g.k0, g.w0)
+    lower = SRDamping(g.k0, g.w0_lower)
+    rows = tuple(sc.ee_rows)
+    ee_task = EndEffectorTask(rows=rows, gain=gain, name="ee")
+    ee_task.set_target(traj.ee_placement(0))
+    objective = ManipulabilityObjective(g.measure, gain=g.gpm, rows=rows)
+    jla = JointLimitAvoidance() if sc.avoid_limits else None
+    setup_kw: dict = {}
+
+    if sc.control == "spherical":
+        sph_task = SphericalTask(
+            sc.spherical,
+            d_max=sc.d_max,
+            planar=sc.planar,
+            gain=gain,
+            name="D_alpha" + ("_beta" if "beta" in sc.spherical else ""),
+        )
+        if sc.priority == "ee-first":
+            levels = [Level(ee_task, upper, "ee"), Level(sph_task, lower, "spherical")]
+        else:
+            platform_task = PlatformTask(gain=gain, name="platform")
+            second = [sph_task]
+            rot = tuple(r for r in rows if r in ROTATION_ROWS)
+            if rot:
+                orient = EndEffectorTask(rows=rot, gain=gain, name="ee_orientation")
+                second.append(orient)
+                setup_kw["orientation_task"] = orient
+            levels = [Level(platform_task, upper, "platform"), Level(second, lower, "spherical")]
+            setup_kw["platform_task"] = platform_task
+        stack = Stack(levels, objective=objective, joint_limits=jla, terms=sc.terms)
+        setup_kw["spherical_task"] = sph_task
+    else:
+        constraint = TrackConstraint(track)
+        setup_kw["constraint"] = constraint
+        first: list = [ee_task]
+        if sc.translation == "predefined":
+            progress = TrackProgressTask(
+                constraint, float(traj.track_s[0]), gain=gain, name="track_s"
+            )
+            first.append(progress)
+            setup_kw["progress_task"] = progress
+        stack = Stack(
+            [Level(first, upper, "ee" if len(first) == 1 else "ee+track_s")],
+            objective=objective if sc.translation == "mm" else None,
+            joint_limits=jla,
+            basis=constraint,
+        )
+    setup = Setup(
+        scenario=sc,
+        robot=robot,
+        state0=state0,
+        trajectory=traj,
+        track=track,
+        stack=stack,
+        spherical_targets=sph,
+        ee_task=ee_task,
+        **setup_kw,
+    )
+    setup.set_targets(0)
+    return setup

@@ -1,0 +1,212 @@
+"""A scenario as data: robot, initial state, trajectories, stack, gains and variant."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..errors import InvalidValueError, choices
+from ..trajectories.segments import Arc, Line
+
+__all__ = [
+    "CONTROLS",
+    "PRIORITIES",
+    "TRANSLATIONS",
+    "Gains",
+    "Scenario",
+    "SegmentSpec",
+    "SineSpec",
+]
+
+CONTROLS = ("spherical", "track")
+PRIORITIES = ("ee-first", "platform-first")
+TRANSLATIONS = ("predefined", "ln", "mm")
+
+
+@dataclass(frozen=True)
+class SineSpec:
+    """A sinusoidal curve y = d + a sin(π x / f) (and z likewise) starting at x0.
+
+    For the end-effector, d and x0 are its start position (forward kinematics of the
+    initial configuration); for the platform track, d = 0 and x0 = 0 (its start).
+
+    Args:
+        length: Travel in x [m].
+        y: (a, f) of y [m], or None for a constant y.
+        z: (a, f) of z [m], or None for a constant z (end-effector only).
+    """
+
+    length: float
+    y: tuple[float, float] | None = None
+    z: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True)
+class SegmentSpec:
+    """Lines and arcs chained from the start point, initially heading along +x.
+
+    Args:
+        segments: :class:`~wmra.trajectories.Line` / :class:`~wmra.trajectories.Arc`.
+    """
+
+    segments: tuple[Line | Arc, ...]
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Gains and damping of a run (the dissertation omits most of them; ours are stated).
+
+    Args:
+        task: Feedback gain of every task [1/s]; None means 1/dt (the whole error to the
+            next waypoint is corrected in one period, Eq. 9.4).
+        k0: SR damping at the singularity (Eq. 4.9), every level.
+        w0: Manipulability threshold of the SR damping, level 1.
+        w0_lower: Threshold of the SR damping of the lower levels (from the manipulability
+            of their *projected* Jacobians, SPEC section 5).
+        gpm: Gradient-projection gain k of H = k ∇w (Eq. 6.8) [1/s per unit of ∇w].
+        measure: Manipulability maximised by the gradient term: "arm", "ee" or "stack".
+    """
+
+    task: float | None = None
+    k0: float = 0.1
+    w0: float = 0.01
+    w0_lower: float = 0.1
+    gpm: float = 1.0
+    measure: str = "ee"
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One experiment of SPEC section 8, fed to :func:`wmra.scenarios.run`.
+
+    Args:
+        name: Scenario name.
+        robot: Robot name (:func:`wmra.models.robot_names`).
+        title: One-line description.
+        chapter: Where the dissertation reports it.
+        arm_deg: Initial arm joint positions [deg] (converted at the edge).
+        ee: End-effector path (starts at the initial end-effector position).
+        track: Platform path / track (starts at the platform's initial position).
+        platform_xy: Initial platform position [m]; its heading is the track tangent.
+        step: Path step per control step [m] (the dissertation's 5 mm).
+        dt: Control period [s].
+        control: "spherical" (D, α, β) or "track" (free translation along a track).
+        priority: Spherical control: "ee-first" or "platform-first".
+        terms: Spherical control: keep the first 1, 2 or all (None) terms of Eq. 5.10.
+        translation: Track control: "predefined", "ln" or "mm".
+        ee_rows: End-effector task rows ("x", "y", "z", "wx", "wy", "wz").
+        spherical: Spherical components of the D/α/β task.
+        planar: The D/α task measured in the horizontal plane (the PMM).
+        d_max: Stretch limit on the desired D [m] (None: no cap).
+        joint_limits: "urdf", "pick-place" (§9.6.2's limits) and whether to avoid them.
+        avoid_limits: Weighted-least-norm joint-limit avoidance on.
+        gains: :class:`Gains`.
+        platform_timing: "x" (the platform advances by the end-effector's x step) or
+            "uniform" (equal arc-length steps over the whole track).
+        variants: Variant name → overrides of these fields.
+        default_variant: The variant run when none is named.
+        claims: What the dissertation reports, for the results table.
+    """
+
+    name: str
+    robot: str
+    title: str
+    chapter: str
+    arm_deg: tuple[float, ...]
+    ee: SineSpec | SegmentSpec
+    track: SineSpec | SegmentSpec
+    platform_xy: tuple[float, float] = (0.0, 0.0)
+    step: float = 0.005
+    dt: float = 0.05
+    control: str = "spherical"
+    priority: str = "ee-first"
+    terms: int | None = None
+    translation: str = "mm"
+    ee_rows: tuple[str, ...] = ("x", "y", "z", "wx", "wy", "wz")
+    spherical: tuple[str, ...] = ("D", "alpha")
+    planar: bool = False
+    d_max: float | None = None
+    joint_limits: str = "urdf"
+    avoid_limits: bool = True
+    gains: Gains = field(default_factory=Gains)
+    platform_timing: str = "x"
+    variants: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    default_variant: str | None = None
+    claims: str = ""
+    variant: str | None = None
+
+    def __post_init__(self) -> None:
+        for name, value, valid in (
+            ("control", self.control, CONTROLS),
+            ("priority", self.priority, PRIORITIES),
+            ("translation", self.translation, TRANSLATIONS),
+            ("joint_limits", self.joint_limits, ("urdf", "pick-place")),
+            ("platform_timing", self.platform_timing, ("x", "uniform")),
+        ):
+            if value not in valid:
+                raise InvalidValueError(
+                    f"scenario {self.name!r}: unknown {name} {value!r}; valid choices: "
+                    f"{choices(valid)}"
+                )
+        if self.terms not in (1, 2, None):
+            raise InvalidValueError(f"scenario {self.name!r}: terms must be 1, 2 or None")
+        for name in ("step", "dt"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InvalidValueError(f"scenario {self.name!r}: {name} must be > 0, got {v!r}")
+
+    @property
+    def variant_names(self) -> tuple[str, ...]:
+        """The scenario's variants."""
+        return tuple(self.variants)
+
+    def with_variant(self, variant: str | None = None, **overrides: Any) -> Scenario:
+        """The configuration of one variant (default: ``default_variant``), plus overrides.
+
+        Raises:
+            InvalidValueError: Unknown variant or field.
+        """
+        variant = variant or self.default_variant
+        changes: dict[str, Any] = {}
+        if variant is not None:
+            if variant not in self.variants:
+                raise InvalidValueError(
+                    f"scenario {self.name!r} has no variant {variant!r}; valid choices: "
+                    f"{choices(self.variants)}"
+                )
+            changes.update(self.variants[variant])
+        changes.update(overrides)
+        fields = {f.name for f in dataclasses.fields(self)}
+        bad = sorted(set(changes) - fields)
+        if bad:
+            raise InvalidValueError(
+                f"scenario {self.name!r}: unknown fields {bad}; valid choices: "
+                f"{choices(sorted(fields))}"
+            )
+        if isinstance(changes.get("gains"), Mapping):
+            changes["gains"] = dataclasses.replace(self.gains, **changes["gains"])
+        return dataclasses.replace(self, variant=variant, **changes)
+
+    def describe(self) -> dict[str, Any]:
+        """A JSON-friendly summary of the configuration (for logs and metrics)."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            if f.name in ("variants", "claims"):
+                continue
+            out[f.name] = _plain(getattr(self, f.name))
+        return out
+
+
+def _plain(value: Any) -> Any:
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        d = {"type": type(value).__name__}
+        d.update({f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)})
+        return d
+    if isinstance(value, (tuple, list)):
+        return [_plain(v) for v in value]
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    return value

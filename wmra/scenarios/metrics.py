@@ -1,0 +1,103 @@
+"""The metrics document of a run, computed from its log alone."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from .log import RunLog
+
+__all__ = ["METRIC_KEYS", "REVERSAL_SPEED", "compute_metrics", "count_reversals"]
+
+#: Platform speed [m/s] below which the sign of Ṡ is not trusted (no reversal counted).
+REVERSAL_SPEED = 1e-3
+
+METRIC_KEYS = (
+    "ee_pos_err_max",
+    "ee_pos_err_rms",
+    "ee_rot_err_max",
+    "platform_pos_err_max",
+    "platform_pos_err_rms",
+    "level1_met_fraction",
+    "level2_met_fraction",
+    "manip_arm_min",
+    "manip_arm_mean",
+    "manip_ee_min",
+    "manip_ee_mean",
+    "manip_stack_min",
+    "manip_stack_mean",
+    "platform_speed_min",
+    "platform_speed_max",
+    "platform_reversals",
+    "joint_limit_margin_min",
+    "singular_steps",
+    "steps",
+    "wall_time_s",
+)
+
+
+def count_reversals(speed: np.ndarray, threshold: float = REVERSAL_SPEED) -> int:
+    """Sign changes of the platform speed, ignoring |Ṡ| < threshold [m/s]."""
+    signs = np.sign(speed[np.abs(speed) >= threshold])
+    return int(np.count_nonzero(signs[1:] != signs[:-1])) if signs.size else 0
+
+
+def _rot_err(R_des: np.ndarray, R: np.ndarray) -> np.ndarray:
+    return np.array([np.linalg.norm(pin.log3(a.T @ b)) for a, b in zip(R_des, R, strict=True)])
+
+
+def compute_metrics(log: RunLog) -> dict[str, Any]:
+    """Metrics of SPEC section 8 / issue 4 from a run log ([m], [rad], [m/s], [s]).
+
+    Errors are between each waypoint and the state reached by the step aimed at it;
+    ``ee_rot_err_max`` is None when the end-effector orientation is not a task (the PMM);
+    ``level2_met_fraction`` is None with a single level.
+    """
+    meta = log.meta
+    n = int(meta["n"])
+    steps = log.rows - 1
+    rows = slice(1, None)
+    ee_err = np.linalg.norm(log["ee_pos"] - log["ee_pos_des"], axis=1)[rows]
+    pl_err = np.linalg.norm(log["platform"][:, :2] - log["platform_des"][:, :2], axis=1)[rows]
+    rotational = any(r in ("wx", "wy", "wz") for r in meta.get("ee_rows", []))
+    rot_err = _rot_err(log["ee_rot_des"], log["ee_rot"])[rows] if rotational else None
+    met = log["level_met"][rows]
+    speed = log["qdot"][rows, n]
+
+    def rms(x: np.ndarray) -> float:
+        return float(math.sqrt(np.mean(np.square(x)))) if x.size else 0.0
+
+    def stat(x: np.ndarray, f: Any) -> float:
+        return float(f(x)) if x.size else 0.0
+
+    out: dict[str, Any] = {
+        "scenario": meta.get("scenario"),
+        "variant": meta.get("variant"),
+        "complete": log.complete,
+        "ee_pos_err_max": stat(ee_err, np.max),
+        "ee_pos_err_rms": rms(ee_err),
+        "ee_rot_err_max": None if rot_err is None else stat(rot_err, np.max),
+        "platform_pos_err_max": stat(pl_err, np.max),
+        "platform_pos_err_rms": rms(pl_err),
+        "level1_met_fraction": stat(met[:, 0], np.mean) if met.shape[1] > 0 else None,
+        "level2_met_fraction": stat(met[:, 1], np.mean) if met.shape[1] > 1 else None,
+    }
+    for m in ("arm", "ee", "stack"):
+        w = log["manip_" + m]
+        out[f"manip_{m}_min"] = stat(w, np.min)
+        out[f"manip_{m}_mean"] = stat(w, np.mean)
+    out.update(
+        {
+            "platform_speed_min": stat(speed, np.min),
+            "platform_speed_max": stat(speed, np.max),
+            "platform_reversals": count_reversals(speed),
+            "joint_limit_margin_min": stat(log["limit_margin"], np.min),
+            "singular_steps": int(np.count_nonzero(log["singular"][rows])),
+            "steps": steps,
+            "wall_time_s": float(meta.get("wall_time_s", 0.0)),
+        }
+    )
+    return out

@@ -1,0 +1,215 @@
+"""The one resolved-rate loop that runs every scenario."""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+from tqdm import tqdm
+
+from .. import __version__
+from ..robot import Kinematics, MobileManipulator, State, manipulability
+from ..solver.report import SolveReport
+from ..solver.solve import solve, stack_jacobian
+from ..trajectories.dual import spherical_targets
+from .build import Setup, build
+from .config import Scenario
+from .library import get_scenario
+from .log import LogWriter, RunLog
+from .metrics import compute_metrics
+
+__all__ = ["RunResult", "log_fields", "run"]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class RunResult:
+    """What :func:`run` returns.
+
+    Attributes:
+        setup: The built scenario (robot, trajectories, stack).
+        log: The logged rows.
+        metrics: The metrics document (:func:`wmra.scenarios.compute_metrics`).
+    """
+
+    setup: Setup
+    log: RunLog
+    metrics: dict[str, Any]
+
+
+def log_fields(robot: MobileManipulator, levels: int) -> dict[str, tuple[int, ...]]:
+    """Fields of a run log and the shape of one row (SPEC section 8's logged quantities).
+
+    Row k is waypoint k: the state reached after step k, its desired values, and the
+    velocity and solver report of the step that reached it (row 0: the start, zeros).
+    """
+    n = robot.n
+    return {
+        "t": (),  # [s]
+        "progress": (),  # end-effector path parameter [m]
+        "ee_pos_des": (3,),  # [m]
+        "ee_rot_des": (3, 3),
+        "ee_pos": (3,),  # [m]
+        "ee_rot": (3, 3),
+        "platform_des": (3,),  # x, y [m], phi [rad]
+        "platform": (3,),
+        "spherical_des": (3,),  # D [m], alpha, beta [rad] (D capped)
+        "spherical": (3,),
+        "track_s": (),  # platform arc length along its path / track [m]
+        "arm": (n,),  # [rad]
+        "qdot": (n + 2,),  # [rad/s.., m/s, rad/s]
+        "wheel_speed": (2,),  # left, right [rad/s]
+        "manip_arm": (),
+        "manip_ee": (),
+        "manip_stack": (),
+        "level_met": (levels,),
+        "level_residual": (levels,),
+        "level_damping": (levels,),
+        "singular": (),
+        "scale": (),
+        "limit_margin": (),  # smallest distance to a joint limit [rad]
+    }
+
+
+def _row(
+    setup: Setup,
+    k: int,
+    state: State,
+    kin: Kinematics,
+    qdot: np.ndarray,
+    report: SolveReport | None,
+) -> dict[str, Any]:
+    robot, traj, sc = setup.robot, setup.trajectory, setup.scenario
+    n = robot.n
+    T = kin.T_world_ee
+    P = kin.T_world_platform.translation
+    pose = np.array([state.x, state.y, state.phi])
+    s_actual = setup.track.arclength_of(state.x, state.y)
+    if setup.constraint is not None and setup.progress_task is None:
+        # free translation: the desired platform pose is the track at the platform's own s
+        platform_des = setup.track.pose(s_actual)
+    else:
+        platform_des = traj.platform_pose[k]
+    sph = spherical_targets(T.translation[None], pose[None], float(P[2]), None, sc.planar)[0]
+    rows = setup.ee_task._index
+    B = None if setup.constraint is None else setup.constraint.basis(kin)
+    J_ee = kin.J_world_ee[rows]
+    levels = len(setup.stack.active_levels)
+    if report is None:
+        met, residual, damping = np.ones(levels), np.zeros(levels), np.zeros(levels)
+        singular, scale = 0.0, 1.0
+    else:
+        met = np.array([lv.met for lv in report.levels], dtype=float)
+        residual = np.array([lv.residual for lv in report.levels])
+        damping = np.array([lv.damping for lv in report.levels])
+        singular, scale = float(report.singular), report.scale
+    return {
+        "t": k * sc.dt,
+        "progress": traj.progress[k],
+        "ee_pos_des": traj.ee_position[k],
+        "ee_rot_des": traj.ee_rotation[k],
+        "ee_pos": T.translation,
+        "ee_rot": T.rotation,
+        "platform_des": platform_des,
+        "platform": pose,
+        "spherical_des": setup.spherical_targets[k],
+        "spherical": sph,
+        "track_s": s_actual,
+        "arm": state.arm,
+        "qdot": qdot,
+        "wheel_speed": np.array(robot.drive.wheel_rates(qdot[n], qdot[n + 1])),
+        "manip_arm": manipulability(J_ee[:, :n]),
+        "manip_ee": manipulability(J_ee if B is None else J_ee @ B),
+        "manip_stack": manipulability(stack_jacobian(setup.stack, kin, B)),
+        "level_met": met,
+        "level_residual": residual,
+        "level_damping": damping,
+        "singular": singular,
+        "scale": scale,
+        "limit_margin": float(np.min(robot.limit_margin(state))),
+    }
+
+
+def run(
+    scenario: str | Scenario,
+    variant: str | None = None,
+    *,
+    robot: MobileManipulator | None = None,
+    log_path: str | Path | None = None,
+    progress: bool = False,
+    checkpoint_every: int = 250,
+    **overrides: Any,
+) -> RunResult:
+    """Run a scenario: waypoint-error resolved-rate control over its sampled trajectories.
+
+    Each step aims every task at the next waypoint (ṙ = gain · (x_{k+1} − x_k), Eq. 9.4),
+    solves the stack once and integrates the velocity over one period.
+
+    Args:
+        scenario: A name (:func:`wmra.scenarios.scenario_names`) or a :class:`Scenario`.
+        variant: Variant name (default: the scenario's default variant).
+        robot: A robot to reuse (the scenario's robot with its limits).
+        log_path: Write the log there (``.npz`` or ``.csv``), kept loadable throughout.
+        progress: Show a tqdm progress bar.
+        checkpoint_every: Rows between ``.npz`` checkpoints.
+        **overrides: Scenario fields to override (e.g. ``step=0.01``).
+
+    Returns:
+        A :class:`RunResult` with the log and the metrics.
+    """
+    base = get_scenario(scenario) if isinstance(scenario, str) else scenario
+    sc = base.with_variant(variant, **overrides)
+    setup = build(sc, robot)
+    robot = setup.robot
+    traj = setup.trajectory
+    meta = {
+        "scenario": sc.name,
+        "variant": sc.variant,
+        "robot": sc.robot,
+        "n": robot.n,
+        "dt": sc.dt,
+        "steps": traj.steps,
+        "levels": [lv.name for lv in setup.stack.active_levels],
+        "lower": robot.lower.tolist(),
+        "upper": robot.upper.tolist(),
+        "ee_rows": list(sc.ee_rows),
+        "control": sc.control,
+        "config": sc.describe(),
+        "wmra_version": __version__,
+        "pinocchio_version": pin.__version__,
+    }
+    fields = log_fields(robot, len(setup.stack.active_levels))
+    writer = LogWriter(log_path, fields, len(traj), meta, checkpoint_every)
+    label = sc.name + (f"/{sc.variant}" if sc.variant else "")
+    logger.info("running %s: %d steps of %.4g s", label, traj.steps, sc.dt)
+    state = setup.state0
+    kin = robot.forward(state)
+    writer.append(_row(setup, 0, state, kin, np.zeros(robot.nv), None))
+    start = time.perf_counter()
+    try:
+        with tqdm(
+            total=traj.steps, desc=label, unit="step", disable=not progress, leave=False
+        ) as bar:
+            for k in range(1, len(traj)):
+                setup.set_targets(k)
+                qdot, report = solve(robot, kin, setup.stack, dt=sc.dt)
+                state = setup.stack.integrate(robot, state, qdot, sc.dt)
+                kin = robot.forward(state)
+                writer.append(_row(setup, k, state, kin, qdot, report))
+                bar.update()
+    except BaseException as exc:
+        wall = time.perf_counter() - start
+        writer.close(False, error=f"{type(exc).__name__}: {exc}", wall_time_s=wall)
+        logger.error("%s interrupted at row %d: %s", label, writer.rows, exc)
+        raise
+    wall = time.perf_counter() - start
+    log = writer.close(True, wall_time_s=wall)
+    metrics = compute_metrics(log)
+    logger.info("%s done in %.2f s", label, wall)
+    return RunResult(setup=setup, log=log, metrics=metrics)

@@ -1,0 +1,119 @@
+"""A planar track of straight lines and circular arcs (e.g. to drive around an obstacle)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..errors import InvalidValueError
+from .segments import Arc, Line, SegmentPath
+from .track import Track
+
+__all__ = ["SegmentTrack"]
+
+
+class SegmentTrack(Track):
+    """Lines and arcs in the ground plane; curvature ±1/r on arcs, 0 on lines.
+
+    Unlike a :class:`GraphTrack` it need not be a graph y = f(x). The heading is the
+    start heading plus the angle turned so far (never wrapped).
+
+    Args:
+        start: First point (x, y) [m].
+        heading: Initial heading [rad].
+        segments: :class:`Line` and :class:`Arc` pieces; an arc's angle > 0 turns left.
+            Arcs must turn about the vertical (their ``axis`` is ignored).
+    """
+
+    def __init__(
+        self, start: Sequence[float], heading: float, segments: Sequence[Line | Arc]
+    ) -> None:
+        start = np.asarray(start, dtype=float).reshape(-1)
+        if start.shape != (2,) or not math.isfinite(heading):
+            raise InvalidValueError(
+                "SegmentTrack needs a start (x, y) [m] and a finite heading [rad]"
+            )
+        flat = [Arc(s.radius, s.angle) if isinstance(s, Arc) else s for s in segments]
+        self._path = SegmentPath(
+            [start[0], start[1], 0.0], [math.cos(heading), math.sin(heading), 0.0], flat
+        )
+        self._heading0 = float(heading)
+        turned = [0.0]
+        for seg in flat:
+            turned.append(turned[-1] + (seg.angle if isinstance(seg, Arc) else 0.0))
+        self._turned = turned
+        # planar data per piece: (s0, x0, y0, heading0, length, radius or 0, sign, cx, cy)
+        self._planar = []
+        for k, seg in enumerate(flat):
+            s0, p0, _ = self._path.piece_start(k)
+            h0 = self._heading0 + turned[k]
+            if isinstance(seg, Arc):
+                sign = 1.0 if seg.angle > 0 else -1.0
+                cx = p0[0] - sign * seg.radius * math.sin(h0)
+                cy = p0[1] + sign * seg.radius * math.cos(h0)
+                self._planar.append((s0, p0[0], p0[1], h0, seg.length, seg.radius, sign, cx, cy))
+            else:
+                self._planar.append((s0, p0[0], p0[1], h0, seg.length, 0.0, 0.0, 0.0, 0.0))
+
+    def _eval(self, k: int, sigma: float) -> tuple[float, float, float]:
+        """(x, y, heading) at distance sigma into piece k."""
+        _, x0, y0, h0, _, r, sign, cx, cy = self._planar[k]
+        if r == 0.0:
+            return x0 + sigma * math.cos(h0), y0 + sigma * math.sin(h0), h0
+        h = h0 + sign * sigma / r
+        return cx + sign * r * math.sin(h), cy - sign * r * math.cos(h), h
+
+    def _locate(self, s: float) -> tuple[int, float]:
+        s = min(max(float(s), 0.0), self.length)
+        k = self._path.piece_at(s)
+        return k, s - self._planar[k][0]
+
+    @property
+    def path(self) -> SegmentPath:
+        """The track as a 3-D :class:`SegmentPath` at z = 0."""
+        return self._path
+
+    @property
+    def length(self) -> float:
+        return self._path.length
+
+    def point(self, s: float) -> np.ndarray:
+        x, y, _ = self._eval(*self._locate(s))
+        return np.array([x, y])
+
+    def heading(self, s: float) -> float:
+        return self._eval(*self._locate(s))[2]
+
+    def pose(self, s: float) -> np.ndarray:
+        return np.array(self._eval(*self._locate(s)))
+
+    def curvature(self, s: float) -> float:
+        seg = self._path.segments[self._path.piece_at(s)]
+        return math.copysign(1.0 / seg.radius, seg.angle) if isinstance(seg, Arc) else 0.0
+
+    def curvature_rate(self, s: float) -> float:
+        return 0.0
+
+    def arclength_of(self, x: float, y: float) -> float:
+        """Arc length of the nearest point, projecting exactly onto every segment."""
+        x, y = float(x), float(y)
+        best, best_s = math.inf, 0.0
+        for k, (s0, x0, y0, h0, length, r, sign, cx, cy) in enumerate(self._planar):
+            if r == 0.0:
+                along = (x - x0) * math.cos(h0) + (y - y0) * math.sin(h0)
+                candidates = (min(max(along, 0.0), length),)
+            else:
+                a0 = math.atan2(y0 - cy, x0 - cx)
+                turn = (sign * (math.atan2(y - cy, x - cx) - a0)) % (2 * math.pi)
+                candidates = (0.0, length, turn * r) if turn * r <= length else (0.0, length)
+            for sigma in candidates:
+                px, py, _ = self._eval(k, sigma)
+                dist = math.hypot(px - x, py - y)
+                if dist < best - 1e-12:
+                    best, best_s = dist, s0 + sigma
+        return best_s
+
+    def __repr__(self) -> str:
+        return f"SegmentTrack(length={self.length:.4f}, segments={len(self._path.segments)})"
