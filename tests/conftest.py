@@ -31,3 +31,24 @@ def robots(pmm, wmra_robot, tiago) -> dict[str, wmra.MobileManipulator]:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(20161213)
+
+
+@pytest.fixture(scope="session")
+def scenario_run():
+    """``scenario_run(name, variant)``: each scenario variant is run once per session."""
+    from wmra.scenarios import get_scenario, run, scenario_robot
+
+    robots: dict[tuple[str, str], wmra.MobileManipulator] = {}
+    results: dict[tuple[str, str | None], object] = {}
+
+    def get(name: str, variant: str | None = None):
+        key = (name, variant)
+        if key not in results:
+            sc = get_scenario(name)
+            rkey = (sc.robot, sc.joint_limits)
+            if rkey not in robots:
+                robots[rkey] = scenario_robot(sc)
+            results[key] = run(sc, variant, robot=robots[rkey])
+        return results[key]
+
+    return get

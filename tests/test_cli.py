@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+import wmra
 from wmra.cli import main
 
 
@@ -61,13 +64,66 @@ def test_bad_input_one_line_exit_2(capsys, argv, needle):
     assert err.count("\n") == 1 and "Traceback" not in err
 
 
-def test_demo_runs_as_installed_command():
+def test_demo_runs_as_installed_command(tmp_path):
     proc = subprocess.run(
-        [sys.executable, "-m", "wmra", "demo"], capture_output=True, text=True, check=False
+        [sys.executable, "-m", "wmra", "demo", "--quiet"],
+        capture_output=True,
+        text=True,
+        check=False,
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(Path(wmra.__file__).parents[1])},
     )
     assert proc.returncode == 0, proc.stderr
-    assert "robot wmra: 9 DoF" in proc.stdout
-    assert "x = 0.6292, y = 0.3178, z = 1.1495" in proc.stdout
+    assert "wmra-spherical / ee-first-all" in proc.stdout
+    lines = dict(ln.split(None, 1) for ln in proc.stdout.splitlines()[1:] if ln.startswith("  "))
+    assert float(lines["ee_pos_err_max"]) < 2e-3  # the end-effector is on its path
+    assert int(lines["steps"]) == 1200
+    png = tmp_path / "wmra-demo.png"
+    assert png.stat().st_size > 20_000 and png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_scenarios_lists_names_and_variants(capsys):
+    code, out, _ = run(capsys, "scenarios")
+    assert code == 0
+    for name in ("pmm-spherical", "wmra-spherical", "pmm-track", "wmra-track", "wmra-pick-place"):
+        assert name in out
+    for variant in ("ee-first-1", "ee-first-12", "ee-first-all", "platform-first-all"):
+        assert variant in out
+    assert "predefined, ln, mm (default)" in out
+
+
+def test_run_json_log_plot(capsys, tmp_path):
+    from wmra.scenarios import RunLog
+
+    log, plot = tmp_path / "run.csv", tmp_path / "run.png"
+    code, out, _ = run(
+        capsys, "run", "pmm-track", "--variant", "ln", "--json", "-", "--quiet",
+        "--log", str(log), "--plot", str(plot),
+    )  # fmt: skip
+    assert code == 0
+    doc = json.loads(out)
+    assert doc["scenario"] == "pmm-track" and doc["variant"] == "ln" and doc["complete"]
+    assert doc["ee_pos_err_max"] < 5e-3 and doc["steps"] == 1500
+    back = RunLog.load(log)
+    assert back.complete and back.rows == 1501
+    assert plot.stat().st_size > 20_000
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["run", "pmm-trak"], "unknown scenario 'pmm-trak'; valid choices: 'pmm-spherical'"),
+        (["run", "pmm-track", "--variant", "fast"], "has no variant 'fast'; valid choices:"),
+        (["run", "pmm-track", "--log", "x.txt"], "unknown format; valid choices: '.npz', '.csv'"),
+        (["run", "pmm-track", "--plot", "x.jpg"], "use a .png name"),
+    ],
+)
+def test_run_bad_input_exit_2(capsys, argv, needle):
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert needle in err and err.count("\n") == 1
 
 
 def test_closed_pipe_is_not_a_traceback():

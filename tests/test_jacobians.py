@@ -8,6 +8,8 @@ log3(R(+h) R(−h)ᵀ) (world-aligned).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -128,7 +130,7 @@ from wmra.tasks import (  # noqa: E402
     TrackConstraint,
     TrackProgressTask,
 )
-from wmra.trajectories import SineTrack  # noqa: E402
+from wmra.trajectories import Arc, Line, SegmentTrack, SineTrack  # noqa: E402
 
 
 def fd_task_jacobian(robot, state, task, integrate=None, dim=None):
@@ -201,16 +203,30 @@ def test_platform_task_jacobian_is_the_platform_velocity(robots, name):
     np.testing.assert_allclose(J, fd, atol=1e-8)
 
 
+TRACKS = {
+    "sine": (lambda: SineTrack(0.2, -0.5, 1.7, -3.0, 6.0), (0.7, 3.3, 5.9)),  # signed κ
+    # lines and arcs: one point inside each piece, away from the curvature jumps
+    "segments": (
+        lambda: SegmentTrack(
+            [0.3, -0.2], 0.4, [Line(1.0), Arc(0.8, math.pi / 3), Arc(1.2, -math.pi / 2), Line(2.0)]
+        ),
+        (0.5, 1.5, 2.5, 4.5),
+    ),
+}
+
+
+@pytest.mark.parametrize("kind", TRACKS)
 @pytest.mark.parametrize("name", ROBOTS)
-def test_track_column_and_progress_row(robots, name):
+def test_track_column_and_progress_row(robots, name, kind):
     """J B's last column J_S + κ J_φ equals the end-effector's motion along the track."""
     robot = robots[name]
     rng = np.random.default_rng(24)
-    track = SineTrack(0.2, -0.5, 1.7, -3.0, 6.0)  # strong, signed curvature
+    make, arclengths = TRACKS[kind]
+    track = make()
     constraint = TrackConstraint(track)
     ee = EndEffectorTask(np.eye(4), rows=("x", "y", "z"))
     progress = TrackProgressTask(constraint, 2.0)
-    for s in (0.7, 3.3, 5.9):
+    for s in arclengths:
         state = constraint.state_at(robot, robot.random_state(rng).arm, s)
         kin = robot.forward(state)
         B = constraint.basis(kin)

@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any, NoReturn
 
 import numpy as np
@@ -22,6 +24,9 @@ import numpy as np
 from . import __version__
 from .errors import WmraError, choices
 from .models import load_robot, robot_names
+from .scenarios import METRIC_KEYS, get_scenario, run, scenario_names
+from .scenarios.log import LOG_FORMATS
+from .viz.plots import plot_run, plot_variants
 
 __all__ = ["main"]
 
@@ -107,10 +112,97 @@ def _cmd_fk(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    out = sys.stdout.write
+    for name in scenario_names():
+        sc = get_scenario(name)
+        variants = ", ".join(
+            v + (" (default)" if v == sc.default_variant else "") for v in sc.variant_names
+        )
+        out(f"{name:<16} {sc.robot:<5} {sc.chapter:<15} {sc.title}\n")
+        out(f"{'':<16} variants: {variants}\n")
+    return 0
+
+
+def _metrics_table(metrics: dict[str, Any]) -> str:
+    lines = [
+        f"{metrics['scenario']} / {metrics['variant']}"
+        + ("" if metrics["complete"] else " (incomplete)")
+    ]
+    for key in METRIC_KEYS:
+        value = metrics[key]
+        text = (
+            "n/a" if value is None else f"{value:.6g}" if isinstance(value, float) else str(value)
+        )
+        lines.append(f"  {key:<24} {text}")
+    return "\n".join(lines) + "\n"
+
+
+def _variant_path(path: str | None, variant: str, many: bool) -> str | None:
+    if path is None or not many:
+        return path
+    p = Path(path)
+    return str(p.with_name(f"{p.stem}-{variant}{p.suffix}"))
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    sc = get_scenario(args.scenario)
+    if args.variant == "all":
+        variants = list(sc.variant_names)
+    else:
+        sc.with_variant(args.variant)  # validates the name before any work
+        variants = [args.variant]
+    if args.log is not None and Path(args.log).suffix.lower() not in LOG_FORMATS:
+        raise WmraError(
+            f"--log {args.log!r}: unknown format; valid choices: {choices(LOG_FORMATS)}"
+        )
+    if args.plot is not None and Path(args.plot).suffix.lower() != ".png":
+        raise WmraError(f"--plot {args.plot!r}: the plot is written as PNG; use a .png name")
+    _setup_logging(args.quiet)
+    many = len(variants) > 1
+    results = []
+    for v in variants:
+        result = run(
+            sc,
+            v,
+            log_path=_variant_path(args.log, v or "default", many),
+            progress=not args.quiet,
+        )
+        results.append(result)
+        if args.plot is not None:
+            plot_run(result.log, _variant_path(args.plot, result.metrics["variant"] or "run", many))
+        if args.json != "-" and not args.quiet:
+            sys.stdout.write(_metrics_table(result.metrics))
+    if many and args.plot is not None:
+        plot_variants([r.log for r in results], args.plot, measure=_measure(sc))
+    docs = [r.metrics for r in results]
+    if args.json is not None:
+        text = json.dumps(docs if many else docs[0], indent=2) + "\n"
+        if args.json == "-":
+            sys.stdout.write(text)
+        else:
+            Path(args.json).write_text(text, encoding="utf-8")
+    return 0
+
+
+def _measure(sc: Any) -> str:
+    return sc.gains.measure
+
+
+def _setup_logging(quiet: bool) -> None:
+    logging.basicConfig(
+        level=logging.WARNING if quiet else logging.INFO,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
-    # The WMRA in the initial configuration of the dissertation's spherical experiment.
-    doc = _fk_document("wmra", [45, 90, 90, 90, 0, 0, 90], [0.0, 0.0, -14.1])
-    _print_table(doc)
+    # the WMRA dual trajectory of §8.3.1 / §9.6.1, end-effector first, all terms
+    _setup_logging(True)
+    result = run("wmra-spherical", "ee-first-all", progress=not args.quiet)
+    sys.stdout.write(_metrics_table(result.metrics))
+    plot = plot_run(result.log, args.plot)
+    sys.stdout.write(f"plot written to {plot}\n")
     return 0
 
 
@@ -128,7 +220,23 @@ def _build_parser() -> argparse.ArgumentParser:
     fk.add_argument("--json", action="store_true", help="print JSON (metres, radians)")
     fk.set_defaults(func=_cmd_fk)
 
-    demo = sub.add_parser("demo", help="the flagship demonstration")
+    scen = sub.add_parser("scenarios", help="list the scenarios and their variants")
+    scen.set_defaults(func=_cmd_scenarios)
+
+    runp = sub.add_parser("run", help="run a scenario: metrics, log and plots")
+    runp.add_argument("scenario", metavar="SCENARIO", help=f"one of {', '.join(scenario_names())}")
+    runp.add_argument(
+        "--variant", metavar="V", help="variant name, or 'all' (default: the scenario's)"
+    )
+    runp.add_argument("--json", metavar="FILE|-", help="write the metrics as JSON ('-': stdout)")
+    runp.add_argument("--plot", metavar="FILE", help="write the figure (PNG)")
+    runp.add_argument("--log", metavar="FILE", help="write the run log (.npz or .csv)")
+    runp.add_argument("--quiet", action="store_true", help="no progress bar, no table")
+    runp.set_defaults(func=_cmd_run)
+
+    demo = sub.add_parser("demo", help="wmra-spherical, end-effector first, all terms")
+    demo.add_argument("--plot", metavar="FILE", default="wmra-demo.png", help="figure (PNG)")
+    demo.add_argument("--quiet", action="store_true", help="no progress bar")
     demo.set_defaults(func=_cmd_demo)
     return parser
 
@@ -142,10 +250,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
     if getattr(args, "robot", None) is not None and args.robot not in robot_names():
         parser.error(f"unknown robot {args.robot!r}; valid robots: {choices(robot_names())}")
+    if getattr(args, "scenario", None) is not None and args.scenario not in scenario_names():
+        parser.error(
+            f"unknown scenario {args.scenario!r}; valid choices: {choices(scenario_names())}"
+        )
     try:
         return args.func(args)
     except WmraError as exc:
         parser.error(str(exc).splitlines()[0])
+    except OSError as exc:
+        parser.error(f"{exc.strerror or exc}: {exc.filename}" if exc.filename else str(exc))
+    except KeyboardInterrupt:
+        # the runner has already saved its partial log (complete: false)
+        sys.stderr.write(f"{parser.prog}: interrupted\n")
+        return 130
     except BrokenPipeError:
         # the reader (e.g. `| head`) went away: stop quietly, as Unix tools do
         devnull = os.open(os.devnull, os.O_WRONLY)

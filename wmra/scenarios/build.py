@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,7 +16,7 @@ from ..tasks.end_effector import EndEffectorTask
 from ..tasks.joint_limits import JointLimitAvoidance
 from ..tasks.manipulability import ManipulabilityObjective
 from ..tasks.platform import PlatformTask
-from ..tasks.spherical import SphericalTask
+from ..tasks.spherical import SphericalTask, reach_limit
 from ..tasks.track import TrackConstraint
 from ..tasks.track_progress import TrackProgressTask
 from ..trajectories.dual import DualTrajectory, sample_dual
@@ -121,6 +123,14 @@ def _ee_path(spec: SineSpec | SegmentSpec, start: np.ndarray) -> Path:
     return SinePath(start[0], spec.length, y=y, z=z, y0=start[1], z0=start[2])
 
 
+def _d_max(sc: Scenario) -> float | Callable[[float], float] | None:
+    if sc.reach is None:
+        return sc.d_max
+    bound = reach_limit(*sc.reach)
+    cap = math.inf if sc.d_max is None else float(sc.d_max)
+    return lambda alpha: min(cap, bound(alpha))
+
+
 def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
     """Build the run of a scenario (its variant already applied).
 
@@ -139,7 +149,8 @@ def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
     timing = sc.platform_timing if isinstance(sc.track, SineSpec) else "uniform"
     traj = sample_dual(path, track, sc.step, T0.rotation.copy(), platform_timing=timing)
     height = float(kin0.T_world_platform.translation[2])
-    sph = traj.spherical(height, sc.d_max, sc.planar)
+    d_max = _d_max(sc)
+    sph = traj.spherical(height, d_max, sc.planar)
 
     g = sc.gains
     gain = g.task if g.task is not None else 1.0 / sc.dt
@@ -155,7 +166,7 @@ def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
     if sc.control == "spherical":
         sph_task = SphericalTask(
             sc.spherical,
-            d_max=sc.d_max,
+            d_max=d_max,
             planar=sc.planar,
             gain=gain,
             name="D_alpha" + ("_beta" if "beta" in sc.spherical else ""),

@@ -101,6 +101,9 @@ class Scenario:
         spherical: Spherical components of the D/α/β task.
         planar: The D/α task measured in the horizontal plane (the PMM).
         d_max: Stretch limit on the desired D [m] (None: no cap).
+        reach: (L_max, l_A) [m]: also cap D at the reach bound D_max(α) of Eq. 5.17
+            (:func:`wmra.tasks.reach_limit`), so the desired D never needs a fully
+            stretched (singular) arm; None: the constant cap only.
         joint_limits: "urdf", "pick-place" (§9.6.2's limits) and whether to avoid them.
         avoid_limits: Weighted-least-norm joint-limit avoidance on.
         gains: :class:`Gains`.
@@ -129,6 +132,7 @@ class Scenario:
     spherical: tuple[str, ...] = ("D", "alpha")
     planar: bool = False
     d_max: float | None = None
+    reach: tuple[float, float] | None = None
     joint_limits: str = "urdf"
     avoid_limits: bool = True
     gains: Gains = field(default_factory=Gains)

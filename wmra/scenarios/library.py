@@ -46,6 +46,7 @@ SCENARIOS: dict[str, Scenario] = {
             spherical=("D", "alpha"),
             planar=True,
             d_max=2.0,
+            reach=(0.9 * 1.8, 0.4),  # Eq. 5.17 at 90 % of the arm's full stretch
             avoid_limits=False,
             gains=Gains(k0=0.1, w0=0.01, w0_lower=0.1, gpm=10.0, measure="arm"),
             variants={**SPHERICAL_VARIANTS, "platform-first-all": {"priority": "platform-first"}},

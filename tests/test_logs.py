@@ -1,0 +1,115 @@
+"""Run logs: round trips, partial logs of interrupted runs, metrics from a reloaded log."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+import wmra.scenarios.runner as runner_module
+from wmra.errors import InvalidValueError
+from wmra.scenarios import (
+    LogError,
+    RunLog,
+    SineSpec,
+    compute_metrics,
+    count_reversals,
+    get_scenario,
+    run,
+)
+
+SHORT = {"ee": SineSpec(0.1, y=(-2.3, 2.5)), "track": SineSpec(0.1, y=(0.65, 2.4))}
+
+
+@pytest.fixture(scope="module")
+def short_run():
+    return run("pmm-track", "ln", **SHORT)
+
+
+def test_log_has_the_spec_quantities(short_run):
+    log = short_run.log
+    assert log.rows == 21 and log.complete
+    for key in ("ee_pos_des", "ee_rot", "platform", "spherical", "arm", "qdot", "wheel_speed",
+                "manip_arm", "manip_ee", "manip_stack"):  # fmt: skip
+        assert key in log
+    # wheel speeds are the drive's inverse of (S_dot, phi_dot)
+    robot = short_run.setup.robot
+    n = robot.n
+    for k in (3, 10):
+        expect = robot.drive.wheel_rates(log["qdot"][k, n], log["qdot"][k, n + 1])
+        np.testing.assert_allclose(log["wheel_speed"][k], expect)
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".csv"])
+def test_round_trip(short_run, tmp_path, suffix):
+    path = short_run.log.save(tmp_path / f"run{suffix}")
+    back = RunLog.load(path)
+    assert back.meta == short_run.log.meta
+    for key, value in short_run.log.arrays.items():
+        np.testing.assert_allclose(back[key], value, rtol=0, atol=0)
+    assert compute_metrics(back) == short_run.metrics
+
+
+@pytest.mark.parametrize(("suffix", "every", "on_disk"), [(".csv", 250, 12), (".npz", 5, 10)])
+def test_interrupted_run_leaves_a_loadable_partial_log(
+    monkeypatch, tmp_path, suffix, every, on_disk
+):
+    path = tmp_path / f"run{suffix}"
+    real_solve = runner_module.solve
+    calls = {"n": 0, "seen": None}
+
+    def failing(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 12:
+            calls["seen"] = RunLog.load(path).rows  # what a hard kill would leave now
+            raise RuntimeError("motor fault")
+        return real_solve(*args, **kwargs)
+
+    monkeypatch.setattr(runner_module, "solve", failing)
+    with pytest.raises(RuntimeError, match="motor fault"):
+        run("pmm-track", "ln", log_path=path, checkpoint_every=every, **SHORT)
+    assert calls["seen"] == on_disk  # csv: every row flushed; npz: the last checkpoint
+    log = RunLog.load(path)
+    assert not log.complete and log.rows == 12  # row 0 and the 11 steps that finished
+    assert "RuntimeError: motor fault" in log.meta["error"]
+    metrics = compute_metrics(log)
+    assert metrics["complete"] is False and metrics["steps"] == 11
+
+
+def test_keyboard_interrupt_also_saves(monkeypatch, tmp_path):
+    path = tmp_path / "run.npz"
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner_module, "solve", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run("pmm-track", "ln", log_path=path, **SHORT)
+    log = RunLog.load(path)
+    assert log.rows == 1 and not log.complete
+
+
+def test_bad_logs_and_names(tmp_path):
+    with pytest.raises(InvalidValueError, match=re.escape("valid choices: '.npz', '.csv'")):
+        RunLog.load(tmp_path / "run.json")
+    with pytest.raises(LogError, match="does not exist"):
+        RunLog.load(tmp_path / "missing.npz")
+    (tmp_path / "junk.csv").write_text("a,b\n1,2\n")
+    with pytest.raises(LogError, match="not a wmra run log"):
+        RunLog.load(tmp_path / "junk.csv")
+    np.savez(tmp_path / "other.npz", a=np.zeros(3))
+    with pytest.raises(LogError, match="not a wmra run log"):
+        RunLog.load(tmp_path / "other.npz")
+    with pytest.raises(InvalidValueError, match="valid choices: 'ee-first-1'"):
+        get_scenario("pmm-spherical").with_variant("ee-first-3")
+    with pytest.raises(InvalidValueError, match="unknown fields \\['speed'\\]"):
+        get_scenario("pmm-spherical").with_variant(None, speed=2)
+    with pytest.raises(InvalidValueError, match="valid choices: 'pmm-spherical'"):
+        run("pmm-sferical")
+
+
+def test_count_reversals_ignores_noise():
+    speed = np.array([0.1, 0.05, 1e-5, -1e-5, 0.02, -0.03, -0.1, 0.2])
+    assert count_reversals(speed) == 2  # + → − at -0.03, − → + at 0.2
+    assert count_reversals(np.zeros(5)) == 0

@@ -1,0 +1,174 @@
+"""The dissertation's qualitative claims (SPEC section 8), as numbers measured on our runs.
+
+Each scenario variant runs once per session (conftest ``scenario_run``). Thresholds were
+chosen from measurement (docs/results.md) with margin, and each was checked to fail when
+the idea is broken (second level or gradient term disabled).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from wmra.scenarios import SCENARIOS, build, get_scenario
+
+
+def _errors(result):
+    log = result.log
+    ee = np.linalg.norm(log["ee_pos"] - log["ee_pos_des"], axis=1)
+    pl = np.linalg.norm(log["platform"][:, :2] - log["platform_des"][:, :2], axis=1)
+    return log["progress"], ee, pl
+
+
+def _first_x_above(x, err, threshold):
+    i = np.flatnonzero(err > threshold)
+    return x[i[0]] if i.size else math.inf
+
+
+# -- set-up ------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("name", "heading_deg"),
+    [
+        ("pmm-spherical", -35.0),
+        ("pmm-track", 40.0),
+        ("wmra-spherical", -14.1),
+        ("wmra-track", -14.7),
+    ],
+)
+def test_initial_heading_is_the_track_tangent(name, heading_deg):
+    # SPEC section 8: this is how the dissertation's initial headings arise
+    setup = build(get_scenario(name).with_variant())
+    assert math.degrees(setup.state0.phi) == pytest.approx(heading_deg, abs=0.5)
+
+
+def test_paths_start_at_the_initial_end_effector():
+    setup = build(get_scenario("wmra-track").with_variant())
+    # the dissertation's d_y = 842.6 mm, d_z = 610 mm (§8.3.2.4)
+    np.testing.assert_allclose(setup.trajectory.ee_position[0, 1:], [0.8426, 0.610], atol=1e-3)
+    spherical = build(get_scenario("wmra-spherical").with_variant())
+    traj = spherical.trajectory
+    assert traj.steps == 1200  # x to 6000 mm in 5 mm steps
+    np.testing.assert_allclose(traj.ee_position[0, 1:], [0.3177, 1.150], atol=1e-3)
+    # every scenario's waypoint 0 is where its robot starts
+    for name in SCENARIOS:
+        setup = build(get_scenario(name).with_variant())
+        kin = setup.robot.forward(setup.state0)
+        np.testing.assert_allclose(setup.trajectory.ee_position[0], kin.T_world_ee.translation)
+
+
+# -- pmm-spherical (§5.6) ------------------------------------------------------------------
+def test_pmm_spherical_term_1_tracks_ee_platform_wanders(scenario_run):
+    r = scenario_run("pmm-spherical", "ee-first-1")
+    m = r.metrics
+    assert m["ee_pos_err_max"] < 5e-4  # measured 1.4e-5 m
+    assert m["platform_pos_err_max"] > 1.0  # measured 2.2 m: nothing holds the platform
+    # the arm stretches: its manipulability falls to a fraction of the start value
+    w = r.log["manip_arm"]
+    assert w.min() < 0.15 * w[0]  # measured 0.06 of 0.74
+
+
+def test_pmm_spherical_terms_12_platform_follows_until_infeasible(scenario_run):
+    r = scenario_run("pmm-spherical", "ee-first-12")
+    x, ee, pl = _errors(r)
+    x_platform = x - x[0]  # both trajectories advance by the same x step
+    assert ee.max() < 5e-4  # level 1 always (measured 4.3e-5 m)
+    assert pl[x_platform < 2.0].max() < 1e-3  # level 2 met while feasible
+    start = _first_x_above(x_platform, pl, 0.05)
+    assert 2.0 < start < 3.5  # the dissertation's infeasible stretch starts at x ≈ 3 m
+    assert pl.max() > 1.0  # then the platform gives way by metres (measured 2.19 m)
+    assert 0.6 < r.metrics["level2_met_fraction"] < 0.95  # measured 0.84
+
+
+def test_pmm_spherical_all_terms_highest_manipulability(scenario_run):
+    w = {v: scenario_run("pmm-spherical", v).metrics["manip_arm_mean"] for v in
+         ("ee-first-1", "ee-first-12", "ee-first-all")}  # fmt: skip
+    # measured 0.393, 0.719, 0.763
+    assert w["ee-first-all"] > 1.03 * w["ee-first-12"]
+    assert w["ee-first-all"] > 1.5 * w["ee-first-1"]
+    assert scenario_run("pmm-spherical", "ee-first-all").metrics["ee_pos_err_max"] < 5e-4
+
+
+def test_pmm_spherical_platform_first_keeps_the_platform(scenario_run):
+    r = scenario_run("pmm-spherical", "platform-first-all")
+    x, ee, pl = _errors(r)
+    assert pl.max() < 1e-3  # measured 3e-6 m
+    assert ee.max() > 0.5  # the end-effector gives way (measured 1.54 m) ...
+    assert ee[x - x[0] < 2.0].max() < 2e-3  # ... only where the pair is infeasible
+
+
+# -- wmra-spherical (§8.3.1, §9.6.1) ---------------------------------------------------------
+def test_wmra_spherical_ee_first_exact_ee_platform_error_where_infeasible(scenario_run):
+    r = scenario_run("wmra-spherical", "ee-first-all")
+    m = r.metrics
+    assert m["ee_pos_err_max"] < 2e-3  # measured 0.53 mm
+    assert m["ee_rot_err_max"] < 5e-3  # measured 1.3 mrad
+    x, _, pl = _errors(r)
+    x_platform = x - x[0]
+    start = _first_x_above(x_platform, pl, 0.05)
+    assert 0.3 < start < 1.0  # the dissertation: from x ≈ 500 mm
+    assert pl.max() > 0.2  # measured 0.47 m
+    assert pl[-1] < 0.01  # recovered by the end (measured 1.2 mm)
+    assert m["joint_limit_margin_min"] > 0.0
+
+
+def test_wmra_spherical_all_terms_highest_manipulability(scenario_run):
+    w = {v: scenario_run("wmra-spherical", v).metrics["manip_arm_mean"] for v in
+         ("ee-first-1", "ee-first-12", "ee-first-all")}  # fmt: skip
+    # measured 0.0325, 0.0377, 0.0409
+    assert w["ee-first-all"] > 1.03 * w["ee-first-12"]
+    assert w["ee-first-all"] > 1.1 * w["ee-first-1"]
+
+
+def test_wmra_spherical_platform_first_keeps_the_wheelchair(scenario_run):
+    m = scenario_run("wmra-spherical", "platform-first-all").metrics
+    assert m["platform_pos_err_max"] < 1e-3  # measured 4e-6 m
+    assert m["ee_pos_err_max"] > 0.1  # measured 0.25 m
+    assert m["joint_limit_margin_min"] > 0.0
+
+
+# -- track scenarios (§6.4, §8.3.2, §9.6.2) ------------------------------------------------
+@pytest.mark.parametrize(
+    ("name", "fail", "ok", "rot_ok", "manip_gain"),
+    [
+        ("pmm-track", 0.5, 5e-3, None, 1.01),  # measured 2.86 m; 1.3 / 2.0 mm; 1.020
+        ("wmra-track", 0.1, 1e-3, 1e-3, 1.02),  # measured 0.60 m; 4 / 7 µm; 1.042
+        ("wmra-pick-place", 0.1, 5e-3, 5e-3, 1.02),  # measured 1.42 m; 2.5 / 1.4 mm; 1.036
+    ],
+)
+def test_track_predefined_fails_ln_and_mm_track(scenario_run, name, fail, ok, rot_ok, manip_gain):
+    pre = scenario_run(name, "predefined").metrics
+    ln = scenario_run(name, "ln").metrics
+    mm = scenario_run(name, "mm").metrics
+    assert pre["ee_pos_err_max"] > fail
+    for m in (ln, mm):
+        assert m["ee_pos_err_max"] < ok
+        if rot_ok is not None:
+            assert m["ee_rot_err_max"] < rot_ok
+        assert m["platform_pos_err_max"] < 1e-9  # on its track by construction
+    assert mm["manip_stack_mean"] > manip_gain * ln["manip_stack_mean"]
+    for m in (pre, ln, mm):
+        assert m["joint_limit_margin_min"] >= -1e-9  # position limits hold
+
+
+def test_pmm_track_platform_speed_varies_and_reverses(scenario_run):
+    for v in ("ln", "mm"):
+        m = scenario_run("pmm-track", v).metrics
+        assert m["platform_speed_min"] < -0.05 and m["platform_speed_max"] > 0.5
+        assert m["platform_reversals"] >= 2  # measured 6 (ln), 7 (mm)
+
+
+def test_wmra_track_predefined_error_mostly_in_xy(scenario_run):
+    log = scenario_run("wmra-track", "predefined").log
+    d = log["ee_pos"] - log["ee_pos_des"]
+    assert np.abs(d[:, :2]).max() > 2 * np.abs(d[:, 2]).max()
+    mm = scenario_run("wmra-track", "mm").metrics
+    ln = scenario_run("wmra-track", "ln").metrics
+    assert mm["platform_speed_max"] >= ln["platform_speed_max"]
+
+
+def test_pick_place_predefined_stops_at_a_joint_limit(scenario_run):
+    r = scenario_run("wmra-pick-place", "predefined")
+    assert r.metrics["joint_limit_margin_min"] == pytest.approx(0.0, abs=1e-6)
+    assert r.metrics["platform_speed_max"] < 0.05  # the predefined, steady wheelchair
