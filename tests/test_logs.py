@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 import wmra.scenarios.runner as runner_module
@@ -113,3 +114,15 @@ def test_count_reversals_ignores_noise():
     speed = np.array([0.1, 0.05, 1e-5, -1e-5, 0.02, -0.03, -0.1, 0.2])
     assert count_reversals(speed) == 2  # + → − at -0.03, − → + at 0.2
     assert count_reversals(np.zeros(5)) == 0
+
+
+def test_end_effector_orientation_turned_about_one_axis():
+    short = {
+        "ee": SineSpec(0.3, y=(-0.2, 3.5), z=(-0.25, 3.5)),
+        "track": SineSpec(0.3, y=(-0.5, 6.0)),
+    }
+    result = run("wmra-track", "ln", ee_turn=((0.0, 0.0, 1.0), 0.2), **short)
+    log = result.log
+    rel = log["ee_rot"][-1] @ log["ee_rot"][0].T
+    np.testing.assert_allclose(pin.log3(rel), [0.0, 0.0, 0.2], atol=1e-4)
+    assert result.metrics["ee_rot_err_max"] < 1e-4

@@ -20,6 +20,7 @@ from ..tasks.spherical import SphericalTask, reach_limit
 from ..tasks.track import TrackConstraint
 from ..tasks.track_progress import TrackProgressTask
 from ..trajectories.dual import DualTrajectory, sample_dual
+from ..trajectories.orientation import OrientationProfile
 from ..trajectories.path import Path, SinePath
 from ..trajectories.segment_track import SegmentTrack
 from ..trajectories.segments import SegmentPath
@@ -147,7 +148,12 @@ def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
     T0 = kin0.T_world_ee
     path = _ee_path(sc.ee, T0.translation.copy())
     timing = sc.platform_timing if isinstance(sc.track, SineSpec) else "uniform"
-    traj = sample_dual(path, track, sc.step, T0.rotation.copy(), platform_timing=timing)
+    if sc.ee_turn is None:
+        orientation = OrientationProfile(T0.rotation)
+    else:
+        axis, angle = sc.ee_turn
+        orientation = OrientationProfile(T0.rotation, axis=axis, angle=angle)
+    traj = sample_dual(path, track, sc.step, orientation, platform_timing=timing)
     height = float(kin0.T_world_platform.translation[2])
     d_max = _d_max(sc)
     sph = traj.spherical(height, d_max, sc.planar)

@@ -97,6 +97,9 @@ class Scenario:
         priority: Spherical control: "ee-first" or "platform-first".
         terms: Spherical control: keep the first 1, 2 or all (None) terms of Eq. 5.10.
         translation: Track control: "predefined", "ln" or "mm".
+        ee_turn: ((ax, ay, az), angle [rad]): turn the end-effector orientation about a
+            world axis by ``angle`` in proportion to the path progress; None holds the
+            initial orientation (the dissertation's experiments).
         ee_rows: End-effector task rows ("x", "y", "z", "wx", "wy", "wz").
         spherical: Spherical components of the D/α/β task.
         planar: The D/α task measured in the horizontal plane (the PMM).
@@ -128,6 +131,7 @@ class Scenario:
     priority: str = "ee-first"
     terms: int | None = None
     translation: str = "mm"
+    ee_turn: tuple[tuple[float, float, float], float] | None = None
     ee_rows: tuple[str, ...] = ("x", "y", "z", "wx", "wy", "wz")
     spherical: tuple[str, ...] = ("D", "alpha")
     planar: bool = False

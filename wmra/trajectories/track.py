@@ -80,6 +80,7 @@ class GraphTrack(Track):
             [self._integral(a, b) for a, b in zip(self._knots[:-1], self._knots[1:], strict=True)]
         )
         self._s_knots = np.concatenate([[0.0], np.cumsum(pieces)])
+        self._x_cache: dict[float, float] = {}
 
     # f and its derivatives, to be provided
     @abstractmethod
@@ -118,6 +119,17 @@ class GraphTrack(Track):
     def x_of_s(self, s: float) -> float:
         """Abscissa x [m] at arc length s [m] (s clipped to [0, length])."""
         s = min(max(float(s), 0.0), self.length)
+        # point, heading and curvature at one s each invert it: remember the last few
+        cached = self._x_cache.get(s)
+        if cached is not None:
+            return cached
+        x = self._invert(s)
+        if len(self._x_cache) >= 8:
+            self._x_cache.pop(next(iter(self._x_cache)))
+        self._x_cache[s] = x
+        return x
+
+    def _invert(self, s: float) -> float:
         x = float(np.interp(s, self._s_knots, self._knots))
         for _ in range(8):
             step = (self.s_of_x(x) - s) / float(self._speed(x))
