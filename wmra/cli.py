@@ -196,6 +196,77 @@ def _setup_logging(quiet: bool) -> None:
     )
 
 
+def _odometry():
+    try:
+        from . import odometry
+    except ImportError as exc:  # open3d / filterpy missing
+        raise WmraError(
+            f"the odometry commands need the 'odometry' extra ({exc.name} is missing): "
+            "pip install 'wmra[odometry]'"
+        ) from None
+    return odometry
+
+
+def _cmd_odometry_square(args: argparse.Namespace) -> int:
+    odo = _odometry()
+    from .viz.odometry_plots import plot_square
+
+    if args.plot is not None and Path(args.plot).suffix.lower() != ".png":
+        raise WmraError(f"--plot {args.plot!r}: the plot is written as PNG; use a .png name")
+    if args.loops < 1:
+        raise WmraError(f"--loops must be >= 1, got {args.loops}")
+    _setup_logging(args.quiet)
+    config = odo.SquareConfig(
+        side=args.side,
+        loops=args.loops,
+        rate_hz=args.rate,
+        resolution=args.resolution,
+        seed=args.seed,
+        clockwise=args.clockwise,
+    )
+    modes = (args.mode,)
+    regs = tuple(odo.REGISTRATIONS) if args.registration == "both" else (args.registration,)
+    calibration = odo.run_square(
+        odo.calibration_config(config), modes=modes, registrations=regs, progress=not args.quiet
+    )
+    run_ = odo.run_square(config, modes=modes, registrations=regs, progress=not args.quiet)
+    docs = [odo.evaluate(calibration, run_, args.mode, r, bias=args.encoder_bias) for r in regs]
+    if args.plot is not None:
+        for r in regs:
+            target = _variant_path(args.plot, r, len(regs) > 1)
+            est = odo.estimate(calibration, run_, args.mode, r, bias=args.encoder_bias)
+            plot_square(run_.truth, run_.t, est, target, f"square, {args.mode}, {r} registration")
+    if args.json != "-" and not args.quiet:
+        for d in docs:
+            sys.stdout.write(_odometry_table(d))
+    if args.json is not None:
+        text = json.dumps(docs[0] if len(docs) == 1 else docs, indent=2) + "\n"
+        if args.json == "-":
+            sys.stdout.write(text)
+        else:
+            Path(args.json).write_text(text, encoding="utf-8")
+    return 0
+
+
+def _odometry_table(doc: dict[str, Any]) -> str:
+    lines = [
+        f"square: {doc['distance_m']:.2f} m, {doc['rotation_deg']:.0f} deg, "
+        f"{doc['frames']} frames, {doc['mode']} ICP at {doc['icp_rate_hz']:.1f} Hz, "
+        f"{doc['registration']} registration"
+    ]
+    lines.append(
+        f"  {'method':<15} {'final [m]':>10} {'[%]':>7} {'max [m]':>9} "
+        f"{'heading [deg]':>14} {'[%]':>7} {'APE rmse [m]':>13}"
+    )
+    for name, m in doc["methods"].items():
+        lines.append(
+            f"  {name:<15} {m['final_pos_err_m']:>10.4f} {m['final_pos_err_pct']:>7.2f} "
+            f"{m['max_pos_err_m']:>9.4f} {m['final_heading_err_deg']:>14.2f} "
+            f"{m['heading_err_pct']:>7.2f} {m['ape_rmse_m']:>13.4f}"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     # the WMRA dual trajectory of §8.3.1 / §9.6.1, end-effector first, all terms
     _setup_logging(True)
@@ -233,6 +304,28 @@ def _build_parser() -> argparse.ArgumentParser:
     runp.add_argument("--log", metavar="FILE", help="write the run log (.npz or .csv)")
     runp.add_argument("--quiet", action="store_true", help="no progress bar, no table")
     runp.set_defaults(func=_cmd_run)
+
+    odo = sub.add_parser("odometry", help="pose-estimation experiments (ch. 7)")
+    odo_sub = odo.add_subparsers(dest="experiment", parser_class=_Parser, metavar="EXPERIMENT")
+    odo.set_defaults(func=lambda a: (odo.print_help(), EXIT_USAGE)[1])
+    sq = odo_sub.add_parser("square", help="square path: encoder vs ICP vs EKF")
+    sq.add_argument("--loops", type=int, default=5, help="loops of the square (default 5)")
+    sq.add_argument("--side", type=float, default=2.0, help="side [m] (default 2)")
+    sq.add_argument("--mode", choices=("offline", "online"), default="offline")
+    sq.add_argument("--registration", choices=("keyframe", "consecutive", "both"), default="both")
+    sq.add_argument("--rate", type=float, default=30.0, help="camera and control rate [Hz]")
+    sq.add_argument("--resolution", type=float, default=1.0, help="1: 640x480, 0.5: 320x240")
+    sq.add_argument("--seed", type=int, default=0)
+    sq.add_argument("--clockwise", action="store_true")
+    sq.add_argument(
+        "--encoder-bias",
+        action="store_true",
+        help="also fit the encoder's systematic error on the calibration run",
+    )
+    sq.add_argument("--json", metavar="FILE|-")
+    sq.add_argument("--plot", metavar="FILE")
+    sq.add_argument("--quiet", action="store_true")
+    sq.set_defaults(func=_cmd_odometry_square)
 
     demo = sub.add_parser("demo", help="wmra-spherical, end-effector first, all terms")
     demo.add_argument("--plot", metavar="FILE", default="wmra-demo.png", help="figure (PNG)")

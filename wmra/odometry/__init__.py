@@ -1,0 +1,58 @@
+"""Pose-estimation correction (ch. 7): encoder odometry, simulated depth camera, ICP, EKF.
+
+Needs the ``odometry`` extra (``pip install "wmra[odometry]"``: open3d-cpu, filterpy).
+"""
+
+from .ekf import IncrementFusion, increment_matrix, increment_vector
+from .encoder import EncoderOdometry, WheelErrorModel
+from .icp import (
+    Frame,
+    FrameRegistration,
+    RegistrationResult,
+    camera_increment,
+    planar,
+    platform_increment,
+    se2,
+)
+from .sensor import DepthCamera, Intrinsics, build_room, camera_mount
+from .square import (
+    METHODS,
+    MODES,
+    REGISTRATIONS,
+    PipelineSteps,
+    SquareConfig,
+    SquareRun,
+    calibration_config,
+    estimate,
+    evaluate,
+    run_square,
+)
+
+__all__ = [
+    "METHODS",
+    "MODES",
+    "REGISTRATIONS",
+    "DepthCamera",
+    "EncoderOdometry",
+    "Frame",
+    "FrameRegistration",
+    "IncrementFusion",
+    "Intrinsics",
+    "PipelineSteps",
+    "RegistrationResult",
+    "SquareConfig",
+    "SquareRun",
+    "WheelErrorModel",
+    "build_room",
+    "calibration_config",
+    "camera_increment",
+    "camera_mount",
+    "estimate",
+    "evaluate",
+    "increment_matrix",
+    "increment_vector",
+    "planar",
+    "platform_increment",
+    "run_square",
+    "se2",
+]

@@ -1,0 +1,146 @@
+"""Per-step fusion of the encoder and ICP increments (Eq. 7.7-7.10) with filterpy.
+
+The state is the local increment x = [Δx, Δy, Δz, Δroll, Δpitch, Δyaw] between two
+frames, in the older platform frame. Each step starts afresh (F = 0): the prediction is
+the encoder increment with covariance Q, the measurement is the ICP increment (H = I)
+with covariance R; the update is the Kalman gain's weighted mean. Q and R are learned
+from a calibration run against ground truth, separately for translation-dominated and
+rotation-dominated motion (four matrices); a step is rotation-dominated when its wheels
+move more by turning than by translating (|Δψ| b/2 > |Δs|).
+
+A covariance alone cannot describe the encoder's *systematic* error (a wheelbase error
+turns every commanded turn by the same few per cent), and a filter that treats it as
+noise drags the fused heading toward the encoder's. So the calibration also fits, per
+motion class, a linear bias e ≈ M u of the encoder increment u (least squares), the
+prediction is u − M u, and Q is the covariance of what remains. This is in effect a
+calibration of the encoder against ground truth (UMBmark-like), which the dissertation
+deliberately did not do, so it is off by default (``bias=False``: M = 0, Q the raw
+second moment) and reported separately.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import InvalidValueError
+
+__all__ = ["IncrementFusion", "increment_matrix", "increment_vector"]
+
+_FLOOR = 1e-12
+
+
+def increment_vector(T: np.ndarray) -> np.ndarray:
+    """[Δx, Δy, Δz, Δroll, Δpitch, Δyaw] of a 4 × 4 increment [m, rad]."""
+    return np.concatenate([T[:3, 3], pin.rpy.matrixToRpy(T[:3, :3])])
+
+
+def increment_matrix(v: Sequence[float] | np.ndarray) -> np.ndarray:
+    """The 4 × 4 increment of :func:`increment_vector`'s 6-vector."""
+    v = np.asarray(v, dtype=float).reshape(6)
+    T = np.eye(4)
+    T[:3, :3] = pin.rpy.rpyToMatrix(v[3], v[4], v[5])
+    T[:3, 3] = v[:3]
+    return T
+
+
+@dataclass
+class IncrementFusion:
+    """The four covariances and the per-step fusion.
+
+    Args:
+        Q: Encoder increment covariance per class ("translation", "rotation"), 6 × 6.
+        R: ICP increment covariance per class, 6 × 6.
+        half_base: Half the wheel separation b/2 [m] (classifies the motion).
+        M: Encoder bias model per class, 6 × 6 (None: no bias correction).
+    """
+
+    Q: dict[str, np.ndarray]
+    R: dict[str, np.ndarray]
+    half_base: float
+    M: dict[str, np.ndarray] | None = None
+
+    CLASSES = ("translation", "rotation")
+
+    def __post_init__(self) -> None:
+        for name in ("Q", "R"):
+            mats = getattr(self, name)
+            for c in self.CLASSES:
+                if c not in mats or np.shape(mats[c]) != (6, 6) or not np.all(np.isfinite(mats[c])):
+                    raise InvalidValueError(
+                        f"IncrementFusion.{name}[{c!r}] must be a finite 6 x 6 matrix"
+                    )
+
+    def motion_class(self, enc: np.ndarray) -> str:
+        """The motion class: rotation when turning moves the wheels more than translating."""
+        return (
+            "rotation"
+            if abs(enc[5]) * self.half_base > math.hypot(enc[0], enc[1])
+            else "translation"
+        )
+
+    def fuse(self, enc: np.ndarray, icp: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """Fused increment and its covariance (ICP None: the encoder's, with Q)."""
+        from filterpy.kalman import KalmanFilter
+
+        c = self.motion_class(enc)
+        enc = np.asarray(enc, dtype=float).reshape(6)
+        if self.M is not None:
+            enc = enc - self.M[c] @ enc
+        kf = KalmanFilter(dim_x=6, dim_z=6)
+        kf.F = np.zeros((6, 6))
+        kf.B = np.eye(6)
+        kf.Q = self.Q[c]
+        kf.H = np.eye(6)
+        kf.R = self.R[c]
+        kf.predict(u=enc.reshape(6, 1))  # x = u, P = Q
+        if icp is not None:
+            kf.update(np.asarray(icp, dtype=float).reshape(6, 1))
+        return kf.x.reshape(6).copy(), kf.P.copy()
+
+    @classmethod
+    def calibrate(
+        cls,
+        encoder: np.ndarray,
+        icp: np.ndarray,
+        truth: np.ndarray,
+        accepted: np.ndarray,
+        half_base: float,
+        bias: bool = False,
+    ) -> IncrementFusion:
+        """Learn Q, R (and the encoder bias M) from a calibration run.
+
+        Args:
+            encoder: (N, 6) encoder increments.
+            icp: (N, 6) ICP increments.
+            truth: (N, 6) true increments.
+            accepted: (N,) whether each ICP increment was accepted.
+            half_base: b/2 [m].
+            bias: Fit the encoder bias model M (see the module docstring).
+        """
+        encoder, icp, truth = (np.asarray(a, dtype=float) for a in (encoder, icp, truth))
+        probe = cls(
+            {c: np.eye(6) for c in cls.CLASSES}, {c: np.eye(6) for c in cls.CLASSES}, half_base
+        )
+        classes = np.array([probe.motion_class(e) for e in encoder])
+        Q, R, M = {}, {}, {}
+        for c in cls.CLASSES:
+            sel = classes == c
+            if np.count_nonzero(sel) < 10:
+                raise InvalidValueError(f"calibration run has fewer than 10 {c}-dominated steps")
+            e_enc = encoder[sel] - truth[sel]
+            if bias:
+                U = encoder[sel]
+                # ridge-regularised least squares e ≈ U Mᵀ
+                A = U.T @ U + 1e-12 * np.eye(6)
+                M[c] = np.linalg.solve(A, U.T @ e_enc).T
+                e_enc = e_enc - U @ M[c].T
+            ok = sel & np.asarray(accepted, dtype=bool)
+            e_icp = icp[ok] - truth[ok] if np.count_nonzero(ok) >= 10 else e_enc * 10.0
+            Q[c] = e_enc.T @ e_enc / len(e_enc) + _FLOOR * np.eye(6)
+            R[c] = e_icp.T @ e_icp / len(e_icp) + _FLOOR * np.eye(6)
+        return cls(Q, R, half_base, M if bias else None)

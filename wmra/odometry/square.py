@@ -1,0 +1,503 @@
+"""The square-path experiment of ch. 7: encoder-only motion control, depth frames, ICP, EKF.
+
+One run drives a square (rotate, then translate to each corner) with motion control on
+the *encoder odometry* alone, so the true path drifts by the wheel errors. Every control
+tick renders a depth frame at the true pose and registers it (offline: every frame;
+online: only as often as this machine keeps up in real time, with relaxed settings),
+against its predecessor or against a keyframe. :func:`evaluate` then learns the EKF
+covariances on one run and scores four estimates on another (a different seed):
+
+- ``encoder``: the encoder odometry;
+- ``icp``: the ICP increments chained (the encoder's where ICP was rejected);
+- ``icp_optimised``: the EKF-fused increments chained (Eq. 7.7-7.10);
+- ``icp_updated``: the encoder odometry at the control rate, reset to the fused pose each
+  time a fused estimate *arrives* (offline: at once; online: one ICP period after its
+  frame, the time it took to compute).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from ..base import DiffDrive, EncoderOdometry, arc_increment
+from ..errors import InvalidValueError, choices
+from .ekf import IncrementFusion, increment_vector
+from .encoder import WheelErrorModel
+from .icp import FrameRegistration, planar, se2
+from .sensor import DepthCamera, Intrinsics, build_room
+
+__all__ = [
+    "METHODS",
+    "MODES",
+    "REGISTRATIONS",
+    "PipelineSteps",
+    "SquareConfig",
+    "SquareRun",
+    "calibration_config",
+    "estimate",
+    "evaluate",
+    "run_square",
+]
+
+logger = logging.getLogger(__name__)
+
+MODES = ("offline", "online")
+REGISTRATIONS = ("keyframe", "consecutive")
+METHODS = ("encoder", "icp", "icp_optimised", "icp_updated")
+
+
+@dataclass(frozen=True)
+class SquareConfig:
+    """One square-path data set.
+
+    Args:
+        side: Side of the square [m].
+        loops: Number of loops (counter-clockwise unless ``clockwise``).
+        speed: Straight-line speed [m/s].
+        turn_rate: Turn rate in place [rad/s].
+        rate_hz: Control and camera rate [Hz].
+        clockwise: Drive clockwise.
+        resolution: Camera resolution factor (1: 640 × 480, 0.5: 320 × 240).
+        wheels: Wheel errors of the true robot.
+        seed: Random seed (slip and sensor noise).
+        wheel_radius: Nominal wheel radius [m].
+        wheel_separation: Nominal wheel separation [m].
+        counts_per_rev: Encoder counts per wheel revolution.
+        keyframe_distance: New keyframe after this much motion [m] ...
+        keyframe_angle: ... or this much turning [rad].
+        online_rate_hz: ICP rate of the online mode; None: measured on this machine.
+    """
+
+    side: float = 2.0
+    loops: int = 1
+    speed: float = 0.2
+    turn_rate: float = 0.5
+    rate_hz: float = 30.0
+    clockwise: bool = False
+    resolution: float = 1.0
+    wheels: WheelErrorModel = field(default_factory=WheelErrorModel)
+    seed: int = 0
+    wheel_radius: float = 0.17
+    wheel_separation: float = 0.56
+    counts_per_rev: int = 2000
+    keyframe_distance: float = 0.3
+    keyframe_angle: float = math.radians(10.0)
+    online_rate_hz: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("side", "speed", "turn_rate", "rate_hz", "resolution"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise InvalidValueError(f"SquareConfig.{name} must be > 0, got {v}")
+        if not (isinstance(self.loops, int) and self.loops >= 1):
+            raise InvalidValueError(f"SquareConfig.loops must be an integer >= 1, got {self.loops}")
+
+    @property
+    def dt(self) -> float:
+        """Control period [s]."""
+        return 1.0 / self.rate_hz
+
+
+@dataclass
+class PipelineSteps:
+    """The registrations of one pipeline (mode × registration), one row per processed pair.
+
+    Attributes:
+        frames: (M,) index of the newer frame of each step (the older is the previous
+            row's, or 0).
+        encoder: (M, 6) encoder increments; icp: (M, 6) ICP increments (the encoder's
+            where rejected); truth: (M, 6) true increments.
+        accepted: (M,) whether ICP was used; reasons: why not.
+        seconds: (M,) registration wall time [s].
+    """
+
+    frames: list[int] = field(default_factory=list)
+    encoder: list[np.ndarray] = field(default_factory=list)
+    icp: list[np.ndarray] = field(default_factory=list)
+    truth: list[np.ndarray] = field(default_factory=list)
+    accepted: list[bool] = field(default_factory=list)
+    reasons: list[str] = field(default_factory=list)
+    seconds: list[float] = field(default_factory=list)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The steps as arrays."""
+        return {
+            "frames": np.array(self.frames, dtype=int),
+            "encoder": np.array(self.encoder).reshape(-1, 6),
+            "icp": np.array(self.icp).reshape(-1, 6),
+            "truth": np.array(self.truth).reshape(-1, 6),
+            "accepted": np.array(self.accepted, dtype=bool),
+        }
+
+
+@dataclass
+class SquareRun:
+    """A recorded data set: poses per frame and the pipelines' registrations.
+
+    Attributes:
+        config: The configuration.
+        t: (N,) frame times [s].
+        truth: (N, 3) true platform poses (x, y, φ) [m, m, rad].
+        encoder: (N, 3) encoder odometry poses.
+        pipelines: (mode, registration) → :class:`PipelineSteps`.
+        online_stride: Frames per online registration.
+        icp_seconds: Mean offline registration time per frame [s].
+    """
+
+    config: SquareConfig
+    t: np.ndarray
+    truth: np.ndarray
+    encoder: np.ndarray
+    pipelines: dict[tuple[str, str], PipelineSteps]
+    online_stride: int
+    icp_seconds: float
+
+    @property
+    def distance(self) -> float:
+        """True distance travelled [m]."""
+        return float(np.sum(np.linalg.norm(np.diff(self.truth[:, :2], axis=0), axis=1)))
+
+    @property
+    def rotation(self) -> float:
+        """True total rotation [rad]."""
+        return float(np.sum(np.abs(np.diff(self.truth[:, 2]))))
+
+
+def _corners(config: SquareConfig) -> list[np.ndarray]:
+    s = config.side
+    loop = [(s, 0.0), (s, s), (0.0, s), (0.0, 0.0)]
+    if config.clockwise:
+        loop = [(s, 0.0), (s, -s), (0.0, -s), (0.0, 0.0)]
+    return [np.array(c) for _ in range(config.loops) for c in loop]
+
+
+def _command(
+    config: SquareConfig,
+    pose: np.ndarray,
+    goal: np.ndarray | None,
+    heading: float | None,
+    phase: str,
+) -> tuple[float, float, str]:
+    """(v, ω, phase) of rotate-then-translate control from the believed pose."""
+    if phase == "rotate":
+        target = heading if goal is None else math.atan2(goal[1] - pose[1], goal[0] - pose[0])
+        err = math.remainder(target - pose[2], 2 * math.pi)
+        if abs(err) < math.radians(0.05):
+            return 0.0, 0.0, "translate" if goal is not None else "done"
+        return 0.0, math.copysign(min(config.turn_rate, 3.0 * abs(err)), err), "rotate"
+    assert goal is not None
+    d = goal - pose[:2]
+    dist = float(np.hypot(*d))
+    along = d @ np.array([math.cos(pose[2]), math.sin(pose[2])])
+    if dist < 1e-3 or along <= 0.0:
+        return 0.0, 0.0, "arrived"
+    bearing = math.remainder(math.atan2(d[1], d[0]) - pose[2], 2 * math.pi)
+    v = min(config.speed, 2.0 * along)
+    return v, 2.0 * bearing * min(1.0, dist / 0.05), "translate"
+
+
+def run_square(
+    config: SquareConfig,
+    *,
+    modes: tuple[str, ...] = MODES,
+    registrations: tuple[str, ...] = REGISTRATIONS,
+    progress: bool = False,
+    mesh=None,
+) -> SquareRun:
+    """Drive the square and register its frames.
+
+    Args:
+        config: The data set.
+        modes: Pipelines to run: "offline" and/or "online".
+        registrations: "keyframe" and/or "consecutive".
+        progress: Show a tqdm bar.
+        mesh: The room (default :func:`build_room`).
+    """
+    for name, values, valid in (
+        ("mode", modes, MODES),
+        ("registration", registrations, REGISTRATIONS),
+    ):
+        bad = [v for v in values if v not in valid]
+        if bad or not values:
+            raise InvalidValueError(
+                f"unknown {name} {bad or values!r}; valid choices: {choices(valid)}"
+            )
+    rng = np.random.default_rng(config.seed)
+    drive = DiffDrive(config.wheel_radius, config.wheel_separation, config.counts_per_rev)
+    camera = DepthCamera(
+        mesh if mesh is not None else build_room(), Intrinsics().scaled(config.resolution)
+    )
+    offline = FrameRegistration(camera.intrinsics, camera.T_PK)
+    relaxed = FrameRegistration(
+        camera.intrinsics, camera.T_PK, stride=16, target_stride=8, iterations=15
+    )
+
+    # the online ICP rate: measured here unless given (time of one relaxed registration)
+    if config.online_rate_hz is not None:
+        online_stride = max(1, math.ceil(config.rate_hz / config.online_rate_hz))
+    else:
+        probe = [
+            relaxed.prepare(camera.render(se2(0.0, 0.0, a) @ _lift(config), rng))
+            for a in (0.0, 0.02)
+        ]
+        t0 = time.perf_counter()
+        for _ in range(3):
+            relaxed.register(probe[1], probe[0], se2(0.0, 0.0, 0.02))
+        per = (time.perf_counter() - t0) / 3 + 0.0
+        online_stride = max(1, math.ceil(per * config.rate_hz))
+        logger.info(
+            "online ICP: %.1f ms per registration -> every %d frames", 1e3 * per, online_stride
+        )
+
+    pipelines = {(m, r): PipelineSteps() for m in modes for r in registrations}
+    state: dict[tuple[str, str], dict[str, Any]] = {k: {} for k in pipelines}
+    odometry = EncoderOdometry(drive)
+    true_pose = np.zeros(3)
+    wheel = np.zeros(2)  # true wheel angles [rad]
+    corners = _corners(config)
+    goal_i, phase = 0, "translate"
+    times, truths, odos = [], [], []
+    icp_time = []
+    bar = tqdm(desc="square", unit="frame", disable=not progress, leave=False)
+    k = 0
+    while True:
+        frame_depth = camera.render(se2(*true_pose) @ _lift(config), rng)
+        times.append(k * config.dt)
+        truths.append(true_pose.copy())
+        odos.append(odometry.pose)
+        prepared: dict[str, Any] = {}
+        for (mode, reg_kind), steps in pipelines.items():
+            if mode == "online" and k % online_stride != 0:
+                continue
+            reg = offline if mode == "offline" else relaxed
+            if mode not in prepared:
+                prepared[mode] = reg.prepare(frame_depth)
+            frame = prepared[mode]
+            st = state[(mode, reg_kind)]
+            if "ref" in st:
+                t0 = time.perf_counter()
+                _register_step(reg, st, steps, frame, k, odos, truths, reg_kind, config)
+                dt_reg = time.perf_counter() - t0
+                steps.seconds.append(dt_reg)
+                if mode == "offline":
+                    icp_time.append(dt_reg)
+            else:
+                st.update(ref=frame, ref_k=k, last_k=k, T_ref_last=np.eye(4))
+        bar.update()
+        # control from the believed pose
+        goal = corners[goal_i] if goal_i < len(corners) else None
+        v, w, phase = _command(config, odometry.pose, goal, 0.0, phase)
+        if phase == "arrived":
+            goal_i += 1
+            phase = "rotate"
+            goal = corners[goal_i] if goal_i < len(corners) else None
+            v, w, phase = _command(config, odometry.pose, goal, 0.0, phase)
+        if phase == "done":
+            break
+        left, right = drive.wheel_rates(v, w)
+        d = np.array([left, right]) * config.dt
+        wheel += d
+        odometry.update(*drive.counts(wheel))
+        dS, dphi = config.wheels.true_motion(drive, d[0], d[1], rng)
+        dx, dy, _ = arc_increment(dS, dphi, true_pose[2])
+        true_pose = true_pose + np.array([dx, dy, dphi])
+        k += 1
+        if k > 100_000:
+            raise InvalidValueError("the square run did not finish (controller stuck)")
+    bar.close()
+    return SquareRun(
+        config=config,
+        t=np.array(times),
+        truth=np.array(truths),
+        encoder=np.array(odos),
+        pipelines=pipelines,
+        online_stride=online_stride,
+        icp_seconds=float(np.mean(icp_time)) if icp_time else 0.0,
+    )
+
+
+def _lift(config: SquareConfig) -> np.ndarray:
+    T = np.eye(4)
+    T[2, 3] = config.wheel_radius  # P is at axle height
+    return T
+
+
+def _relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Planar increment from pose a to pose b, as a 4 × 4 in a's frame."""
+    return np.linalg.inv(se2(*a)) @ se2(*b)
+
+
+def _register_step(reg, st, steps, frame, k, odos, truths, kind, config) -> None:
+    last_k = st["last_k"]
+    enc_step = _relative(odos[last_k], odos[k])
+    true_step = _relative(truths[last_k], truths[k])
+    if kind == "consecutive":
+        result = reg.register(frame, st["ref"], enc_step)
+        inc = result.T_P
+        st.update(ref=frame, ref_k=k)
+    else:
+        enc_from_ref = _relative(odos[st["ref_k"]], odos[k])
+        result = reg.register(frame, st["ref"], enc_from_ref)
+        if result.accepted:
+            inc = np.linalg.inv(st["T_ref_last"]) @ result.T_P
+            T_ref_now = result.T_P
+        else:
+            inc = enc_step
+            T_ref_now = st["T_ref_last"] @ enc_step
+        moved = planar(enc_from_ref)
+        if (
+            not result.accepted
+            or np.hypot(*moved[:2]) > config.keyframe_distance
+            or abs(moved[2]) > config.keyframe_angle
+        ):
+            st.update(ref=frame, ref_k=k, T_ref_last=np.eye(4))
+        else:
+            st["T_ref_last"] = T_ref_now
+    st["last_k"] = k
+    steps.frames.append(k)
+    steps.encoder.append(increment_vector(enc_step))
+    steps.icp.append(increment_vector(inc))
+    steps.truth.append(increment_vector(true_step))
+    steps.accepted.append(bool(result.accepted))
+    steps.reasons.append(result.reason)
+
+
+def _chain(start: np.ndarray, incs: np.ndarray) -> np.ndarray:
+    T = se2(*start)
+    out = [planar(T)]
+    for v in incs:
+        T = T @ se2(v[0], v[1], v[5])  # planar platform: Δz, roll, pitch dropped
+        out.append(planar(T))
+    return np.array(out)
+
+
+def _unwrap_heading(poses: np.ndarray) -> np.ndarray:
+    out = poses.copy()
+    out[:, 2] = np.unwrap(out[:, 2])
+    return out
+
+
+def estimate(
+    calibration: SquareRun,
+    run: SquareRun,
+    mode: str = "offline",
+    registration: str = "keyframe",
+    bias: bool = False,
+) -> dict[str, np.ndarray]:
+    """Learn the covariances on ``calibration``; the four estimates of ``run``, per frame.
+
+    Args:
+        calibration: The calibration data set (another seed).
+        run: The evaluation data set.
+        mode: "offline" or "online".
+        registration: "keyframe" or "consecutive".
+        bias: Fit the encoder bias model of :class:`IncrementFusion`.
+
+    Returns:
+        Method name → (N, 3) poses (x, y, φ) [m, m, rad].
+    """
+    key = (mode, registration)
+    if key not in run.pipelines or key not in calibration.pipelines:
+        raise InvalidValueError(
+            f"pipeline {mode}/{registration} was not recorded; recorded: "
+            f"{choices(['/'.join(k) for k in run.pipelines])}"
+        )
+    cal = calibration.pipelines[key].arrays()
+    fusion = IncrementFusion.calibrate(
+        cal["encoder"],
+        cal["icp"],
+        cal["truth"],
+        cal["accepted"],
+        0.5 * run.config.wheel_separation,
+        bias=bias,
+    )
+    steps = run.pipelines[key].arrays()
+    frames = np.concatenate([[0], steps["frames"]])
+    fused = np.array(
+        [
+            fusion.fuse(e, i if a else None)[0]
+            for e, i, a in zip(steps["encoder"], steps["icp"], steps["accepted"], strict=True)
+        ]
+    ).reshape(-1, 6)
+    start = run.truth[0]
+    at_frames = {
+        "icp": _chain(start, steps["icp"]),
+        "icp_optimised": _chain(start, fused),
+    }
+    n = len(run.t)
+    latency = 0 if mode == "offline" else run.online_stride
+
+    def fill(est_at_frames: np.ndarray, delay: int) -> np.ndarray:
+        """Per-frame poses: the latest estimate that has arrived, then encoder motion."""
+        out = np.empty((n, 3))
+        j = 0
+        for k in range(n):
+            while j + 1 < len(frames) and frames[j + 1] + delay <= k:
+                j += 1
+            base = est_at_frames[j]
+            T = se2(*base) @ _relative(run.encoder[frames[j]], run.encoder[k])
+            out[k] = planar(T)
+        return out
+
+    estimates = {
+        "encoder": run.encoder,
+        "icp": fill(at_frames["icp"], 0),
+        "icp_optimised": fill(at_frames["icp_optimised"], 0),
+        "icp_updated": fill(at_frames["icp_optimised"], latency),
+    }
+    return estimates
+
+
+def evaluate(
+    calibration: SquareRun,
+    run: SquareRun,
+    mode: str = "offline",
+    registration: str = "keyframe",
+    bias: bool = False,
+) -> dict[str, Any]:
+    """The JSON document of issue 5 for :func:`estimate`'s four estimates ([m], [%], [deg])."""
+    key = (mode, registration)
+    estimates = estimate(calibration, run, mode, registration, bias)
+    steps = run.pipelines[key].arrays()
+    distance, rotation = run.distance, run.rotation
+    truth = _unwrap_heading(run.truth)
+    methods = {}
+    for name, est in estimates.items():
+        est = _unwrap_heading(est)
+        pos = np.linalg.norm(est[:, :2] - truth[:, :2], axis=1)
+        head = np.degrees(np.abs(np.remainder(est[:, 2] - truth[:, 2] + np.pi, 2 * np.pi) - np.pi))
+        methods[name] = {
+            "final_pos_err_m": float(pos[-1]),
+            "final_pos_err_pct": float(100 * pos[-1] / distance),
+            "max_pos_err_m": float(pos.max()),
+            "final_heading_err_deg": float(head[-1]),
+            "heading_err_pct": float(100 * math.radians(head[-1]) / rotation),
+            "ape_rmse_m": float(np.sqrt(np.mean(pos**2))),
+        }
+    acc = steps["accepted"]
+    return {
+        "mode": mode,
+        "registration": registration,
+        "encoder_bias_model": bias,
+        "distance_m": distance,
+        "rotation_deg": math.degrees(rotation),
+        "frames": len(run.t),
+        "icp_rate_hz": run.config.rate_hz / (1 if mode == "offline" else run.online_stride),
+        "icp_ms_per_frame": 1e3 * float(np.mean(run.pipelines[key].seconds))
+        if run.pipelines[key].seconds
+        else 0.0,
+        "icp_accepted_fraction": float(acc.mean()) if acc.size else 0.0,
+        "methods": methods,
+    }
+
+
+def calibration_config(config: SquareConfig) -> SquareConfig:
+    """The calibration data set of an evaluation config: the same, another seed."""
+    return replace(config, seed=config.seed + 1000)
