@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -231,3 +232,47 @@ def test_open3d_data_downloads_are_never_used():
     for path in root.rglob("*.py"):
         text = path.read_text(encoding="utf-8")
         assert "o3d.data" not in text and "open3d.data" not in text, path
+
+
+# -- map, planner, obstacle run -------------------------------------------------------
+def test_grid_astar_goes_around_a_wall_and_smoothing_shortcuts():
+    from wmra.odometry.grid import OccupancyGrid
+
+    grid = OccupancyGrid((0.0, 0.0), (4.0, 4.0), 0.1)
+    wall = np.array([[2.0, y] for y in np.arange(0.0, 3.0, 0.05)])  # x = 2, y < 3
+    assert grid.add_points(wall) == len(wall)
+    assert grid.add_points([[10.0, 10.0]]) == 0  # off the grid
+    blocked = grid.inflated(0.25)
+    assert blocked[grid.cell((2.25, 1.0))] and not blocked[grid.cell((2.45, 1.0))]
+    path = grid.astar((0.5, 0.5), (3.5, 0.5), blocked)
+    cells = [grid.center(rc) for rc in path]
+    assert max(c[1] for c in cells) > 3.0  # over the top of the wall
+    assert not any(blocked[rc] for rc in path)
+    waypoints = grid.smooth(path, blocked)
+    assert len(waypoints) < len(path) / 5
+    for a, b in itertools.pairwise(waypoints):
+        assert grid.line_free(grid.cell(a), grid.cell(b), blocked)
+    with pytest.raises(InvalidValueError, match="occupied"):
+        grid.astar((2.0, 1.0), (3.5, 0.5), blocked)
+    grid.add_points(np.array([[x, 3.5] for x in np.arange(0.0, 4.0, 0.05)]))
+    grid.add_points(np.array([[2.0, y] for y in np.arange(3.0, 4.0, 0.05)]))
+    with pytest.raises(InvalidValueError, match="no path"):
+        grid.astar((0.5, 0.5), (3.5, 0.5), grid.inflated(0.25))
+
+
+def test_obstacle_run_maps_plans_and_avoids():
+    from wmra.odometry.obstacle import ObstacleConfig, run_obstacle
+
+    motion = SquareConfig(rate_hz=10, resolution=0.5, seed=2, speed=0.3, turn_rate=0.8)
+    config = ObstacleConfig(motion=motion)
+    run = run_obstacle(config, None)  # encoder-only control
+    assert run["obstacle_cells"] > 20  # the obstacle is in the map
+    assert run["obstacle_clearance_m"] > 0.1  # the true path never touches it
+    # the straight line to the goal crosses the obstacle: the plan bends around it
+    wp = np.array(run["waypoints"])
+    assert len(wp) >= 2
+    np.testing.assert_allclose(wp[-1], config.goal, atol=0.05)
+    # encoder drift: the robot believes it reached the goal, it did not (7 % turn error)
+    assert run["final_pos_err_m"] > 0.2
+    assert run["final_estimate_err_m"] == pytest.approx(run["final_pos_err_m"], abs=0.06)
+    assert run["obstacle_placement_err_m"] > 0.1  # ≈ 10° of heading error at 1.8 m

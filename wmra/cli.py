@@ -248,6 +248,40 @@ def _cmd_odometry_square(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_odometry_obstacle(args: argparse.Namespace) -> int:
+    odo = _odometry()
+    from .odometry.obstacle import ObstacleConfig, calibrate_for, run_obstacle
+    from .viz.odometry_plots import plot_obstacle
+
+    if args.plot is not None and Path(args.plot).suffix.lower() != ".png":
+        raise WmraError(f"--plot {args.plot!r}: the plot is written as PNG; use a .png name")
+    _setup_logging(args.quiet)
+    config = ObstacleConfig(
+        motion=odo.SquareConfig(rate_hz=args.rate, resolution=args.resolution, seed=args.seed)
+    )
+    fusion = calibrate_for(config, progress=not args.quiet)
+    runs = [run_obstacle(config, f, progress=not args.quiet) for f in (None, fusion)]
+    docs = [{k: v for k, v in r.items() if k not in ("truth", "estimate", "grid")} for r in runs]
+    doc = {"goal": list(config.goal), "obstacle": list(config.obstacle), "runs": docs}
+    if args.plot is not None:
+        plot_obstacle(runs, config.obstacle, config.obstacle_size[:2], config.goal, args.plot)
+    if args.json != "-" and not args.quiet:
+        for d in docs:
+            sys.stdout.write(
+                f"{d['control']:<12} map error {d['obstacle_placement_err_m']:.3f} m, final "
+                f"position error {d['final_pos_err_m']:.3f} m, heading "
+                f"{d['final_heading_err_deg']:.2f} deg, "
+                f"clearance {d['obstacle_clearance_m']:.3f} m\n"
+            )
+    if args.json is not None:
+        text = json.dumps(doc, indent=2) + "\n"
+        if args.json == "-":
+            sys.stdout.write(text)
+        else:
+            Path(args.json).write_text(text, encoding="utf-8")
+    return 0
+
+
 def _odometry_table(doc: dict[str, Any]) -> str:
     lines = [
         f"square: {doc['distance_m']:.2f} m, {doc['rotation_deg']:.0f} deg, "
@@ -326,6 +360,14 @@ def _build_parser() -> argparse.ArgumentParser:
     sq.add_argument("--plot", metavar="FILE")
     sq.add_argument("--quiet", action="store_true")
     sq.set_defaults(func=_cmd_odometry_square)
+    ob = odo_sub.add_parser("obstacle", help="map, plan and drive around an obstacle")
+    ob.add_argument("--rate", type=float, default=30.0, help="camera and control rate [Hz]")
+    ob.add_argument("--resolution", type=float, default=1.0, help="1: 640x480, 0.5: 320x240")
+    ob.add_argument("--seed", type=int, default=0)
+    ob.add_argument("--json", metavar="FILE|-")
+    ob.add_argument("--plot", metavar="FILE")
+    ob.add_argument("--quiet", action="store_true")
+    ob.set_defaults(func=_cmd_odometry_obstacle)
 
     demo = sub.add_parser("demo", help="wmra-spherical, end-effector first, all terms")
     demo.add_argument("--plot", metavar="FILE", default="wmra-demo.png", help="figure (PNG)")

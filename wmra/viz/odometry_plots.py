@@ -9,7 +9,7 @@ import numpy as np
 
 from .plots import _pyplot
 
-__all__ = ["plot_square"]
+__all__ = ["plot_obstacle", "plot_square"]
 
 logger = logging.getLogger(__name__)
 
@@ -57,6 +57,54 @@ def plot_square(
     for ax in axes:
         ax.legend(fontsize=8)
     fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    logger.info("plot written to %s", path)
+    return path
+
+
+def plot_obstacle(
+    runs: list[dict],
+    obstacle: tuple[float, float],
+    size: tuple[float, float],
+    goal: tuple[float, float],
+    path: str | Path,
+) -> Path:
+    """Map, plan and paths of the obstacle runs, one panel per control mode."""
+    plt = _pyplot()
+    path = Path(path)
+    fig, axes = plt.subplots(1, len(runs), figsize=(7 * len(runs), 6.5), squeeze=False)
+    for ax, run in zip(axes[0], runs, strict=True):
+        grid = run["grid"]
+        extent = [
+            grid.origin[0],
+            grid.origin[0] + grid.shape[1] * grid.resolution,
+            grid.origin[1],
+            grid.origin[1] + grid.shape[0] * grid.resolution,
+        ]
+        ax.imshow(grid.occupied, origin="lower", extent=extent, cmap="Greys", alpha=0.6)
+        x0, y0 = obstacle[0] - size[0] / 2, obstacle[1] - size[1] / 2
+        ax.add_patch(
+            plt.Rectangle(
+                (x0, y0), size[0], size[1], fill=False, ec="tab:red", lw=2, label="true obstacle"
+            )
+        )
+        wp = np.array(run["waypoints"])
+        ax.plot(wp[:, 0], wp[:, 1], "o--", color="tab:orange", label="planned waypoints")
+        ax.plot(run["truth"][:, 0], run["truth"][:, 1], "k-", label="true path")
+        ax.plot(
+            run["estimate"][:, 0], run["estimate"][:, 1], "tab:blue", ls=":", label="estimated path"
+        )
+        ax.plot(*goal, "g*", ms=15, label="goal")
+        ax.set(
+            xlabel="x [m]",
+            ylabel="y [m]",
+            title=f"{run['control']}: final error {run['final_pos_err_m']:.3f} m",
+        )
+        ax.set_aspect("equal")
+        ax.legend(fontsize=8, loc="lower left")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90)
