@@ -224,18 +224,19 @@ def _cmd_odometry_square(args: argparse.Namespace) -> int:
         seed=args.seed,
         clockwise=args.clockwise,
     )
-    modes = (args.mode,)
+    modes = tuple(odo.MODES) if args.mode == "both" else (args.mode,)
     regs = tuple(odo.REGISTRATIONS) if args.registration == "both" else (args.registration,)
     calibration = odo.run_square(
         odo.calibration_config(config), modes=modes, registrations=regs, progress=not args.quiet
     )
     run_ = odo.run_square(config, modes=modes, registrations=regs, progress=not args.quiet)
-    docs = [odo.evaluate(calibration, run_, args.mode, r, bias=args.encoder_bias) for r in regs]
+    pairs = [(m, r) for m in modes for r in regs]
+    docs = [odo.evaluate(calibration, run_, m, r, bias=args.encoder_bias) for m, r in pairs]
     if args.plot is not None:
-        for r in regs:
-            target = _variant_path(args.plot, r, len(regs) > 1)
-            est = odo.estimate(calibration, run_, args.mode, r, bias=args.encoder_bias)
-            plot_square(run_.truth, run_.t, est, target, f"square, {args.mode}, {r} registration")
+        for m, r in pairs:
+            target = _variant_path(args.plot, f"{m}-{r}", len(pairs) > 1)
+            est = odo.estimate(calibration, run_, m, r, bias=args.encoder_bias)
+            plot_square(run_.truth, run_.t, est, target, f"square, {m} ICP, {r} registration")
     if args.json != "-" and not args.quiet:
         for d in docs:
             sys.stdout.write(_odometry_table(d))
@@ -345,7 +346,7 @@ def _build_parser() -> argparse.ArgumentParser:
     sq = odo_sub.add_parser("square", help="square path: encoder vs ICP vs EKF")
     sq.add_argument("--loops", type=int, default=5, help="loops of the square (default 5)")
     sq.add_argument("--side", type=float, default=2.0, help="side [m] (default 2)")
-    sq.add_argument("--mode", choices=("offline", "online"), default="offline")
+    sq.add_argument("--mode", choices=("offline", "online", "both"), default="offline")
     sq.add_argument("--registration", choices=("keyframe", "consecutive", "both"), default="both")
     sq.add_argument("--rate", type=float, default=30.0, help="camera and control rate [Hz]")
     sq.add_argument("--resolution", type=float, default=1.0, help="1: 640x480, 0.5: 320x240")

@@ -83,8 +83,16 @@ class IncrementFusion:
             else "translation"
         )
 
-    def fuse(self, enc: np.ndarray, icp: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        """Fused increment and its covariance (ICP None: the encoder's, with Q)."""
+    def fuse(
+        self, enc: np.ndarray, icp: np.ndarray | None, q_scale: float = 1.0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Fused increment and its covariance (ICP None: the encoder's, with Q).
+
+        Args:
+            enc: Encoder increment (6-vector).
+            icp: ICP increment (6-vector) or None.
+            q_scale: Steps the encoder increment spans (Q grows with it, a random walk).
+        """
         from filterpy.kalman import KalmanFilter
 
         c = self.motion_class(enc)
@@ -94,7 +102,7 @@ class IncrementFusion:
         kf = KalmanFilter(dim_x=6, dim_z=6)
         kf.F = np.zeros((6, 6))
         kf.B = np.eye(6)
-        kf.Q = self.Q[c]
+        kf.Q = self.Q[c] * float(q_scale)
         kf.H = np.eye(6)
         kf.R = self.R[c]
         kf.predict(u=enc.reshape(6, 1))  # x = u, P = Q

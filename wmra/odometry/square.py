@@ -112,6 +112,10 @@ class PipelineSteps:
     Attributes:
         frames: (M,) index of the newer frame of each step (the older is the previous
             row's, or 0).
+        ref: (M,) the frame it was registered against (the previous one, or the keyframe);
+            since: frames since then; new_ref: whether this frame became the reference.
+        rel_encoder, rel_icp, rel_truth: (M, 6) the motion from the reference frame by the
+            encoder, by ICP (the encoder's where rejected) and in truth.
         encoder: (M, 6) encoder increments; icp: (M, 6) ICP increments (the encoder's
             where rejected); truth: (M, 6) true increments.
         accepted: (M,) whether ICP was used; reasons: why not.
@@ -119,6 +123,12 @@ class PipelineSteps:
     """
 
     frames: list[int] = field(default_factory=list)
+    ref: list[int] = field(default_factory=list)
+    since: list[int] = field(default_factory=list)
+    new_ref: list[bool] = field(default_factory=list)
+    rel_encoder: list[np.ndarray] = field(default_factory=list)
+    rel_icp: list[np.ndarray] = field(default_factory=list)
+    rel_truth: list[np.ndarray] = field(default_factory=list)
     encoder: list[np.ndarray] = field(default_factory=list)
     icp: list[np.ndarray] = field(default_factory=list)
     truth: list[np.ndarray] = field(default_factory=list)
@@ -130,6 +140,12 @@ class PipelineSteps:
         """The steps as arrays."""
         return {
             "frames": np.array(self.frames, dtype=int),
+            "ref": np.array(self.ref, dtype=int),
+            "since": np.array(self.since, dtype=int),
+            "new_ref": np.array(self.new_ref, dtype=bool),
+            "rel_encoder": np.array(self.rel_encoder).reshape(-1, 6),
+            "rel_icp": np.array(self.rel_icp).reshape(-1, 6),
+            "rel_truth": np.array(self.rel_truth).reshape(-1, 6),
             "encoder": np.array(self.encoder).reshape(-1, 6),
             "icp": np.array(self.icp).reshape(-1, 6),
             "truth": np.array(self.truth).reshape(-1, 6),
@@ -243,14 +259,13 @@ def run_square(
     if config.online_rate_hz is not None:
         online_stride = max(1, math.ceil(config.rate_hz / config.online_rate_hz))
     else:
-        probe = [
-            relaxed.prepare(camera.render(se2(0.0, 0.0, a) @ _lift(config), rng))
-            for a in (0.0, 0.02)
-        ]
+        # what the pipeline must do per frame in real time: prepare the cloud, register
+        depths = [camera.render(se2(0.0, 0.0, a) @ _lift(config), rng) for a in (0.0, 0.02)]
+        ref = relaxed.prepare(depths[0])
         t0 = time.perf_counter()
         for _ in range(3):
-            relaxed.register(probe[1], probe[0], se2(0.0, 0.0, 0.02))
-        per = (time.perf_counter() - t0) / 3 + 0.0
+            relaxed.register(relaxed.prepare(depths[1]), ref, se2(0.0, 0.0, 0.02))
+        per = (time.perf_counter() - t0) / 3
         online_stride = max(1, math.ceil(per * config.rate_hz))
         logger.info(
             "online ICP: %.1f ms per registration -> every %d frames", 1e3 * per, online_stride
@@ -335,33 +350,38 @@ def _relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _register_step(reg, st, steps, frame, k, odos, truths, kind, config) -> None:
-    last_k = st["last_k"]
+    last_k, ref_k = st["last_k"], st["ref_k"]
     enc_step = _relative(odos[last_k], odos[k])
     true_step = _relative(truths[last_k], truths[k])
+    enc_from_ref = _relative(odos[ref_k], odos[k])
+    result = reg.register(frame, st["ref"], enc_from_ref)
     if kind == "consecutive":
-        result = reg.register(frame, st["ref"], enc_step)
-        inc = result.T_P
-        st.update(ref=frame, ref_k=k)
+        inc = rel_icp = result.T_P
+        new_ref = True
     else:
-        enc_from_ref = _relative(odos[st["ref_k"]], odos[k])
-        result = reg.register(frame, st["ref"], enc_from_ref)
         if result.accepted:
             inc = np.linalg.inv(st["T_ref_last"]) @ result.T_P
-            T_ref_now = result.T_P
+            rel_icp = result.T_P
         else:
             inc = enc_step
-            T_ref_now = st["T_ref_last"] @ enc_step
+            rel_icp = st["T_ref_last"] @ enc_step
         moved = planar(enc_from_ref)
-        if (
+        new_ref = bool(
             not result.accepted
             or np.hypot(*moved[:2]) > config.keyframe_distance
             or abs(moved[2]) > config.keyframe_angle
-        ):
-            st.update(ref=frame, ref_k=k, T_ref_last=np.eye(4))
-        else:
-            st["T_ref_last"] = T_ref_now
-    st["last_k"] = k
+        )
+        st["T_ref_last"] = np.eye(4) if new_ref else rel_icp
     steps.frames.append(k)
+    steps.ref.append(ref_k)
+    steps.since.append(len([f for f in steps.frames if f > ref_k]))
+    steps.new_ref.append(new_ref)
+    steps.rel_encoder.append(increment_vector(enc_from_ref))
+    steps.rel_icp.append(increment_vector(rel_icp))
+    steps.rel_truth.append(increment_vector(_relative(truths[ref_k], truths[k])))
+    if new_ref:
+        st.update(ref=frame, ref_k=k)
+    st["last_k"] = k
     steps.encoder.append(increment_vector(enc_step))
     steps.icp.append(increment_vector(inc))
     steps.truth.append(increment_vector(true_step))
@@ -410,26 +430,34 @@ def estimate(
             f"{choices(['/'.join(k) for k in run.pipelines])}"
         )
     cal = calibration.pipelines[key].arrays()
-    fusion = IncrementFusion.calibrate(
-        cal["encoder"],
-        cal["icp"],
-        cal["truth"],
-        cal["accepted"],
-        0.5 * run.config.wheel_separation,
-        bias=bias,
+    half_base = 0.5 * run.config.wheel_separation
+    # Q per step from the encoder's step errors; R from ICP's errors against its reference
+    # frame (keyframe registrations do not accumulate error within a keyframe, so their
+    # per-step differences are not the measurement the filter sees)
+    per_step = IncrementFusion.calibrate(
+        cal["encoder"], cal["icp"], cal["truth"], cal["accepted"], half_base, bias=bias
     )
+    relative = IncrementFusion.calibrate(
+        cal["rel_encoder"], cal["rel_icp"], cal["rel_truth"], cal["accepted"], half_base
+    )
+    fusion = IncrementFusion(per_step.Q, relative.R, half_base, per_step.M)
     steps = run.pipelines[key].arrays()
     frames = np.concatenate([[0], steps["frames"]])
-    fused = np.array(
-        [
-            fusion.fuse(e, i if a else None)[0]
-            for e, i, a in zip(steps["encoder"], steps["icp"], steps["accepted"], strict=True)
-        ]
-    ).reshape(-1, 6)
+    opt = [run.truth[0].copy()]
+    T_ref = se2(*run.truth[0])
+    for enc, icp, ok, n, new in zip(
+        steps["rel_encoder"], steps["rel_icp"], steps["accepted"], steps["since"],
+        steps["new_ref"], strict=True,
+    ):  # fmt: skip
+        fused, _ = fusion.fuse(enc, icp if ok else None, q_scale=max(1, int(n)))
+        T_k = T_ref @ se2(fused[0], fused[1], fused[5])  # planar: Δz, roll, pitch dropped
+        opt.append(planar(T_k))
+        if new:
+            T_ref = T_k
     start = run.truth[0]
     at_frames = {
         "icp": _chain(start, steps["icp"]),
-        "icp_optimised": _chain(start, fused),
+        "icp_optimised": np.array(opt),
     }
     n = len(run.t)
     latency = 0 if mode == "offline" else run.online_stride
