@@ -276,3 +276,15 @@ def test_obstacle_run_maps_plans_and_avoids():
     assert run["final_pos_err_m"] > 0.2
     assert run["final_estimate_err_m"] == pytest.approx(run["final_pos_err_m"], abs=0.06)
     assert run["obstacle_placement_err_m"] > 0.1  # ≈ 10° of heading error at 1.8 m
+
+
+def test_rpe_ignores_a_global_offset_and_sees_drift():
+    from wmra.odometry.square import _rpe
+
+    t = np.linspace(0, 2, 41)
+    truth = np.column_stack([t, np.zeros_like(t), np.zeros_like(t)])
+    assert _rpe(truth, truth, 5) == 0.0
+    shifted = truth + [0.5, -0.2, 0.0]  # the same motion from elsewhere
+    assert _rpe(truth, shifted, 5) == pytest.approx(0.0, abs=1e-12)
+    stretched = truth * [1.1, 1.0, 1.0]  # 10 % too far over 5 frames of 5 cm: 2.5 cm
+    assert _rpe(truth, stretched, 5) == pytest.approx(0.025, rel=1e-6)

@@ -31,9 +31,10 @@ __all__ = ["EncoderOdometry", "WheelErrorModel"]
 class WheelErrorModel:
     """Systematic and random wheel errors (defaults: about the dissertation's drift).
 
-    The defaults give, on a 2 m square driven by encoder odometry, an encoder-only error
-    of the order of the dissertation's ≈10 % of distance and ≈7 % of rotation (measured
-    values in docs/results.md).
+    The defaults give, on one counter-clockwise loop of a 2 m square driven by encoder
+    odometry, 7.5 % of the distance in position and 7.2 % per 360° in heading (the
+    dissertation: ≈10 % and ≈7.2 %; 10 % is out of reach of E_d, E_s and E_b alone,
+    notes/odometry.md). Clockwise the E_d part flips sign: 2.7 % and 2.5 %.
 
     Args:
         ed: Right/left wheel diameter ratio E_d.
@@ -42,9 +43,9 @@ class WheelErrorModel:
         slip: Standard deviation of the per-step relative slip of each wheel.
     """
 
-    ed: float = 1.004
-    es: float = 0.985
-    eb: float = 0.933
+    ed: float = 1.01
+    es: float = 0.97
+    eb: float = 0.925
     slip: float = 0.002
 
     def __post_init__(self) -> None:

@@ -389,6 +389,22 @@ def _register_step(reg, st, steps, frame, k, odos, truths, kind, config) -> None
     steps.reasons.append(result.reason)
 
 
+def _rpe(truth: np.ndarray, est: np.ndarray, delta: int) -> float:
+    """RMSE of the translational relative pose error over ``delta`` frames [m].
+
+    For frame pairs (i, i + delta): the error of the estimated relative motion against
+    the true one, ‖t((T_i⁻¹ T_{i+δ})⁻¹_true (T_i⁻¹ T_{i+δ})_est)‖ (Sturm et al.).
+    """
+    if len(truth) <= delta:
+        return 0.0
+    errs = []
+    for i in range(len(truth) - delta):
+        rel_true = _relative(truth[i], truth[i + delta])
+        rel_est = _relative(est[i], est[i + delta])
+        errs.append(np.linalg.norm((np.linalg.inv(rel_true) @ rel_est)[:2, 3]))
+    return float(np.sqrt(np.mean(np.square(errs))))
+
+
 def _chain(start: np.ndarray, incs: np.ndarray) -> np.ndarray:
     T = se2(*start)
     out = [planar(T)]
@@ -490,7 +506,11 @@ def evaluate(
     registration: str = "keyframe",
     bias: bool = False,
 ) -> dict[str, Any]:
-    """The JSON document of issue 5 for :func:`estimate`'s four estimates ([m], [%], [deg])."""
+    """The JSON document of issue 5 for :func:`estimate`'s four estimates.
+
+    Errors in [m], [%] and [deg]; APE RMSE over all frames, RPE RMSE over one-second
+    frame pairs.
+    """
     key = (mode, registration)
     estimates = estimate(calibration, run, mode, registration, bias)
     steps = run.pipelines[key].arrays()
@@ -508,6 +528,7 @@ def evaluate(
             "final_heading_err_deg": float(head[-1]),
             "heading_err_pct": float(100 * math.radians(head[-1]) / rotation),
             "ape_rmse_m": float(np.sqrt(np.mean(pos**2))),
+            "rpe_rmse_m": _rpe(truth, est, max(1, round(run.config.rate_hz))),
         }
     acc = steps["accepted"]
     return {
