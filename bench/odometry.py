@@ -4,7 +4,8 @@ Usage: ``python -m bench.odometry [--repeat 5] [--json FILE|-]``. For each pair 
 strides (source / target cloud) it times the three stages over a fixed set of frame
 pairs with known motion (2 cm, 1.5°), reports min and median per stage, the registration
 error, and the frame rate the pipeline (prepare + register, the part a robot runs)
-sustains on this machine.
+sustains on this machine; then the same for voxel-grid downsampling at several cell
+sizes.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import numpy as np
 from wmra.odometry import DepthCamera, FrameRegistration, build_room, planar, se2
 
 STRIDES = ((4, 2), (8, 4), (8, 8), (16, 8))
+VOXELS = (0.02, 0.04, 0.08)
 STARTS = ((0.3, 0.2, 0.4), (1.5, 0.5, 2.0), (1.0, 1.6, -1.0), (2.0, 2.0, -2.5), (1.0, 0.0, 0.0))
 
 
@@ -53,8 +55,10 @@ def main(argv: list[str] | None = None) -> int:
             "median_ms": 1e3 * statistics.median(render_times),
         }
     ]
-    for src, tgt in STRIDES:
-        reg = FrameRegistration(camera.intrinsics, camera.T_PK, stride=src, target_stride=tgt)
+    configs = [({"stride": s, "target_stride": t}, [s, t], None) for s, t in STRIDES]
+    configs += [({"voxel": v}, None, v) for v in VOXELS]
+    for kwargs, strides, voxel in configs:
+        reg = FrameRegistration(camera.intrinsics, camera.T_PK, **kwargs)
         prep, regt, errs = [], [], []
         for _ in range(max(1, args.repeat)):
             for d0, d1 in pairs:
@@ -74,7 +78,8 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(
             {
                 "stage": "prepare+register",
-                "strides": [src, tgt],
+                "strides": strides,
+                "voxel_m": voxel,
                 "prepare_median_ms": 1e3 * statistics.median(prep),
                 "register_median_ms": 1e3 * statistics.median(regt),
                 "frame_rate_hz": 1.0 / per_frame,

@@ -115,6 +115,9 @@ class FrameRegistration:
         target_stride: Pixel stride of the target cloud; denser than the source, or the
             nearest neighbours of a sparse grid bias the fit by centimetres (measured: a
             2 cm step registered noise-free with 8/8 is 7-15 mm off, with 8/2 0.1 mm).
+        voxel: Instead of pixel strides, voxel-grid both clouds (from every second
+            pixel) with this cell size [m] — the common choice, kept to measure its bias
+            (``bench/odometry.py``).
         max_distance: Correspondence distance [m].
         iterations: ICP iterations.
         normal_radius: Normal estimation radius [m].
@@ -132,6 +135,7 @@ class FrameRegistration:
         *,
         stride: int = 8,
         target_stride: int = 4,
+        voxel: float | None = None,
         max_distance: float = 0.05,
         iterations: int = 30,
         normal_radius: float = 0.1,
@@ -145,6 +149,7 @@ class FrameRegistration:
         self.T_PK = np.asarray(T_PK, dtype=float).copy()
         self.stride = int(stride)
         self.target_stride = int(target_stride)
+        self.voxel = None if voxel is None else float(voxel)
         self.max_distance = float(max_distance)
         self.iterations = int(iterations)
         self.normal_radius = float(normal_radius)
@@ -153,7 +158,7 @@ class FrameRegistration:
         self.gate_trans = float(gate_trans)
         self.gate_rot = float(gate_rot)
         self.gate_frac = float(gate_frac)
-        self._grids = {k: self._grid(intrinsics, k) for k in {self.stride, self.target_stride}}
+        self._grids = {k: self._grid(intrinsics, k) for k in {self.stride, self.target_stride, 2}}
 
     @staticmethod
     def _grid(intr: Intrinsics, stride: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -164,10 +169,13 @@ class FrameRegistration:
 
     def _cloud(self, depth: np.ndarray, stride: int, normals: bool):
         o3d = _o3d()
-        u, v, rays = self._grids[stride]
+        u, v, rays = self._grids[2 if self.voxel else stride]
         z = depth[v, u]
         ok = z > 0
         cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(rays[ok] * z[ok, None]))
+        if self.voxel:
+            cloud = cloud.voxel_down_sample(self.voxel)
+            ok = np.ones(len(cloud.points), dtype=bool)
         if normals and int(ok.sum()) >= 3:
             cloud.estimate_normals(
                 o3d.geometry.KDTreeSearchParamHybrid(radius=self.normal_radius, max_nn=30)
