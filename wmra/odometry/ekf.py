@@ -32,6 +32,8 @@ from ..errors import InvalidValueError
 __all__ = ["IncrementFusion", "increment_matrix", "increment_vector"]
 
 _FLOOR = 1e-12
+#: indices of Δx, Δy, Δyaw in the 6-vector
+PLANAR = np.array([0, 1, 5])
 
 
 def increment_vector(T: np.ndarray) -> np.ndarray:
@@ -57,12 +59,17 @@ class IncrementFusion:
         R: ICP increment covariance per class, 6 × 6.
         half_base: Half the wheel separation b/2 [m] (classifies the motion).
         M: Encoder bias model per class, 6 × 6 (None: no bias correction).
+        planar: Fuse only Δx, Δy, Δyaw (the ground robot's; Δz, Δroll, Δpitch stay the
+            encoder's zeros). The full 6-D filter lets ICP's z and roll residuals, which
+            carry no information about a planar platform, pull the heading through their
+            correlations (measured: fused heading error 1.28 % vs 0.54 % for ICP alone).
     """
 
     Q: dict[str, np.ndarray]
     R: dict[str, np.ndarray]
     half_base: float
     M: dict[str, np.ndarray] | None = None
+    planar: bool = True
 
     CLASSES = ("translation", "rotation")
 
@@ -99,16 +106,22 @@ class IncrementFusion:
         enc = np.asarray(enc, dtype=float).reshape(6)
         if self.M is not None:
             enc = enc - self.M[c] @ enc
-        kf = KalmanFilter(dim_x=6, dim_z=6)
-        kf.F = np.zeros((6, 6))
-        kf.B = np.eye(6)
-        kf.Q = self.Q[c] * float(q_scale)
-        kf.H = np.eye(6)
-        kf.R = self.R[c]
-        kf.predict(u=enc.reshape(6, 1))  # x = u, P = Q
+        idx = PLANAR if self.planar else np.arange(6)
+        m = len(idx)
+        kf = KalmanFilter(dim_x=m, dim_z=m)
+        kf.F = np.zeros((m, m))
+        kf.B = np.eye(m)
+        kf.Q = self.Q[c][np.ix_(idx, idx)] * float(q_scale)
+        kf.H = np.eye(m)
+        kf.R = self.R[c][np.ix_(idx, idx)]
+        kf.predict(u=enc[idx].reshape(m, 1))  # x = u, P = Q
         if icp is not None:
-            kf.update(np.asarray(icp, dtype=float).reshape(6, 1))
-        return kf.x.reshape(6).copy(), kf.P.copy()
+            kf.update(np.asarray(icp, dtype=float).reshape(6)[idx].reshape(m, 1))
+        out = enc.copy()
+        out[idx] = kf.x.reshape(m)
+        P = np.zeros((6, 6))
+        P[np.ix_(idx, idx)] = kf.P
+        return out, P
 
     @classmethod
     def calibrate(

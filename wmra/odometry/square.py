@@ -389,6 +389,31 @@ def _register_step(reg, st, steps, frame, k, odos, truths, kind, config) -> None
     steps.reasons.append(result.reason)
 
 
+def _q_growth(
+    fusion: IncrementFusion, rel_enc: np.ndarray, rel_true: np.ndarray, since: np.ndarray
+) -> dict[str, tuple[float, float]]:
+    """How the encoder's error over n steps grows: Q(n) = Q_step (α n + β n²), per class.
+
+    Random per-step errors grow like n, systematic ones (a wheelbase error) like n²; the
+    calibration run's errors against the registration reference decide the mix (least
+    squares on the normalised squared error eᵀ Q_step⁻¹ e / 3 of Δx, Δy, Δyaw).
+    """
+    from .ekf import PLANAR
+
+    out = {}
+    for c in IncrementFusion.CLASSES:
+        sel = np.array([fusion.motion_class(e) == c for e in rel_enc])
+        n = since[sel].astype(float)
+        e = (rel_enc[sel] - rel_true[sel])[:, PLANAR]
+        Qi = np.linalg.inv(fusion.Q[c][np.ix_(PLANAR, PLANAR)])
+        r = np.einsum("ij,jk,ik->i", e, Qi, e) / len(PLANAR)
+        A = np.column_stack([n, n * n])
+        coef = np.linalg.lstsq(A, r, rcond=None)[0] if len(n) >= 2 else np.array([1.0, 0.0])
+        a, b = (max(0.0, float(v)) for v in coef)
+        out[c] = (a, b) if a + b > 0 else (1.0, 0.0)
+    return out
+
+
 def _rpe(truth: np.ndarray, est: np.ndarray, delta: int) -> float:
     """RMSE of the translational relative pose error over ``delta`` frames [m].
 
@@ -457,6 +482,7 @@ def estimate(
         cal["rel_encoder"], cal["rel_icp"], cal["rel_truth"], cal["accepted"], half_base
     )
     fusion = IncrementFusion(per_step.Q, relative.R, half_base, per_step.M)
+    growth = _q_growth(fusion, cal["rel_encoder"], cal["rel_truth"], cal["since"])
     steps = run.pipelines[key].arrays()
     frames = np.concatenate([[0], steps["frames"]])
     opt = [run.truth[0].copy()]
@@ -465,7 +491,8 @@ def estimate(
         steps["rel_encoder"], steps["rel_icp"], steps["accepted"], steps["since"],
         steps["new_ref"], strict=True,
     ):  # fmt: skip
-        fused, _ = fusion.fuse(enc, icp if ok else None, q_scale=max(1, int(n)))
+        a, b = growth[fusion.motion_class(enc)]
+        fused, _ = fusion.fuse(enc, icp if ok else None, q_scale=a * n + b * n * n)
         T_k = T_ref @ se2(fused[0], fused[1], fused[5])  # planar: Δz, roll, pitch dropped
         opt.append(planar(T_k))
         if new:
