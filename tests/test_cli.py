@@ -116,6 +116,10 @@ def test_run_json_log_plot(capsys, tmp_path):
         (["run", "pmm-track", "--variant", "fast"], "has no variant 'fast'; valid choices:"),
         (["run", "pmm-track", "--log", "x.txt"], "unknown format; valid choices: '.npz', '.csv'"),
         (["run", "pmm-track", "--plot", "x.jpg"], "use a .png name"),
+        (["odometry", "square", "--loops", "0"], "--loops must be >= 1, got 0"),
+        (["odometry", "square", "--plot", "x.jpg"], "use a .png name"),
+        (["odometry", "square", "--mode", "fast"], "invalid choice: 'fast'"),
+        (["odometry", "obstacle", "--plot", "x.svg"], "use a .png name"),
     ],
 )
 def test_run_bad_input_exit_2(capsys, argv, needle):

@@ -159,25 +159,32 @@ def test_featureless_wall_falls_back_to_the_encoder():
 
 
 # -- fusion ---------------------------------------------------------------------------
-def _fusion(q, r):
+def _fusion(q, r, planar=True):
     eye = np.eye(6)
+    classes = IncrementFusion.CLASSES
     return IncrementFusion(
-        {c: q * eye for c in IncrementFusion.CLASSES},
-        {c: r * eye for c in IncrementFusion.CLASSES},
-        0.28,
+        {c: q * eye for c in classes}, {c: r * eye for c in classes}, 0.28, planar=planar
     )
 
 
 def test_ekf_averages_equal_covariances_and_follows_a_precise_icp():
     enc = np.array([0.02, 0.001, 0.0, 0.0, 0.0, 0.01])
     icp = np.array([0.018, -0.001, 0.001, 0.0, 0.001, 0.012])
-    fused, P = _fusion(1e-4, 1e-4).fuse(enc, icp)
+    fused, P = _fusion(1e-4, 1e-4, planar=False).fuse(enc, icp)
     np.testing.assert_allclose(fused, (enc + icp) / 2, atol=1e-12)
     np.testing.assert_allclose(P, 0.5e-4 * np.eye(6), atol=1e-12)
+    # planar (the default): x, y, yaw fused; z, roll, pitch stay the encoder's
+    fused, P = _fusion(1e-4, 1e-4).fuse(enc, icp)
+    planar_idx = [0, 1, 5]
+    np.testing.assert_allclose(fused[planar_idx], ((enc + icp) / 2)[planar_idx], atol=1e-12)
+    np.testing.assert_array_equal(fused[[2, 3, 4]], enc[[2, 3, 4]])
     fused, _ = _fusion(1e-4, 1e-12).fuse(enc, icp)
-    np.testing.assert_allclose(fused, icp, atol=1e-9)
+    np.testing.assert_allclose(fused[planar_idx], icp[planar_idx], atol=1e-9)
     fused, _ = _fusion(1e-4, 1e-4).fuse(enc, None)
     np.testing.assert_allclose(fused, enc)
+    # q_scale: an encoder increment spanning 3 steps weighs a third as much
+    fused, _ = _fusion(1e-4, 1e-4).fuse(enc, icp, q_scale=3.0)
+    np.testing.assert_allclose(fused[0], 0.25 * enc[0] + 0.75 * icp[0], atol=1e-12)
 
 
 def test_calibration_recovers_the_error_covariances():

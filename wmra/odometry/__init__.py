@@ -18,7 +18,6 @@ from .sensor import DepthCamera, Intrinsics, build_room, camera_mount
 from .square import (
     METHODS,
     MODES,
-    REGISTRATIONS,
     PipelineSteps,
     SquareConfig,
     SquareRun,
@@ -26,6 +25,14 @@ from .square import (
     estimate,
     evaluate,
     run_square,
+)
+from .tracker import (
+    REGISTRATIONS,
+    FusedPose,
+    ReferenceRegistrar,
+    RegistrationStep,
+    calibrate_fusion,
+    relative,
 )
 
 __all__ = [
@@ -36,14 +43,18 @@ __all__ = [
     "EncoderOdometry",
     "Frame",
     "FrameRegistration",
+    "FusedPose",
     "IncrementFusion",
     "Intrinsics",
     "PipelineSteps",
+    "ReferenceRegistrar",
     "RegistrationResult",
+    "RegistrationStep",
     "SquareConfig",
     "SquareRun",
     "WheelErrorModel",
     "build_room",
+    "calibrate_fusion",
     "calibration_config",
     "camera_increment",
     "camera_mount",
@@ -53,6 +64,7 @@ __all__ = [
     "increment_vector",
     "planar",
     "platform_increment",
+    "relative",
     "run_square",
     "se2",
 ]

@@ -23,11 +23,12 @@ from tqdm import tqdm
 
 from ..base import DiffDrive, EncoderOdometry, arc_increment
 from ..errors import InvalidValueError
-from .ekf import IncrementFusion, increment_vector
+from .ekf import IncrementFusion
 from .grid import OccupancyGrid
-from .icp import FrameRegistration, planar, se2
+from .icp import FrameRegistration, se2
 from .sensor import DepthCamera, Intrinsics, build_room, camera_mount
-from .square import SquareConfig, _command, _relative
+from .square import SquareConfig, _command
+from .tracker import FusedPose, ReferenceRegistrar, calibrate_fusion, vectors
 
 __all__ = ["ObstacleConfig", "calibrate_for", "obstacle_room", "run_obstacle"]
 
@@ -70,46 +71,38 @@ def obstacle_room(config: ObstacleConfig):
 
 
 class _IcpUpdated:
-    """Encoder odometry corrected every frame by keyframe ICP fused with the EKF."""
+    """Encoder odometry corrected every frame: keyframe ICP fused by the EKF."""
 
-    def __init__(self, reg: FrameRegistration, fusion: IncrementFusion, motion: SquareConfig):
-        self.reg, self.fusion, self.motion = reg, fusion, motion
-        self.pose = np.zeros(3)
-        self.ref = None
-
-    def update(self, depth: np.ndarray, enc_prev: np.ndarray, enc_now: np.ndarray) -> np.ndarray:
-        frame = self.reg.prepare(depth)
-        if self.ref is None:
-            self.ref, self.ref_enc, self.T_ref_last = frame, enc_now.copy(), np.eye(4)
-            return self.pose.copy()
-        enc_step = _relative(enc_prev, enc_now)
-        enc_from_ref = _relative(self.ref_enc, enc_now)
-        result = self.reg.register(frame, self.ref, enc_from_ref)
-        if result.accepted:
-            icp_step = np.linalg.inv(self.T_ref_last) @ result.T_P
-            self.T_ref_last = result.T_P
-        else:
-            icp_step = enc_step
-            self.T_ref_last = self.T_ref_last @ enc_step
-        fused, _ = self.fusion.fuse(
-            increment_vector(enc_step), increment_vector(icp_step) if result.accepted else None
+    def __init__(self, reg: FrameRegistration, fusion, growth, motion: SquareConfig):
+        self.registrar = ReferenceRegistrar(
+            reg, "keyframe", motion.keyframe_distance, motion.keyframe_angle
         )
-        self.pose = planar(se2(*self.pose) @ se2(fused[0], fused[1], fused[5]))
-        moved = planar(enc_from_ref)
-        m = self.motion
-        if (
-            not result.accepted
-            or np.hypot(*moved[:2]) > m.keyframe_distance
-            or abs(moved[2]) > m.keyframe_angle
-        ):
-            self.ref, self.ref_enc, self.T_ref_last = frame, enc_now.copy(), np.eye(4)
-        return self.pose.copy()
+        self.fused = FusedPose(fusion, growth, np.zeros(3))
+        self.k = 0
+
+    @property
+    def pose(self) -> np.ndarray:
+        return self.fused.pose.copy()
+
+    def update(self, depth: np.ndarray, enc_pose: np.ndarray) -> np.ndarray:
+        step = self.registrar.step(self.registrar.reg.prepare(depth), self.k, enc_pose)
+        self.k += 1
+        if step is not None:
+            rel_enc, rel_icp = vectors(step)
+            self.fused.update(
+                rel_enc, rel_icp if step.result.accepted else None, step.since, step.new_ref
+            )
+        return self.pose
 
 
 def run_obstacle(
-    config: ObstacleConfig, fusion: IncrementFusion | None, *, progress: bool = False
+    config: ObstacleConfig,
+    fusion: tuple[IncrementFusion, dict[str, tuple[float, float]]] | None,
+    *,
+    progress: bool = False,
 ) -> dict[str, Any]:
-    """One run; ICP-updated control if ``fusion`` is given, else encoder-only.
+    """One run; ICP-updated control if ``fusion`` (from :func:`calibrate_for`) is given,
+    else encoder-only.
 
     Returns a JSON-friendly document: the map's obstacle-placement error (mean distance
     between the obstacle's points placed with the estimated and with the true pose) [m],
@@ -126,7 +119,7 @@ def run_obstacle(
     map_cam = DepthCamera(mesh, intr, camera_mount(forward=0.1, height=1.3, pitch_down_deg=25.0))
     tracker = None
     if fusion is not None:
-        tracker = _IcpUpdated(FrameRegistration(intr, odo_cam.T_PK), fusion, m)
+        tracker = _IcpUpdated(FrameRegistration(intr, odo_cam.T_PK), *fusion, m)
     odometry = EncoderOdometry(drive)
     true_pose, wheel = np.zeros(3), np.zeros(2)
     lift = np.eye(4)
@@ -148,13 +141,12 @@ def run_obstacle(
         left, right = drive.wheel_rates(v, w)
         d = np.array([left, right]) * m.dt
         wheel += d
-        enc_prev = odometry.pose
         odometry.update(*drive.counts(wheel))
         dS, dphi = m.wheels.true_motion(drive, d[0], d[1], rng)
         dx, dy, _ = arc_increment(dS, dphi, true_pose[2])
         true_pose = true_pose + np.array([dx, dy, dphi])
         if tracker is not None:
-            tracker.update(odo_cam.render(se2(*true_pose) @ lift, rng), enc_prev, odometry.pose)
+            tracker.update(odo_cam.render(se2(*true_pose) @ lift, rng), odometry.pose)
         truths.append(true_pose.copy())
         estimates.append(control_pose())
         bar.update()
@@ -169,7 +161,7 @@ def run_obstacle(
         raise InvalidValueError("the obstacle run did not finish (controller stuck)")
 
     if tracker is not None:  # the first keyframe at the start
-        tracker.update(odo_cam.render(se2(*true_pose) @ lift, rng), odometry.pose, odometry.pose)
+        tracker.update(odo_cam.render(se2(*true_pose) @ lift, rng), odometry.pose)
     goal = np.asarray(config.goal, dtype=float)
     drive_to(None, math.atan2(goal[1], goal[0]))  # face the goal
     # map from one frame of the second camera, placed with the estimated pose
@@ -237,17 +229,13 @@ def _points(
     return cam @ T_world_K[:3, :3].T + T_world_K[:3, 3]
 
 
-def calibrate_for(config: ObstacleConfig, *, progress: bool = False) -> IncrementFusion:
-    """EKF covariances from a square calibration run at the experiment's settings."""
+def calibrate_for(
+    config: ObstacleConfig, *, progress: bool = False
+) -> tuple[IncrementFusion, dict[str, tuple[float, float]]]:
+    """The EKF (and its error growth) from a square calibration run at these settings."""
     from .square import calibration_config, run_square
 
     cal_cfg = replace(calibration_config(config.motion), side=1.0, loops=1)
     run = run_square(cal_cfg, modes=("offline",), registrations=("keyframe",), progress=progress)
-    cal = run.pipelines[("offline", "keyframe")].arrays()
-    return IncrementFusion.calibrate(
-        cal["encoder"],
-        cal["icp"],
-        cal["truth"],
-        cal["accepted"],
-        0.5 * config.motion.wheel_separation,
-    )
+    steps = run.pipelines[("offline", "keyframe")].arrays()
+    return calibrate_fusion(steps, 0.5 * config.motion.wheel_separation)

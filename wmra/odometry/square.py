@@ -28,10 +28,18 @@ from tqdm import tqdm
 
 from ..base import DiffDrive, EncoderOdometry, arc_increment
 from ..errors import InvalidValueError, choices
-from .ekf import IncrementFusion, increment_vector
+from .ekf import increment_vector
 from .encoder import WheelErrorModel
 from .icp import FrameRegistration, planar, se2
 from .sensor import DepthCamera, Intrinsics, build_room
+from .tracker import (
+    REGISTRATIONS,
+    FusedPose,
+    ReferenceRegistrar,
+    RegistrationStep,
+    calibrate_fusion,
+    relative,
+)
 
 __all__ = [
     "METHODS",
@@ -49,7 +57,6 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 MODES = ("offline", "online")
-REGISTRATIONS = ("keyframe", "consecutive")
 METHODS = ("encoder", "icp", "icp_optimised", "icp_updated")
 
 
@@ -135,6 +142,22 @@ class PipelineSteps:
     accepted: list[bool] = field(default_factory=list)
     reasons: list[str] = field(default_factory=list)
     seconds: list[float] = field(default_factory=list)
+
+    def record(self, step: RegistrationStep, k: int, truths: list[np.ndarray]) -> None:
+        """Append a registration of frame k (with the true poses for the calibration)."""
+        prev = self.frames[-1] if self.frames else 0
+        self.frames.append(k)
+        self.ref.append(step.ref_k)
+        self.since.append(step.since)
+        self.new_ref.append(step.new_ref)
+        self.rel_encoder.append(increment_vector(step.rel_enc))
+        self.rel_icp.append(increment_vector(step.rel_icp))
+        self.rel_truth.append(increment_vector(relative(truths[step.ref_k], truths[k])))
+        self.encoder.append(increment_vector(step.enc_step))
+        self.icp.append(increment_vector(step.inc))
+        self.truth.append(increment_vector(relative(truths[prev], truths[k])))
+        self.accepted.append(bool(step.result.accepted))
+        self.reasons.append(step.result.reason)
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The steps as arrays."""
@@ -272,7 +295,15 @@ def run_square(
         )
 
     pipelines = {(m, r): PipelineSteps() for m in modes for r in registrations}
-    state: dict[tuple[str, str], dict[str, Any]] = {k: {} for k in pipelines}
+    registrars = {
+        (m, r): ReferenceRegistrar(
+            offline if m == "offline" else relaxed,
+            r,
+            config.keyframe_distance,
+            config.keyframe_angle,
+        )
+        for m, r in pipelines
+    }
     odometry = EncoderOdometry(drive)
     true_pose = np.zeros(3)
     wheel = np.zeros(2)  # true wheel angles [rad]
@@ -294,17 +325,14 @@ def run_square(
             reg = offline if mode == "offline" else relaxed
             if mode not in prepared:
                 prepared[mode] = reg.prepare(frame_depth)
-            frame = prepared[mode]
-            st = state[(mode, reg_kind)]
-            if "ref" in st:
-                t0 = time.perf_counter()
-                _register_step(reg, st, steps, frame, k, odos, truths, reg_kind, config)
+            t0 = time.perf_counter()
+            step = registrars[(mode, reg_kind)].step(prepared[mode], k, odos[k])
+            if step is not None:
                 dt_reg = time.perf_counter() - t0
+                steps.record(step, k, truths)
                 steps.seconds.append(dt_reg)
                 if mode == "offline":
                     icp_time.append(dt_reg)
-            else:
-                st.update(ref=frame, ref_k=k, last_k=k, T_ref_last=np.eye(4))
         bar.update()
         # control from the believed pose
         goal = corners[goal_i] if goal_i < len(corners) else None
@@ -344,76 +372,6 @@ def _lift(config: SquareConfig) -> np.ndarray:
     return T
 
 
-def _relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Planar increment from pose a to pose b, as a 4 × 4 in a's frame."""
-    return np.linalg.inv(se2(*a)) @ se2(*b)
-
-
-def _register_step(reg, st, steps, frame, k, odos, truths, kind, config) -> None:
-    last_k, ref_k = st["last_k"], st["ref_k"]
-    enc_step = _relative(odos[last_k], odos[k])
-    true_step = _relative(truths[last_k], truths[k])
-    enc_from_ref = _relative(odos[ref_k], odos[k])
-    result = reg.register(frame, st["ref"], enc_from_ref)
-    if kind == "consecutive":
-        inc = rel_icp = result.T_P
-        new_ref = True
-    else:
-        if result.accepted:
-            inc = np.linalg.inv(st["T_ref_last"]) @ result.T_P
-            rel_icp = result.T_P
-        else:
-            inc = enc_step
-            rel_icp = st["T_ref_last"] @ enc_step
-        moved = planar(enc_from_ref)
-        new_ref = bool(
-            not result.accepted
-            or np.hypot(*moved[:2]) > config.keyframe_distance
-            or abs(moved[2]) > config.keyframe_angle
-        )
-        st["T_ref_last"] = np.eye(4) if new_ref else rel_icp
-    steps.frames.append(k)
-    steps.ref.append(ref_k)
-    steps.since.append(len([f for f in steps.frames if f > ref_k]))
-    steps.new_ref.append(new_ref)
-    steps.rel_encoder.append(increment_vector(enc_from_ref))
-    steps.rel_icp.append(increment_vector(rel_icp))
-    steps.rel_truth.append(increment_vector(_relative(truths[ref_k], truths[k])))
-    if new_ref:
-        st.update(ref=frame, ref_k=k)
-    st["last_k"] = k
-    steps.encoder.append(increment_vector(enc_step))
-    steps.icp.append(increment_vector(inc))
-    steps.truth.append(increment_vector(true_step))
-    steps.accepted.append(bool(result.accepted))
-    steps.reasons.append(result.reason)
-
-
-def _q_growth(
-    fusion: IncrementFusion, rel_enc: np.ndarray, rel_true: np.ndarray, since: np.ndarray
-) -> dict[str, tuple[float, float]]:
-    """How the encoder's error over n steps grows: Q(n) = Q_step (α n + β n²), per class.
-
-    Random per-step errors grow like n, systematic ones (a wheelbase error) like n²; the
-    calibration run's errors against the registration reference decide the mix (least
-    squares on the normalised squared error eᵀ Q_step⁻¹ e / 3 of Δx, Δy, Δyaw).
-    """
-    from .ekf import PLANAR
-
-    out = {}
-    for c in IncrementFusion.CLASSES:
-        sel = np.array([fusion.motion_class(e) == c for e in rel_enc])
-        n = since[sel].astype(float)
-        e = (rel_enc[sel] - rel_true[sel])[:, PLANAR]
-        Qi = np.linalg.inv(fusion.Q[c][np.ix_(PLANAR, PLANAR)])
-        r = np.einsum("ij,jk,ik->i", e, Qi, e) / len(PLANAR)
-        A = np.column_stack([n, n * n])
-        coef = np.linalg.lstsq(A, r, rcond=None)[0] if len(n) >= 2 else np.array([1.0, 0.0])
-        a, b = (max(0.0, float(v)) for v in coef)
-        out[c] = (a, b) if a + b > 0 else (1.0, 0.0)
-    return out
-
-
 def _rpe(truth: np.ndarray, est: np.ndarray, delta: int) -> float:
     """RMSE of the translational relative pose error over ``delta`` frames [m].
 
@@ -424,8 +382,8 @@ def _rpe(truth: np.ndarray, est: np.ndarray, delta: int) -> float:
         return 0.0
     errs = []
     for i in range(len(truth) - delta):
-        rel_true = _relative(truth[i], truth[i + delta])
-        rel_est = _relative(est[i], est[i + delta])
+        rel_true = relative(truth[i], truth[i + delta])
+        rel_est = relative(est[i], est[i + delta])
         errs.append(np.linalg.norm((np.linalg.inv(rel_true) @ rel_est)[:2, 3]))
     return float(np.sqrt(np.mean(np.square(errs))))
 
@@ -470,33 +428,18 @@ def estimate(
             f"pipeline {mode}/{registration} was not recorded; recorded: "
             f"{choices(['/'.join(k) for k in run.pipelines])}"
         )
-    cal = calibration.pipelines[key].arrays()
-    half_base = 0.5 * run.config.wheel_separation
-    # Q per step from the encoder's step errors; R from ICP's errors against its reference
-    # frame (keyframe registrations do not accumulate error within a keyframe, so their
-    # per-step differences are not the measurement the filter sees)
-    per_step = IncrementFusion.calibrate(
-        cal["encoder"], cal["icp"], cal["truth"], cal["accepted"], half_base, bias=bias
+    fusion, growth = calibrate_fusion(
+        calibration.pipelines[key].arrays(), 0.5 * run.config.wheel_separation, bias
     )
-    relative = IncrementFusion.calibrate(
-        cal["rel_encoder"], cal["rel_icp"], cal["rel_truth"], cal["accepted"], half_base
-    )
-    fusion = IncrementFusion(per_step.Q, relative.R, half_base, per_step.M)
-    growth = _q_growth(fusion, cal["rel_encoder"], cal["rel_truth"], cal["since"])
     steps = run.pipelines[key].arrays()
     frames = np.concatenate([[0], steps["frames"]])
+    fused = FusedPose(fusion, growth, run.truth[0])
     opt = [run.truth[0].copy()]
-    T_ref = se2(*run.truth[0])
     for enc, icp, ok, n, new in zip(
         steps["rel_encoder"], steps["rel_icp"], steps["accepted"], steps["since"],
         steps["new_ref"], strict=True,
     ):  # fmt: skip
-        a, b = growth[fusion.motion_class(enc)]
-        fused, _ = fusion.fuse(enc, icp if ok else None, q_scale=a * n + b * n * n)
-        T_k = T_ref @ se2(fused[0], fused[1], fused[5])  # planar: Δz, roll, pitch dropped
-        opt.append(planar(T_k))
-        if new:
-            T_ref = T_k
+        opt.append(fused.update(enc, icp if ok else None, n, new))
     start = run.truth[0]
     at_frames = {
         "icp": _chain(start, steps["icp"]),
@@ -513,7 +456,7 @@ def estimate(
             while j + 1 < len(frames) and frames[j + 1] + delay <= k:
                 j += 1
             base = est_at_frames[j]
-            T = se2(*base) @ _relative(run.encoder[frames[j]], run.encoder[k])
+            T = se2(*base) @ relative(run.encoder[frames[j]], run.encoder[k])
             out[k] = planar(T)
         return out
 
