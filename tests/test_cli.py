@@ -140,3 +140,22 @@ def test_closed_pipe_is_not_a_traceback():
     proc.stdout.close()
     _, err = proc.communicate(timeout=60)
     assert b"Traceback" not in err
+
+
+def test_odometry_square_json_document(capsys, tmp_path):
+    pytest.importorskip("open3d")
+    plot = tmp_path / "square.png"
+    code, out, _ = run(
+        capsys, "odometry", "square", "--loops", "1", "--side", "0.4", "--rate", "5",
+        "--resolution", "0.5", "--quiet", "--json", "-", "--plot", str(plot),
+    )  # fmt: skip
+    assert code == 0
+    doc = json.loads(out)
+    assert set(doc) >= {"distance_m", "rotation_deg", "frames", "icp_rate_hz", "methods"}
+    assert set(doc["methods"]) == {"encoder", "icp", "icp_optimised", "icp_updated"}
+    keys = {"final_pos_err_m", "final_pos_err_pct", "max_pos_err_m", "final_heading_err_deg",
+            "heading_err_pct", "ape_rmse_m"}  # fmt: skip
+    for m in doc["methods"].values():
+        assert set(m) >= keys
+    assert doc["distance_m"] == pytest.approx(1.6, abs=0.1) and doc["icp_rate_hz"] == 5.0
+    assert plot.stat().st_size > 20_000

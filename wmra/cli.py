@@ -347,7 +347,12 @@ def _build_parser() -> argparse.ArgumentParser:
     sq.add_argument("--loops", type=int, default=5, help="loops of the square (default 5)")
     sq.add_argument("--side", type=float, default=2.0, help="side [m] (default 2)")
     sq.add_argument("--mode", choices=("offline", "online", "both"), default="offline")
-    sq.add_argument("--registration", choices=("keyframe", "consecutive", "both"), default="both")
+    sq.add_argument(
+        "--registration",
+        choices=("keyframe", "consecutive", "both"),
+        default="keyframe",
+        help="against keyframes or each previous frame ('both': a list of documents)",
+    )
     sq.add_argument("--rate", type=float, default=30.0, help="camera and control rate [Hz]")
     sq.add_argument("--resolution", type=float, default=1.0, help="1: 640x480, 0.5: 320x240")
     sq.add_argument("--seed", type=int, default=0)
