@@ -97,7 +97,7 @@ def room():
 def test_depth_of_a_wall_and_its_noise(room):
     bare = build_room(furniture=False)
     T_PK = np.eye(4)
-    T_PK[:3, :3] = camera_mount(pitch_down_deg=0.0)[:3, :3]  # level, at the platform origin
+    T_PK[:3, :3] = camera_mount(pitch_down=0.0)[:3, :3]  # level, at the platform origin
     T_PK[2, 3] = 1.0
     clean = DepthCamera(bare, T_PK=T_PK, noise=False)
     # facing +x from x = 1.5: the east wall (x = 3.5) is 2.0 m ahead

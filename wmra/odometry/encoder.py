@@ -21,10 +21,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..base import DiffDrive, EncoderOdometry
+from ..base import DiffDrive, EncoderOdometry, arc_increment
 from ..errors import InvalidValueError
 
-__all__ = ["EncoderOdometry", "WheelErrorModel"]
+__all__ = ["EncoderOdometry", "SimulatedDrive", "WheelErrorModel"]
 
 
 @dataclass(frozen=True)
@@ -78,3 +78,38 @@ class WheelErrorModel:
             left *= 1.0 + eps[0]
             right *= 1.0 + eps[1]
         return 0.5 * (left + right), (right - left) / (drive.wheel_separation * self.eb)
+
+
+class SimulatedDrive:
+    """A differential drive commanded in (v, ω): true motion, encoder counts, odometry.
+
+    The commanded wheel rates turn the wheels; the encoders count that rotation and the
+    odometry integrates the counts with the nominal geometry, while the true pose moves
+    by the real geometry of ``wheels`` (and its slip).
+
+    Args:
+        drive: Nominal geometry and encoder resolution.
+        wheels: The real wheels' errors.
+        rng: Random generator of the slip.
+    """
+
+    def __init__(self, drive: DiffDrive, wheels: WheelErrorModel, rng: np.random.Generator) -> None:
+        self.drive, self.wheels, self.rng = drive, wheels, rng
+        self.odometry = EncoderOdometry(drive)
+        self.true_pose = np.zeros(3)
+        self._wheel = np.zeros(2)
+
+    @property
+    def pose(self) -> np.ndarray:
+        """The encoder odometry's pose (x, y, φ) [m, m, rad]."""
+        return self.odometry.pose
+
+    def step(self, v: float, w: float, dt: float) -> None:
+        """Drive at speed v [m/s] and turn rate ω [rad/s] for dt [s]."""
+        left, right = self.drive.wheel_rates(v, w)
+        d = np.array([left, right]) * dt
+        self._wheel += d
+        self.odometry.update(*self.drive.counts(self._wheel))
+        dS, dphi = self.wheels.true_motion(self.drive, d[0], d[1], self.rng)
+        dx, dy, _ = arc_increment(dS, dphi, self.true_pose[2])
+        self.true_pose = self.true_pose + np.array([dx, dy, dphi])

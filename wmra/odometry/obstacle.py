@@ -21,9 +21,10 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from ..base import DiffDrive, EncoderOdometry, arc_increment
+from ..base import DiffDrive
 from ..errors import InvalidValueError
 from .ekf import IncrementFusion
+from .encoder import SimulatedDrive
 from .grid import OccupancyGrid
 from .icp import FrameRegistration, se2
 from .sensor import DepthCamera, Intrinsics, build_room, camera_mount
@@ -116,19 +117,20 @@ def run_obstacle(
     mesh = obstacle_room(config)
     intr = Intrinsics().scaled(m.resolution)
     odo_cam = DepthCamera(mesh, intr)
-    map_cam = DepthCamera(mesh, intr, camera_mount(forward=0.1, height=1.3, pitch_down_deg=25.0))
+    map_cam = DepthCamera(
+        mesh, intr, camera_mount(forward=0.1, height=1.3, pitch_down=math.radians(25.0))
+    )
     tracker = None
     if fusion is not None:
         tracker = _IcpUpdated(FrameRegistration(intr, odo_cam.T_PK), *fusion, m)
-    odometry = EncoderOdometry(drive)
-    true_pose, wheel = np.zeros(3), np.zeros(2)
+    robot = SimulatedDrive(drive, m.wheels, rng)
     lift = np.eye(4)
     lift[2, 3] = m.wheel_radius
 
     def control_pose() -> np.ndarray:
-        return odometry.pose if tracker is None else tracker.pose
+        return robot.pose if tracker is None else tracker.pose
 
-    truths, estimates = [true_pose.copy()], [np.zeros(3)]
+    truths, estimates = [robot.true_pose.copy()], [np.zeros(3)]
     bar = tqdm(
         desc="obstacle " + ("icp" if tracker else "encoder"),
         unit="frame",
@@ -137,17 +139,10 @@ def run_obstacle(
     )
 
     def tick(v: float, w: float) -> None:
-        nonlocal true_pose, wheel
-        left, right = drive.wheel_rates(v, w)
-        d = np.array([left, right]) * m.dt
-        wheel += d
-        odometry.update(*drive.counts(wheel))
-        dS, dphi = m.wheels.true_motion(drive, d[0], d[1], rng)
-        dx, dy, _ = arc_increment(dS, dphi, true_pose[2])
-        true_pose = true_pose + np.array([dx, dy, dphi])
+        robot.step(v, w, m.dt)
         if tracker is not None:
-            tracker.update(odo_cam.render(se2(*true_pose) @ lift, rng), odometry.pose)
-        truths.append(true_pose.copy())
+            tracker.update(odo_cam.render(se2(*robot.true_pose) @ lift, rng), robot.pose)
+        truths.append(robot.true_pose.copy())
         estimates.append(control_pose())
         bar.update()
 
@@ -161,10 +156,11 @@ def run_obstacle(
         raise InvalidValueError("the obstacle run did not finish (controller stuck)")
 
     if tracker is not None:  # the first keyframe at the start
-        tracker.update(odo_cam.render(se2(*true_pose) @ lift, rng), odometry.pose)
+        tracker.update(odo_cam.render(se2(*robot.true_pose) @ lift, rng), robot.pose)
     goal = np.asarray(config.goal, dtype=float)
     drive_to(None, math.atan2(goal[1], goal[0]))  # face the goal
     # map from one frame of the second camera, placed with the estimated pose
+    true_pose = robot.true_pose
     depth = map_cam.render(se2(*true_pose) @ lift, rng)
     grid = OccupancyGrid((-4.0, -2.0), (6.0, 6.0), config.grid_resolution)
     est = _points(depth, intr, se2(*control_pose()) @ lift @ map_cam.T_PK)

@@ -69,17 +69,17 @@ class Intrinsics:
 
 
 def camera_mount(
-    forward: float = 0.25, height: float = 0.9, pitch_down_deg: float = 15.0
+    forward: float = 0.25, height: float = 0.9, pitch_down: float = math.radians(15.0)
 ) -> np.ndarray:
     """T_PK: the camera frame in the platform frame (4 × 4).
 
     Args:
         forward: Camera ahead of the axle [m].
         height: Camera above the platform frame P [m] (P is at axle height).
-        pitch_down_deg: Downward pitch [deg].
+        pitch_down: Downward pitch [rad].
     """
     base = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-    t = math.radians(-pitch_down_deg)
+    t = -pitch_down
     rx = np.array([[1, 0, 0], [0, math.cos(t), -math.sin(t)], [0, math.sin(t), math.cos(t)]])
     T = np.eye(4)
     T[:3, :3] = base @ rx

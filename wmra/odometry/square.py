@@ -26,10 +26,10 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from ..base import DiffDrive, EncoderOdometry, arc_increment
+from ..base import DiffDrive
 from ..errors import InvalidValueError, choices
 from .ekf import increment_vector
-from .encoder import WheelErrorModel
+from .encoder import SimulatedDrive, WheelErrorModel
 from .icp import FrameRegistration, planar, se2
 from .sensor import DepthCamera, Intrinsics, build_room
 from .tracker import (
@@ -304,9 +304,7 @@ def run_square(
         )
         for m, r in pipelines
     }
-    odometry = EncoderOdometry(drive)
-    true_pose = np.zeros(3)
-    wheel = np.zeros(2)  # true wheel angles [rad]
+    robot = SimulatedDrive(drive, config.wheels, rng)
     corners = _corners(config)
     goal_i, phase = 0, "translate"
     times, truths, odos = [], [], []
@@ -314,10 +312,10 @@ def run_square(
     bar = tqdm(desc="square", unit="frame", disable=not progress, leave=False)
     k = 0
     while True:
-        frame_depth = camera.render(se2(*true_pose) @ _lift(config), rng)
+        frame_depth = camera.render(se2(*robot.true_pose) @ _lift(config), rng)
         times.append(k * config.dt)
-        truths.append(true_pose.copy())
-        odos.append(odometry.pose)
+        truths.append(robot.true_pose.copy())
+        odos.append(robot.pose)
         prepared: dict[str, Any] = {}
         for (mode, reg_kind), steps in pipelines.items():
             if mode == "online" and k % online_stride != 0:
@@ -336,21 +334,15 @@ def run_square(
         bar.update()
         # control from the believed pose
         goal = corners[goal_i] if goal_i < len(corners) else None
-        v, w, phase = _command(config, odometry.pose, goal, 0.0, phase)
+        v, w, phase = _command(config, robot.pose, goal, 0.0, phase)
         if phase == "arrived":
             goal_i += 1
             phase = "rotate"
             goal = corners[goal_i] if goal_i < len(corners) else None
-            v, w, phase = _command(config, odometry.pose, goal, 0.0, phase)
+            v, w, phase = _command(config, robot.pose, goal, 0.0, phase)
         if phase == "done":
             break
-        left, right = drive.wheel_rates(v, w)
-        d = np.array([left, right]) * config.dt
-        wheel += d
-        odometry.update(*drive.counts(wheel))
-        dS, dphi = config.wheels.true_motion(drive, d[0], d[1], rng)
-        dx, dy, _ = arc_increment(dS, dphi, true_pose[2])
-        true_pose = true_pose + np.array([dx, dy, dphi])
+        robot.step(v, w, config.dt)
         k += 1
         if k > 100_000:
             raise InvalidValueError("the square run did not finish (controller stuck)")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .plots import _pyplot
+from .plots import _pyplot, _save
 
 __all__ = ["plot_obstacle", "plot_square"]
 
@@ -39,7 +39,6 @@ def plot_square(
         title: Figure title.
     """
     plt = _pyplot()
-    path = Path(path)
     fig, axes = plt.subplots(1, 3, figsize=(18, 5.5))
     c, ls, label = _STYLE["truth"]
     axes[0].plot(truth[:, 0], truth[:, 1], color=c, ls=ls, label=label)
@@ -57,12 +56,7 @@ def plot_square(
     for ax in axes:
         ax.legend(fontsize=8)
     fig.suptitle(title)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    logger.info("plot written to %s", path)
-    return path
+    return _save(fig, path)
 
 
 def plot_obstacle(
@@ -74,7 +68,6 @@ def plot_obstacle(
 ) -> Path:
     """Map, plan and paths of the obstacle runs, one panel per control mode."""
     plt = _pyplot()
-    path = Path(path)
     fig, axes = plt.subplots(1, len(runs), figsize=(7 * len(runs), 6.5), squeeze=False)
     for ax, run in zip(axes[0], runs, strict=True):
         grid = run["grid"]
@@ -105,9 +98,4 @@ def plot_obstacle(
         )
         ax.set_aspect("equal")
         ax.legend(fontsize=8, loc="lower left")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    logger.info("plot written to %s", path)
-    return path
+    return _save(fig, path)

@@ -32,6 +32,17 @@ def _pyplot() -> Any:
     return plt
 
 
+def _save(fig: Any, path: str | Path) -> Path:
+    """Lay out, write as PNG and close a figure."""
+    path = Path(path)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    _pyplot().close(fig)
+    logger.info("plot written to %s", path)
+    return path
+
+
 def _frames(
     ax: Any, pos: np.ndarray, rot: np.ndarray, idx: np.ndarray, plane: tuple[int, int], size: float
 ) -> None:
@@ -87,7 +98,6 @@ def plot_run(log: RunLog, path: str | Path, frames: int = 12) -> Path:
         frames: Number of frames drawn along the paths.
     """
     plt = _pyplot()
-    path = Path(path)
     n = int(log.meta["n"])
     x = log["progress"]
     idx = np.unique(np.linspace(0, log.rows - 1, max(2, frames)).astype(int))
@@ -162,12 +172,7 @@ def plot_run(log: RunLog, path: str | Path, frames: int = 12) -> Path:
     )
     ax.legend(fontsize=7, ncol=2)
     fig.suptitle(_title(log))
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    logger.info("plot written to %s", path)
-    return path
+    return _save(fig, path)
 
 
 def plot_variants(logs: Sequence[RunLog], path: str | Path, measure: str = "arm") -> Path:
@@ -183,7 +188,6 @@ def plot_variants(logs: Sequence[RunLog], path: str | Path, measure: str = "arm"
     if not logs:
         raise InvalidValueError("plot_variants needs at least one log")
     plt = _pyplot()
-    path = Path(path)
     fig, axes = plt.subplots(1, 3, figsize=(18, 5))
     for log in logs:
         label = log.meta.get("variant") or "run"
@@ -200,9 +204,4 @@ def plot_variants(logs: Sequence[RunLog], path: str | Path, measure: str = "arm"
     for ax in axes:
         ax.legend(fontsize=8)
     fig.suptitle(str(logs[0].meta.get("scenario", "")))
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    logger.info("plot written to %s", path)
-    return path
+    return _save(fig, path)
