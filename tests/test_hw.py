@@ -1,0 +1,138 @@
+"""The Galil client against the emulator: framing, errors, timeouts, the jog hazard."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from wmra.errors import InvalidValueError
+from wmra.hw import GalilClient, GalilCommandError, GalilEmulator, LinkBrokenError
+
+
+@pytest.fixture
+def emu():
+    with GalilEmulator(axes=8, lag=0.005) as e:
+        yield e
+
+
+@pytest.fixture
+def client(emu):
+    c = GalilClient(emu.host, emu.port, timeout=0.3)
+    yield c
+    c.close()
+
+
+def _wait_until(predicate, timeout=1.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.005)
+    return predicate()
+
+
+def test_framing_plain_data_compound_and_split(emu, client):
+    assert client.command("WH") == ["IHA"]  # data, then CR LF and ':'
+    assert client.command("SH A") == [""]  # just ':'
+    assert client.command("DP 100,-5;TP AB") == ["", "100, -5"]  # one ':' per part
+    emu.faults.split = True  # every byte in its own TCP segment
+    assert client.tell_position("AB") == {"A": 100, "B": -5}
+    emu.faults.split = False
+    emu.faults.unsolicited = True  # high-bit bytes (CW1) before the reply are dropped
+    assert client.tell_position("A") == {"A": 100}
+    assert emu.log[-1] == "TP A"
+
+
+def test_rejected_command_carries_tc1_text(emu, client):
+    with pytest.raises(GalilCommandError, match="TC 1: Unrecognized command") as info:
+        client.command("bg A")  # case-sensitive
+    assert info.value.code == 1 and info.value.command == "bg A"
+    emu.faults.force_error["JG"] = 7
+    with pytest.raises(GalilCommandError, match="TC 7: Command not valid while running"):
+        client.jog({"A": 10})
+    # the rejected part of a compound line is named; the link stays usable
+    emu.faults.force_error.clear()
+    with pytest.raises(GalilCommandError) as info:
+        client.command("SH A;XQ;TP A")
+    assert info.value.command == "XQ"
+    assert client.broken is None and client.tell_position("A") == {"A": 0}
+
+
+def test_range_and_line_checks_send_nothing(emu, client):
+    sent = client.commands_sent
+    with pytest.raises(InvalidValueError, match=r"JG A=30000000 out of range"):
+        client.jog({"A": 30_000_000})
+    with pytest.raises(InvalidValueError, match="an integer is needed"):
+        client.jog({"A": 1.5})
+    with pytest.raises(InvalidValueError, match="an integer is needed"):
+        client.jog({"A": True})
+    with pytest.raises(InvalidValueError, match="each once, from 'A', 'B'"):
+        client.begin("AZ")
+    with pytest.raises(InvalidValueError, match="exceeds the controller's 80"):
+        client.command("MG " + "1" * 80)
+    with pytest.raises(InvalidValueError, match="CR or LF"):
+        client.command("ST\rBG A")
+    assert client.commands_sent == sent and emu.log == []
+
+
+def test_timeout_breaks_the_link_and_the_stop_goes_on_a_fresh_socket(emu, client):
+    client.jog({"A": 5000})
+    client.begin("A")
+    assert _wait_until(lambda: emu.speeds()["A"] > 4900)
+    emu.faults.frozen = True  # the controller stops answering
+    t0 = time.monotonic()
+    with pytest.raises(LinkBrokenError, match="timeout"):
+        client.tell_position("A")
+    assert 0.25 < time.monotonic() - t0 < 1.0
+    assert client.broken is not None
+    sent = client.commands_sent
+    with pytest.raises(LinkBrokenError, match="reopen"):
+        client.jog({"A": 0})  # never sent on a broken link
+    assert client.commands_sent == sent
+    assert emu.speeds()["A"] > 4900  # still jogging: the hazard
+    client.emergency_stop()
+    assert emu.log[-1] == "ST"
+    assert _wait_until(lambda: abs(emu.speeds()["A"]) < 1.0)
+
+
+def test_garbled_reply_breaks_the_link(emu, client):
+    emu.faults.garble = 1
+    with pytest.raises(LinkBrokenError, match="garbled"):
+        client.tell_position("A")
+    client.reopen()  # explicit; nothing moves by itself
+    assert client.tell_position("A") == {"A": 0}
+
+
+def test_dropped_link_leaves_the_axis_jogging_until_a_stop(emu, client):
+    client.jog({"B": -3000})
+    client.begin("B")
+    emu.faults.drop_after = len(emu.log)  # the next command kills the connection
+    with pytest.raises(LinkBrokenError):
+        client.tell_position("B")
+    time.sleep(0.1)
+    assert emu.speeds()["B"] == pytest.approx(-3000, abs=5)  # keeps jogging
+    emu.faults.drop_after = None
+    client.reopen()
+    assert emu.speeds()["B"] == pytest.approx(-3000, abs=5)  # reopening resumes nothing new
+    client.stop("B")
+    assert _wait_until(lambda: abs(emu.speeds()["B"]) < 1.0)
+
+
+def test_emulator_ramps_at_ac_and_dc(emu, client):
+    client.acceleration({"C": 20_000})
+    client.deceleration({"C": 40_000})
+    client.jog({"C": 2000})
+    client.begin("C")
+    time.sleep(0.05)  # the 0.1 s ramp to 2000 counts/s is half done
+    assert 500 < emu.speeds()["C"] < 1500
+    assert _wait_until(lambda: emu.speeds()["C"] > 1990)
+    client.stop("C")
+    time.sleep(0.025)  # 0.05 s ramp down
+    assert 100 < emu.speeds()["C"] < 1700
+    assert _wait_until(lambda: abs(emu.speeds()["C"]) < 1.0)
+    counts = client.tell_position("C")["C"]
+    assert isinstance(counts, int) and counts > 0
+    client.motor_off("C")
+    with pytest.raises(GalilCommandError, match="TC 20"):
+        client.begin("C")  # begin with the motor off

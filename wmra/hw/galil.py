@@ -1,0 +1,289 @@
+"""A client for Galil motion controllers' Ethernet ASCII protocol (no vendor library).
+
+Protocol (notes/galil.md): TCP port 23; commands end in CR, several per line separated
+by ';'; each part is answered by ':' (success, possibly after data and CR LF) or '?'
+(rejected), so a line of k parts waits for k terminators, whatever TCP does to the
+bytes. After '?' the client asks ``TC1`` for the error code and text. Unsolicited bytes
+with the high bit set (``CW1``) are dropped. Lines are limited to ``line_limit``
+characters.
+
+Safety: one command in flight; every exchange has a timeout; a timeout, a lost link or a
+garbled reply marks the client *broken* — every later call raises
+:class:`LinkBrokenError` until :meth:`reopen` — and nothing resumes motion by itself.
+:meth:`emergency_stop` sends ``ST`` on a fresh socket, for when the link is broken.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import socket
+import time
+from collections.abc import Iterable, Mapping, Sequence
+
+from ..errors import InvalidValueError, choices
+from .errors import GalilCommandError, LinkBrokenError
+
+__all__ = ["AXES", "LIMITS", "GalilClient"]
+
+logger = logging.getLogger(__name__)
+
+AXES = "ABCDEFGH"
+#: integer ranges of the typed calls (DMC-40x0 / 21x3 manuals) [counts/s, counts/s²]
+LIMITS = {
+    "JG": (-22_000_000, 22_000_000),
+    "SP": (0, 22_000_000),
+    "AC": (1024, 67_107_840),
+    "DC": (1024, 67_107_840),
+    "DP": (-2_147_483_648, 2_147_483_647),
+}
+_TC = re.compile(r"^\s*(\d+)\s*(.*)$")
+
+
+def _check_axes(axes: Iterable[str]) -> str:
+    axes = "".join(axes)
+    bad = [a for a in axes if a not in AXES]
+    if bad or not axes or len(set(axes)) != len(axes):
+        raise InvalidValueError(f"axes {axes!r}: each once, from {choices(AXES)}")
+    return axes
+
+
+class GalilClient:
+    """One connection to one controller.
+
+    Args:
+        host: Controller address.
+        port: TCP port (23).
+        timeout: Seconds allowed for each exchange.
+        line_limit: Longest command line accepted by the controller [characters].
+        connect: Open the connection now.
+    """
+
+    def __init__(
+        self,
+        host: str,
+        port: int = 23,
+        *,
+        timeout: float = 1.0,
+        line_limit: int = 80,
+        connect: bool = True,
+    ) -> None:
+        self.host, self.port = host, int(port)
+        self.timeout, self.line_limit = float(timeout), int(line_limit)
+        self._sock: socket.socket | None = None
+        self._buf = b""
+        self.broken: str | None = None
+        self.commands_sent = 0
+        if connect:
+            self.reopen()
+
+    # -- connection ---------------------------------------------------------------------
+    def reopen(self) -> None:
+        """(Re)connect; clears the broken state. Motion is not resumed."""
+        self.close()
+        try:
+            self._sock = socket.create_connection((self.host, self.port), timeout=self.timeout)
+        except OSError as exc:
+            self.broken = f"cannot connect to {self.host}:{self.port}: {exc}"
+            raise LinkBrokenError(self.broken) from exc
+        self._sock.settimeout(self.timeout)
+        self._buf = b""
+        self.broken = None
+
+    def close(self) -> None:
+        """Close the socket (motion on the controller is not touched)."""
+        if self._sock is not None:
+            try:
+                self._sock.close()
+            finally:
+                self._sock = None
+
+    def __enter__(self) -> GalilClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _break(self, why: str) -> LinkBrokenError:
+        self.broken = why
+        logger.error("galil %s:%d broken: %s", self.host, self.port, why)
+        self.close()
+        return LinkBrokenError(f"link to {self.host}:{self.port} broken: {why}")
+
+    # -- exchanges ----------------------------------------------------------------------
+    def command(self, line: str) -> list[str]:
+        """Send one line (';'-separated parts); the data of each part.
+
+        Raises:
+            GalilCommandError: A part was rejected ('?'), with its TC1 code and text.
+            LinkBrokenError: Timeout, lost link, garbled reply, or already broken.
+            InvalidValueError: Line too long or containing CR/LF.
+        """
+        if self.broken is not None:
+            raise LinkBrokenError(
+                f"link to {self.host}:{self.port} is broken ({self.broken}); reopen() first"
+            )
+        if "\r" in line or "\n" in line:
+            raise InvalidValueError("a Galil command line must not contain CR or LF")
+        if len(line) > self.line_limit:
+            raise InvalidValueError(
+                f"command line of {len(line)} characters exceeds the controller's {self.line_limit}"
+            )
+        parts = line.split(";")
+        replies = self._exchange(line, len(parts))
+        for part, (ok, _) in zip(parts, replies, strict=True):
+            if not ok:
+                code, text = self._tc1()
+                raise GalilCommandError(part, code, text)
+        return [data for _, data in replies]
+
+    def _exchange(self, line: str, terminators: int) -> list[tuple[bool, str]]:
+        if self._sock is None:
+            raise self._break("not connected")
+        try:
+            self._sock.sendall(line.encode("ascii") + b"\r")
+        except (OSError, UnicodeEncodeError) as exc:
+            raise self._break(f"send failed: {exc}") from exc
+        self.commands_sent += 1
+        deadline = time.monotonic() + self.timeout
+        out: list[tuple[bool, str]] = []
+        while len(out) < terminators:
+            reply = self._next_reply(deadline)
+            out.append(reply)
+        return out
+
+    def _next_reply(self, deadline: float) -> tuple[bool, str]:
+        """One part's reply: (True, data) for ':' or (False, '') for '?'."""
+        while True:
+            buf = self._buf
+            if buf[:1] == b"?":
+                self._buf = buf[1:]
+                return False, ""
+            if buf[:1] == b":":
+                self._buf = buf[1:]
+                return True, ""
+            end = buf.find(b"\r\n:")
+            if end >= 0:
+                data = buf[:end]
+                self._buf = buf[end + 3 :]
+                try:
+                    return True, data.decode("ascii").strip()
+                except UnicodeDecodeError:
+                    raise self._break(f"garbled reply {data!r}") from None
+            if len(buf) > 4096 or any(c < 0x20 and c not in (0x0A, 0x0D) for c in buf):
+                raise self._break(f"garbled reply {buf[:40]!r}")
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise self._break(f"timeout after {self.timeout:.3g} s waiting for a reply")
+            try:
+                self._sock.settimeout(remaining)
+                chunk = self._sock.recv(4096)
+            except TimeoutError:
+                raise self._break(
+                    f"timeout after {self.timeout:.3g} s waiting for a reply"
+                ) from None
+            except OSError as exc:
+                raise self._break(f"receive failed: {exc}") from exc
+            if not chunk:
+                raise self._break("connection closed by the controller")
+            self._buf += bytes(b for b in chunk if b < 0x80)  # drop unsolicited (CW1) bytes
+
+    def _tc1(self) -> tuple[int | None, str]:
+        try:
+            (data,) = [d for _, d in self._exchange("TC1", 1)]
+        except LinkBrokenError:
+            raise
+        m = _TC.match(data)
+        return (int(m.group(1)), m.group(2).strip()) if m else (None, data)
+
+    # -- typed calls --------------------------------------------------------------------
+    @staticmethod
+    def _values(name: str, values: Mapping[str, int]) -> str:
+        lo, hi = LIMITS[name]
+        axes = _check_axes(values)
+        out = []
+        for a in AXES:
+            if a in axes:
+                v = values[a]
+                if isinstance(v, bool) or not isinstance(v, int):
+                    raise InvalidValueError(f"{name} {a}: an integer is needed, got {v!r}")
+                if not lo <= v <= hi:
+                    raise InvalidValueError(f"{name} {a}={v} out of range [{lo}, {hi}]")
+                out.append(str(v))
+            else:
+                out.append("")
+        return name + " " + ",".join(out).rstrip(",")
+
+    def jog(self, speeds: Mapping[str, int]) -> None:
+        """``JG``: signed jog speeds [counts/s] per axis (takes effect at once if jogging)."""
+        self.command(self._values("JG", speeds))
+
+    def speed(self, speeds: Mapping[str, int]) -> None:
+        """``SP``: slew speeds [counts/s]."""
+        self.command(self._values("SP", speeds))
+
+    def acceleration(self, values: Mapping[str, int]) -> None:
+        """``AC``: accelerations [counts/s²]."""
+        self.command(self._values("AC", values))
+
+    def deceleration(self, values: Mapping[str, int]) -> None:
+        """``DC``: decelerations [counts/s²]."""
+        self.command(self._values("DC", values))
+
+    def define_position(self, positions: Mapping[str, int]) -> None:
+        """``DP``: set the position registers [counts]."""
+        self.command(self._values("DP", positions))
+
+    def begin(self, axes: str) -> None:
+        """``BG``: begin motion on the axes."""
+        self.command("BG " + _check_axes(axes))
+
+    def stop(self, axes: str | None = None) -> None:
+        """``ST``: decelerate to a stop at DC (servo stays on); all axes by default."""
+        self.command("ST" if axes is None else "ST " + _check_axes(axes))
+
+    def abort(self) -> None:
+        """``AB``: abort motion abruptly."""
+        self.command("AB")
+
+    def servo_here(self, axes: str) -> None:
+        """``SH``: servo on, holding the current position."""
+        self.command("SH " + _check_axes(axes))
+
+    def motor_off(self, axes: str) -> None:
+        """``MO``: servo off (never on an arm without brakes in a normal stop)."""
+        self.command("MO " + _check_axes(axes))
+
+    def tell_position(self, axes: Sequence[str] | str) -> dict[str, int]:
+        """``TP``: encoder positions [counts] of the axes."""
+        axes = _check_axes(axes)
+        (data,) = self.command("TP " + axes)
+        try:
+            values = [int(v) for v in data.replace(" ", "").split(",")]
+        except ValueError:
+            raise self._break(f"garbled TP reply {data!r}") from None
+        if len(values) != len(axes):
+            raise self._break(f"TP {axes} returned {len(values)} values: {data!r}")
+        return dict(zip(axes, values, strict=True))
+
+    def emergency_stop(self) -> bool:
+        """Send ``ST`` on a fresh socket (the link may be broken); True if acknowledged."""
+        try:
+            with socket.create_connection((self.host, self.port), timeout=self.timeout) as s:
+                s.settimeout(self.timeout)
+                s.sendall(b"ST\r")
+                data = b""
+                deadline = time.monotonic() + self.timeout
+                while b":" not in data and b"?" not in data and time.monotonic() < deadline:
+                    chunk = s.recv(64)
+                    if not chunk:
+                        break
+                    data += chunk
+                ok = b":" in data
+        except OSError as exc:
+            logger.error("emergency stop on %s:%d failed: %s", self.host, self.port, exc)
+            return False
+        logger.warning(
+            "emergency stop sent to %s:%d (%s)", self.host, self.port, "ok" if ok else "no reply"
+        )
+        return ok
