@@ -136,3 +136,136 @@ def test_emulator_ramps_at_ac_and_dc(emu, client):
     client.motor_off("C")
     with pytest.raises(GalilCommandError, match="TC 20"):
         client.begin("C")  # begin with the motor off
+
+
+# -- WMRA-II mapping ---------------------------------------------------------------------
+def test_radians_counts_round_trip_and_signs():
+    import numpy as np
+
+    from wmra.hw import AxisMap, Wmra2Mapping
+
+    m = Wmra2Mapping()
+    assert m.arm_axes == "ABCDEFG" and m.wheel_axes == "AB"
+    assert m.arm[0].counts_per_rad == pytest.approx(100 * 2000 / (2 * np.pi))
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        q = rng.uniform(-3, 3, 7)
+        back = m.arm_angles(m.arm_counts(q))
+        # within one count
+        assert np.all(np.abs(back - q) <= 0.5 / np.array([a.counts_per_rad for a in m.arm]) + 1e-12)
+    flipped = AxisMap("C", 10.0, 1000, sign=-1, offset=0.5)
+    assert flipped.counts(0.5) == 0 and flipped.counts(0.6) == -round(0.1 * 10 * 1000 / (2 * np.pi))
+    assert flipped.angle(flipped.counts(1.2)) == pytest.approx(1.2, abs=1 / flipped.counts_per_rad)
+    left, right = m.wheel_jog(1.0, 1.0)["A"], m.wheel_jog(1.0, 1.0)["B"]
+    assert left == -right  # the right motor is mirrored
+    with pytest.raises(InvalidValueError, match="finite"):
+        m.arm_jog([0, 0, 0, float("nan"), 0, 0, 0])
+
+
+# -- supervisor ----------------------------------------------------------------------------
+@pytest.fixture
+def guarded(wmra_robot):
+    from wmra.hw import Supervisor
+
+    stops = []
+    sup = Supervisor(
+        wmra_robot, stops.append, deadline=0.05, max_joint_accel=1e9, max_wheel_accel=1e9
+    )
+    sup.arm()
+    return sup, stops
+
+
+def test_non_finite_command_sends_nothing_and_latches(guarded, wmra_robot):
+    import numpy as np
+
+    from wmra.hw import SupervisorFaultError
+
+    sup, stops = guarded
+    state = wmra_robot.state(wmra_robot.home, [0, 0, 0])
+    bad = np.zeros(9)
+    bad[3] = np.nan
+    with pytest.raises(SupervisorFaultError, match="non-finite"):
+        sup.command(bad, state, 0.05)
+    assert sup.state == "faulted" and len(stops) == 1
+    with pytest.raises(SupervisorFaultError, match="faulted"):
+        sup.command(np.zeros(9), state, 0.05)  # latched
+    with pytest.raises(SupervisorFaultError, match="rearm"):
+        sup.arm()
+    sup.rearm()
+    sup.arm()
+    arm, wheels = sup.command(np.zeros(9), state, 0.05)
+    assert not arm.any() and not wheels.any()
+
+
+def test_caps_keep_direction_and_limits_stop_only_outward(guarded, wmra_robot):
+    import numpy as np
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    sup, _ = guarded
+    state = wmra_robot.state(wmra_robot.home, [0, 0, 0])
+    caps = wmra_robot.velocity_limit
+
+    @settings(max_examples=60, deadline=None)
+    @given(st.lists(st.floats(-50, 50), min_size=9, max_size=9))
+    def check(values):
+        qdot = np.array(values)
+        arm, wheels = sup.command(qdot, state, 0.05)
+        assert np.all(np.abs(arm) <= caps + 1e-9)
+        assert np.all(np.abs(wheels) <= wmra_robot.drive.max_wheel_speed + 1e-9)
+        full = np.concatenate([qdot[:7], wmra_robot.drive.wheel_rates(qdot[7], qdot[8])])
+        out = np.concatenate([arm, wheels])
+        if np.linalg.norm(full) > 0:  # one factor: parallel to the request
+            assert np.linalg.norm(np.cross(full[:3], out[:3])) <= 1e-9 * (
+                1 + np.linalg.norm(full) ** 2
+            )
+            assert np.all(out * full >= -1e-12)
+
+    check()
+    # joint 2 at its upper limit: outward motion stopped, inward allowed
+    q = wmra_robot.home.copy()
+    q[1] = wmra_robot.upper[1] - 0.001
+    at_limit = wmra_robot.state(q, [0, 0, 0])
+    arm, _ = sup.command(np.r_[0, 0.5, 0, 0, 0, 0, 0, 0, 0], at_limit, 0.05)
+    assert arm[1] == 0.0
+    arm, _ = sup.command(np.r_[0, -0.5, 0, 0, 0, 0, 0, 0, 0], at_limit, 0.05)
+    assert arm[1] == pytest.approx(-0.5)
+
+
+def test_slew_limit(wmra_robot):
+    import numpy as np
+
+    from wmra.hw import Supervisor
+
+    sup = Supervisor(wmra_robot, lambda r: None, max_joint_accel=2.0)
+    sup.arm()
+    state = wmra_robot.state(wmra_robot.home, [0, 0, 0])
+    arm, _ = sup.command(np.r_[1.0, 0, 0, 0, 0, 0, 0, 0, 0], state, 0.05)
+    assert arm[0] == pytest.approx(0.1)  # 2 rad/s² for 50 ms
+    arm, _ = sup.command(np.r_[1.0, 0, 0, 0, 0, 0, 0, 0, 0], state, 0.05)
+    assert arm[0] == pytest.approx(0.2)
+
+
+def test_watchdog_stall_faults_and_stops(guarded, wmra_robot):
+    import numpy as np
+
+    sup, stops = guarded
+    sup.start_watchdog()
+    try:
+        sup.command(np.zeros(9), wmra_robot.state(wmra_robot.home, [0, 0, 0]), 0.05)
+        assert _wait_until(lambda: sup.state == "faulted", timeout=0.5)
+        assert "watchdog" in sup.fault_reason and stops
+    finally:
+        sup.stop_watchdog()
+
+
+def test_session_stops_on_keyboard_interrupt_and_reraises(wmra_robot, emu, client):
+    from wmra.hw import Supervisor
+
+    sup = Supervisor(wmra_robot, lambda reason: client.stop(), deadline=1.0)
+    client.jog({"A": 2000})
+    client.begin("A")
+    with pytest.raises(KeyboardInterrupt), sup.session():
+        raise KeyboardInterrupt
+    assert "ST" in emu.log and sup.state == "faulted"
+    assert _wait_until(lambda: abs(emu.speeds()["A"]) < 1.0)

@@ -1,0 +1,223 @@
+"""The safety supervisor: every velocity command passes through it before any controller.
+
+States: ``disarmed`` → :meth:`Supervisor.arm` → ``armed`` → (any fault) → ``faulted``,
+latched until an explicit :meth:`Supervisor.rearm`. Each command:
+
+1. is rejected if any component is not finite — nothing is sent, the supervisor faults
+   and stops the axes;
+2. has the rate of every joint that is within ``limit_margin`` of a position limit and
+   moving toward it set to 0 (motion away from the limit is allowed);
+3. is scaled by one factor so every joint rate and wheel rate respects its cap (the
+   direction of the command is kept);
+4. is slew-limited: its change from the previous command is scaled so no component
+   changes faster than ``max_joint_accel`` / ``max_wheel_accel``.
+
+A watchdog faults and stops when no command arrives within ``deadline`` while armed.
+:meth:`Supervisor.session` stops the axes on every way out — normal exit, exception,
+KeyboardInterrupt or SIGTERM — and re-raises.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterator
+
+import numpy as np
+
+from ..robot import MobileManipulator, State
+from .errors import HardwareError
+
+__all__ = ["STATES", "Supervisor", "SupervisorFaultError"]
+
+logger = logging.getLogger(__name__)
+
+STATES = ("disarmed", "armed", "faulted")
+
+
+class SupervisorFaultError(HardwareError):
+    """The supervisor refused a command or is faulted."""
+
+
+class Supervisor:
+    """Guards the commands of one robot.
+
+    Args:
+        robot: The robot (joint limits, speed limits, wheel geometry).
+        stop: Called with the reason whenever the axes must stop (sends ST).
+        joint_caps: Arm rate caps [rad/s] (default the robot's velocity limits).
+        wheel_cap: Wheel rate cap [rad/s] (default the drive's).
+        max_joint_accel: Largest change of a joint rate [rad/s²].
+        max_wheel_accel: Largest change of a wheel rate [rad/s²].
+        limit_margin: Distance to a position limit inside which motion toward it is
+            stopped [rad].
+        deadline: Watchdog deadline [s].
+    """
+
+    def __init__(
+        self,
+        robot: MobileManipulator,
+        stop: Callable[[str], None],
+        *,
+        joint_caps: np.ndarray | None = None,
+        wheel_cap: float | None = None,
+        max_joint_accel: float = 5.0,
+        max_wheel_accel: float = 20.0,
+        limit_margin: float = math.radians(1.0),
+        deadline: float = 0.2,
+    ) -> None:
+        self.robot = robot
+        self._stop = stop
+        self.joint_caps = (
+            robot.velocity_limit if joint_caps is None else np.asarray(joint_caps, float)
+        )
+        self.wheel_cap = robot.drive.max_wheel_speed if wheel_cap is None else float(wheel_cap)
+        self.max_joint_accel, self.max_wheel_accel = float(max_joint_accel), float(max_wheel_accel)
+        self.limit_margin = float(limit_margin)
+        self.deadline = float(deadline)
+        self.state = "disarmed"
+        self.fault_reason: str | None = None
+        self._prev = np.zeros(robot.n + 2)  # last [arm rates, left, right] sent
+        self._last_tick = time.monotonic()
+        self._lock = threading.Lock()
+        self._watchdog: threading.Thread | None = None
+        self._watching = False
+        self.stops = 0
+
+    # -- states -------------------------------------------------------------------------
+    def arm(self) -> None:
+        """Allow commands (not from ``faulted``: :meth:`rearm` first)."""
+        with self._lock:
+            if self.state == "faulted":
+                raise SupervisorFaultError(
+                    f"faulted ({self.fault_reason}); rearm() explicitly first"
+                )
+            self.state = "armed"
+            self._prev[:] = 0.0
+            self._last_tick = time.monotonic()
+
+    def rearm(self) -> None:
+        """Clear a latched fault (the state becomes ``disarmed``)."""
+        with self._lock:
+            logger.warning("supervisor re-armed after fault: %s", self.fault_reason)
+            self.state, self.fault_reason = "disarmed", None
+
+    def fault(self, reason: str) -> None:
+        """Latch a fault and stop the axes."""
+        with self._lock:
+            first = self.state != "faulted"
+            self.state, self.fault_reason = "faulted", self.fault_reason or reason
+            self._prev[:] = 0.0
+        if first:
+            logger.error("supervisor fault: %s", reason)
+        self._send_stop(reason)
+
+    def _send_stop(self, reason: str) -> None:
+        self.stops += 1
+        try:
+            self._stop(reason)
+        except Exception:  # a failing stop must not hide the fault
+            logger.exception("stop failed (%s)", reason)
+
+    # -- commands -----------------------------------------------------------------------
+    def command(self, qdot: np.ndarray, state: State, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """The safe (arm rates [rad/s], wheel rates (left, right) [rad/s]) for ``qdot``.
+
+        Raises:
+            SupervisorFaultError: Not armed, faulted, or a non-finite command (then faulted).
+        """
+        n = self.robot.n
+        qdot = np.asarray(qdot, dtype=float).reshape(-1)
+        if self.state != "armed":
+            raise SupervisorFaultError(
+                f"supervisor is {self.state}"
+                + (f" ({self.fault_reason})" if self.fault_reason else "")
+            )
+        if qdot.shape != (n + 2,) or not np.all(np.isfinite(qdot)):
+            self.fault(f"rejected command {qdot.tolist()} (non-finite or wrong size)")
+            raise SupervisorFaultError("non-finite command rejected; axes stopped")
+        arm = qdot[:n].copy()
+        # 2. no motion toward a limit inside the margin
+        lo, hi = self.robot.lower, self.robot.upper
+        q = state.arm
+        arm[(q <= lo + self.limit_margin) & (arm < 0)] = 0.0
+        arm[(q >= hi - self.limit_margin) & (arm > 0)] = 0.0
+        wheels = np.array(self.robot.drive.wheel_rates(qdot[n], qdot[n + 1]))
+        cmd = np.concatenate([arm, wheels])
+        caps = np.concatenate([self.joint_caps, [self.wheel_cap, self.wheel_cap]])
+        # 3. one factor for the caps
+        with np.errstate(divide="ignore"):
+            ratio = np.max(np.abs(cmd) / caps)
+        if ratio > 1.0:
+            cmd = cmd / ratio
+        # 4. slew limit on the change
+        step = np.concatenate([np.full(n, self.max_joint_accel), [self.max_wheel_accel] * 2]) * dt
+        delta = cmd - self._prev
+        with np.errstate(divide="ignore", invalid="ignore"):
+            over = np.max(np.abs(delta) / step)
+        if over > 1.0:
+            cmd = self._prev + delta / over
+        with self._lock:
+            self._prev = cmd.copy()
+            self._last_tick = time.monotonic()
+        return cmd[:n], cmd[n:]
+
+    # -- watchdog -----------------------------------------------------------------------
+    def check(self) -> bool:
+        """Fault if armed and no command came within the deadline; True while healthy."""
+        if self.state == "armed" and time.monotonic() - self._last_tick > self.deadline:
+            self.fault(f"watchdog: no command for more than {self.deadline:.3g} s")
+            return False
+        return self.state != "faulted"
+
+    def start_watchdog(self) -> None:
+        """Check the deadline in a background thread."""
+        if self._watchdog is not None:
+            return
+        self._watching = True
+
+        def watch() -> None:
+            while self._watching:
+                self.check()
+                time.sleep(self.deadline / 4)
+
+        self._watchdog = threading.Thread(target=watch, name="wmra-watchdog", daemon=True)
+        self._watchdog.start()
+
+    def stop_watchdog(self) -> None:
+        """End the watchdog thread."""
+        self._watching = False
+        if self._watchdog is not None:
+            self._watchdog.join(timeout=1.0)
+            self._watchdog = None
+
+    @contextlib.contextmanager
+    def session(self) -> Iterator[Supervisor]:
+        """Armed, watched; the axes stop on every exit path (SIGTERM included)."""
+        previous = None
+        if threading.current_thread() is threading.main_thread():
+
+            def on_term(signum: int, frame: object) -> None:
+                raise KeyboardInterrupt("SIGTERM")
+
+            previous = signal.signal(signal.SIGTERM, on_term)
+        self.arm()
+        self.start_watchdog()
+        try:
+            yield self
+        except BaseException as exc:
+            self.fault(f"{type(exc).__name__}: {exc}")
+            raise
+        else:
+            self._send_stop("session ended")
+            with self._lock:
+                if self.state == "armed":
+                    self.state = "disarmed"
+        finally:
+            self.stop_watchdog()
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
