@@ -269,3 +269,60 @@ def test_session_stops_on_keyboard_interrupt_and_reraises(wmra_robot, emu, clien
         raise KeyboardInterrupt
     assert "ST" in emu.log and sup.state == "faulted"
     assert _wait_until(lambda: abs(emu.speeds()["A"]) < 1.0)
+
+
+# -- the loop ------------------------------------------------------------------------------
+def _rig(lag=0.001):
+    from wmra.hw import Wmra2Mapping
+    from wmra.hw.loop import HardwareRig
+
+    arm, wheels = GalilEmulator(axes=8, lag=lag).start(), GalilEmulator(axes=2, lag=lag).start()
+    rig = HardwareRig(
+        GalilClient(arm.host, arm.port, timeout=0.3),
+        GalilClient(wheels.host, wheels.port, timeout=0.3),
+        Wmra2Mapping(),
+    )
+    return arm, wheels, rig
+
+
+def test_wmra_spherical_through_the_emulators_tracks_the_simulation(scenario_run):
+    from wmra.hw.loop import compare, run_hardware
+    from wmra.scenarios import build, get_scenario
+
+    sim = scenario_run("wmra-spherical", "ee-first-all")
+    arm, wheels, rig = _rig()
+    try:
+        sc = get_scenario("wmra-spherical").with_variant("ee-first-all")
+        hw = run_hardware(build(sc), rig, time_scale=10.0)
+    finally:
+        arm.close()
+        wheels.close()
+    d = compare(hw.log, sim.log)
+    # measured: 3.5 mm and 50 mm (10 ms motor lag, ramps at 100 rad/s²)
+    assert d["sim_vs_hw_ee_max_m"] < 0.01
+    assert d["sim_vs_hw_platform_max_m"] < 0.1
+    assert hw.faults == [] and hw.log.complete and hw.log.rows == 1201
+    assert hw.commands_sent > 4 * 1200  # two jogs and two reads per period
+    assert arm.log[-1] == "ST" and wheels.log[-1] == "ST"  # stopped at the end
+
+
+def test_link_lost_mid_run_stops_every_axis():
+    from wmra.hw.loop import run_hardware
+    from wmra.scenarios import build, get_scenario
+
+    arm, wheels, rig = _rig()
+    try:
+        sc = get_scenario("wmra-spherical").with_variant("ee-first-all")
+        setup = build(sc)
+        arm.faults.drop_after = 400  # the arm controller's link dies mid-run
+        with pytest.raises(LinkBrokenError):
+            run_hardware(setup, rig, time_scale=10.0)
+        t0 = time.monotonic()
+        assert _wait_until(lambda: max(abs(v) for v in arm.speeds().values()) < 1.0, timeout=0.5)
+        assert _wait_until(lambda: max(abs(v) for v in wheels.speeds().values()) < 1.0, timeout=0.5)
+        # within the supervisor's deadline plus one period (20 ms and 5 ms of wall time)
+        assert time.monotonic() - t0 < 0.2
+        assert "ST" in arm.log[-3:] and "ST" in wheels.log[-3:]
+    finally:
+        arm.close()
+        wheels.close()

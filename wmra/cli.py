@@ -15,6 +15,7 @@ import logging
 import math
 import os
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
@@ -302,6 +303,81 @@ def _odometry_table(doc: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _address(text: str, what: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise WmraError(f"{what} must be HOST:PORT, got {text!r}")
+    return host, int(port)
+
+
+def _cmd_hw_emulator(args: argparse.Namespace) -> int:
+    from .hw import GalilEmulator
+
+    _setup_logging(False)
+    with GalilEmulator(axes=args.axes, host=args.host, port=args.port) as emu:
+        sys.stdout.write(f"Galil emulator with {args.axes} axes on {emu.host}:{emu.port}\n")
+        sys.stdout.flush()
+        try:
+            while True:
+                time.sleep(0.5)
+        except KeyboardInterrupt:
+            return 0
+
+
+def _cmd_hw_run(args: argparse.Namespace) -> int:
+    from .hw import GalilClient, GalilEmulator, Wmra2Mapping
+    from .hw.loop import HardwareRig, compare, run_hardware
+    from .scenarios import build
+    from .viz.plots import plot_hardware
+
+    sc = get_scenario(args.scenario).with_variant(args.variant)
+    if sc.robot != "wmra":
+        raise WmraError(f"hw run drives the WMRA-II; scenario {sc.name!r} is for {sc.robot!r}")
+    if not args.emulate and (args.arm is None or args.wheels is None):
+        raise WmraError("hw run needs --arm HOST:PORT and --wheels HOST:PORT, or --emulate")
+    if args.plot is not None and Path(args.plot).suffix.lower() != ".png":
+        raise WmraError(f"--plot {args.plot!r}: the plot is written as PNG; use a .png name")
+    _setup_logging(args.quiet)
+    emulators = []
+    if args.emulate:
+        # a 10 ms motor lag in the scenario's time, whatever the time scale
+        lag = 0.01 / args.time_scale
+        emulators = [GalilEmulator(axes=8, lag=lag).start(), GalilEmulator(axes=2, lag=lag).start()]
+        arm_at = (emulators[0].host, emulators[0].port)
+        wheels_at = (emulators[1].host, emulators[1].port)
+        time_scale = args.time_scale
+    else:
+        arm_at, wheels_at = _address(args.arm, "--arm"), _address(args.wheels, "--wheels")
+        time_scale = 1.0  # real hardware runs in real time
+    try:
+        rig = HardwareRig(GalilClient(*arm_at), GalilClient(*wheels_at), Wmra2Mapping())
+        sim = run(sc, progress=False)
+        hw = run_hardware(
+            build(sc), rig, time_scale=time_scale, log_path=args.log, progress=not args.quiet
+        )
+    finally:
+        for emu in emulators:
+            emu.close()
+    doc = dict(hw.metrics) | compare(hw.log, sim.log)
+    doc |= {"commands_sent": hw.commands_sent, "faults": hw.faults, "time_scale": time_scale}
+    if args.plot is not None:
+        plot_hardware(hw.log, sim.log, args.plot)
+    if args.json != "-" and not args.quiet:
+        sys.stdout.write(_metrics_table(hw.metrics))
+        sys.stdout.write(
+            f"  {'sim_vs_hw_ee_max_m':<24} {doc['sim_vs_hw_ee_max_m']:.6g}\n"
+            f"  {'sim_vs_hw_platform_max_m':<24} {doc['sim_vs_hw_platform_max_m']:.6g}\n"
+            f"  {'commands_sent':<24} {hw.commands_sent}\n"
+        )
+    if args.json is not None:
+        text = json.dumps(doc, indent=2) + "\n"
+        if args.json == "-":
+            sys.stdout.write(text)
+        else:
+            Path(args.json).write_text(text, encoding="utf-8")
+    return 0
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     # the WMRA dual trajectory of §8.3.1 / §9.6.1, end-effector first, all terms
     _setup_logging(True)
@@ -374,6 +450,29 @@ def _build_parser() -> argparse.ArgumentParser:
     ob.add_argument("--plot", metavar="FILE")
     ob.add_argument("--quiet", action="store_true")
     ob.set_defaults(func=_cmd_odometry_obstacle)
+
+    hw = sub.add_parser("hw", help="Galil controllers: emulator and the loop")
+    hw_sub = hw.add_subparsers(dest="hw_command", parser_class=_Parser, metavar="HW_COMMAND")
+    hw.set_defaults(func=lambda a: (hw.print_help(), EXIT_USAGE)[1])
+    emu = hw_sub.add_parser("emulator", help="serve an emulated Galil controller")
+    emu.add_argument("--axes", type=int, default=8, choices=range(1, 9), metavar="1-8")
+    emu.add_argument("--host", default="127.0.0.1")
+    emu.add_argument("--port", type=int, default=0, help="TCP port (0: any free port)")
+    emu.set_defaults(func=_cmd_hw_emulator)
+    hwrun = hw_sub.add_parser("run", help="run a WMRA scenario on the controllers")
+    hwrun.add_argument("scenario", metavar="SCENARIO")
+    hwrun.add_argument("--variant", metavar="V")
+    hwrun.add_argument("--arm", metavar="HOST:PORT", help="the arm controller (axes A-G)")
+    hwrun.add_argument("--wheels", metavar="HOST:PORT", help="the wheel controller (axes A, B)")
+    hwrun.add_argument("--emulate", action="store_true", help="start two emulators instead")
+    hwrun.add_argument(
+        "--time-scale", type=float, default=1.0, help="with --emulate: run this many times faster"
+    )
+    hwrun.add_argument("--json", metavar="FILE|-")
+    hwrun.add_argument("--plot", metavar="FILE")
+    hwrun.add_argument("--log", metavar="FILE", help="log of every command period (.npz or .csv)")
+    hwrun.add_argument("--quiet", action="store_true")
+    hwrun.set_defaults(func=_cmd_hw_run)
 
     demo = sub.add_parser("demo", help="wmra-spherical, end-effector first, all terms")
     demo.add_argument("--plot", metavar="FILE", default="wmra-demo.png", help="figure (PNG)")

@@ -52,7 +52,7 @@ class AxisState:
 class Faults:
     """Fault injection (set the attributes on a running emulator)."""
 
-    drop_after: int | None = None  # close every connection after this many commands
+    drop_after: int | None = None  # once, close every connection after this many commands
     delay: float = 0.0  # seconds before each reply
     frozen: bool = False  # read commands, never answer
     garble: int = 0  # replace this many next replies by control-character junk
@@ -222,6 +222,7 @@ class GalilEmulator:
                 self.log.append(part)
                 count = len(self.log)
             if self.faults.drop_after is not None and count > self.faults.drop_after:
+                self.faults.drop_after = None  # one link failure; a new connection works
                 self.drop_connections()
                 return None
             out += self._part(part.strip())

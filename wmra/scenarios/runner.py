@@ -23,7 +23,7 @@ from .library import get_scenario
 from .log import LogWriter, RunLog
 from .metrics import compute_metrics
 
-__all__ = ["RunResult", "log_fields", "run"]
+__all__ = ["RunResult", "log_fields", "log_row", "run", "run_meta"]
 
 logger = logging.getLogger(__name__)
 
@@ -77,7 +77,7 @@ def log_fields(robot: MobileManipulator, levels: int) -> dict[str, tuple[int, ..
     }
 
 
-def _row(
+def log_row(
     setup: Setup,
     k: int,
     state: State,
@@ -85,6 +85,7 @@ def _row(
     qdot: np.ndarray,
     report: SolveReport | None,
 ) -> dict[str, Any]:
+    """One log row: waypoint k, the state reached, the velocity and report that led there."""
     robot, traj, sc = setup.robot, setup.trajectory, setup.scenario
     n = robot.n
     T = kin.T_world_ee
@@ -136,6 +137,27 @@ def _row(
     }
 
 
+def run_meta(setup: Setup) -> dict[str, Any]:
+    """The metadata stored with a run's log."""
+    sc, robot = setup.scenario, setup.robot
+    return {
+        "scenario": sc.name,
+        "variant": sc.variant,
+        "robot": sc.robot,
+        "n": robot.n,
+        "dt": sc.dt,
+        "steps": setup.trajectory.steps,
+        "levels": [lv.name for lv in setup.stack.active_levels],
+        "lower": robot.lower.tolist(),
+        "upper": robot.upper.tolist(),
+        "ee_rows": list(sc.ee_rows),
+        "control": sc.control,
+        "config": sc.describe(),
+        "wmra_version": __version__,
+        "pinocchio_version": pin.__version__,
+    }
+
+
 def run(
     scenario: str | Scenario,
     variant: str | None = None,
@@ -168,29 +190,14 @@ def run(
     setup = build(sc, robot)
     robot = setup.robot
     traj = setup.trajectory
-    meta = {
-        "scenario": sc.name,
-        "variant": sc.variant,
-        "robot": sc.robot,
-        "n": robot.n,
-        "dt": sc.dt,
-        "steps": traj.steps,
-        "levels": [lv.name for lv in setup.stack.active_levels],
-        "lower": robot.lower.tolist(),
-        "upper": robot.upper.tolist(),
-        "ee_rows": list(sc.ee_rows),
-        "control": sc.control,
-        "config": sc.describe(),
-        "wmra_version": __version__,
-        "pinocchio_version": pin.__version__,
-    }
+    meta = run_meta(setup)
     fields = log_fields(robot, len(setup.stack.active_levels))
     writer = LogWriter(log_path, fields, len(traj), meta, checkpoint_every)
     label = sc.name + (f"/{sc.variant}" if sc.variant else "")
     logger.info("running %s: %d steps of %.4g s", label, traj.steps, sc.dt)
     state = setup.state0
     kin = robot.forward(state)
-    writer.append(_row(setup, 0, state, kin, np.zeros(robot.nv), None))
+    writer.append(log_row(setup, 0, state, kin, np.zeros(robot.nv), None))
     start = time.perf_counter()
     try:
         with tqdm(
@@ -201,7 +208,7 @@ def run(
                 qdot, report = solve(robot, kin, setup.stack, dt=sc.dt)
                 state = setup.stack.integrate(robot, state, qdot, sc.dt)
                 kin = robot.forward(state)
-                writer.append(_row(setup, k, state, kin, qdot, report))
+                writer.append(log_row(setup, k, state, kin, qdot, report))
                 bar.update()
     except BaseException as exc:
         wall = time.perf_counter() - start

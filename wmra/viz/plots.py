@@ -16,7 +16,7 @@ import numpy as np
 from ..errors import InvalidValueError, choices
 from ..scenarios.log import RunLog
 
-__all__ = ["MEASURES", "plot_run", "plot_variants"]
+__all__ = ["MEASURES", "plot_hardware", "plot_run", "plot_variants"]
 
 logger = logging.getLogger(__name__)
 
@@ -204,4 +204,80 @@ def plot_variants(logs: Sequence[RunLog], path: str | Path, measure: str = "arm"
     for ax in axes:
         ax.legend(fontsize=8)
     fig.suptitle(str(logs[0].meta.get("scenario", "")))
+    return _save(fig, path)
+
+
+def plot_hardware(hw: RunLog, sim: RunLog, path: str | Path) -> Path:
+    """Hardware run beside the pure simulation: paths, errors, manipulability."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(18, 5.5))
+    ax = axes[0]
+    ax.plot(
+        sim["ee_pos_des"][:, 0],
+        sim["ee_pos_des"][:, 1],
+        "k--",
+        lw=1,
+        label="end-effector commanded",
+    )
+    ax.plot(
+        sim["ee_pos"][:, 0], sim["ee_pos"][:, 1], "tab:blue", lw=1, label="end-effector, simulation"
+    )
+    ax.plot(
+        hw["ee_pos"][:, 0],
+        hw["ee_pos"][:, 1],
+        "tab:cyan",
+        ls=":",
+        lw=2,
+        label="end-effector, hardware",
+    )
+    ax.plot(
+        sim["platform_des"][:, 0], sim["platform_des"][:, 1], "k:", lw=1, label="platform commanded"
+    )
+    ax.plot(
+        sim["platform"][:, 0],
+        sim["platform"][:, 1],
+        "tab:orange",
+        lw=1,
+        label="platform, simulation",
+    )
+    ax.plot(
+        hw["platform"][:, 0],
+        hw["platform"][:, 1],
+        "tab:red",
+        ls=":",
+        lw=2,
+        label="platform, hardware",
+    )
+    ax.set(xlabel="x [m]", ylabel="y [m]", title="top view")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(fontsize=7)
+    x = sim["progress"]
+    for log, label, ls in ((sim, "simulation", "-"), (hw, "hardware", ":")):
+        n = min(len(x), log.rows)
+        ax = axes[1]
+        ax.plot(
+            x[:n],
+            1e3 * np.linalg.norm(log["ee_pos"][:n] - log["ee_pos_des"][:n], axis=1),
+            ls=ls,
+            label=f"end-effector, {label}",
+        )
+        ax.plot(
+            x[:n],
+            1e3 * np.linalg.norm(log["platform"][:n, :2] - log["platform_des"][:n, :2], axis=1),
+            ls=ls,
+            label=f"platform, {label}",
+        )
+        axes[2].plot(x[:n], log["manip_arm"][:n], ls=ls, label=label)
+    axes[1].set(
+        xlabel="end-effector path parameter [m]", ylabel="position error [mm]", title="errors"
+    )
+    axes[1].set_yscale("symlog", linthresh=1.0)
+    axes[2].set(
+        xlabel="end-effector path parameter [m]",
+        ylabel="manipulability (arm)",
+        title="manipulability",
+    )
+    for ax in axes[1:]:
+        ax.legend(fontsize=8)
+    fig.suptitle(_title(hw) + " — hardware vs simulation")
     return _save(fig, path)
