@@ -120,6 +120,10 @@ def test_run_json_log_plot(capsys, tmp_path):
         (["odometry", "square", "--plot", "x.jpg"], "use a .png name"),
         (["odometry", "square", "--mode", "fast"], "invalid choice: 'fast'"),
         (["odometry", "obstacle", "--plot", "x.svg"], "use a .png name"),
+        (["hw", "run", "pmm-track", "--emulate"], "drives the WMRA-II; scenario 'pmm-track'"),
+        (["hw", "run", "wmra-track"], "needs --arm HOST:PORT and --wheels HOST:PORT"),
+        (["hw", "run", "wmra-track", "--arm", "box", "--wheels", "b:1"], "--arm must be HOST:PORT"),
+        (["hw", "run", "wmra-trak", "--emulate"], "unknown scenario 'wmra-trak'"),
     ],
 )
 def test_run_bad_input_exit_2(capsys, argv, needle):
@@ -159,3 +163,22 @@ def test_odometry_square_json_document(capsys, tmp_path):
         assert set(m) >= keys
     assert doc["distance_m"] == pytest.approx(1.6, abs=0.1) and doc["icp_rate_hz"] == 5.0
     assert plot.stat().st_size > 20_000
+
+
+def test_hw_run_emulated_json_log_and_transcripts(capsys, tmp_path):
+    from wmra.scenarios import RunLog
+
+    log = tmp_path / "hw.npz"
+    code, out, _ = run(
+        capsys, "hw", "run", "wmra-spherical", "--emulate", "--time-scale", "10", "--quiet",
+        "--json", "-", "--log", str(log),
+    )  # fmt: skip
+    assert code == 0
+    doc = json.loads(out)
+    assert doc["sim_vs_hw_ee_max_m"] < 0.01 and doc["sim_vs_hw_platform_max_m"] < 0.1
+    assert doc["faults"] == [] and doc["commands_sent"] > 4800 and doc["steps"] == 1200
+    assert RunLog.load(log).complete
+    arm = (tmp_path / "hw-arm.tsv").read_text().splitlines()
+    assert any(line.split("\t")[1].startswith("JG ") for line in arm[1:])
+    assert any(line.split("\t")[1] == "TP ABCDEFG" for line in arm[1:])
+    assert arm[-1].split("\t")[1] == "ST"  # stopped at the end

@@ -210,16 +210,17 @@ def test_caps_keep_direction_and_limits_stop_only_outward(guarded, wmra_robot):
     @given(st.lists(st.floats(-50, 50), min_size=9, max_size=9))
     def check(values):
         qdot = np.array(values)
-        arm, wheels = sup.command(qdot, state, 0.05)
+        # dt small enough that no joint could reach a limit within the period
+        arm, wheels = sup.command(qdot, state, 0.01)
         assert np.all(np.abs(arm) <= caps + 1e-9)
         assert np.all(np.abs(wheels) <= wmra_robot.drive.max_wheel_speed + 1e-9)
         full = np.concatenate([qdot[:7], wmra_robot.drive.wheel_rates(qdot[7], qdot[8])])
         out = np.concatenate([arm, wheels])
-        if np.linalg.norm(full) > 0:  # one factor: parallel to the request
-            assert np.linalg.norm(np.cross(full[:3], out[:3])) <= 1e-9 * (
-                1 + np.linalg.norm(full) ** 2
-            )
-            assert np.all(out * full >= -1e-12)
+        i = int(np.argmax(np.abs(full)))
+        if abs(full[i]) > 1e-9:  # one factor: the request scaled, direction kept
+            scale = out[i] / full[i]
+            assert 0.0 < scale <= 1.0 + 1e-12
+            np.testing.assert_allclose(out, scale * full, atol=1e-9)
 
     check()
     # joint 2 at its upper limit: outward motion stopped, inward allowed
@@ -326,3 +327,40 @@ def test_link_lost_mid_run_stops_every_axis():
     finally:
         arm.close()
         wheels.close()
+
+
+def test_joint_limits_never_crossed_under_random_commands(wmra_robot):
+    import numpy as np
+
+    from wmra.hw import Supervisor, Wmra2Mapping
+
+    mapping, dt, a = Wmra2Mapping(), 0.01, 20.0
+    rng = np.random.default_rng(11)
+    with GalilEmulator(axes=8, lag=0.001) as emu:
+        client = GalilClient(emu.host, emu.port, timeout=0.3)
+        q = wmra_robot.upper - np.radians(8.0)  # every joint 8° from its upper limit
+        q[::2] = wmra_robot.lower[::2] + np.radians(8.0)  # every other one near the lower
+        client.define_position(mapping.arm_counts(q))
+        ramp = {m.axis: round(a * m.counts_per_rad) for m in mapping.arm}  # axes ramp at a
+        client.acceleration(ramp)
+        client.deceleration(ramp)
+        client.jog({m.axis: 0 for m in mapping.arm})
+        client.begin(mapping.arm_axes)
+        sup = Supervisor(wmra_robot, lambda r: client.stop(), max_joint_accel=a, deadline=1.0)
+        sup.arm()
+        worst = -np.inf
+        for _ in range(150):
+            state = wmra_robot.state(q, [0, 0, 0])
+            toward = np.where(np.arange(7) % 2 == 0, -1.0, 1.0)  # mostly toward the limits
+            qdot = np.concatenate([toward * rng.uniform(-0.5, 3.0, 7), [0, 0]])
+            arm, _ = sup.command(qdot, state, dt)
+            client.jog(mapping.arm_jog(arm))
+            time.sleep(dt)
+            q = mapping.arm_angles(client.tell_position(mapping.arm_axes))
+            worst = max(
+                worst, float(np.max(np.maximum(q - wmra_robot.upper, wmra_robot.lower - q)))
+            )
+        client.stop()
+        client.close()
+    assert worst < 0.0  # never past a limit (measured: about −1° at the closest)
+    assert worst > np.radians(-3.0)  # and the commands did drive the joints up to the margin

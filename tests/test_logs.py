@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import time
 
 import numpy as np
 import pinocchio as pin
@@ -63,6 +64,7 @@ def test_interrupted_run_leaves_a_loadable_partial_log(
     def failing(*args, **kwargs):
         calls["n"] += 1
         if calls["n"] == 12:
+            time.sleep(0.3)  # let a background checkpoint finish
             calls["seen"] = RunLog.load(path).rows  # what a hard kill would leave now
             raise RuntimeError("motor fault")
         return real_solve(*args, **kwargs)
@@ -70,7 +72,9 @@ def test_interrupted_run_leaves_a_loadable_partial_log(
     monkeypatch.setattr(runner_module, "solve", failing)
     with pytest.raises(RuntimeError, match="motor fault"):
         run("pmm-track", "ln", log_path=path, checkpoint_every=every, **SHORT)
-    assert calls["seen"] == on_disk  # csv: every row flushed; npz: the last checkpoint
+    # csv: every row flushed; npz: the last checkpoint (written in the background, so the
+    # one at row 10 may still be on its way)
+    assert calls["seen"] == on_disk if suffix == ".csv" else calls["seen"] in (5, 10)
     log = RunLog.load(path)
     assert not log.complete and log.rows == 12  # row 0 and the 11 steps that finished
     assert "RuntimeError: motor fault" in log.meta["error"]

@@ -350,12 +350,28 @@ def _cmd_hw_run(args: argparse.Namespace) -> int:
         arm_at, wheels_at = _address(args.arm, "--arm"), _address(args.wheels, "--wheels")
         time_scale = 1.0  # real hardware runs in real time
     try:
-        rig = HardwareRig(GalilClient(*arm_at), GalilClient(*wheels_at), Wmra2Mapping())
+        transcripts = [None, None]
+        if args.log is not None:  # every command and reply, next to the log
+            stem = Path(args.log).with_suffix("")
+            transcripts = [f"{stem}-arm.tsv", f"{stem}-wheels.tsv"]
+            for t in transcripts:
+                Path(t).write_text("# time [s]\tcommand\treply\n", encoding="utf-8")
+        rig = HardwareRig(
+            GalilClient(*arm_at, transcript=transcripts[0]),
+            GalilClient(*wheels_at, transcript=transcripts[1]),
+            Wmra2Mapping(),
+        )
         sim = run(sc, progress=False)
         hw = run_hardware(
             build(sc), rig, time_scale=time_scale, log_path=args.log, progress=not args.quiet
         )
     finally:
+        for client in (
+            (getattr(rig, "arm", None), getattr(rig, "wheels", None)) if "rig" in locals() else ()
+        ):
+            if client is not None:
+                client.close()
+                client.close_transcript()
         for emu in emulators:
             emu.close()
     doc = dict(hw.metrics) | compare(hw.log, sim.log)
@@ -470,7 +486,12 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     hwrun.add_argument("--json", metavar="FILE|-")
     hwrun.add_argument("--plot", metavar="FILE")
-    hwrun.add_argument("--log", metavar="FILE", help="log of every command period (.npz or .csv)")
+    hwrun.add_argument(
+        "--log",
+        metavar="FILE",
+        help="log of every period (.npz or .csv), plus FILE-arm.tsv / FILE-wheels.tsv of "
+        "every command and reply",
+    )
     hwrun.add_argument("--quiet", action="store_true")
     hwrun.set_defaults(func=_cmd_hw_run)
 

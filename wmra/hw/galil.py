@@ -57,6 +57,8 @@ class GalilClient:
         timeout: Seconds allowed for each exchange.
         line_limit: Longest command line accepted by the controller [characters].
         connect: Open the connection now.
+        transcript: File to which every exchange is appended and flushed at once
+            (time [s], command, reply), so an interrupted run keeps its record.
     """
 
     def __init__(
@@ -67,6 +69,7 @@ class GalilClient:
         timeout: float = 1.0,
         line_limit: int = 80,
         connect: bool = True,
+        transcript: str | None = None,
     ) -> None:
         self.host, self.port = host, int(port)
         self.timeout, self.line_limit = float(timeout), int(line_limit)
@@ -74,6 +77,9 @@ class GalilClient:
         self._buf = b""
         self.broken: str | None = None
         self.commands_sent = 0
+        self._t0 = time.monotonic()
+        self.transcript = transcript
+        self._fh = None
         if connect:
             self.reopen()
 
@@ -90,6 +96,20 @@ class GalilClient:
         self._buf = b""
         self.broken = None
 
+    def _record(self, line: str, reply: str) -> None:
+        if self.transcript is None:
+            return
+        if self._fh is None:
+            self._fh = open(self.transcript, "a", encoding="utf-8")
+        self._fh.write(f"{time.monotonic() - self._t0:.6f}\t{line}\t{reply}\n")
+        self._fh.flush()  # on disk at once: an interrupted run keeps its record
+
+    def close_transcript(self) -> None:
+        """Close the transcript file (reopened if more is recorded)."""
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
     def close(self) -> None:
         """Close the socket (motion on the controller is not touched)."""
         if self._sock is not None:
@@ -103,6 +123,7 @@ class GalilClient:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+        self.close_transcript()
 
     def _break(self, why: str) -> LinkBrokenError:
         self.broken = why
@@ -130,7 +151,12 @@ class GalilClient:
                 f"command line of {len(line)} characters exceeds the controller's {self.line_limit}"
             )
         parts = line.split(";")
-        replies = self._exchange(line, len(parts))
+        try:
+            replies = self._exchange(line, len(parts))
+        except LinkBrokenError as exc:
+            self._record(line, f"BROKEN {exc}")
+            raise
+        self._record(line, "|".join(d if ok else "?" for ok, d in replies))
         for part, (ok, _) in zip(parts, replies, strict=True):
             if not ok:
                 code, text = self._tc1()

@@ -5,8 +5,10 @@ latched until an explicit :meth:`Supervisor.rearm`. Each command:
 
 1. is rejected if any component is not finite — nothing is sent, the supervisor faults
    and stops the axes;
-2. has the rate of every joint that is within ``limit_margin`` of a position limit and
-   moving toward it set to 0 (motion away from the limit is allowed);
+2. has the rate of every joint moving toward a position limit bounded so it can still
+   stop, at ``max_joint_accel``, ``limit_margin`` short of the limit (v h + v²/2a ≤
+   room over the horizon h of this period and the command's latency); at the margin
+   that rate is 0, motion away is allowed, and the bound holds after step 4 too;
 3. is scaled by one factor so every joint rate and wheel rate respects its cap (the
    direction of the command is kept);
 4. is slew-limited: its change from the previous command is scaled so no component
@@ -55,6 +57,8 @@ class Supervisor:
         max_wheel_accel: Largest change of a wheel rate [rad/s²].
         limit_margin: Distance to a position limit inside which motion toward it is
             stopped [rad].
+        latency: How late a command acts after the reading it was computed from [s]
+            (None: one period).
         deadline: Watchdog deadline [s].
     """
 
@@ -69,6 +73,7 @@ class Supervisor:
         max_wheel_accel: float = 20.0,
         limit_margin: float = math.radians(1.0),
         deadline: float = 0.2,
+        latency: float | None = None,
     ) -> None:
         self.robot = robot
         self._stop = stop
@@ -79,6 +84,7 @@ class Supervisor:
         self.max_joint_accel, self.max_wheel_accel = float(max_joint_accel), float(max_wheel_accel)
         self.limit_margin = float(limit_margin)
         self.deadline = float(deadline)
+        self.latency = latency
         self.state = "disarmed"
         self.fault_reason: str | None = None
         self._prev = np.zeros(robot.n + 2)  # last [arm rates, left, right] sent
@@ -142,10 +148,7 @@ class Supervisor:
             raise SupervisorFaultError("non-finite command rejected; axes stopped")
         arm = qdot[:n].copy()
         # 2. no motion toward a limit inside the margin
-        lo, hi = self.robot.lower, self.robot.upper
-        q = state.arm
-        arm[(q <= lo + self.limit_margin) & (arm < 0)] = 0.0
-        arm[(q >= hi - self.limit_margin) & (arm > 0)] = 0.0
+        arm = self._limit_guard(arm, state.arm, dt)
         wheels = np.array(self.robot.drive.wheel_rates(qdot[n], qdot[n + 1]))
         cmd = np.concatenate([arm, wheels])
         caps = np.concatenate([self.joint_caps, [self.wheel_cap, self.wheel_cap]])
@@ -161,10 +164,30 @@ class Supervisor:
             over = np.max(np.abs(delta) / step)
         if over > 1.0:
             cmd = self._prev + delta / over
+        # the limit guard is hard: the slew limit must not undo a needed slow-down
+        cmd[:n] = self._limit_guard(cmd[:n], state.arm, dt)
         with self._lock:
             self._prev = cmd.copy()
             self._last_tick = time.monotonic()
         return cmd[:n], cmd[n:]
+
+    def _limit_guard(self, arm: np.ndarray, q: np.ndarray, dt: float) -> np.ndarray:
+        """Rates toward a limit no faster than can still stop short of it.
+
+        Over the horizon h = dt + latency (the command holds until the next one arrives
+        and acts late), then braking at a: v h + v²/(2a) ≤ room, room the distance to
+        limit − margin; so v ≤ a (√(h² + 2 room/a) − h).
+        """
+        arm = arm.copy()
+        lo, hi = self.robot.lower, self.robot.upper
+        a, h = self.max_joint_accel, dt + (dt if self.latency is None else self.latency)
+        for sign, room in ((1.0, hi - self.limit_margin - q), (-1.0, q - lo - self.limit_margin)):
+            room = np.maximum(room, 0.0)
+            with np.errstate(invalid="ignore"):
+                v_max = a * (np.sqrt(h * h + 2.0 * room / a) - h)
+            toward = sign * arm > 0
+            arm[toward] = sign * np.minimum(sign * arm[toward], v_max[toward])
+        return arm
 
     # -- watchdog -----------------------------------------------------------------------
     def check(self) -> bool:

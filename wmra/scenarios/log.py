@@ -2,8 +2,9 @@
 
 A :class:`LogWriter` appends one row per waypoint. A ``.csv`` log is written and flushed
 line by line; an ``.npz`` log is rewritten atomically (temporary file, then rename)
-every ``checkpoint_every`` rows and when the run ends, normally or by an exception, so
-an interrupted run leaves a loadable file whose metadata says ``"complete": false``.
+every ``checkpoint_every`` rows (in a background thread, so a real-time loop does not
+stall) and when the run ends, normally or by an exception, so an interrupted run leaves
+a loadable file whose metadata says ``"complete": false``.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import threading
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -179,6 +181,7 @@ class LogWriter:
         self.rows = 0
         self.checkpoint_every = max(1, int(checkpoint_every))
         self._fh = None
+        self._saver: threading.Thread | None = None
         if self.path is not None:
             try:
                 self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -201,7 +204,19 @@ class LogWriter:
         if self._fh is not None:
             _write_csv_row(self._fh, {k: self._buf[k][self.rows - 1] for k in self.fields})
         elif self.format == ".npz" and self.rows % self.checkpoint_every == 0:
-            self.snapshot().save(self.path)
+            self._checkpoint()
+
+    def _checkpoint(self) -> None:
+        """Write a snapshot in a background thread.
+
+        Compressing takes tens of milliseconds, which a real-time loop cannot spend; a
+        checkpoint still running is not doubled.
+        """
+        if self._saver is not None and self._saver.is_alive():
+            return
+        snap = self.snapshot()
+        self._saver = threading.Thread(target=snap.save, args=(self.path,), daemon=True)
+        self._saver.start()
 
     def snapshot(self) -> RunLog:
         """The rows so far as a :class:`RunLog` (copies)."""
@@ -213,6 +228,8 @@ class LogWriter:
         self.meta["complete"] = bool(complete)
         if error is not None:
             self.meta["error"] = error
+        if self._saver is not None:
+            self._saver.join()  # the final write must come last
         log = self.snapshot()
         if self._fh is not None:
             self._fh.close()
