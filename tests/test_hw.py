@@ -286,22 +286,28 @@ def _rig(lag=0.001):
     return arm, wheels, rig
 
 
-def test_wmra_spherical_through_the_emulators_tracks_the_simulation(scenario_run):
+@pytest.mark.parametrize(
+    ("variant", "ee_bound", "platform_bound"),
+    # measured: 3.5-6 mm / 50-53 mm and 18.5 mm / 3.0 mm (10 ms lag, ramps at 100 rad/s²)
+    [("ee-first-all", 0.01, 0.1), ("platform-first-all", 0.04, 0.01)],
+)
+def test_wmra_spherical_through_the_emulators_tracks_the_simulation(
+    scenario_run, variant, ee_bound, platform_bound
+):
     from wmra.hw.loop import compare, run_hardware
     from wmra.scenarios import build, get_scenario
 
-    sim = scenario_run("wmra-spherical", "ee-first-all")
+    sim = scenario_run("wmra-spherical", variant)
     arm, wheels, rig = _rig()
     try:
-        sc = get_scenario("wmra-spherical").with_variant("ee-first-all")
+        sc = get_scenario("wmra-spherical").with_variant(variant)
         hw = run_hardware(build(sc), rig, time_scale=10.0)
     finally:
         arm.close()
         wheels.close()
     d = compare(hw.log, sim.log)
-    # measured: 3.5 mm and 50 mm (10 ms motor lag, ramps at 100 rad/s²)
-    assert d["sim_vs_hw_ee_max_m"] < 0.01
-    assert d["sim_vs_hw_platform_max_m"] < 0.1
+    assert d["sim_vs_hw_ee_max_m"] < ee_bound
+    assert d["sim_vs_hw_platform_max_m"] < platform_bound
     assert hw.faults == [] and hw.log.complete and hw.log.rows == 1201
     assert hw.commands_sent > 4 * 1200  # two jogs and two reads per period
     assert arm.log[-1] == "ST" and wheels.log[-1] == "ST"  # stopped at the end

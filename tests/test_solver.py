@@ -398,3 +398,19 @@ def test_alpha_error_is_wrapped():
     alpha = task.values(kin)[0]
     task.set_target([alpha + 2 * np.pi - 0.1])
     assert task.compute_error(kin)[0] == pytest.approx(-0.1)
+
+
+def test_platform_task_lookahead_follows_the_path():
+    robot = wmra.load_robot("pmm")
+    task = PlatformTask(lookahead=0.2)
+    # waypoint 5 mm ahead on a path heading +x, the platform 1 cm to its right
+    task.set_target([0.005, 0.0, 0.0])
+    kin = robot.forward(robot.state(robot.home, [0.0, -0.01, 0.0]))
+    along, ang = task.compute_error(kin)
+    assert along == pytest.approx(0.005)
+    assert ang == pytest.approx(np.arctan2(0.01, 0.2))  # steer back toward the path
+    # the plain bearing to the same waypoint is 63° — the ill-conditioning lookahead avoids
+    plain = PlatformTask([0.005, 0.0, 0.0]).compute_error(kin)[1]
+    assert np.degrees(plain) == pytest.approx(63.4, abs=0.1)
+    with pytest.raises(wmra.InvalidValueError, match="lookahead must be > 0"):
+        PlatformTask(lookahead=0.0)

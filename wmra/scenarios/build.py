@@ -180,7 +180,7 @@ def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
         if sc.priority == "ee-first":
             levels = [Level(ee_task, upper, "ee"), Level(sph_task, lower, "spherical")]
         else:
-            platform_task = PlatformTask(gain=gain, name="platform")
+            platform_task = PlatformTask(gain=gain, lookahead=sc.gains.lookahead, name="platform")
             second = [sph_task]
             rot = tuple(r for r in rows if r in ROTATION_ROWS)
             if rot:

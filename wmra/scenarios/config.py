@@ -68,6 +68,8 @@ class Gains:
             of their *projected* Jacobians, SPEC section 5).
         gpm: Gradient-projection gain k of H = k ∇w (Eq. 6.8) [1/s per unit of ∇w].
         measure: Manipulability maximised by the gradient term: "arm", "ee" or "stack".
+        lookahead: Platform-first: path-following lookahead of the platform task [m]
+            (None: the bearing to the next waypoint).
     """
 
     task: float | None = None
@@ -76,6 +78,7 @@ class Gains:
     w0_lower: float = 0.1
     gpm: float = 1.0
     measure: str = "ee"
+    lookahead: float | None = 0.2
 
 
 @dataclass(frozen=True)
@@ -174,10 +177,17 @@ class Scenario:
     def with_variant(self, variant: str | None = None, **overrides: Any) -> Scenario:
         """The configuration of one variant (default: ``default_variant``), plus overrides.
 
+        On a configuration that already is a variant's, ``variant=None`` keeps it.
+
         Raises:
             InvalidValueError: Unknown variant or field.
         """
-        variant = variant or self.default_variant
+        if variant is None and self.variant is not None:
+            variant = None  # already a variant's configuration: only the overrides apply
+            keep = self.variant
+        else:
+            variant = variant or self.default_variant
+            keep = variant
         changes: dict[str, Any] = {}
         if variant is not None:
             if variant not in self.variants:
@@ -196,7 +206,7 @@ class Scenario:
             )
         if isinstance(changes.get("gains"), Mapping):
             changes["gains"] = dataclasses.replace(self.gains, **changes["gains"])
-        return dataclasses.replace(self, variant=variant, **changes)
+        return dataclasses.replace(self, variant=keep, **changes)
 
     def describe(self) -> dict[str, Any]:
         """A JSON-friendly summary of the configuration (for logs and metrics)."""

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..errors import DimensionError
+from ..errors import DimensionError, InvalidValueError
 from ..robot import Kinematics
 from .task import Task
 
@@ -37,6 +37,11 @@ class PlatformTask(Task):
     Args:
         target: Waypoint (x, y) [m] or (x, y, phi) [m, m, rad].
         heading_radius: Distance [m] below which the bearing is not used.
+        lookahead: Path following instead: with a waypoint heading φ_d (the path
+            tangent), e = (along-track distance, φ_d + atan(lateral / L) − φ), L this
+            lookahead [m]. A waypoint one control step ahead makes the plain bearing
+            ill-conditioned (millimetres of lateral noise become tenths of a radian);
+            this does not.
         gain: Feedback gain [1/s].
         name: Report label.
     """
@@ -48,11 +53,15 @@ class PlatformTask(Task):
         target: Sequence[float] | np.ndarray | None = None,
         *,
         heading_radius: float = 1e-6,
+        lookahead: float | None = None,
         gain: float = 1.0,
         name: str | None = None,
     ) -> None:
         super().__init__(gain=gain, name=name or "platform")
         self.heading_radius = float(heading_radius)
+        if lookahead is not None and not (math.isfinite(lookahead) and lookahead > 0):
+            raise InvalidValueError(f"PlatformTask lookahead must be > 0 [m], got {lookahead}")
+        self.lookahead = None if lookahead is None else float(lookahead)
         self._target = np.zeros(2)
         self._target_heading: float | None = None
         if target is not None:
@@ -80,6 +89,13 @@ class PlatformTask(Task):
     def compute_error(self, kin: Kinematics) -> np.ndarray:
         x, y, phi = kin.state.base
         dx, dy = self._target[0] - x, self._target[1] - y
+        if self.lookahead is not None and self._target_heading is not None:
+            # path following: along-track distance, and the heading toward the path point
+            # `lookahead` ahead of the waypoint's projection (pure pursuit)
+            c, s_ = math.cos(self._target_heading), math.sin(self._target_heading)
+            along, lateral = c * dx + s_ * dy, -s_ * dx + c * dy
+            ang = wrap_angle(self._target_heading + math.atan2(lateral, self.lookahead) - phi)
+            return np.array([along, ang])
         dist = math.hypot(dx, dy)
         if dist <= self.heading_radius:
             ang = 0.0 if self._target_heading is None else wrap_angle(self._target_heading - phi)
