@@ -370,3 +370,44 @@ def test_joint_limits_never_crossed_under_random_commands(wmra_robot):
         client.close()
     assert worst < 0.0  # never past a limit (measured: about −1° at the closest)
     assert worst > np.radians(-3.0)  # and the commands did drive the joints up to the margin
+
+
+def test_rejected_command_mid_run_stops_and_raises():
+    from wmra.hw.loop import run_hardware
+    from wmra.scenarios import build, get_scenario
+
+    arm, wheels, rig = _rig()
+    try:
+        setup = build(get_scenario("wmra-spherical").with_variant("ee-first-all"))
+        real = rig.wheels.jog
+        calls = {"n": 0}
+
+        def jog(speeds):
+            calls["n"] += 1
+            if calls["n"] == 50:
+                wheels.faults.force_error["JG"] = 7  # the controller refuses
+            return real(speeds)
+
+        rig.wheels.jog = jog
+        with pytest.raises(GalilCommandError, match="TC 7"):
+            run_hardware(setup, rig, time_scale=10.0)
+        assert arm.log[-1] == "ST" and wheels.log[-1] == "ST"
+        assert _wait_until(lambda: max(abs(v) for v in arm.speeds().values()) < 1.0)
+    finally:
+        arm.close()
+        wheels.close()
+
+
+def test_sigterm_in_a_session_stops_and_raises(wmra_robot):
+    import os
+    import signal
+
+    from wmra.hw import Supervisor
+
+    stops = []
+    sup = Supervisor(wmra_robot, stops.append, deadline=1.0)
+    with pytest.raises(KeyboardInterrupt, match="SIGTERM"), sup.session():
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(1.0)  # interrupted by the handler
+    assert stops and sup.state == "faulted"
+    assert signal.getsignal(signal.SIGTERM) is not None  # the previous handler is back
