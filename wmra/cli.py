@@ -41,6 +41,22 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
 
 
+def _write_json(target: str | None, doc: Any) -> None:
+    """Write a JSON document to a file, or to stdout for '-'; nothing for None."""
+    if target is None:
+        return
+    text = json.dumps(doc, indent=2) + "\n"
+    if target == "-":
+        sys.stdout.write(text)
+    else:
+        Path(target).write_text(text, encoding="utf-8")
+
+
+def _check_png(path: str | None) -> None:
+    if path is not None and Path(path).suffix.lower() != ".png":
+        raise WmraError(f"--plot {path!r}: the plot is written as PNG; use a .png name")
+
+
 def _floats(text: str, what: str) -> list[float]:
     parts = [p.strip() for p in text.split(",")]
     try:
@@ -157,8 +173,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise WmraError(
             f"--log {args.log!r}: unknown format; valid choices: {choices(LOG_FORMATS)}"
         )
-    if args.plot is not None and Path(args.plot).suffix.lower() != ".png":
-        raise WmraError(f"--plot {args.plot!r}: the plot is written as PNG; use a .png name")
+    _check_png(args.plot)
     _setup_logging(args.quiet)
     many = len(variants) > 1
     results = []
@@ -177,12 +192,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if many and args.plot is not None:
         plot_variants([r.log for r in results], args.plot, measure=_measure(sc))
     docs = [r.metrics for r in results]
-    if args.json is not None:
-        text = json.dumps(docs if many else docs[0], indent=2) + "\n"
-        if args.json == "-":
-            sys.stdout.write(text)
-        else:
-            Path(args.json).write_text(text, encoding="utf-8")
+    _write_json(args.json, docs if many else docs[0])
     return 0
 
 
@@ -212,8 +222,7 @@ def _cmd_odometry_square(args: argparse.Namespace) -> int:
     odo = _odometry()
     from .viz.odometry_plots import plot_square
 
-    if args.plot is not None and Path(args.plot).suffix.lower() != ".png":
-        raise WmraError(f"--plot {args.plot!r}: the plot is written as PNG; use a .png name")
+    _check_png(args.plot)
     if args.loops < 1:
         raise WmraError(f"--loops must be >= 1, got {args.loops}")
     _setup_logging(args.quiet)
@@ -241,12 +250,7 @@ def _cmd_odometry_square(args: argparse.Namespace) -> int:
     if args.json != "-" and not args.quiet:
         for d in docs:
             sys.stdout.write(_odometry_table(d))
-    if args.json is not None:
-        text = json.dumps(docs[0] if len(docs) == 1 else docs, indent=2) + "\n"
-        if args.json == "-":
-            sys.stdout.write(text)
-        else:
-            Path(args.json).write_text(text, encoding="utf-8")
+    _write_json(args.json, docs[0] if len(docs) == 1 else docs)
     return 0
 
 
@@ -255,8 +259,7 @@ def _cmd_odometry_obstacle(args: argparse.Namespace) -> int:
     from .odometry.obstacle import ObstacleConfig, calibrate_for, run_obstacle
     from .viz.odometry_plots import plot_obstacle
 
-    if args.plot is not None and Path(args.plot).suffix.lower() != ".png":
-        raise WmraError(f"--plot {args.plot!r}: the plot is written as PNG; use a .png name")
+    _check_png(args.plot)
     _setup_logging(args.quiet)
     config = ObstacleConfig(
         motion=odo.SquareConfig(rate_hz=args.rate, resolution=args.resolution, seed=args.seed)
@@ -275,12 +278,7 @@ def _cmd_odometry_obstacle(args: argparse.Namespace) -> int:
                 f"{d['final_heading_err_deg']:.2f} deg, "
                 f"clearance {d['obstacle_clearance_m']:.3f} m\n"
             )
-    if args.json is not None:
-        text = json.dumps(doc, indent=2) + "\n"
-        if args.json == "-":
-            sys.stdout.write(text)
-        else:
-            Path(args.json).write_text(text, encoding="utf-8")
+    _write_json(args.json, doc)
     return 0
 
 
@@ -335,8 +333,7 @@ def _cmd_hw_run(args: argparse.Namespace) -> int:
         raise WmraError(f"hw run drives the WMRA-II; scenario {sc.name!r} is for {sc.robot!r}")
     if not args.emulate and (args.arm is None or args.wheels is None):
         raise WmraError("hw run needs --arm HOST:PORT and --wheels HOST:PORT, or --emulate")
-    if args.plot is not None and Path(args.plot).suffix.lower() != ".png":
-        raise WmraError(f"--plot {args.plot!r}: the plot is written as PNG; use a .png name")
+    _check_png(args.plot)
     _setup_logging(args.quiet)
     emulators = []
     if args.emulate:
@@ -385,12 +382,7 @@ def _cmd_hw_run(args: argparse.Namespace) -> int:
             f"  {'sim_vs_hw_platform_max_m':<24} {doc['sim_vs_hw_platform_max_m']:.6g}\n"
             f"  {'commands_sent':<24} {hw.commands_sent}\n"
         )
-    if args.json is not None:
-        text = json.dumps(doc, indent=2) + "\n"
-        if args.json == "-":
-            sys.stdout.write(text)
-        else:
-            Path(args.json).write_text(text, encoding="utf-8")
+    _write_json(args.json, doc)
     return 0
 
 
