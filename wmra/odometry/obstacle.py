@@ -28,7 +28,7 @@ from .encoder import SimulatedDrive
 from .grid import OccupancyGrid
 from .icp import FrameRegistration, se2
 from .sensor import DepthCamera, Intrinsics, build_room, camera_mount
-from .square import SquareConfig, _command
+from .square import SquareConfig, platform_lift, rotate_then_translate
 from .tracker import FusedPose, ReferenceRegistrar, calibrate_fusion, vectors
 
 __all__ = ["ObstacleConfig", "calibrate_for", "obstacle_room", "run_obstacle"]
@@ -124,8 +124,7 @@ def run_obstacle(
     if fusion is not None:
         tracker = _IcpUpdated(FrameRegistration(intr, odo_cam.T_PK), *fusion, m)
     robot = SimulatedDrive(drive, m.wheels, rng)
-    lift = np.eye(4)
-    lift[2, 3] = m.wheel_radius
+    lift = platform_lift(m)
 
     def control_pose() -> np.ndarray:
         return robot.pose if tracker is None else tracker.pose
@@ -149,7 +148,7 @@ def run_obstacle(
     def drive_to(goal: np.ndarray | None, heading: float | None) -> None:
         phase = "rotate"
         for _ in range(100_000):
-            v, w, phase = _command(m, control_pose(), goal, heading, phase)
+            v, w, phase = rotate_then_translate(m, control_pose(), goal, heading, phase)
             if phase in ("arrived", "done"):
                 return
             tick(v, w)

@@ -51,6 +51,8 @@ __all__ = [
     "calibration_config",
     "estimate",
     "evaluate",
+    "platform_lift",
+    "rotate_then_translate",
     "run_square",
 ]
 
@@ -217,14 +219,25 @@ def _corners(config: SquareConfig) -> list[np.ndarray]:
     return [np.array(c) for _ in range(config.loops) for c in loop]
 
 
-def _command(
+def rotate_then_translate(
     config: SquareConfig,
     pose: np.ndarray,
     goal: np.ndarray | None,
     heading: float | None,
     phase: str,
 ) -> tuple[float, float, str]:
-    """(v, ω, phase) of rotate-then-translate control from the believed pose."""
+    """One tick of rotate-then-translate control from the believed pose.
+
+    Args:
+        config: Speeds (``speed`` [m/s], ``turn_rate`` [rad/s]).
+        pose: Believed pose (x, y, φ) [m, m, rad].
+        goal: Point to reach [m], or None to turn to ``heading`` only.
+        heading: Final heading [rad] when ``goal`` is None.
+        phase: "rotate" (face the goal or heading), then "translate".
+
+    Returns:
+        (v [m/s], ω [rad/s], next phase): "arrived" at the goal, "done" after the turn.
+    """
     if phase == "rotate":
         target = heading if goal is None else math.atan2(goal[1] - pose[1], goal[0] - pose[0])
         err = math.remainder(target - pose[2], 2 * math.pi)
@@ -283,7 +296,7 @@ def run_square(
         online_stride = max(1, math.ceil(config.rate_hz / config.online_rate_hz))
     else:
         # what the pipeline must do per frame in real time: prepare the cloud, register
-        depths = [camera.render(se2(0.0, 0.0, a) @ _lift(config), rng) for a in (0.0, 0.02)]
+        depths = [camera.render(se2(0.0, 0.0, a) @ platform_lift(config), rng) for a in (0.0, 0.02)]
         ref = relaxed.prepare(depths[0])
         t0 = time.perf_counter()
         for _ in range(3):
@@ -312,7 +325,7 @@ def run_square(
     bar = tqdm(desc="square", unit="frame", disable=not progress, leave=False)
     k = 0
     while True:
-        frame_depth = camera.render(se2(*robot.true_pose) @ _lift(config), rng)
+        frame_depth = camera.render(se2(*robot.true_pose) @ platform_lift(config), rng)
         times.append(k * config.dt)
         truths.append(robot.true_pose.copy())
         odos.append(robot.pose)
@@ -334,12 +347,12 @@ def run_square(
         bar.update()
         # control from the believed pose
         goal = corners[goal_i] if goal_i < len(corners) else None
-        v, w, phase = _command(config, robot.pose, goal, 0.0, phase)
+        v, w, phase = rotate_then_translate(config, robot.pose, goal, 0.0, phase)
         if phase == "arrived":
             goal_i += 1
             phase = "rotate"
             goal = corners[goal_i] if goal_i < len(corners) else None
-            v, w, phase = _command(config, robot.pose, goal, 0.0, phase)
+            v, w, phase = rotate_then_translate(config, robot.pose, goal, 0.0, phase)
         if phase == "done":
             break
         robot.step(v, w, config.dt)
@@ -358,7 +371,8 @@ def run_square(
     )
 
 
-def _lift(config: SquareConfig) -> np.ndarray:
+def platform_lift(config: SquareConfig) -> np.ndarray:
+    """T from the ground-plane pose to the platform frame P, at axle height."""
     T = np.eye(4)
     T[2, 3] = config.wheel_radius  # P is at axle height
     return T
