@@ -22,6 +22,8 @@ import numpy as np
 
 from wmra.odometry import DepthCamera, FrameRegistration, build_room, planar, se2
 
+from ._io import write_json
+
 STRIDES = ((4, 2), (8, 4), (8, 8), (16, 8))
 VOXELS = (0.02, 0.04, 0.08)
 STARTS = ((0.3, 0.2, 0.4), (1.5, 0.5, 2.0), (1.0, 1.6, -1.0), (2.0, 2.0, -2.5), (1.0, 0.0, 0.0))
@@ -90,13 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     for r in rows:
         sys.stderr.write(json.dumps(r) + "\n")
     doc = {"machine": platform.machine(), "python": platform.python_version(), "rows": rows}
-    if args.json:
-        text = json.dumps(doc, indent=2) + "\n"
-        if args.json == "-":
-            sys.stdout.write(text)
-        else:
-            with open(args.json, "w", encoding="utf-8") as fh:
-                fh.write(text)
+    write_json(args.json, doc)
     return 0
 
 

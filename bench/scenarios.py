@@ -8,7 +8,6 @@ per-step logging in memory), the robot loaded once beforehand.
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import statistics
 import sys
@@ -18,6 +17,8 @@ import pinocchio as pin
 
 import wmra
 from wmra.scenarios import get_scenario, run, scenario_names, scenario_robot
+
+from ._io import write_json
 
 
 def measure(name: str, variant: str, repeat: int) -> dict:
@@ -71,13 +72,7 @@ def main(argv: list[str] | None = None) -> int:
         "pinocchio": pin.__version__,
         "rows": rows,
     }
-    if args.json:
-        text = json.dumps(doc, indent=2) + "\n"
-        if args.json == "-":
-            sys.stdout.write(text)
-        else:
-            with open(args.json, "w", encoding="utf-8") as fh:
-                fh.write(text)
+    write_json(args.json, doc)
     return 0
 
 

@@ -84,11 +84,6 @@ class Setup:
     progress_task: TrackProgressTask | None = None
     constraint: TrackConstraint | None = None
 
-    @property
-    def platform_height(self) -> float:
-        """Height of the platform frame P [m]."""
-        return float(self.robot.forward(self.state0).T_world_platform.translation[2])
-
     def set_targets(self, k: int) -> None:
         """Point every task at waypoint k."""
         traj = self.trajectory
