@@ -172,3 +172,31 @@ def test_pick_place_predefined_stops_at_a_joint_limit(scenario_run):
     r = scenario_run("wmra-pick-place", "predefined")
     assert r.metrics["joint_limit_margin_min"] == pytest.approx(0.0, abs=1e-6)
     assert r.metrics["platform_speed_max"] < 0.05  # the predefined, steady wheelchair
+
+
+# -- TIAGo (bring your own robot; not a dissertation experiment) ---------------------------
+def test_tiago_spherical_keeps_the_tool_on_its_path(scenario_run):
+    ee_first = scenario_run("tiago-spherical", "ee-first-all").metrics
+    term_1 = scenario_run("tiago-spherical", "ee-first-1").metrics
+    # the stated bound (docs/bring-your-own-robot.md): 0.5 mm, 5 mrad; measured 0.09 mm
+    assert ee_first["ee_pos_err_max"] < 5e-4
+    assert ee_first["ee_rot_err_max"] < 5e-3
+    # the second level keeps the base near its track: measured 0.084 m vs 0.45 m alone
+    assert ee_first["platform_pos_err_max"] < 0.5 * term_1["platform_pos_err_max"]
+    assert ee_first["joint_limit_margin_min"] >= 0.0
+    base_first = scenario_run("tiago-spherical", "platform-first-all").metrics
+    assert base_first["platform_pos_err_max"] < 1e-3  # measured 4 µm
+    assert base_first["ee_pos_err_max"] > 0.1  # measured 0.24 m: the path is out of reach
+
+
+def test_tiago_track_solves_the_base_speed(scenario_run):
+    for variant in ("ln", "mm"):
+        m = scenario_run("tiago-track", variant).metrics
+        # the stated bound: 0.5 mm; measured 0.012 / 0.020 mm
+        assert m["ee_pos_err_max"] < 5e-4, variant
+        assert m["platform_pos_err_max"] < 1e-6, variant  # on the track by construction
+        assert m["joint_limit_margin_min"] >= 0.0, variant
+    ln = scenario_run("tiago-track", "ln").metrics
+    mm = scenario_run("tiago-track", "mm").metrics
+    assert mm["manip_stack_mean"] > 1.1 * ln["manip_stack_mean"]  # measured 0.666 vs 0.521
+    assert scenario_run("tiago-track", "predefined").metrics["ee_pos_err_max"] > 0.2  # 0.51 m

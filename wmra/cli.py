@@ -14,6 +14,7 @@ import json
 import logging
 import math
 import os
+import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -386,6 +387,63 @@ def _cmd_hw_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _viewer_module():
+    try:
+        from .viz import viewer
+    except WmraError as exc:  # meshcat missing: ViewerError names the extra
+        raise WmraError(str(exc)) from None
+    return viewer
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    from .scenarios import RunLog
+
+    if (args.scenario is None) == (args.log is None):
+        raise WmraError("give a SCENARIO or --log FILE (exactly one)")
+    if args.duration is not None and not args.duration > 0:
+        raise WmraError(f"--duration must be > 0 s, got {args.duration}")
+    if not args.fps > 0:
+        raise WmraError(f"--fps must be > 0, got {args.fps}")
+    if args.html is not None and Path(args.html).suffix.lower() != ".html":
+        raise WmraError(f"--html {args.html!r}: the page is written as HTML; use a .html name")
+    _setup_logging(args.quiet)
+    viewer_mod = _viewer_module()
+    if args.log is not None:
+        log = RunLog.load(args.log)
+    else:
+        sc = get_scenario(args.scenario).with_variant(args.variant)
+        log = run(sc, progress=not args.quiet).log
+    viewer = viewer_mod.Viewer.for_log(
+        log, animate=not args.no_animation, fps=args.fps, play=args.play
+    )
+    sys.stdout.write(f"meshcat viewer: {viewer.url()}\n")
+    if args.html is not None:
+        Path(args.html).write_text(viewer.scene.static_html(), encoding="utf-8")
+        sys.stdout.write(f"static page written to {args.html}\n")
+    sys.stdout.write(
+        "serving; Ctrl-C to stop\n"
+        if args.duration is None
+        else f"serving for {args.duration:g} s\n"
+    )
+    sys.stdout.flush()
+    end = math.inf if args.duration is None else time.monotonic() + args.duration
+
+    def _stop(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    # SIGTERM ends the command like Ctrl-C, so that the meshcat server it started (a
+    # subprocess in its own session) is shut down by meshcat's exit handler
+    previous = signal.signal(signal.SIGTERM, _stop)
+    try:
+        while time.monotonic() < end:
+            time.sleep(min(0.2, max(end - time.monotonic(), 0.0)))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    return 0
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     # the WMRA dual trajectory of §8.3.1 / §9.6.1, end-effector first, all terms
     _setup_logging(True)
@@ -486,6 +544,22 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     hwrun.add_argument("--quiet", action="store_true")
     hwrun.set_defaults(func=_cmd_hw_run)
+
+    view = sub.add_parser("view", help="serve a run in the meshcat viewer (localhost)")
+    view.add_argument(
+        "scenario", metavar="SCENARIO", nargs="?", help=f"one of {', '.join(scenario_names())}"
+    )
+    view.add_argument("--variant", metavar="V", help="variant name (default: the scenario's)")
+    view.add_argument("--log", metavar="FILE", help="view a run log (.npz or .csv) instead")
+    view.add_argument("--fps", type=float, default=25.0, help="animation frame rate [1/s]")
+    view.add_argument("--play", action="store_true", help="start the animation at once")
+    view.add_argument("--no-animation", action="store_true", help="paths and frames only")
+    view.add_argument("--html", metavar="FILE", help="also write a self-contained page")
+    view.add_argument(
+        "--duration", type=float, metavar="S", help="serve for S seconds (default: until Ctrl-C)"
+    )
+    view.add_argument("--quiet", action="store_true", help="no progress bar")
+    view.set_defaults(func=_cmd_view)
 
     demo = sub.add_parser("demo", help="wmra-spherical, end-effector first, all terms")
     demo.add_argument("--plot", metavar="FILE", default="wmra-demo.png", help="figure (PNG)")

@@ -16,6 +16,7 @@ __all__ = [
     "ModelError",
     "StaleKinematicsError",
     "UnknownRobotError",
+    "ViewerError",
     "WmraError",
     "choices",
 ]
@@ -65,3 +66,7 @@ class InvalidValueError(WmraError):
 
 class StaleKinematicsError(WmraError):
     """Kinematic results read after the model was updated to another state."""
+
+
+class ViewerError(WmraError):
+    """The 3-D viewer cannot show something: no visuals, missing meshes, no meshcat."""

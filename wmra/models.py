@@ -112,7 +112,7 @@ ROBOTS: dict[str, RobotSpec] = {
             home=[0.2, -1.34, -0.2, 1.94, -1.57, 1.37, 0.0],
         ),
         # package://example-robot-data/robots/... resolves against the share directory
-        package_root_up=3,
+        package_root_up=4,
     ),
 }
 

@@ -1,4 +1,5 @@
-"""The dissertation's five experiments (SPEC section 8) as :class:`Scenario` data.
+"""The dissertation's five experiments (SPEC section 8) as :class:`Scenario` data, plus
+two on TIAGo (any URDF: the bring-your-own-robot example).
 
 Parameters the dissertation does not give (total x range of the PMM runs, control
 period, gains k0, w0, k, the pick-and-place geometry) are our choices, stated here and
@@ -17,6 +18,9 @@ __all__ = ["SCENARIOS", "get_scenario", "scenario_names"]
 
 _RAD = math.pi / 180
 _UP = (0.0, -1.0, 0.0)  # heading +x, turning about −y lifts the tangent toward +z
+
+#: TIAGo's start: arm_1..arm_7 [deg]
+TIAGO_ARM_DEG = (60.0, -12.0, -91.0, 81.0, 35.0, -51.0, -58.0)
 
 SPHERICAL_VARIANTS = {
     "ee-first-1": {"priority": "ee-first", "terms": 1},
@@ -161,6 +165,46 @@ SCENARIOS: dict[str, Scenario] = {
             claims=(
                 "predefined fails (loses orientation at the grasp, then position); LN and "
                 "MM succeed; MM higher manipulability."
+            ),
+        ),
+        # Bring your own robot: TIAGo (example-robot-data), not a dissertation experiment.
+        # Torso locked at 0.15 m, PMB2 wheel geometry read from its URDF, a start
+        # configuration with the tool 0.69 m ahead at 0.76 m height and every joint at
+        # least 30 deg inside its limits.
+        Scenario(
+            name="tiago-spherical",
+            robot="tiago",
+            title="TIAGo dual trajectory with D and alpha (bring-your-own-robot example)",
+            chapter="-",
+            arm_deg=TIAGO_ARM_DEG,
+            ee=SineSpec(4.0, y=(0.2, 2.0), z=(0.08, 2.0)),
+            track=SineSpec(4.0, y=(-0.15, 2.0)),
+            control="spherical",
+            spherical=("D", "alpha"),
+            d_max=1.0,  # the start is at D = 0.96 m (D from the platform origin)
+            gains=Gains(k0=0.1, w0=0.001, w0_lower=0.01, gpm=5.0, measure="arm"),
+            variants=SPHERICAL_VARIANTS,
+            default_variant="ee-first-all",
+            claims=(
+                "not in the dissertation: end-effector first keeps the tool on its path "
+                "while the base gives way; base first keeps the base on its path."
+            ),
+        ),
+        Scenario(
+            name="tiago-track",
+            robot="tiago",
+            title="TIAGo end-effector path with the base free along a track (example)",
+            chapter="-",
+            arm_deg=TIAGO_ARM_DEG,
+            ee=SineSpec(4.0, y=(0.2, 2.0), z=(0.08, 2.0)),
+            track=SineSpec(4.0, y=(-0.15, 2.0)),
+            control="track",
+            gains=Gains(k0=0.1, w0=0.001, gpm=1.0, measure="stack"),
+            variants=TRACK_VARIANTS,
+            default_variant="mm",
+            claims=(
+                "not in the dissertation: the base's speed along the track is solved "
+                "(LN / MM) and the tool tracks; a predefined base speed fails."
             ),
         ),
     )
