@@ -46,7 +46,9 @@ def _camera_js(camera) -> str:
     local = (float(off[0]), float(off[2]), float(-off[1]))
     return (
         "(() => { const p = viewer.camera.position; return "
-        + " && ".join(f"Math.abs(p.{a} - ({v!r})) < 1e-6" for a, v in zip("xyz", local, strict=True))
+        + " && ".join(
+            f"Math.abs(p.{a} - ({v!r})) < 1e-6" for a, v in zip("xyz", local, strict=True)
+        )
         + "; })()"
     )
 
@@ -92,7 +94,9 @@ def test_robot_is_drawn_inside_its_projected_area(browser, wmra_robot):
     time.sleep(0.3)
     with_robot = browser.screenshot()
     viewer.node("robot").set_property("visible", False)
-    browser.wait_for("viewer.scene_tree.find(['meshcat', 'wmra', 'robot']).object.visible === false")
+    browser.wait_for(
+        "viewer.scene_tree.find(['meshcat', 'wmra', 'robot']).object.visible === false"
+    )
     time.sleep(0.3)
     without = browser.screenshot()
 

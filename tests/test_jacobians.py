@@ -300,3 +300,35 @@ def test_manipulability_gradient_analytic_equals_fd(robots, name, measure, on_tr
         grads[method] = report.gradient
     assert np.linalg.norm(grads["fd"]) > 1e-4  # a real gradient, not a zero
     np.testing.assert_allclose(grads["analytic"], grads["fd"], atol=2e-6)
+
+
+# -- the user-facing one-liner (wmra.check_jacobians) -------------------------------------
+@pytest.mark.parametrize("name", ROBOTS)
+def test_check_jacobians_passes_on_the_embedded_robots(robots, name):
+    result = wmra.check_jacobians(robots[name], samples=3)
+    assert result.ok, str(result)
+    assert set(result.errors) == {"ee_link" if name != "tiago" else "arm_tool_link",
+                                  "base_link", robots[name].arm_base_frame}  # fmt: skip
+    assert max(result.errors.values()) < 1e-7
+    # and it agrees with this file's independent finite differences
+    state = robots[name].random_state(np.random.default_rng(5))
+    J_fd = fd_frame_jacobian(robots[name], state, robots[name].ee_frame)
+    J_lib = wmra.check.finite_difference_jacobian(robots[name], state, robots[name].ee_frame)
+    np.testing.assert_allclose(J_lib, J_fd, atol=1e-9)
+
+
+def test_check_jacobians_reports_a_wrong_jacobian(wmra_robot, monkeypatch):
+    original = wmra.Kinematics.jacobian
+
+    def wrong(self, frame):
+        J = original(self, frame).copy()
+        J[:, -1] *= 1.01  # 1 % error in the heading column
+        return J
+
+    monkeypatch.setattr(wmra.Kinematics, "jacobian", wrong)
+    result = wmra.check_jacobians(wmra_robot, samples=2)
+    assert not result.ok
+    assert result.errors["ee_link"] > 1e-3
+    assert "MISMATCH" in str(result)
+    with pytest.raises(wmra.FrameError, match=r"link frames: .*ee_link"):
+        wmra.check_jacobians(wmra_robot, ["no_such_frame"])

@@ -200,3 +200,20 @@ def test_tiago_track_solves_the_base_speed(scenario_run):
     mm = scenario_run("tiago-track", "mm").metrics
     assert mm["manip_stack_mean"] > 1.1 * ln["manip_stack_mean"]  # measured 0.666 vs 0.521
     assert scenario_run("tiago-track", "predefined").metrics["ee_pos_err_max"] > 0.2  # 0.51 m
+
+
+def test_metrics_table_puts_variants_side_by_side(scenario_run):
+    from wmra.scenarios import METRIC_KEYS, metrics_table
+
+    docs = [scenario_run("tiago-track", v).metrics for v in ("ln", "mm")]
+    lines = metrics_table(docs).splitlines()
+    assert lines[0] == "tiago-track"
+    assert lines[1].split() == ["ln", "mm"]
+    rows = {ln.split()[0]: ln.split()[1:] for ln in lines[2:]}
+    assert list(rows) == list(METRIC_KEYS)
+    assert [float(x) for x in rows["ee_pos_err_max"]] == pytest.approx(
+        [d["ee_pos_err_max"] for d in docs], rel=1e-5
+    )
+    assert rows["steps"] == [str(docs[0]["steps"])] * 2
+    single = metrics_table(docs[1]).splitlines()
+    assert single[0] == "tiago-track / mm" and single[1].split()[0] == METRIC_KEYS[0]

@@ -140,7 +140,9 @@ def test_for_log_reads_the_robot_from_the_log_file(tmp_path, scenario_run):
     # the shift moves the drawing, not the scene's own coordinates
     ee0 = scene.world_transform("wmra/frames/ee/0")[:3, 3] + camera.target
     np.testing.assert_allclose(ee0, log["ee_pos"][0], atol=1e-9)
-    pts = np.vstack([log["ee_pos"], viewer.robot_points(wmra.State(log["arm"][0], log["platform"][0]))])
+    pts = np.vstack(
+        [log["ee_pos"], viewer.robot_points(wmra.State(log["arm"][0], log["platform"][0]))]
+    )
     px, depth = camera.project(pts, 800, 600)
     assert np.all(depth > 0)
     assert np.all((px >= 0) & (px <= [800, 600]))
@@ -153,7 +155,9 @@ def test_camera_projection():
     np.testing.assert_allclose(right, [1, 0, 0], atol=1e-12)
     np.testing.assert_allclose(up, [0, 0, 1], atol=1e-12)
     # 90° vertical field: the focal length is half the image height
-    px, depth = cam.project(np.array([[1.0, 2.0, 0.5], [2.0, 2.0, 1.5], [1.0, -3.0, 0.5]]), 640, 480)
+    px, depth = cam.project(
+        np.array([[1.0, 2.0, 0.5], [2.0, 2.0, 1.5], [1.0, -3.0, 0.5]]), 640, 480
+    )
     np.testing.assert_allclose(px[0], [320, 240])
     np.testing.assert_allclose(px[1], [320 + 240 / 4, 240 - 240 / 4])
     np.testing.assert_allclose(depth, [4.0, 4.0, -1.0])

@@ -9,6 +9,7 @@ from __future__ import annotations
 import logging
 
 from .base import DiffDrive, EncoderOdometry, integrate_odometry, odometry_increment
+from .check import JacobianCheck, check_jacobians
 from .controller import Binding, Controller
 from .errors import (
     DimensionError,
@@ -33,6 +34,7 @@ __all__ = [
     "EncoderOdometry",
     "FrameError",
     "InvalidValueError",
+    "JacobianCheck",
     "JointError",
     "Kinematics",
     "MobileManipulator",
@@ -42,6 +44,7 @@ __all__ = [
     "UnknownRobotError",
     "WmraError",
     "__version__",
+    "check_jacobians",
     "integrate_odometry",
     "load_robot",
     "manipulability",

@@ -26,7 +26,7 @@ import numpy as np
 from . import __version__
 from .errors import WmraError, choices
 from .models import load_robot, robot_names
-from .scenarios import METRIC_KEYS, get_scenario, run, scenario_names
+from .scenarios import get_scenario, metrics_table, run, scenario_names
 from .scenarios.log import LOG_FORMATS
 from .viz.plots import plot_run, plot_variants
 
@@ -142,20 +142,6 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
-def _metrics_table(metrics: dict[str, Any]) -> str:
-    lines = [
-        f"{metrics['scenario']} / {metrics['variant']}"
-        + ("" if metrics["complete"] else " (incomplete)")
-    ]
-    for key in METRIC_KEYS:
-        value = metrics[key]
-        text = (
-            "n/a" if value is None else f"{value:.6g}" if isinstance(value, float) else str(value)
-        )
-        lines.append(f"  {key:<24} {text}")
-    return "\n".join(lines) + "\n"
-
-
 def _variant_path(path: str | None, variant: str, many: bool) -> str | None:
     if path is None or not many:
         return path
@@ -188,8 +174,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         results.append(result)
         if args.plot is not None:
             plot_run(result.log, _variant_path(args.plot, result.metrics["variant"] or "run", many))
-        if args.json != "-" and not args.quiet:
-            sys.stdout.write(_metrics_table(result.metrics))
+    if args.json != "-" and not args.quiet:
+        sys.stdout.write(metrics_table([r.metrics for r in results]))
     if many and args.plot is not None:
         plot_variants([r.log for r in results], args.plot, measure=_measure(sc))
     docs = [r.metrics for r in results]
@@ -377,7 +363,7 @@ def _cmd_hw_run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         plot_hardware(hw.log, sim.log, args.plot)
     if args.json != "-" and not args.quiet:
-        sys.stdout.write(_metrics_table(hw.metrics))
+        sys.stdout.write(metrics_table(hw.metrics))
         sys.stdout.write(
             f"  {'sim_vs_hw_ee_max_m':<24} {doc['sim_vs_hw_ee_max_m']:.6g}\n"
             f"  {'sim_vs_hw_platform_max_m':<24} {doc['sim_vs_hw_platform_max_m']:.6g}\n"
@@ -448,7 +434,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     # the WMRA dual trajectory of §8.3.1 / §9.6.1, end-effector first, all terms
     _setup_logging(True)
     result = run("wmra-spherical", "ee-first-all", progress=not args.quiet)
-    sys.stdout.write(_metrics_table(result.metrics))
+    sys.stdout.write(metrics_table(result.metrics))
     plot = plot_run(result.log, args.plot)
     sys.stdout.write(f"plot written to {plot}\n")
     return 0

@@ -4,7 +4,7 @@ from .build import Setup, build, scenario_robot
 from .config import Gains, Scenario, SegmentSpec, SineSpec
 from .library import SCENARIOS, get_scenario, scenario_names
 from .log import LogError, LogWriter, RunLog
-from .metrics import METRIC_KEYS, compute_metrics, count_reversals
+from .metrics import METRIC_KEYS, compute_metrics, count_reversals, metrics_table
 from .runner import RunResult, log_fields, run
 
 __all__ = [
@@ -24,6 +24,7 @@ __all__ = [
     "count_reversals",
     "get_scenario",
     "log_fields",
+    "metrics_table",
     "run",
     "scenario_names",
     "scenario_robot",

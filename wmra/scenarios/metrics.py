@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -10,7 +11,13 @@ import pinocchio as pin
 
 from .log import RunLog
 
-__all__ = ["METRIC_KEYS", "REVERSAL_SPEED", "compute_metrics", "count_reversals"]
+__all__ = [
+    "METRIC_KEYS",
+    "REVERSAL_SPEED",
+    "compute_metrics",
+    "count_reversals",
+    "metrics_table",
+]
 
 #: Platform speed [m/s] below which the sign of Ṡ is not trusted (no reversal counted).
 REVERSAL_SPEED = 1e-3
@@ -101,3 +108,40 @@ def compute_metrics(log: RunLog) -> dict[str, Any]:
         }
     )
     return out
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return "n/a"
+    return f"{value:.6g}" if isinstance(value, float) else str(value)
+
+
+def metrics_table(docs: Mapping[str, Any] | Sequence[Mapping[str, Any]]) -> str:
+    """A plain-text table of metrics documents, one column per run (scenario / variant).
+
+    Args:
+        docs: One metrics document (:func:`compute_metrics`) or several, side by side.
+    """
+    many = list(docs) if not isinstance(docs, Mapping) else [docs]
+    if not many:
+        return ""
+    if len(many) == 1:
+        d = many[0]
+        head = f"{d['scenario']} / {d['variant']}" + (
+            "" if d.get("complete", True) else " (incomplete)"
+        )
+        return "\n".join([head] + [f"  {k:<24} {_cell(d.get(k))}" for k in METRIC_KEYS]) + "\n"
+    heads = [
+        f"{d['variant'] or 'default'}" + ("" if d.get("complete", True) else " (incomplete)")
+        for d in many
+    ]
+    scenarios = list(dict.fromkeys(d["scenario"] for d in many))
+    cells = [[_cell(d.get(key)) for d in many] for key in METRIC_KEYS]
+    widths = [max(len(h), *(len(row[i]) for row in cells)) for i, h in enumerate(heads)]
+    lines = [" / ".join(scenarios)]
+    lines.append(f"  {'':<24} " + "  ".join(h.rjust(w) for h, w in zip(heads, widths, strict=True)))
+    for key, row in zip(METRIC_KEYS, cells, strict=True):
+        lines.append(
+            f"  {key:<24} " + "  ".join(c.rjust(w) for c, w in zip(row, widths, strict=True))
+        )
+    return "\n".join(lines) + "\n"

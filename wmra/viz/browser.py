@@ -150,6 +150,7 @@ class HeadlessChromium:
                 if time.monotonic() > deadline:
                     raise ViewerError("Chromium opened no page target")
                 time.sleep(0.05)
+
         async def connect() -> Any:
             return await websocket_connect(page["webSocketDebuggerUrl"], max_message_size=1 << 30)
 

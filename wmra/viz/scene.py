@@ -50,7 +50,8 @@ class SceneNode:
     @property
     def geometry_type(self) -> str | None:
         """The geometry's three.js type (``"BoxGeometry"``, ``"_meshfile_geometry"``, ...),
-        or for an object such as a line or point cloud its object type (``"Line"``)."""
+        or for an object such as a line or point cloud its object type (``"Line"``).
+        """
         if self.geometry is None:
             return None
         lowered = _lower(self.geometry)
@@ -96,7 +97,7 @@ class SceneRecorder:
 
     @property
     def path(self) -> MeshcatPath:
-        """This view's path, as meshcat's ``Path`` (``meshcat.animation`` reads it)."""
+        """The path of this view, as meshcat's ``Path`` (``meshcat.animation`` reads it)."""
         return MeshcatPath(self._entries)
 
     # -- meshcat.Visualizer's interface ------------------------------------------------

@@ -38,9 +38,7 @@ try:  # meshcat is the `viz` extra
     from meshcat.animation import Animation
     from pinocchio.visualize import MeshcatVisualizer
 except ImportError as exc:  # pragma: no cover - exercised only without the extra
-    raise ViewerError(
-        "the meshcat viewer needs the 'viz' extra: pip install 'wmra[viz]'"
-    ) from exc
+    raise ViewerError("the meshcat viewer needs the 'viz' extra: pip install 'wmra[viz]'") from exc
 
 __all__ = ["COLORS", "Camera", "Viewer", "serve"]
 
@@ -279,12 +277,16 @@ class Viewer:
 
     def framing(self, log: Any | None = None, state: State | None = None) -> Camera:
         """A camera seeing the robot at ``state`` (default: the log's first row, else
-        home) and every path of ``log``."""
+        home) and every path of ``log``.
+        """
         pts = []
         if log is not None:
             log = getattr(log, "log", log)
             pts += [log["ee_pos"], log["ee_pos_des"]]
-            pts += [np.hstack([log[k][:, :2], np.zeros((log.rows, 1))]) for k in ("platform", "platform_des")]
+            pts += [
+                np.hstack([log[k][:, :2], np.zeros((log.rows, 1))])
+                for k in ("platform", "platform_des")
+            ]
             if state is None:
                 state = State(log["arm"][0], log["platform"][0])
         state = state if state is not None else self.robot.state()
@@ -477,7 +479,7 @@ class Viewer:
             raise InvalidValueError("animation times must be finite and non-decreasing [s]")
         if not fps > 0:
             raise InvalidValueError(f"fps must be > 0, got {fps}")
-        n_frames = max(int(math.floor((times[-1] - times[0]) * fps)) + 1, 2)
+        n_frames = max(math.floor((times[-1] - times[0]) * fps) + 1, 2)
         sample_t = times[0] + np.arange(n_frames) / fps
         rows = np.minimum(np.searchsorted(times, sample_t), len(states) - 1)
         anim = Animation(default_framerate=fps)
