@@ -140,8 +140,9 @@ def test_wmra_view_serves_a_logged_run(browser, tmp_path, scenario_run):
         viewer = Viewer(wmra.load_robot("pmm"), SceneRecorder())
         camera = viewer.framing(log)
         state = wmra.State(log["arm"][0], log["platform"][0])
+        viewer.set_camera(camera)
         browser.open(url)
-        browser.wait_for(_count_js(len(viewer.visual_nodes())))
+        browser.wait_for(viewer.ready_js())  # the library's own readiness condition
         browser.wait_for(_camera_js(camera))
         browser.wait_for("viewer.animator.duration > 70")  # the run's 75 s are loaded
         time.sleep(0.3)
@@ -163,3 +164,34 @@ def test_wmra_view_serves_a_logged_run(browser, tmp_path, scenario_run):
     # the meshcat server went down with the command
     with pytest.raises((urllib.error.URLError, ConnectionError)):
         urllib.request.urlopen(url, timeout=2)
+
+
+def test_wmra_view_screenshot_renders_the_robot(tmp_path, scenario_run):
+    from PIL import Image
+
+    path = scenario_run("tiago-track", "mm").log.save(tmp_path / "tiago.npz")
+    png = tmp_path / "view.png"
+    env = dict(os.environ, PYTHONPATH=str(Path(wmra.__file__).parents[1]))
+    proc = subprocess.run(
+        [sys.executable, "-m", "wmra", "view", "--log", str(path), "--no-animation",
+         "--screenshot", str(png), "--size", "480x360"],
+        capture_output=True, text=True, env=env, timeout=120, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert f"screenshot written to {png}" in proc.stdout
+    with Image.open(png) as img:
+        image = np.asarray(img.convert("RGB"))
+    assert image.shape == (360, 480, 3)
+    # TIAGo's white shell is drawn where the robot projects (meshcat's sky is blue)
+    viewer = Viewer(wmra.load_robot("tiago"), SceneRecorder())
+    log = scenario_run("tiago-track", "mm").log
+    camera = viewer.framing(log)
+    corners = viewer.robot_points(wmra.State(log["arm"][0], log["platform"][0]))
+    px, _ = camera.project(corners, 480, 360)
+    u0, v0 = np.floor(px.min(axis=0)).astype(int)
+    u1, v1 = np.ceil(px.max(axis=0)).astype(int)
+    box = image[max(v0, 0) : v1, max(u0, 0) : u1]
+    white = (box.min(axis=2) > 200).sum()
+    assert white > 100, white
+    everywhere = (image[24:].min(axis=2) > 200).sum()
+    assert white / everywhere > 0.9  # and almost nowhere else

@@ -182,3 +182,23 @@ def test_hw_run_emulated_json_log_and_transcripts(capsys, tmp_path):
     assert any(line.split("\t")[1].startswith("JG ") for line in arm[1:])
     assert any(line.split("\t")[1] == "TP ABCDEFG" for line in arm[1:])
     assert arm[-1].split("\t")[1] == "ST"  # stopped at the end
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["view"], "give a SCENARIO or --log FILE"),
+        (["view", "pmm-track", "--log", "x.npz"], "exactly one"),
+        (["view", "nope"], "unknown scenario 'nope'; valid choices:"),
+        (["view", "pmm-track", "--screenshot", "a.jpg"], "--screenshot 'a.jpg'"),
+        (["view", "pmm-track", "--size", "10x10"], "expected WxH"),
+        (["view", "pmm-track", "--fps", "0"], "--fps must be > 0"),
+        (["view", "--log", "missing.npz"], "does not exist"),
+    ],
+)
+def test_view_rejects_bad_input(capsys, argv, needle):
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert needle in err and err.count("\n") == 1

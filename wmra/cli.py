@@ -53,9 +53,16 @@ def _write_json(target: str | None, doc: Any) -> None:
         Path(target).write_text(text, encoding="utf-8")
 
 
-def _check_png(path: str | None) -> None:
+def _check_png(path: str | None, option: str = "--plot") -> None:
     if path is not None and Path(path).suffix.lower() != ".png":
-        raise WmraError(f"--plot {path!r}: the plot is written as PNG; use a .png name")
+        raise WmraError(f"{option} {path!r}: the image is written as PNG; use a .png name")
+
+
+def _pixels(text: str) -> tuple[int, int]:
+    w, sep, h = text.lower().partition("x")
+    if not sep or not w.isdigit() or not h.isdigit() or not (16 <= int(w) <= 8192 >= int(h) >= 16):
+        raise argparse.ArgumentTypeError(f"expected WxH in pixels (16..8192), got {text!r}")
+    return int(w), int(h)
 
 
 def _floats(text: str, what: str) -> list[float]:
@@ -390,6 +397,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
         raise WmraError(f"--duration must be > 0 s, got {args.duration}")
     if not args.fps > 0:
         raise WmraError(f"--fps must be > 0, got {args.fps}")
+    _check_png(args.screenshot, "--screenshot")
     if args.html is not None and Path(args.html).suffix.lower() != ".html":
         raise WmraError(f"--html {args.html!r}: the page is written as HTML; use a .html name")
     _setup_logging(args.quiet)
@@ -406,6 +414,11 @@ def _cmd_view(args: argparse.Namespace) -> int:
     if args.html is not None:
         Path(args.html).write_text(viewer.scene.static_html(), encoding="utf-8")
         sys.stdout.write(f"static page written to {args.html}\n")
+    if args.screenshot is not None:
+        viewer.screenshot(args.screenshot, *args.size)
+        sys.stdout.write(f"screenshot written to {args.screenshot}\n")
+        if args.duration is None:
+            return 0
     sys.stdout.write(
         "serving; Ctrl-C to stop\n"
         if args.duration is None
@@ -541,6 +554,14 @@ def _build_parser() -> argparse.ArgumentParser:
     view.add_argument("--play", action="store_true", help="start the animation at once")
     view.add_argument("--no-animation", action="store_true", help="paths and frames only")
     view.add_argument("--html", metavar="FILE", help="also write a self-contained page")
+    view.add_argument(
+        "--screenshot",
+        metavar="FILE",
+        help="render the page in headless Chromium to a PNG and exit (unless --duration)",
+    )
+    view.add_argument(
+        "--size", type=_pixels, default=(800, 600), metavar="WxH", help="screenshot size [px]"
+    )
     view.add_argument(
         "--duration", type=float, metavar="S", help="serve for S seconds (default: until Ctrl-C)"
     )

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from meshcat.path import Path as MeshcatPath
 
-from ..errors import InvalidValueError, WmraError, choices
+from ..errors import InvalidValueError, ViewerError, choices
 
 __all__ = ["SceneNode", "SceneRecorder"]
 
@@ -145,11 +145,11 @@ class SceneRecorder:
 
     def get_image(self) -> None:
         """A recorder draws nothing; meshcat's ``get_image`` needs a browser."""
-        raise WmraError("a SceneRecorder renders nothing; serve a meshcat.Visualizer instead")
+        raise ViewerError("a SceneRecorder renders nothing; serve a meshcat.Visualizer instead")
 
     def url(self) -> str:
         """Not served: raises (meshcat's ``url()`` needs a server)."""
-        raise WmraError("a SceneRecorder is not served; use a meshcat.Visualizer for a URL")
+        raise ViewerError("a SceneRecorder is not served; use a meshcat.Visualizer for a URL")
 
     # -- inspection -----------------------------------------------------------------------
     def _key(self, path: str) -> tuple[str, ...]:

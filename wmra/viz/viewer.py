@@ -22,6 +22,7 @@ import contextlib
 import io
 import logging
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -232,6 +233,8 @@ class Viewer:
         self._pin = MeshcatVisualizer(robot.model, None, self.visual_model)
         self._pin.initViewer(viewer=self.scene)
         self._pin.loadViewerModel(rootNodeName=f"{self.root}/robot")
+        #: The camera last set with :meth:`set_camera` (None: meshcat's default).
+        self.camera: Camera | None = None
         self.display(robot.state())
 
     @classmethod
@@ -344,6 +347,7 @@ class Viewer:
         coordinates inside the scene are unchanged), and the camera sits at
         position − target. Orbiting with the mouse then turns about the target.
         """
+        self.camera = camera
         target = np.asarray(camera.target, float)
         offset = np.asarray(camera.position, float) - target
         shift = np.eye(4)
@@ -356,6 +360,54 @@ class Viewer:
             "position", [float(offset[0]), float(offset[2]), float(-offset[1])]
         )
         self.scene["/Cameras/default/rotated/<object>"].set_property("fov", camera.fov_deg)
+
+    def ready_js(self) -> str:
+        """A JavaScript condition, true in a meshcat page once this scene has arrived: all
+        visual geometries exist and the camera sits where :meth:`set_camera` put it."""
+        path = ", ".join(repr(p) for p in ["meshcat", *self.root.split("/"), "robot", "visuals"])
+        cond = [
+            f"typeof viewer !== 'undefined' && Object.keys(viewer.scene_tree.find([{path}])"
+            f".children).length === {len(self.visual_nodes())}"
+        ]
+        if self.camera is not None:
+            off = np.asarray(self.camera.position, float) - np.asarray(self.camera.target, float)
+            local = (off[0], off[2], -off[1])  # the y-up camera node's coordinates
+            cond += [
+                f"Math.abs(viewer.camera.position.{a} - ({float(v)!r})) < 1e-6"
+                for a, v in zip("xyz", local, strict=True)
+            ]
+        return " && ".join(cond)
+
+    def screenshot(
+        self, path: str | os.PathLike[str] | None = None, width: int = 800, height: int = 600
+    ) -> np.ndarray:
+        """Render the served page in headless Chromium (:mod:`wmra.viz.browser`).
+
+        Args:
+            path: Also write the image as PNG here.
+            width: Image width [px].
+            height: Image height [px].
+
+        Returns:
+            (height, width, 3) uint8 RGB image.
+
+        Raises:
+            ViewerError: The scene is not served, or no Chromium is installed.
+        """
+        from PIL import Image
+
+        from .browser import HeadlessChromium
+
+        url = self.url()
+        with HeadlessChromium(width, height) as browser:
+            browser.open(url)
+            browser.wait_for(self.ready_js())
+            browser.wait_for("new Promise(r => requestAnimationFrame(() => r(true)))")
+            image = browser.screenshot()
+        if path is not None:
+            Image.fromarray(image).save(path)
+            logger.info("viewer screenshot written to %s", path)
+        return image
 
     def set_background(
         self, top: Sequence[float] = (1.0, 1.0, 1.0), bottom: Sequence[float] | None = None
