@@ -363,7 +363,8 @@ class Viewer:
 
     def ready_js(self) -> str:
         """A JavaScript condition, true in a meshcat page once this scene has arrived: all
-        visual geometries exist and the camera sits where :meth:`set_camera` put it."""
+        visual geometries exist and the camera sits where :meth:`set_camera` put it.
+        """
         path = ", ".join(repr(p) for p in ["meshcat", *self.root.split("/"), "robot", "visuals"])
         cond = [
             f"typeof viewer !== 'undefined' && Object.keys(viewer.scene_tree.find([{path}])"
