@@ -1,0 +1,138 @@
+"""One control step of each contender, on one robot, as a zero-argument callable.
+
+Every wmra step is ``robot.forward(state)`` (one forward-kinematics pass, shared by all
+tasks) followed by ``solve(robot, kin, stack, dt)``. The stacks differ:
+
+- ``ln``: the end-effector pose task (6 rows), exact pseudo-inverse (least norm).
+- ``sr``: the same task with SR damping (Eq. 4.8-4.9).
+- ``priority2``: level 1 as ``sr``; level 2 is the spherical D/α task toward a platform
+  target (Eq. 5.10's first two terms), also SR-damped.
+- ``priority2_gpm_fd`` / ``priority2_gpm_analytic``: ``priority2`` plus gradient
+  projection of the arm's manipulability, the gradient by finite differences / from
+  Pinocchio's kinematic Hessians.
+
+``floor`` is Pinocchio alone: joint Jacobians (with forward kinematics), the end-effector
+frame placement and its world-aligned Jacobian. pink's step is ``solve_ik`` with a
+FrameTask and a PostureTask, and its default limits. It runs on the same Pinocchio model
+(planar root joint), so its base also has the lateral velocity that wmra's nonholonomic
+base lacks.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections.abc import Callable
+
+import numpy as np
+import pinocchio as pin
+
+import wmra
+from wmra.solver import Level, SRDamping, Stack, solve
+from wmra.tasks import EndEffectorTask, ManipulabilityObjective, SphericalTask
+
+__all__ = ["STEPS", "pink_step", "time_call", "wmra_steps"]
+
+STEPS = ("floor", "ln", "sr", "priority2", "priority2_gpm_fd", "priority2_gpm_analytic")
+DT = 0.05  # [s]
+
+
+def time_call(step: Callable[[], object], blocks: int, per_block: int) -> tuple[float, float]:
+    """(min, median) over ``blocks`` blocks of the mean time per call [µs]."""
+    step()  # warm-up (caches, first allocations)
+    per_call = []
+    for _ in range(blocks):
+        t0 = time.perf_counter()
+        for _ in range(per_block):
+            step()
+        per_call.append((time.perf_counter() - t0) / per_block)
+    return 1e6 * min(per_call), 1e6 * statistics.median(per_call)
+
+
+def _start(robot: wmra.MobileManipulator) -> wmra.State:
+    return robot.state(robot.home, [0.0, 0.0, 0.0])
+
+
+def _targets(robot: wmra.MobileManipulator, state: wmra.State) -> tuple[pin.SE3, np.ndarray]:
+    kin = robot.forward(state)
+    T = kin.T_world_ee
+    target = pin.SE3(T.rotation, T.translation + T.rotation @ np.array([0.01, 0.0, 0.0]))
+    return target, kin.T_world_platform.translation
+
+
+def wmra_steps(robot: wmra.MobileManipulator) -> dict[str, Callable[[], object]]:
+    """The wmra contenders (and the Pinocchio floor) on ``robot``, by step name."""
+    state = _start(robot)
+    T_target, _ = _targets(robot, state)
+    kin0 = robot.forward(state)
+    # level 2: the start's D and alpha, D 5 cm shorter (the platform moving up)
+    sph = SphericalTask(("D", "alpha"), gain=1.0 / DT)
+    sph.set_target(sph.values(kin0) + np.array([-0.05, 0.0]))
+    sr = SRDamping(k0=0.1, w0=0.001)
+
+    def ee() -> EndEffectorTask:
+        return EndEffectorTask(T_target, gain=1.0 / DT)
+
+    stacks = {
+        "ln": Stack([Level(ee())]),
+        "sr": Stack([Level(ee(), sr)]),
+        "priority2": Stack([Level(ee(), sr), Level(sph, SRDamping(k0=0.1, w0=0.01))]),
+        "priority2_gpm_fd": Stack(
+            [Level(ee(), sr), Level(sph, SRDamping(k0=0.1, w0=0.01))],
+            objective=ManipulabilityObjective("arm", gain=5.0, method="fd"),
+        ),
+        "priority2_gpm_analytic": Stack(
+            [Level(ee(), sr), Level(sph, SRDamping(k0=0.1, w0=0.01))],
+            objective=ManipulabilityObjective("arm", gain=5.0, method="analytic"),
+        ),
+    }
+    steps: dict[str, Callable[[], object]] = {"floor": _floor(robot, state)}
+    for name, stack in stacks.items():
+        steps[name] = _solve_step(robot, state, stack)
+    return steps
+
+
+def _solve_step(
+    robot: wmra.MobileManipulator, state: wmra.State, stack: Stack
+) -> Callable[[], object]:
+    def step() -> object:
+        kin = robot.forward(state)
+        return solve(robot, kin, stack, dt=DT)
+
+    return step
+
+
+def _floor(robot: wmra.MobileManipulator, state: wmra.State) -> Callable[[], object]:
+    model, data = robot.model, robot.model.createData()
+    q = robot.to_configuration(state)
+    fid = robot.frame_id(robot.ee_frame)
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+    def step() -> object:
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacement(model, data, fid)
+        return pin.getFrameJacobian(model, data, fid, lwa)
+
+    return step
+
+
+def pink_step(robot: wmra.MobileManipulator, solver: str = "quadprog") -> Callable[[], object]:
+    """pink's ``solve_ik`` (FrameTask + PostureTask, default limits) on ``robot``."""
+    import pink
+    from pink.tasks import FrameTask, PostureTask
+
+    state = _start(robot)
+    T_target, _ = _targets(robot, state)
+    q = robot.to_configuration(state)
+    configuration = pink.Configuration(robot.model, robot.model.createData(), q)
+    frame = FrameTask(robot.ee_frame, position_cost=1.0, orientation_cost=1.0)
+    frame.set_target(T_target)
+    posture = PostureTask(cost=1e-3)
+    posture.set_target(q)
+    tasks = [frame, posture]
+
+    def step() -> object:
+        configuration.update(q)
+        return pink.solve_ik(configuration, tasks, dt=DT, solver=solver)
+
+    return step
