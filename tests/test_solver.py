@@ -414,3 +414,33 @@ def test_platform_task_lookahead_follows_the_path():
     assert np.degrees(plain) == pytest.approx(63.4, abs=0.1)
     with pytest.raises(wmra.InvalidValueError, match="lookahead must be > 0"):
         PlatformTask(lookahead=0.0)
+
+
+def test_cholesky_path_equals_the_svd_path():
+    """The priority solve by Cholesky (well-conditioned levels) matches the SVD solve, and
+    near-singular levels fall back to the SVD (same rank decision)."""
+    import importlib
+
+    solve_mod = importlib.import_module("wmra.solver.solve")
+    rng = np.random.default_rng(8)
+    for trial in range(40):
+        dim = int(rng.integers(5, 12))
+        sizes = [int(rng.integers(1, 4)), int(rng.integers(1, 4))]
+        Js = [rng.normal(size=(m, dim)) for m in sizes]
+        if trial % 4 == 0:  # a rank-deficient second level: falls back to the SVD
+            Js[1][-1] = Js[1][0] * (1 + 1e-13)
+        if trial % 4 == 1:  # nearly singular first level, damped
+            Js[0][-1] = Js[0][0] + 1e-7 * rng.normal(size=dim)
+        rdots = [rng.normal(size=m) for m in sizes]
+        levels = (
+            Level(FixedTask(Js[0], rdots[0]), SRDamping(0.1, 0.5)),
+            Level(FixedTask(Js[1], rdots[1]), 0.01),
+        )
+        w = rng.uniform(0.5, 2.0, size=dim)
+        fast = solve_mod._prioritised(Js, rdots, levels, w, method="auto")
+        ref = solve_mod._prioritised(Js, rdots, levels, w, method="svd")
+        np.testing.assert_allclose(fast[0], ref[0], atol=1e-9, rtol=1e-9)
+        np.testing.assert_allclose(fast[1], ref[1], atol=1e-9)
+        for (k, wf, rank), (k_ref, w_ref, rank_ref) in zip(fast[2], ref[2], strict=True):
+            assert rank == rank_ref and k == pytest.approx(k_ref, abs=1e-12)
+            assert wf == pytest.approx(w_ref, rel=1e-9, abs=1e-12)  # round-off when singular

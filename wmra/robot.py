@@ -334,6 +334,7 @@ class MobileManipulator:
         self._v_cols = np.array([model.joints[j].idx_v for j in self._joint_ids] + [0, 2])
         self._arm_q_idx = np.array([model.joints[j].idx_q for j in self._joint_ids])
         self._revolute_mask = np.array([k != "continuous" for k in self._kinds])
+        self._continuous = [i for i, k in enumerate(self._kinds) if k == "continuous"]
 
         lower, upper = [], []
         for jid, kind in zip(self._joint_ids, self._kinds, strict=True):
@@ -632,7 +633,9 @@ class MobileManipulator:
                 f"state has {state.arm.size} arm values, robot {self.name!r} has {self.n} "
                 f"arm joints {list(self.arm_joints)}"
             )
-        if not (np.all(np.isfinite(state.arm)) and np.all(np.isfinite(state.base))):
+        # one reduction instead of two isfinite/all passes (a NaN or ±inf makes the sum
+        # non-finite; finite values large enough to overflow it are not joint values)
+        if not math.isfinite(state.arm.sum() + state.base.sum()):
             raise InvalidValueError(f"state must be finite, got {state!r}")
 
     def _check_velocity(self, qdot: object) -> np.ndarray:
@@ -651,11 +654,13 @@ class MobileManipulator:
         q = np.empty(self.model.nq)
         q[0], q[1] = state.base[0], state.base[1]
         q[2], q[3] = math.cos(state.base[2]), math.sin(state.base[2])
-        mask = self._revolute_mask
-        q[self._arm_q_idx[mask]] = state.arm[mask]
-        for i in np.flatnonzero(~mask):
-            iq = self._arm_q_idx[i]
-            q[iq], q[iq + 1] = math.cos(state.arm[i]), math.sin(state.arm[i])
+        if self._continuous:
+            q[self._arm_q_idx[self._revolute_mask]] = state.arm[self._revolute_mask]
+            for i in self._continuous:
+                iq = self._arm_q_idx[i]
+                q[iq], q[iq + 1] = math.cos(state.arm[i]), math.sin(state.arm[i])
+        else:
+            q[self._arm_q_idx] = state.arm
         return q
 
     def state_from_configuration(self, q: Sequence[float] | np.ndarray) -> State:

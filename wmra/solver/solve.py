@@ -25,6 +25,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.linalg.lapack import dpotrf as _dpotrf
+from scipy.linalg.lapack import dpotrs as _dpotrs
 
 from ..errors import DimensionError, InvalidValueError
 from ..robot import Kinematics, MobileManipulator
@@ -196,13 +198,74 @@ def _max_step(a0: np.ndarray, a1: np.ndarray, lo: np.ndarray, hi: np.ndarray) ->
     )
 
 
+def _level_svd(
+    Jh: np.ndarray, level: Level, dim: int
+) -> tuple[np.ndarray, np.ndarray, float, float, int]:
+    """Ĵ* and Ĵ's row-space projector by SVD (any rank); also (k, w, rank)."""
+    U, s, Vt = np.linalg.svd(Jh, full_matrices=False)
+    m = Jh.shape[0]
+    w = float(np.prod(s)) if m <= dim and s.size == m else 0.0
+    k = level.damping_factor(w)
+    smax = s[0] if s.size else 0.0
+    rank = int(np.sum(s > _RANK_TOL * max(smax, 1.0)))
+    if k > 0.0:
+        inv = s / (s * s + k)
+    else:
+        inv = np.zeros_like(s)
+        inv[:rank] = 1.0 / s[:rank]
+    V = Vt[:rank]
+    return (Vt.T * inv) @ U.T, V.T @ V, k, w, rank
+
+
+def _level_cholesky(
+    Jh: np.ndarray, level: Level
+) -> tuple[np.ndarray, np.ndarray, float, float, int] | None:
+    """The same by Cholesky of A = Ĵ Ĵᵀ, or None when A is not safely full rank.
+
+    For full row rank Ĵ* = Ĵᵀ(A + kI)⁻¹ and the row-space projector is Ĵᵀ A⁻¹ Ĵ, with
+    w = √det A = Π diag(L). It is used only when the Cholesky pivots prove σ_min ≥ 1e-6
+    σ_max (λ_min ≥ d_min^(2m) / tr(A)^(m−1) for pivots d_i = L_ii), far from the SVD's
+    rank threshold (1e-10), so both paths decide the rank alike.
+    """
+    m = Jh.shape[0]
+    A = Jh @ Jh.T
+    L, info = _dpotrf(A, lower=1, clean=0)
+    if info != 0:
+        return None
+    d = L.diagonal()
+    trace = float(A.trace())
+    d_min = float(d.min())
+    if d_min <= 0.0 or trace <= 0.0:
+        return None
+    # log of the lower bound on λ_min, against (1e-6 σ_max)² with σ_max² ≤ tr(A)
+    log_lam_min = 2 * m * math.log(d_min) - (m - 1) * math.log(trace)
+    if log_lam_min < 2 * math.log(1e-6) + math.log(max(trace, 1.0)):
+        return None
+    w = float(np.prod(d))
+    k = level.damping_factor(w)
+    X, _ = _dpotrs(L, Jh, lower=1)  # A⁻¹ Ĵ
+    if k > 0.0:
+        Lk, info = _dpotrf(A + k * np.eye(m), lower=1, clean=0)
+        if info != 0:
+            return None
+        Xk, _ = _dpotrs(Lk, Jh, lower=1)
+        inv = Xk.T
+    else:
+        inv = X.T
+    return inv, Jh.T @ X, k, w, m
+
+
 def _prioritised(
     levels_J: list[np.ndarray],
     rdots: list[np.ndarray],
     levels: tuple[Level, ...],
     inv_sqrt_w: np.ndarray,
+    method: str = "auto",
 ) -> tuple[np.ndarray, np.ndarray, list[tuple[float, float, int]], list[np.ndarray]]:
-    """Recursive null-space solution; also the cumulative solution after each level."""
+    """Recursive null-space solution; also the cumulative solution after each level.
+
+    ``method``: "auto" (Cholesky where well-conditioned, else SVD) or "svd" (always).
+    """
     dim = inv_sqrt_w.size
     u = np.zeros(dim)
     N = np.eye(dim)
@@ -211,21 +274,14 @@ def _prioritised(
     for level, J, rdot in zip(levels, levels_J, rdots, strict=True):
         Jw = J * inv_sqrt_w[None, :]
         Jh = Jw @ N
-        U, s, Vt = np.linalg.svd(Jh, full_matrices=False)
-        m = J.shape[0]
-        w = float(np.prod(s)) if m <= dim and s.size == m else 0.0
-        k = level.damping_factor(w)
-        smax = s[0] if s.size else 0.0
-        rank = int(np.sum(s > _RANK_TOL * max(smax, 1.0)))
-        if k > 0.0:
-            inv = s / (s * s + k)
-        else:
-            inv = np.zeros_like(s)
-            inv[:rank] = 1.0 / s[:rank]
-        Jh_star = (Vt.T * inv) @ U.T
+        out = (
+            _level_cholesky(Jh, level) if method == "auto" and J.shape[0] <= dim else None
+        )
+        if out is None:
+            out = _level_svd(Jh, level, dim)
+        Jh_star, P, k, w, rank = out
         u = u + Jh_star @ (rdot - Jw @ u)
-        V = Vt[:rank]
-        N = N - V.T @ V
+        N = N - P
         info.append((k, w, rank))
         partial.append(u.copy())
     return u, N, info, partial

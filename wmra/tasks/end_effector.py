@@ -29,7 +29,9 @@ def orientation_error(R_world_ee: np.ndarray, R_world_target: np.ndarray, kind: 
             rotation vector to first order.
     """
     if kind == "luh":
-        return 0.5 * np.cross(R_world_ee.T, R_world_target.T).sum(axis=0)
+        # Σ_i c_i × d_i = vee(R_d Rᵀ − R R_dᵀ) for the columns c_i of R, d_i of R_d
+        M = R_world_target @ R_world_ee.T
+        return 0.5 * np.array([M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]])
     if kind == "log3":
         return pin.log3(R_world_target @ R_world_ee.T)
     raise InvalidValueError(
