@@ -274,9 +274,7 @@ def _prioritised(
     for level, J, rdot in zip(levels, levels_J, rdots, strict=True):
         Jw = J * inv_sqrt_w[None, :]
         Jh = Jw @ N
-        out = (
-            _level_cholesky(Jh, level) if method == "auto" and J.shape[0] <= dim else None
-        )
+        out = _level_cholesky(Jh, level) if method == "auto" and J.shape[0] <= dim else None
         if out is None:
             out = _level_svd(Jh, level, dim)
         Jh_star, P, k, w, rank = out
