@@ -1,5 +1,37 @@
-"""Visualisation: matplotlib figures of runs (and, later, the meshcat viewer)."""
+"""Visualisation: matplotlib figures of runs, and the meshcat viewer.
 
-from .plots import plot_run, plot_variants
+The figures need only matplotlib. The viewer (:class:`Viewer`, :class:`Camera`,
+:class:`SceneRecorder`, :class:`HeadlessChromium`) needs the ``viz`` extra (meshcat) and is
+imported on first use, so ``import wmra.viz`` works without it.
+"""
 
-__all__ = ["plot_run", "plot_variants"]
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from .plots import plot_hardware, plot_run, plot_variants
+
+__all__ = [
+    "Camera",
+    "HeadlessChromium",
+    "SceneRecorder",
+    "Viewer",
+    "plot_hardware",
+    "plot_run",
+    "plot_variants",
+]
+
+_LAZY = {
+    "Camera": ".viewer",
+    "Viewer": ".viewer",
+    "SceneRecorder": ".scene",
+    "HeadlessChromium": ".browser",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'wmra.viz' has no attribute {name!r}")
+    return getattr(importlib.import_module(module, __name__), name)

@@ -20,9 +20,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from meshcat.path import Path as MeshcatPath
 
 from ..errors import InvalidValueError, ViewerError, choices
+
+try:  # meshcat is the `viz` extra
+    from meshcat.path import Path as MeshcatPath
+except ImportError as exc:  # pragma: no cover - exercised only without the extra
+    raise ViewerError("the meshcat scene needs the 'viz' extra: pip install 'wmra[viz]'") from exc
 
 __all__ = ["SceneNode", "SceneRecorder"]
 
