@@ -83,12 +83,15 @@ def _row(library: str, robot: wmra.MobileManipulator, step: str, t: tuple[float,
 def table(rows: list[dict]) -> str:
     """Rows as a text table: one line per (robot, step), with the ratio to the floor."""
     floor = {r["robot"]: r["min_us"] for r in rows if r["step"] == "floor"}
-    lines = [f"{'robot':<9} {'nv':>3}  {'step':<24} {'min µs':>10} {'median µs':>10} {'÷floor':>7}"]
+    lines = [
+        f"{'robot':<9} {'nv':>3}  {'library':<15} {'step':<24} {'min µs':>10} "
+        f"{'median µs':>10} {'÷floor':>7}"
+    ]
     for r in rows:
         ratio = r["min_us"] / floor[r["robot"]] if r["robot"] in floor else float("nan")
         lines.append(
-            f"{r['robot']:<9} {r['nv']:>3}  {r['step']:<24} {r['min_us']:>10.1f} "
-            f"{r['median_us']:>10.1f} {ratio:>7.1f}"
+            f"{r['robot']:<9} {r['nv']:>3}  {r['library']:<15} {r['step']:<24} "
+            f"{r['min_us']:>10.1f} {r['median_us']:>10.1f} {ratio:>7.1f}"
         )
     return "\n".join(lines) + "\n"
 
@@ -113,15 +116,20 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="wmra-bench-") as tmp:
         robots = _robots(names, Path(tmp))
         for robot in robots:
-            steps = wmra_steps(robot)
+            fast, reference = wmra_steps(robot), wmra_steps(robot, fast=False)
             for step in STEPS:
                 per_block = args.per_block if step != "priority2_gpm_fd" else max(
                     1, args.per_block // 5
                 )  # fmt: skip
-                library = "pinocchio" if step == "floor" else "wmra"
-                rows.append(
-                    _row(library, robot, step, time_call(steps[step], args.blocks, per_block))
-                )
+                if step == "floor":
+                    t = time_call(fast[step], args.blocks, per_block)
+                    rows.append(_row("pinocchio", robot, step, t))
+                    continue
+                if step != "priority2_gpm_fd":
+                    t = time_call(fast[step], args.blocks, per_block)
+                    rows.append(_row("wmra", robot, step, t))
+                t = time_call(reference[step], args.blocks, max(1, per_block // 2))
+                rows.append(_row("wmra-reference", robot, step, t))
             if not args.no_pink:
                 t = time_call(pink_step(robot), args.blocks, max(1, args.per_block // 2))
                 rows.append(_row("pink", robot, "pink_solve_ik", t))

@@ -1,7 +1,10 @@
 """One control step of each contender, on one robot, as a zero-argument callable.
 
-Every wmra step is ``robot.forward(state)`` (one forward-kinematics pass, shared by all
-tasks) followed by ``solve(robot, kin, stack, dt)``. The stacks differ:
+Every wmra step solves one stack at one state. Library ``wmra`` is the fast path,
+:class:`wmra.solver.fast.FastSolver` (four Pinocchio calls and one compiled kernel).
+``wmra-reference`` is the general path, ``robot.forward(state)`` (one forward-kinematics
+pass, shared by all tasks) followed by ``solve(robot, kin, stack, dt)``. Both give the
+same velocity. The stacks differ:
 
 - ``ln``: the end-effector pose task (6 rows), exact pseudo-inverse (least norm).
 - ``sr``: the same task with SR damping (Eq. 4.8-4.9).
@@ -29,6 +32,7 @@ import pinocchio as pin
 
 import wmra
 from wmra.solver import Level, SRDamping, Stack, solve
+from wmra.solver.fast import FastSolver
 from wmra.tasks import EndEffectorTask, ManipulabilityObjective, SphericalTask
 
 __all__ = ["STEPS", "pink_step", "time_call", "wmra_steps"]
@@ -60,8 +64,12 @@ def _targets(robot: wmra.MobileManipulator, state: wmra.State) -> tuple[pin.SE3,
     return target, kin.T_world_platform.translation
 
 
-def wmra_steps(robot: wmra.MobileManipulator) -> dict[str, Callable[[], object]]:
-    """The wmra contenders (and the Pinocchio floor) on ``robot``, by step name."""
+def wmra_steps(robot: wmra.MobileManipulator, fast: bool = True) -> dict[str, Callable[[], object]]:
+    """The wmra contenders (and the Pinocchio floor) on ``robot``, by step name.
+
+    ``fast``: the steps the fast path covers run through :class:`FastSolver` (the
+    finite-difference gradient always runs through the general ``solve``).
+    """
     state = _start(robot)
     T_target, _ = _targets(robot, state)
     kin0 = robot.forward(state)
@@ -88,8 +96,18 @@ def wmra_steps(robot: wmra.MobileManipulator) -> dict[str, Callable[[], object]]
     }
     steps: dict[str, Callable[[], object]] = {"floor": _floor(robot, state)}
     for name, stack in stacks.items():
-        steps[name] = _solve_step(robot, state, stack)
+        if fast and name != "priority2_gpm_fd":
+            steps[name] = _fast_step(FastSolver(robot, stack), state)
+        else:
+            steps[name] = _solve_step(robot, state, stack)
     return steps
+
+
+def _fast_step(solver: FastSolver, state: wmra.State) -> Callable[[], object]:
+    def step() -> object:
+        return solver.step(state, DT)
+
+    return step
 
 
 def _solve_step(

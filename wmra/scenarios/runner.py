@@ -13,7 +13,10 @@ import pinocchio as pin
 from tqdm import tqdm
 
 from .. import __version__
+from ..errors import InvalidValueError, choices
 from ..robot import Kinematics, MobileManipulator, State, manipulability
+from ..solver._kernels import HAVE_NUMBA
+from ..solver.fast import FastSolver, UnsupportedStackError
 from ..solver.report import SolveReport
 from ..solver.solve import solve, stack_jacobian
 from ..trajectories.dual import spherical_targets
@@ -23,7 +26,7 @@ from .library import get_scenario
 from .log import LogWriter, RunLog
 from .metrics import compute_metrics
 
-__all__ = ["RunResult", "log_fields", "log_row", "run", "run_meta"]
+__all__ = ["SOLVERS", "RunResult", "log_fields", "log_row", "run", "run_meta"]
 
 logger = logging.getLogger(__name__)
 
@@ -158,6 +161,27 @@ def run_meta(setup: Setup) -> dict[str, Any]:
     }
 
 
+#: Values of :func:`run`'s ``solver``.
+SOLVERS = ("auto", "fast", "reference")
+
+
+def _fast_solver(setup: Setup, solver: str) -> FastSolver | None:
+    """The fast path for this run's stack, or None for the general solve."""
+    if solver == "reference":
+        return None
+    try:
+        fast = FastSolver(setup.robot, setup.stack)
+    except UnsupportedStackError as exc:
+        if solver == "fast":
+            raise
+        logger.debug("general solve: %s", exc)
+        return None
+    if solver == "auto" and not HAVE_NUMBA:
+        logger.debug("general solve: numba is not installed (the 'fast' extra)")
+        return None
+    return fast
+
+
 def run(
     scenario: str | Scenario,
     variant: str | None = None,
@@ -166,6 +190,7 @@ def run(
     log_path: str | Path | None = None,
     progress: bool = False,
     checkpoint_every: int = 250,
+    solver: str = "auto",
     **overrides: Any,
 ) -> RunResult:
     """Run a scenario: waypoint-error resolved-rate control over its sampled trajectories.
@@ -180,6 +205,9 @@ def run(
         log_path: Write the log there (``.npz`` or ``.csv``), kept loadable throughout.
         progress: Show a tqdm progress bar.
         checkpoint_every: Rows between ``.npz`` checkpoints.
+        solver: ``"auto"`` (the fast path, :class:`wmra.solver.fast.FastSolver`, when it
+            covers the stack and numba is installed; else the general ``solve``),
+            ``"fast"`` (required) or ``"reference"`` (always the general ``solve``).
         **overrides: Scenario fields to override (e.g. ``step=0.01``).
 
     Returns:
@@ -187,10 +215,14 @@ def run(
     """
     base = get_scenario(scenario) if isinstance(scenario, str) else scenario
     sc = base.with_variant(variant, **overrides)
+    if solver not in SOLVERS:
+        raise InvalidValueError(f"unknown solver {solver!r}; valid choices: {choices(SOLVERS)}")
     setup = build(sc, robot)
     robot = setup.robot
     traj = setup.trajectory
+    fast = _fast_solver(setup, solver)
     meta = run_meta(setup)
+    meta["solver"] = "fast" if fast is not None else "reference"
     fields = log_fields(robot, len(setup.stack.active_levels))
     writer = LogWriter(log_path, fields, len(traj), meta, checkpoint_every)
     label = sc.name + (f"/{sc.variant}" if sc.variant else "")
@@ -205,7 +237,11 @@ def run(
         ) as bar:
             for k in range(1, len(traj)):
                 setup.set_targets(k)
-                qdot, report = solve(robot, kin, setup.stack, dt=sc.dt)
+                if fast is not None:
+                    qdot = fast.step(state, sc.dt)
+                    report = fast.report(sc.dt)
+                else:
+                    qdot, report = solve(robot, kin, setup.stack, dt=sc.dt)
                 state = setup.stack.integrate(robot, state, qdot, sc.dt)
                 kin = robot.forward(state)
                 writer.append(log_row(setup, k, state, kin, qdot, report))
