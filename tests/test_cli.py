@@ -177,6 +177,7 @@ def test_hw_run_emulated_json_log_and_transcripts(capsys, tmp_path):
     doc = json.loads(out)
     assert doc["sim_vs_hw_ee_max_m"] < 0.01 and doc["sim_vs_hw_platform_max_m"] < 0.1
     assert doc["faults"] == [] and doc["commands_sent"] > 4800 and doc["steps"] == 1200
+    assert 0 <= doc["overruns"] < 60  # periods that overran their 5 ms
     assert RunLog.load(log).complete
     arm = (tmp_path / "hw-arm.tsv").read_text().splitlines()
     assert any(line.split("\t")[1].startswith("JG ") for line in arm[1:])

@@ -165,3 +165,18 @@ def test_scenario_run_fast_equals_reference(tiago):
         run("tiago-spherical", "platform-first-all", robot=tiago, solver="fast")
     with pytest.raises(wmra.InvalidValueError, match="valid choices"):
         run("tiago-spherical", robot=tiago, solver="numba")
+
+
+def test_log_values_match_the_report(wmra_robot):
+    robot = wmra_robot
+    state = robot.random_state(np.random.default_rng(12))
+    kin = robot.forward(state)
+    stack = _stacks(robot, kin, "wmra")["slow"]
+    fast = FastSolver(robot, stack)
+    fast.step(state, DT)
+    met, residual, damping, singular, scale = fast.log_values()
+    rep = fast.report(DT)
+    np.testing.assert_array_equal(met, [float(lv.met) for lv in rep.levels])
+    np.testing.assert_allclose(residual, [lv.residual for lv in rep.levels], rtol=1e-12)
+    np.testing.assert_array_equal(damping, [lv.damping for lv in rep.levels])
+    assert singular == float(rep.singular) and scale == rep.scale

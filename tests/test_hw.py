@@ -305,6 +305,11 @@ def test_wmra_spherical_through_the_emulators_tracks_the_simulation(
     finally:
         arm.close()
         wheels.close()
+    # the bounds hold when the loop keeps its 5 ms periods; on a loaded machine periods
+    # overrun, the emulated robot moves further than commanded and the comparison means
+    # nothing, so that is reported as such (measured here: 0 overruns when unloaded)
+    assert hw.overruns < 0.05 * 1200, f"{hw.overruns} of 1200 periods overran: machine load"
+    assert hw.log.meta["overruns"] == hw.overruns
     d = compare(hw.log, sim.log)
     assert d["sim_vs_hw_ee_max_m"] < ee_bound
     assert d["sim_vs_hw_platform_max_m"] < platform_bound

@@ -366,7 +366,12 @@ def _cmd_hw_run(args: argparse.Namespace) -> int:
         for emu in emulators:
             emu.close()
     doc = dict(hw.metrics) | compare(hw.log, sim.log)
-    doc |= {"commands_sent": hw.commands_sent, "faults": hw.faults, "time_scale": time_scale}
+    doc |= {
+        "commands_sent": hw.commands_sent,
+        "faults": hw.faults,
+        "overruns": hw.overruns,
+        "time_scale": time_scale,
+    }
     if args.plot is not None:
         plot_hardware(hw.log, sim.log, args.plot)
     if args.json != "-" and not args.quiet:
@@ -375,6 +380,7 @@ def _cmd_hw_run(args: argparse.Namespace) -> int:
             f"  {'sim_vs_hw_ee_max_m':<24} {doc['sim_vs_hw_ee_max_m']:.6g}\n"
             f"  {'sim_vs_hw_platform_max_m':<24} {doc['sim_vs_hw_platform_max_m']:.6g}\n"
             f"  {'commands_sent':<24} {hw.commands_sent}\n"
+            f"  {'overruns':<24} {hw.overruns}\n"
         )
     _write_json(args.json, doc)
     return 0

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dpotrf as _dpotrf
 
 from .base import DiffDrive, arc_increment
 from .errors import (
@@ -76,7 +77,11 @@ def manipulability(J: np.ndarray) -> float:
         raise DimensionError(f"manipulability needs a 2-D Jacobian, got shape {J.shape}")
     if J.shape[0] > J.shape[1]:
         return 0.0
-    det = float(np.linalg.det(J @ J.T))
+    A = J @ J.T
+    L, info = _dpotrf(A, lower=1, clean=0)
+    if info == 0:  # positive definite: √det A = Π diag(L)
+        return float(np.prod(L.diagonal()))
+    det = float(np.linalg.det(A))
     return math.sqrt(det) if det > 0.0 else 0.0
 
 

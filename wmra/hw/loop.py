@@ -32,7 +32,7 @@ from ..robot import State
 from ..scenarios.build import Setup
 from ..scenarios.log import LogWriter, RunLog
 from ..scenarios.metrics import compute_metrics
-from ..scenarios.runner import log_fields, log_row, run_meta
+from ..scenarios.runner import fast_solver, log_fields, log_row, run_meta
 from ..solver.solve import solve
 from .galil import GalilClient
 from .supervisor import Supervisor
@@ -71,13 +71,15 @@ class HardwareRig:
 @dataclass
 class HardwareResult:
     """What :func:`run_hardware` returns: the log (same fields as a simulation run),
-    its metrics, the commands sent and the faults.
+    its metrics, the commands sent, the faults, and the periods whose computation
+    overran the period (the loop then reads late and the robot moved further).
     """
 
     log: RunLog
     metrics: dict[str, Any]
     commands_sent: int
     faults: list[str]
+    overruns: int = 0
 
 
 def _read(rig: HardwareRig) -> tuple[np.ndarray, tuple[float, float]]:
@@ -153,8 +155,14 @@ def run_hardware(
     kin = robot.forward(state)
     writer.append(log_row(setup, 0, state, kin, np.zeros(robot.nv), None))
     wheels_prev = (0.0, 0.0)
+    fast = fast_solver(setup, "auto")
+    if fast is not None:
+        # load (or, the first time ever, compile) the kernel now, not inside the real-time
+        # loop, where the supervisor's watchdog would trip over the pause
+        fast.step(setup.state0, dt)
     next_tick = time.monotonic()
     completed = False
+    overruns = 0
     try:
         with (
             supervisor.session(),
@@ -162,12 +170,20 @@ def run_hardware(
         ):
             for k in range(1, len(traj)):
                 setup.set_targets(k)
-                qdot, report = solve(robot, kin, setup.stack, dt=dt)
+                values = None
+                if fast is not None:  # the fast path leaves more of each period to spare
+                    qdot, report = fast.step(state, dt), None
+                    values = fast.log_values()
+                else:
+                    qdot, report = solve(robot, kin, setup.stack, dt=dt)
                 arm_rates, wheel_rates = supervisor.command(qdot, state, dt)
                 rig.arm.jog(m.arm_jog(arm_rates * time_scale))
                 rig.wheels.jog(m.wheel_jog(*(wheel_rates * time_scale)))
                 next_tick += period
-                time.sleep(max(0.0, next_tick - time.monotonic()))
+                slack = next_tick - time.monotonic()
+                if slack < 0.0:
+                    overruns += 1
+                time.sleep(max(0.0, slack))
                 arm, wheels = _read(rig)
                 d_left = (wheels[0] - wheels_prev[0]) * robot.drive.wheel_radius
                 d_right = (wheels[1] - wheels_prev[1]) * robot.drive.wheel_radius
@@ -180,11 +196,13 @@ def run_hardware(
                 applied = np.concatenate([(arm - state.arm) / dt, [s_dot, phi_dot]])  # measured
                 state = State(arm, pose)
                 kin = robot.forward(state)
-                writer.append(log_row(setup, k, state, kin, applied, report))
+                writer.append(log_row(setup, k, state, kin, applied, report, values=values))
                 bar.update()
         completed = True
     except BaseException as exc:
         writer.close(False, error=f"{type(exc).__name__}: {exc}", faults=faults)
         raise
-    log = writer.close(completed, faults=faults, commands_sent=rig.commands_sent)
-    return HardwareResult(log, compute_metrics(log), rig.commands_sent, faults)
+    log = writer.close(completed, faults=faults, commands_sent=rig.commands_sent, overruns=overruns)
+    if overruns:
+        logger.warning("%d of %d periods overran %.4g s", overruns, traj.steps, period)
+    return HardwareResult(log, compute_metrics(log), rig.commands_sent, faults, overruns)

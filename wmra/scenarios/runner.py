@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,14 +20,13 @@ from ..solver._kernels import HAVE_NUMBA
 from ..solver.fast import FastSolver, UnsupportedStackError
 from ..solver.report import SolveReport
 from ..solver.solve import solve, stack_jacobian
-from ..trajectories.dual import spherical_targets
 from .build import Setup, build
 from .config import Scenario
 from .library import get_scenario
 from .log import LogWriter, RunLog
 from .metrics import compute_metrics
 
-__all__ = ["SOLVERS", "RunResult", "log_fields", "log_row", "run", "run_meta"]
+__all__ = ["SOLVERS", "RunResult", "fast_solver", "log_fields", "log_row", "run", "run_meta"]
 
 logger = logging.getLogger(__name__)
 
@@ -80,6 +80,16 @@ def log_fields(robot: MobileManipulator, levels: int) -> dict[str, tuple[int, ..
     }
 
 
+def _spherical_now(ee: np.ndarray, pose: np.ndarray, height: float, planar: bool) -> np.ndarray:
+    """One row of :func:`spherical_targets` (no cap), in scalars: D, α, β [m, rad, rad]."""
+    dx, dy, dz = ee[0] - pose[0], ee[1] - pose[1], ee[2] - height
+    rho = math.hypot(dx, dy)
+    D = rho if planar else math.sqrt(dx * dx + dy * dy + dz * dz)
+    alpha = (math.atan2(dy, dx) - pose[2] + math.pi) % (2 * math.pi) - math.pi
+    beta = 0.0 if planar else math.atan2(dz, rho)
+    return np.array([D, alpha, beta])
+
+
 def log_row(
     setup: Setup,
     k: int,
@@ -87,8 +97,14 @@ def log_row(
     kin: Kinematics,
     qdot: np.ndarray,
     report: SolveReport | None,
+    *,
+    values: tuple[np.ndarray, np.ndarray, np.ndarray, float, float] | None = None,
 ) -> dict[str, Any]:
-    """One log row: waypoint k, the state reached, the velocity and report that led there."""
+    """One log row: waypoint k, the state reached, the velocity and report that led there.
+
+    ``values`` = (met, residual, damping, singular, scale) stands in for the report (the
+    fast path's :meth:`~wmra.solver.fast.FastSolver.log_values`).
+    """
     robot, traj, sc = setup.robot, setup.trajectory, setup.scenario
     n = robot.n
     T = kin.T_world_ee
@@ -100,12 +116,14 @@ def log_row(
         platform_des = setup.track.pose(s_actual)
     else:
         platform_des = traj.platform_pose[k]
-    sph = spherical_targets(T.translation[None], pose[None], float(P[2]), None, sc.planar)[0]
+    sph = _spherical_now(T.translation, pose, float(P[2]), sc.planar)
     rows = setup.ee_task._index
     B = None if setup.constraint is None else setup.constraint.basis(kin)
     J_ee = kin.J_world_ee[rows]
     levels = len(setup.stack.active_levels)
-    if report is None:
+    if values is not None:
+        met, residual, damping, singular, scale = values
+    elif report is None:
         met, residual, damping = np.ones(levels), np.zeros(levels), np.zeros(levels)
         singular, scale = 0.0, 1.0
     else:
@@ -165,8 +183,16 @@ def run_meta(setup: Setup) -> dict[str, Any]:
 SOLVERS = ("auto", "fast", "reference")
 
 
-def _fast_solver(setup: Setup, solver: str) -> FastSolver | None:
-    """The fast path for this run's stack, or None for the general solve."""
+def fast_solver(setup: Setup, solver: str = "auto") -> FastSolver | None:
+    """The fast path for a built scenario's stack, or None for the general ``solve``.
+
+    Args:
+        setup: The built scenario.
+        solver: As for :func:`run` (``"auto"``, ``"fast"``, ``"reference"``).
+
+    Raises:
+        UnsupportedStackError: ``solver="fast"`` and the fast path does not cover the stack.
+    """
     if solver == "reference":
         return None
     try:
@@ -220,7 +246,7 @@ def run(
     setup = build(sc, robot)
     robot = setup.robot
     traj = setup.trajectory
-    fast = _fast_solver(setup, solver)
+    fast = fast_solver(setup, solver)
     meta = run_meta(setup)
     meta["solver"] = "fast" if fast is not None else "reference"
     fields = log_fields(robot, len(setup.stack.active_levels))
@@ -237,14 +263,15 @@ def run(
         ) as bar:
             for k in range(1, len(traj)):
                 setup.set_targets(k)
+                values = None
                 if fast is not None:
-                    qdot = fast.step(state, sc.dt)
-                    report = fast.report(sc.dt)
+                    qdot, report = fast.step(state, sc.dt), None
+                    values = fast.log_values()
                 else:
                     qdot, report = solve(robot, kin, setup.stack, dt=sc.dt)
                 state = setup.stack.integrate(robot, state, qdot, sc.dt)
                 kin = robot.forward(state)
-                writer.append(log_row(setup, k, state, kin, qdot, report))
+                writer.append(log_row(setup, k, state, kin, qdot, report, values=values))
                 bar.update()
     except BaseException as exc:
         wall = time.perf_counter() - start

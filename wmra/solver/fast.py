@@ -294,6 +294,26 @@ class FastSolver:
             weights=out[p + 2 : p + 2 + nv].copy(),
         )
 
+    def log_values(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
+        """What a run log keeps of the last step, cheaply: per level met (1/0), residual
+        ‖ṙ − J q̇‖ and damping, then singular (1/0) and the uniform scale.
+        """
+        nv, M, K_ = self.robot.nv, self._M, self._K
+        out, r = self._out, self._starts
+        d = out[nv + M : nv + 2 * M] - out[nv + 2 * M : nv + 3 * M]
+        rdot = out[nv + M : nv + 2 * M]
+        tol = self.stack.tolerance
+        residual = np.empty(K_)
+        met = np.empty(K_)
+        for i in range(K_):
+            residual[i] = math.sqrt(float(d[r[i] : r[i + 1]] @ d[r[i] : r[i + 1]]))
+            norm = math.sqrt(float(rdot[r[i] : r[i + 1]] @ rdot[r[i] : r[i + 1]]))
+            met[i] = 1.0 if residual[i] <= tol * (1.0 + norm) else 0.0
+        p = nv + 3 * M
+        damping = out[p : p + 3 * K_ : 3].copy()
+        scale = float(out[p + 3 * K_ + K_ + 1])
+        return met, residual, damping, float(np.any(damping > 0.0)), scale
+
     def report(self, dt: float | None = None) -> SolveReport:
         """The last :meth:`step` as the :class:`SolveReport` ``solve`` returns (without
         the objective's gradient, which the kernel does not keep).

@@ -14,6 +14,7 @@ from .task import Task
 __all__ = ["EndEffectorTask", "orientation_error"]
 
 ROWS = ("x", "y", "z", "wx", "wy", "wz")
+_EYE3 = np.eye(3)
 _UNITS = ("m", "m", "m", "rad", "rad", "rad")
 ORIENTATION_ERRORS = ("luh", "log3")
 
@@ -100,7 +101,13 @@ class EndEffectorTask(Task):
         M = target.homogeneous if isinstance(target, pin.SE3) else target
         M = self._finite("EndEffectorTask target", M, (4, 4))
         R = M[:3, :3]
-        if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+        # det R = r0 · (r1 × r2) for the rows, by hand (np.linalg.det costs 7 µs)
+        det = (
+            R[0, 0] * (R[1, 1] * R[2, 2] - R[1, 2] * R[2, 1])
+            - R[0, 1] * (R[1, 0] * R[2, 2] - R[1, 2] * R[2, 0])
+            + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0])
+        )
+        if np.abs(R.T @ R - _EYE3).max() > 1e-6 or det < 0:
             raise InvalidValueError("EndEffectorTask target rotation is not a rotation matrix")
         self._target = pin.SE3(R.copy(), M[:3, 3].copy())
 

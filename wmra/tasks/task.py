@@ -117,7 +117,9 @@ class Task(ABC):
             raise InvalidValueError(f"{name} must be numbers, got {value!r}") from exc
         if shape is not None and arr.shape != shape:
             raise DimensionError(f"{name} must have shape {shape}, got {arr.shape}")
-        if not np.all(np.isfinite(arr)):
+        # one reduction first; the exact test only if the sum is not finite (NaN, inf, or
+        # finite values so large that their sum overflows)
+        if not math.isfinite(arr.sum()) and not np.all(np.isfinite(arr)):
             raise InvalidValueError(f"{name} must be finite, got {arr.tolist()}")
         return arr
 
