@@ -153,9 +153,16 @@ def test_scenario_run_fast_equals_reference(tiago):
     fast = run("tiago-spherical", "ee-first-all", robot=tiago, solver="fast")
     ref = run("tiago-spherical", "ee-first-all", robot=tiago, solver="reference")
     assert fast.log.meta["solver"] == "fast" and ref.log.meta["solver"] == "reference"
-    np.testing.assert_allclose(fast.log["arm"], ref.log["arm"], atol=1e-9)
-    np.testing.assert_allclose(fast.log["level_residual"], ref.log["level_residual"], atol=1e-9)
+    # the fast loop (precomputed targets, kinematics shared with the next solve) writes the
+    # same log, field by field
+    assert fast.log.rows == ref.log.rows == 801
+    for field in ref.log.arrays:
+        np.testing.assert_allclose(fast.log[field], ref.log[field], atol=1e-9, err_msg=field)
     np.testing.assert_array_equal(fast.log["level_met"], ref.log["level_met"])
+    # and leaves the tasks at the last waypoint, as the reference loop does
+    np.testing.assert_allclose(
+        fast.setup.ee_task.target.translation, fast.setup.trajectory.ee_position[-1]
+    )
     for key in ("ee_pos_err_max", "platform_pos_err_max", "manip_arm_mean", "singular_steps"):
         assert fast.metrics[key] == pytest.approx(ref.metrics[key], rel=1e-9, abs=1e-12), key
     # platform-first uses a PlatformTask: "auto" falls back, "fast" says why
@@ -180,3 +187,26 @@ def test_log_values_match_the_report(wmra_robot):
     np.testing.assert_allclose(residual, [lv.residual for lv in rep.levels], rtol=1e-12)
     np.testing.assert_array_equal(damping, [lv.damping for lv in rep.levels])
     assert singular == float(rep.singular) and scale == rep.scale
+
+
+def test_interrupted_fast_run_leaves_a_loadable_log(tiago, tmp_path, monkeypatch):
+    from wmra.scenarios import RunLog, run
+
+    path = tmp_path / "run.csv"
+    real_step = FastSolver.step
+    calls = {"n": 0}
+
+    def failing(self, *args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 13:
+            raise RuntimeError("motor fault")
+        return real_step(self, *args, **kwargs)
+
+    monkeypatch.setattr(FastSolver, "step", failing)
+    with pytest.raises(RuntimeError, match="motor fault"):
+        run("tiago-spherical", "ee-first-all", robot=tiago, log_path=path)
+    log = RunLog.load(path)
+    # row 0, then row k is written after solve k + 1: solves 2..12 wrote rows 1..11
+    assert not log.complete and log.rows == 12
+    assert log.meta["solver"] == "fast" and "motor fault" in log.meta["error"]
+    assert np.all(np.isfinite(log["ee_pos"]))

@@ -14,6 +14,7 @@ import pinocchio as pin
 from tqdm import tqdm
 
 from .. import __version__
+from ..base import arc_increment
 from ..errors import InvalidValueError, choices
 from ..robot import Kinematics, MobileManipulator, State, manipulability
 from ..solver._kernels import HAVE_NUMBA
@@ -208,6 +209,129 @@ def fast_solver(setup: Setup, solver: str = "auto") -> FastSolver | None:
     return fast
 
 
+def _precomputed_targets(setup: Setup) -> tuple[np.ndarray, np.ndarray | None]:
+    """Every waypoint's end-effector target (N, 4, 4) and capped spherical rows."""
+    traj = setup.trajectory
+    N = len(traj)
+    ee = np.zeros((N, 4, 4))
+    ee[:, :3, :3] = traj.ee_rotation
+    ee[:, :3, 3] = traj.ee_position
+    ee[:, 3, 3] = 1.0
+    task = setup.spherical_task
+    if task is None:
+        return ee, None
+    idx = [("D", "alpha", "beta").index(c) for c in task.components]
+    rows = np.array(setup.spherical_targets[:, idx], dtype=float)
+    if "D" in task.components and task.d_max is not None:  # as SphericalTask.set_target
+        i = task.components.index("D")
+        a = task.components.index("alpha") if "alpha" in task.components else None
+        if callable(task.d_max):
+            caps = np.array([float(task.d_max(r[a] if a is not None else 0.0)) for r in rows])
+        else:
+            caps = np.full(N, float(task.d_max))
+        rows[:, i] = np.minimum(rows[:, i], caps)
+    return ee, rows
+
+
+def _fast_row(
+    setup: Setup,
+    fast: FastSolver,
+    k: int,
+    state: State,
+    qdot: np.ndarray,
+    values: tuple[np.ndarray, np.ndarray, np.ndarray, float, float],
+) -> dict[str, Any]:
+    """:func:`log_row` from the fast path's kinematics of ``state`` (its last step)."""
+    robot, traj, sc = setup.robot, setup.trajectory, setup.scenario
+    n = robot.n
+    T, P = fast.T_world_ee, fast.T_world_platform
+    base = state.base
+    J_ee = fast.J_world_ee()[setup.ee_task._index]
+    met, residual, damping, singular, scale = values
+    return {
+        "t": k * sc.dt,
+        "progress": traj.progress[k],
+        "ee_pos_des": traj.ee_position[k],
+        "ee_rot_des": traj.ee_rotation[k],
+        "ee_pos": T[:3, 3],
+        "ee_rot": T[:3, :3],
+        "platform_des": traj.platform_pose[k],
+        "platform": base,
+        "spherical_des": setup.spherical_targets[k],
+        "spherical": _spherical_now(T[:3, 3], base, float(P[2, 3]), sc.planar),
+        "track_s": setup.track.arclength_of(base[0], base[1]),
+        "arm": state.arm,
+        "qdot": qdot,
+        "wheel_speed": np.array(robot.drive.wheel_rates(qdot[n], qdot[n + 1])),
+        "manip_arm": manipulability(J_ee[:, :n]),
+        "manip_ee": manipulability(J_ee),
+        "manip_stack": manipulability(fast._J),
+        "level_met": met,
+        "level_residual": residual,
+        "level_damping": damping,
+        "singular": singular,
+        "scale": scale,
+        "limit_margin": float(np.min(np.minimum(state.arm - robot.lower, robot.upper - state.arm))),
+    }
+
+
+def _run_fast(
+    setup: Setup,
+    fast: FastSolver,
+    writer: LogWriter,
+    label: str,
+    progress: bool,
+    start: float,
+) -> RunResult:
+    """The run loop on the fast path (spherical control without a track basis).
+
+    Targets come precomputed, and the platform moves by the exact arc
+    (:func:`wmra.base.arc_increment`, as :meth:`MobileManipulator.integrate`). Row k is
+    logged after step k + 1's solve, whose Pinocchio pass is at the state of row k, so
+    the kinematics are computed once per step. An interrupted run therefore loses the
+    last row as well.
+    """
+    robot, traj, sc = setup.robot, setup.trajectory, setup.scenario
+    n, dt = robot.n, sc.dt
+    ee_targets, sph_targets = _precomputed_targets(setup)
+    state = setup.state0
+    pending: tuple | None = None
+    try:
+        with tqdm(
+            total=traj.steps, desc=label, unit="step", disable=not progress, leave=False
+        ) as bar:
+            for k in range(1, len(traj)):
+                qdot = fast.step(
+                    state,
+                    dt,
+                    ee_target=ee_targets[k],
+                    spherical_target=None if sph_targets is None else sph_targets[k],
+                )
+                if pending is not None:  # the kinematics just computed are those of row k-1
+                    writer.append(_fast_row(setup, fast, *pending))
+                values = fast.log_values()
+                x, y, phi = state.base
+                dx, dy, dphi = arc_increment(qdot[n] * dt, qdot[n + 1] * dt, phi)
+                state = State(state.arm + qdot[:n] * dt, (x + dx, y + dy, phi + dphi))
+                pending = (k, state, qdot, values)
+                bar.update()
+            if pending is not None:  # the last row's kinematics
+                last_sph = None if sph_targets is None else sph_targets[-1]
+                fast.step(state, dt, ee_target=ee_targets[-1], spherical_target=last_sph)
+                writer.append(_fast_row(setup, fast, *pending))
+    except BaseException as exc:
+        wall = time.perf_counter() - start
+        writer.close(False, error=f"{type(exc).__name__}: {exc}", wall_time_s=wall)
+        logger.error("%s interrupted at row %d: %s", label, writer.rows, exc)
+        raise
+    setup.set_targets(len(traj) - 1)  # leave the tasks at the last waypoint, as run() does
+    wall = time.perf_counter() - start
+    log = writer.close(True, wall_time_s=wall)
+    metrics = compute_metrics(log)
+    logger.info("%s done in %.2f s", label, wall)
+    return RunResult(setup=setup, log=log, metrics=metrics)
+
+
 def run(
     scenario: str | Scenario,
     variant: str | None = None,
@@ -257,6 +381,8 @@ def run(
     kin = robot.forward(state)
     writer.append(log_row(setup, 0, state, kin, np.zeros(robot.nv), None))
     start = time.perf_counter()
+    if fast is not None:
+        return _run_fast(setup, fast, writer, label, progress, start)
     try:
         with tqdm(
             total=traj.steps, desc=label, unit="step", disable=not progress, leave=False

@@ -204,10 +204,14 @@ class FastSolver:
         self._sph_target = np.zeros(3)
         self._ee_T = np.eye(4)
         self._J = np.zeros((M, nv))
+        #: World placements of E and P at the last step's state (4 × 4) [m].
+        self.T_world_ee = np.eye(4)
+        self.T_world_platform = np.eye(4)
+        self._J_ee_pin = np.zeros((6, model.nv))
         self._out = np.zeros(K.out_size(nv, K_, M))
         self._M, self._K = M, K_
 
-    def _read_tasks(self) -> None:
+    def _read_tasks(self, targets: bool = True) -> None:
         tasks = self._tasks
         gains = tuple(t.gain for t in tasks)
         if gains != self._gain_key:  # rebuild the per-row gains only when one changed
@@ -217,17 +221,30 @@ class FastSolver:
         for task in tasks:
             if task._feedforward is not None:
                 raise UnsupportedStackError(f"task {task.name!r} has a feed-forward velocity")
+        if not targets:
+            return
         if self._ee_level is not None:
             self._ee_T = tasks[self._ee_level]._target.homogeneous
         if self._sph_level is not None:
             self._sph_target = tasks[self._sph_level]._target
 
-    def step(self, state: State, dt: float | None = None) -> np.ndarray:
+    def step(
+        self,
+        state: State,
+        dt: float | None = None,
+        *,
+        ee_target: np.ndarray | None = None,
+        spherical_target: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Solve the stack at ``state``: the velocity ``solve`` would return.
 
         Args:
             state: Current state.
             dt: Control period [s] (needed for the position-limit bound, as in ``solve``).
+            ee_target: With ``spherical_target``: targets for this step in place of the
+                tasks' own (4 × 4 [m]; the spherical rows [m, rad], already capped), for
+                a loop that has them precomputed. The tasks are left as they are.
+            spherical_target: See ``ee_target``.
 
         Returns:
             ``[θ̇_1..θ̇_n, Ṡ, φ̇]`` [rad/s, m/s, rad/s]; :meth:`result` has the rest.
@@ -252,7 +269,15 @@ class FastSolver:
         T_p = pin.updateFramePlacement(model, data, self._platform).homogeneous
         J_ee = pin.getFrameJacobian(model, data, self._ee, _LWA)
         J_p = pin.getFrameJacobian(model, data, self._platform, _LWA)
-        self._read_tasks()
+        if ee_target is None and spherical_target is None:
+            self._read_tasks()
+        else:
+            self._read_tasks(targets=False)
+            if ee_target is not None:
+                self._ee_T = ee_target
+            if spherical_target is not None:
+                self._sph_target = spherical_target
+        self.T_world_ee, self.T_world_platform, self._J_ee_pin = T_ee, T_p, J_ee
         out = self._out
         try:
             K.step_kernel(
@@ -267,6 +292,14 @@ class FastSolver:
         if not math.isfinite(qdot.sum()):
             raise InvalidValueError(f"non-finite velocity: state {state!r} or a task target")
         return qdot
+
+    def J_world_ee(self) -> np.ndarray:
+        """The end-effector Jacobian over ``[θ̇.., Ṡ, φ̇]`` at the last step's state."""
+        return self._J_ee_pin[:, self.robot._v_cols]
+
+    def J_stack(self) -> np.ndarray:
+        """The active levels' task Jacobians stacked, at the last step's state (a copy)."""
+        return self._J.copy()
 
     def result(self) -> FastResult:
         """Everything the last :meth:`step` computed (copies)."""
