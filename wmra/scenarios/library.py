@@ -21,6 +21,9 @@ _UP = (0.0, -1.0, 0.0)  # heading +x, turning about −y lifts the tangent towar
 
 #: TIAGo's start: arm_1..arm_7 [deg]
 TIAGO_ARM_DEG = (60.0, -12.0, -91.0, 81.0, 35.0, -51.0, -58.0)
+#: TIAGo's end-effector path and base track (both scenarios)
+TIAGO_EE = SineSpec(4.0, y=(0.2, 2.0), z=(0.08, 2.0))
+TIAGO_TRACK = SineSpec(4.0, y=(-0.15, 2.0))
 
 SPHERICAL_VARIANTS = {
     "ee-first-1": {"priority": "ee-first", "terms": 1},
@@ -177,8 +180,8 @@ SCENARIOS: dict[str, Scenario] = {
             title="TIAGo dual trajectory with D and alpha (bring-your-own-robot example)",
             chapter="-",
             arm_deg=TIAGO_ARM_DEG,
-            ee=SineSpec(4.0, y=(0.2, 2.0), z=(0.08, 2.0)),
-            track=SineSpec(4.0, y=(-0.15, 2.0)),
+            ee=TIAGO_EE,
+            track=TIAGO_TRACK,
             control="spherical",
             spherical=("D", "alpha"),
             d_max=1.0,  # the start is at D = 0.96 m (D from the platform origin)
@@ -196,8 +199,8 @@ SCENARIOS: dict[str, Scenario] = {
             title="TIAGo end-effector path with the base free along a track (example)",
             chapter="-",
             arm_deg=TIAGO_ARM_DEG,
-            ee=SineSpec(4.0, y=(0.2, 2.0), z=(0.08, 2.0)),
-            track=SineSpec(4.0, y=(-0.15, 2.0)),
+            ee=TIAGO_EE,
+            track=TIAGO_TRACK,
             control="track",
             gains=Gains(k0=0.1, w0=0.001, gpm=1.0, measure="stack"),
             variants=TRACK_VARIANTS,
