@@ -175,9 +175,11 @@ def test_hw_run_emulated_json_log_and_transcripts(capsys, tmp_path):
     )  # fmt: skip
     assert code == 0
     doc = json.loads(out)
-    assert doc["sim_vs_hw_ee_max_m"] < 0.01 and doc["sim_vs_hw_platform_max_m"] < 0.1
-    assert doc["faults"] == [] and doc["commands_sent"] > 4800 and doc["steps"] == 1200
     assert 0 <= doc["overruns"] < 60  # periods that overran their 5 ms
+    # the command's wiring; the tracking precision under emulation is test_hw's claim
+    # (3.4-6 mm unloaded; 12 mm seen once on a busy machine)
+    assert doc["sim_vs_hw_ee_max_m"] < 0.03 and doc["sim_vs_hw_platform_max_m"] < 0.1
+    assert doc["faults"] == [] and doc["commands_sent"] > 4800 and doc["steps"] == 1200
     assert RunLog.load(log).complete
     arm = (tmp_path / "hw-arm.tsv").read_text().splitlines()
     assert any(line.split("\t")[1].startswith("JG ") for line in arm[1:])
