@@ -106,10 +106,47 @@ def log_row(
     ``values`` = (met, residual, damping, singular, scale) stands in for the report (the
     fast path's :meth:`~wmra.solver.fast.FastSolver.log_values`).
     """
+    T = kin.T_world_ee
+    B = None if setup.constraint is None else setup.constraint.basis(kin)
+    J_ee = kin.J_world_ee[setup.ee_task._index]
+    levels = len(setup.stack.active_levels)
+    if values is None and report is None:
+        values = (np.ones(levels), np.zeros(levels), np.zeros(levels), 0.0, 1.0)
+    elif values is None:
+        values = (
+            np.array([lv.met for lv in report.levels], dtype=float),
+            np.array([lv.residual for lv in report.levels]),
+            np.array([lv.damping for lv in report.levels]),
+            float(report.singular),
+            report.scale,
+        )
+    return _row(
+        setup, k, state, T.translation, T.rotation, float(kin.T_world_platform.translation[2]),
+        J_ee, J_ee if B is None else J_ee @ B, stack_jacobian(setup.stack, kin, B), qdot,
+        values,
+    )  # fmt: skip
+
+
+def _row(
+    setup: Setup,
+    k: int,
+    state: State,
+    ee_pos: np.ndarray,
+    ee_rot: np.ndarray,
+    platform_z: float,
+    J_ee: np.ndarray,
+    J_ee_solver: np.ndarray,
+    J_stack: np.ndarray,
+    qdot: np.ndarray,
+    values: tuple[np.ndarray, np.ndarray, np.ndarray, float, float],
+) -> dict[str, Any]:
+    """The log row's fields from the kinematics of ``state``, however they were computed.
+
+    ``J_ee``: the end-effector task's rows of J_world_ee; ``J_ee_solver``: the same in the
+    solver's space (× B on a track); ``J_stack``: the active levels stacked, likewise.
+    """
     robot, traj, sc = setup.robot, setup.trajectory, setup.scenario
     n = robot.n
-    T = kin.T_world_ee
-    P = kin.T_world_platform.translation
     pose = np.array([state.x, state.y, state.phi])
     s_actual = setup.track.arclength_of(state.x, state.y)
     if setup.constraint is not None and setup.progress_task is None:
@@ -117,39 +154,25 @@ def log_row(
         platform_des = setup.track.pose(s_actual)
     else:
         platform_des = traj.platform_pose[k]
-    sph = _spherical_now(T.translation, pose, float(P[2]), sc.planar)
-    rows = setup.ee_task._index
-    B = None if setup.constraint is None else setup.constraint.basis(kin)
-    J_ee = kin.J_world_ee[rows]
-    levels = len(setup.stack.active_levels)
-    if values is not None:
-        met, residual, damping, singular, scale = values
-    elif report is None:
-        met, residual, damping = np.ones(levels), np.zeros(levels), np.zeros(levels)
-        singular, scale = 0.0, 1.0
-    else:
-        met = np.array([lv.met for lv in report.levels], dtype=float)
-        residual = np.array([lv.residual for lv in report.levels])
-        damping = np.array([lv.damping for lv in report.levels])
-        singular, scale = float(report.singular), report.scale
+    met, residual, damping, singular, scale = values
     return {
         "t": k * sc.dt,
         "progress": traj.progress[k],
         "ee_pos_des": traj.ee_position[k],
         "ee_rot_des": traj.ee_rotation[k],
-        "ee_pos": T.translation,
-        "ee_rot": T.rotation,
+        "ee_pos": ee_pos,
+        "ee_rot": ee_rot,
         "platform_des": platform_des,
         "platform": pose,
         "spherical_des": setup.spherical_targets[k],
-        "spherical": sph,
+        "spherical": _spherical_now(ee_pos, pose, platform_z, sc.planar),
         "track_s": s_actual,
         "arm": state.arm,
         "qdot": qdot,
         "wheel_speed": np.array(robot.drive.wheel_rates(qdot[n], qdot[n + 1])),
         "manip_arm": manipulability(J_ee[:, :n]),
-        "manip_ee": manipulability(J_ee if B is None else J_ee @ B),
-        "manip_stack": manipulability(stack_jacobian(setup.stack, kin, B)),
+        "manip_ee": manipulability(J_ee_solver),
+        "manip_stack": manipulability(J_stack),
         "level_met": met,
         "level_residual": residual,
         "level_damping": damping,
@@ -242,37 +265,12 @@ def _fast_row(
     values: tuple[np.ndarray, np.ndarray, np.ndarray, float, float],
 ) -> dict[str, Any]:
     """:func:`log_row` from the fast path's kinematics of ``state`` (its last step)."""
-    robot, traj, sc = setup.robot, setup.trajectory, setup.scenario
-    n = robot.n
     T, P = fast.T_world_ee, fast.T_world_platform
-    base = state.base
     J_ee = fast.J_world_ee()[setup.ee_task._index]
-    met, residual, damping, singular, scale = values
-    return {
-        "t": k * sc.dt,
-        "progress": traj.progress[k],
-        "ee_pos_des": traj.ee_position[k],
-        "ee_rot_des": traj.ee_rotation[k],
-        "ee_pos": T[:3, 3],
-        "ee_rot": T[:3, :3],
-        "platform_des": traj.platform_pose[k],
-        "platform": base,
-        "spherical_des": setup.spherical_targets[k],
-        "spherical": _spherical_now(T[:3, 3], base, float(P[2, 3]), sc.planar),
-        "track_s": setup.track.arclength_of(base[0], base[1]),
-        "arm": state.arm,
-        "qdot": qdot,
-        "wheel_speed": np.array(robot.drive.wheel_rates(qdot[n], qdot[n + 1])),
-        "manip_arm": manipulability(J_ee[:, :n]),
-        "manip_ee": manipulability(J_ee),
-        "manip_stack": manipulability(fast._J),
-        "level_met": met,
-        "level_residual": residual,
-        "level_damping": damping,
-        "singular": singular,
-        "scale": scale,
-        "limit_margin": float(np.min(np.minimum(state.arm - robot.lower, robot.upper - state.arm))),
-    }
+    return _row(
+        setup, k, state, T[:3, 3], T[:3, :3], float(P[2, 3]), J_ee, J_ee, fast.J_stack(),
+        qdot, values,
+    )  # fmt: skip
 
 
 def _run_fast(
