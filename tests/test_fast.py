@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 import wmra
@@ -14,7 +15,10 @@ from wmra.tasks import (
     ManipulabilityObjective,
     PlatformTask,
     SphericalTask,
+    TrackConstraint,
+    TrackProgressTask,
 )
+from wmra.trajectories import SineTrack
 
 DT = 0.05
 
@@ -27,6 +31,14 @@ def _stacks(robot, kin, name):
     sph = SphericalTask(comps, gain=1 / DT, planar=planar)
     sph.set_target(sph.values(kin) + np.array([-0.08, 0.1, 0.05][: len(comps)]))
     obj = ManipulabilityObjective("arm", gain=5.0, rows=rows)
+    x, y, phi = kin.state.base
+    # a waypoint ahead and to the left, one behind (the platform backs up), one on the spot
+    platform = PlatformTask([x + 0.05 * np.cos(phi + 0.3), y + 0.05 * np.sin(phi + 0.3), phi])
+    pursuit = PlatformTask([x - 0.04, y + 0.01, phi + 0.2], lookahead=0.3)
+    orient_rows = tuple(r for r in rows if r.startswith("w")) or ("wz",)
+    orient = EndEffectorTask(kin.T_world_ee, rows=orient_rows, gain=1 / DT, name="orient")
+    ff_ee = EndEffectorTask(kin.T_world_ee, rows=rows, gain=2.0)
+    ff_ee.feedforward = np.linspace(-0.02, 0.03, len(rows))
     return {
         "ln": Stack([Level(ee)]),
         "sr": Stack([Level(ee, SRDamping(0.1, 0.05))]),
@@ -51,6 +63,14 @@ def _stacks(robot, kin, name):
             max_wheel_speed=None,
             position_limits=False,
         ),
+        # platform first, the spherical rows and the orientation sharing level 2
+        "platform_first": Stack(
+            [Level(platform, SRDamping(0.1, 0.001)), Level([sph, orient], SRDamping(0.1, 0.01))],
+            objective=obj,
+            joint_limits=JointLimitAvoidance(),
+        ),
+        "pursuit": Stack([Level(pursuit), Level(ee)]),
+        "feedforward": Stack([Level(ff_ee, SRDamping(0.1, 0.001)), Level(sph)]),
     }
 
 
@@ -88,13 +108,15 @@ def test_fast_equals_solve(robots, name):
             )
             np.testing.assert_array_equal(res.rank, [lv.rank for lv in levels])
             np.testing.assert_allclose(res.residuals(), [lv.residual for lv in levels], atol=1e-8)
-            np.testing.assert_allclose(res.errors, np.concatenate([lv.error for lv in levels]))
+            np.testing.assert_allclose(
+                res.errors, np.concatenate([lv.error for lv in levels]), rtol=1e-7, atol=1e-12
+            )
             np.testing.assert_allclose(res.weights, report.weights, rtol=1e-9)
             assert res.scale == pytest.approx(report.scale, abs=1e-12)
             if stack.uses_objective:
                 assert res.objective == pytest.approx(report.objective, rel=1e-9, abs=1e-14)
             checked += 1
-    assert checked == 8 * 9
+    assert checked == 8 * 12
 
 
 def test_caps_bind_in_the_slow_stack(wmra_robot):
@@ -115,8 +137,9 @@ def test_unsupported_stacks_say_what(wmra_robot):
     robot = wmra_robot
     kin = robot.forward(robot.state())
     ee = EndEffectorTask(kin.T_world_ee)
-    with pytest.raises(UnsupportedStackError, match="PlatformTask"):
-        FastSolver(robot, Stack([Level(ee), Level(PlatformTask([0.0, 0.0, 0.0]))]))
+    progress = TrackProgressTask(TrackConstraint(SineTrack(0.0, 0.1, 1.0, 0.0, 3.0)), 0.0)
+    with pytest.raises(UnsupportedStackError, match="TrackProgressTask"):
+        FastSolver(robot, Stack([Level([ee, progress])]))
     with pytest.raises(UnsupportedStackError, match="'arm' manipulability"):
         FastSolver(robot, Stack([Level(ee)], objective=ManipulabilityObjective("stack")))
     with pytest.raises(UnsupportedStackError, match="orientation"):
@@ -147,13 +170,14 @@ def test_report_matches_solve(wmra_robot):
     assert rep.singular == ref.singular and rep.capped == ref.capped
 
 
-def test_scenario_run_fast_equals_reference(tiago):
+@pytest.mark.parametrize("variant", ["ee-first-all", "platform-first-all"])
+def test_scenario_run_fast_equals_reference(tiago, variant):
     from wmra.scenarios import run
 
-    fast = run("tiago-spherical", "ee-first-all", robot=tiago, solver="fast")
-    ref = run("tiago-spherical", "ee-first-all", robot=tiago, solver="reference")
+    fast = run("tiago-spherical", variant, robot=tiago, solver="fast")
+    ref = run("tiago-spherical", variant, robot=tiago, solver="reference")
     assert fast.log.meta["solver"] == "fast" and ref.log.meta["solver"] == "reference"
-    # the fast loop (precomputed targets, kinematics shared with the next solve) writes the
+    # the compiled loop (precomputed targets, its own kinematics, bulk rows) writes the
     # same log, field by field
     assert fast.log.rows == ref.log.rows == 801
     for field in ref.log.arrays:
@@ -165,11 +189,16 @@ def test_scenario_run_fast_equals_reference(tiago):
     )
     for key in ("ee_pos_err_max", "platform_pos_err_max", "manip_arm_mean", "singular_steps"):
         assert fast.metrics[key] == pytest.approx(ref.metrics[key], rel=1e-9, abs=1e-12), key
-    # platform-first uses a PlatformTask: "auto" falls back, "fast" says why
-    auto = run("tiago-spherical", "platform-first-all", robot=tiago)
+
+
+def test_track_runs_fall_back_to_the_general_solve(tiago):
+    from wmra.scenarios import run
+
+    # a track basis: "auto" falls back, "fast" says why
+    auto = run("tiago-track", "ln", robot=tiago, step=0.1)
     assert auto.log.meta["solver"] == "reference"
-    with pytest.raises(UnsupportedStackError, match="PlatformTask"):
-        run("tiago-spherical", "platform-first-all", robot=tiago, solver="fast")
+    with pytest.raises(UnsupportedStackError, match="TrackConstraint"):
+        run("tiago-track", "ln", robot=tiago, solver="fast")
     with pytest.raises(wmra.InvalidValueError, match="valid choices"):
         run("tiago-spherical", robot=tiago, solver="numba")
 
@@ -190,23 +219,157 @@ def test_log_values_match_the_report(wmra_robot):
 
 
 def test_interrupted_fast_run_leaves_a_loadable_log(tiago, tmp_path, monkeypatch):
-    from wmra.scenarios import RunLog, run
+    from wmra.scenarios import RunLog, run, runner
 
+    chunk = runner.ROLLOUT_CHUNK
+    # Ctrl-C during the third chunk: the two chunks before it are logged, each to the
+    # row whose kinematics its last step computed
     path = tmp_path / "run.csv"
-    real_step = FastSolver.step
+    real = FastSolver.rollout
     calls = {"n": 0}
 
-    def failing(self, *args, **kwargs):
+    def interrupted(self, *args, **kwargs):
         calls["n"] += 1
-        if calls["n"] == 13:
-            raise RuntimeError("motor fault")
-        return real_step(self, *args, **kwargs)
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        return real(self, *args, **kwargs)
 
-    monkeypatch.setattr(FastSolver, "step", failing)
-    with pytest.raises(RuntimeError, match="motor fault"):
+    monkeypatch.setattr(FastSolver, "rollout", interrupted)
+    with pytest.raises(KeyboardInterrupt):
         run("tiago-spherical", "ee-first-all", robot=tiago, log_path=path)
     log = RunLog.load(path)
-    # row 0, then row k is written after solve k + 1: solves 2..12 wrote rows 1..11
-    assert not log.complete and log.rows == 12
-    assert log.meta["solver"] == "fast" and "motor fault" in log.meta["error"]
-    assert np.all(np.isfinite(log["ee_pos"]))
+    assert not log.complete and log.rows == 2 * chunk
+    assert log.meta["solver"] == "fast" and "KeyboardInterrupt" in log.meta["error"]
+    assert np.all(np.isfinite(log["ee_pos"])) and np.all(log["manip_arm"] > 0)
+    monkeypatch.setattr(FastSolver, "rollout", real)
+    full = run("tiago-spherical", "ee-first-all", robot=tiago)
+    for field in ("arm", "ee_pos", "manip_stack", "track_s"):
+        np.testing.assert_array_equal(log[field], full.log[field][: log.rows], err_msg=field)
+
+    # a non-finite target stops the compiled loop at its step; every row before it is kept
+    bad = chunk + 37
+    real_targets = runner._precomputed_targets
+
+    def poisoned(setup, fast):
+        table = real_targets(setup, fast).copy()
+        table[bad, 3] = np.nan  # the end-effector target's x
+        return table
+
+    monkeypatch.setattr(runner, "_precomputed_targets", poisoned)
+    path = tmp_path / "run.npz"
+    with pytest.raises(wmra.InvalidValueError, match=f"non-finite velocity at step {bad}"):
+        run("tiago-spherical", "ee-first-all", robot=tiago, log_path=path)
+    log = RunLog.load(path)
+    assert not log.complete and log.rows == bad
+    np.testing.assert_array_equal(log["arm"], full.log["arm"][:bad])
+    np.testing.assert_array_equal(log["manip_ee"], full.log["manip_ee"][:bad])
+
+
+def test_targets_gains_and_feedforward_are_read_at_every_step(wmra_robot):
+    robot = wmra_robot
+    state = robot.random_state(np.random.default_rng(21))
+    kin = robot.forward(state)
+    stack = _stacks(robot, kin, "wmra")["platform_first"]
+    fast = FastSolver(robot, stack)
+    fast.step(state, DT)
+    platform, (sph, orient) = stack.levels[0].tasks[0], stack.levels[1].tasks
+    rng = np.random.default_rng(5)
+    for change in range(4):
+        if change == 0:
+            T = kin.T_world_ee.homogeneous.copy()
+            T[:3, :3] = pin.exp3(np.array([0.0, 0.05, 0.02])) @ T[:3, :3]
+            orient.set_target(T)
+        elif change == 1:
+            sph.set_target(sph.target + rng.normal(scale=0.03, size=sph.dim))
+            platform.set_target(platform.target + np.array([0.02, -0.01]))
+        elif change == 2:
+            sph.gain, platform.gain = 3.0, 7.0
+            platform.heading_radius = 1.0  # the waypoint is now "on the spot"
+        else:
+            orient.feedforward = [0.01, -0.02, 0.03]
+        qdot = fast.step(state, DT)
+        ref, _ = solve(robot, robot.forward(state), stack, dt=DT)
+        np.testing.assert_allclose(qdot, ref, atol=1e-9, rtol=1e-7, err_msg=str(change))
+
+
+_MIXED_URDF = """<?xml version="1.0"?>
+<robot name="mixed">
+  <link name="base_footprint"/>
+  <link name="l1"/><link name="l2"/><link name="l3"/><link name="l4"/><link name="ee_link"/>
+  <joint name="j1" type="revolute">
+    <parent link="base_footprint"/><child link="l1"/>
+    <origin xyz="0.1 -0.05 0.4" rpy="0.1 -0.2 0.3"/><axis xyz="0.3 -0.5 0.8"/>
+    <limit lower="-2" upper="2" effort="1" velocity="1"/>
+  </joint>
+  <joint name="j2" type="prismatic">
+    <parent link="l1"/><child link="l2"/>
+    <origin xyz="0 0.1 0.2" rpy="0.5 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-0.2" upper="0.3" effort="1" velocity="1"/>
+  </joint>
+  <joint name="j3" type="continuous">
+    <parent link="l2"/><child link="l3"/>
+    <origin xyz="0.2 0 0" rpy="0 0.4 -0.1"/><axis xyz="0 1 0"/>
+  </joint>
+  <joint name="j4" type="prismatic">
+    <parent link="l3"/><child link="l4"/>
+    <origin xyz="0 0 0.15"/><axis xyz="0.6 0 0.8"/>
+    <limit lower="-0.1" upper="0.1" effort="1" velocity="1"/>
+  </joint>
+  <joint name="j5" type="continuous">
+    <parent link="l4"/><child link="ee_link"/>
+    <origin xyz="0.1 0.02 -0.03" rpy="-0.3 0.2 0.9"/><axis xyz="1 1 0"/>
+  </joint>
+</robot>
+"""
+
+
+def test_compiled_kinematics_match_pinocchio(robots, tmp_path):
+    import pinocchio as pin
+
+    from wmra.solver import _kernels as K  # noqa: N812 - the kernels' namespace
+    from wmra.solver.chain import compile_chain
+
+    path = tmp_path / "mixed.urdf"
+    path.write_text(_MIXED_URDF)
+    mixed = wmra.MobileManipulator.from_urdf(
+        path, ee_frame="ee_link", arm_joints=["j1", "j2", "j3", "j4", "j5"],
+        wheel_radius=0.1, wheel_separation=0.5, platform_frame="l1",
+    )  # fmt: skip
+    kinds = {mixed.model.joints[j].shortname() for j in mixed._joint_ids}
+    # unaligned revolute and prismatic, aligned prismatic and continuous, unaligned continuous
+    assert kinds == {
+        "JointModelRevoluteUnaligned", "JointModelPZ", "JointModelRUBY",
+        "JointModelPrismaticUnaligned", "JointModelRevoluteUnboundedUnaligned",
+    }  # fmt: skip
+    rng = np.random.default_rng(8)
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    for robot in [*robots.values(), mixed]:
+        chain = compile_chain(robot)
+        kin = np.zeros(K.kin_size(robot.nv))
+        data = robot.model.createData()
+        nv = robot.nv
+        for _ in range(10):
+            state = wmra.State(rng.uniform(-2.5, 2.5, robot.n), rng.uniform(-3, 3, 3))
+            K.fk_kernel(chain.ci, chain.cf, state.arm, state.base, kin)
+            q = robot.to_configuration(state)
+            pin.computeJointJacobians(robot.model, data, q)
+            for f, fid in enumerate((robot._ee_id, robot._platform_id)):
+                T = pin.updateFramePlacement(robot.model, data, fid).homogeneous
+                J = pin.getFrameJacobian(robot.model, data, fid, lwa)[:, robot._v_cols]
+                np.testing.assert_allclose(kin[16 * f : 16 * f + 16].reshape(4, 4), T, atol=1e-12)
+                Jk = kin[32 + 6 * nv * f : 32 + 6 * nv * (f + 1)].reshape(6, nv)
+                np.testing.assert_allclose(Jk, J, atol=1e-12, err_msg=robot.name)
+    # and the solve on it equals the general one
+    state = mixed.random_state(rng)
+    kin0 = mixed.forward(state)
+    T = kin0.T_world_ee.homogeneous.copy()
+    T[:3, 3] += [0.02, -0.01, 0.03]
+    sph = SphericalTask(("D", "alpha", "beta"), gain=1 / DT)
+    sph.set_target(sph.values(kin0) + 0.05)
+    stack = Stack([Level(EndEffectorTask(T, gain=1 / DT), SRDamping(0.1, 0.001)), Level(sph)])
+    ref, _ = solve(mixed, kin0, stack, dt=DT)
+    for kinematics in ("compiled", "pinocchio"):
+        qdot = FastSolver(mixed, stack, kinematics=kinematics).step(state, DT)
+        np.testing.assert_allclose(qdot, ref, atol=1e-9, rtol=1e-7, err_msg=kinematics)
+    with pytest.raises(wmra.InvalidValueError, match="valid choices"):
+        FastSolver(mixed, stack, kinematics="numba")

@@ -206,6 +206,33 @@ class LogWriter:
         elif self.format == ".npz" and self.rows % self.checkpoint_every == 0:
             self._checkpoint()
 
+    def extend(self, rows: Mapping[str, np.ndarray]) -> None:
+        """Add several rows at once: each field an array of (rows, *shape)."""
+        missing = set(self.fields) - set(rows)
+        if missing:
+            raise LogError(f"log rows miss fields {sorted(missing)}")
+        count = len(rows[next(iter(self.fields))])
+        if count == 0:
+            return
+        size = len(next(iter(self._buf.values())))
+        if self.rows + count > size:
+            grow = max(size, self.rows + count - size)
+            self._buf = {
+                k: np.concatenate([v, np.zeros((grow, *v.shape[1:]))]) for k, v in self._buf.items()
+            }
+        a = self.rows
+        for k in self.fields:
+            self._buf[k][a : a + count] = rows[k]
+        self.rows += count
+        if self._fh is not None:
+            for i in range(a, self.rows):
+                _write_csv_row(self._fh, {k: self._buf[k][i] for k in self.fields})
+        elif (
+            self.format == ".npz"
+            and self.rows // self.checkpoint_every > a // self.checkpoint_every
+        ):
+            self._checkpoint()
+
     def _checkpoint(self) -> None:
         """Write a snapshot in a background thread.
 

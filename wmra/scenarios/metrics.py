@@ -7,7 +7,6 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 
 from .log import RunLog
 
@@ -53,7 +52,16 @@ def count_reversals(speed: np.ndarray, threshold: float = REVERSAL_SPEED) -> int
 
 
 def _rot_err(R_des: np.ndarray, R: np.ndarray) -> np.ndarray:
-    return np.array([np.linalg.norm(pin.log3(a.T @ b)) for a, b in zip(R_des, R, strict=True)])
+    """‖log(R_desᵀ R)‖ per row [rad]: atan2(sin θ, cos θ) from the skew part and the
+    trace, accurate at small and large angles alike (as ``pin.log3``).
+    """
+    M = np.einsum("kji,kjl->kil", R_des, R)  # R_desᵀ R
+    sin = 0.5 * np.linalg.norm(
+        np.stack([M[:, 2, 1] - M[:, 1, 2], M[:, 0, 2] - M[:, 2, 0], M[:, 1, 0] - M[:, 0, 1]], 1),
+        axis=1,
+    )
+    cos = 0.5 * (np.trace(M, axis1=1, axis2=2) - 1.0)
+    return np.arctan2(sin, cos)
 
 
 def compute_metrics(log: RunLog) -> dict[str, Any]:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -14,13 +13,13 @@ import pinocchio as pin
 from tqdm import tqdm
 
 from .. import __version__
-from ..base import arc_increment
 from ..errors import InvalidValueError, choices
 from ..robot import Kinematics, MobileManipulator, State, manipulability
 from ..solver._kernels import HAVE_NUMBA
-from ..solver.fast import FastSolver, UnsupportedStackError
+from ..solver.fast import FastSolver, UnsupportedStackError, task_target
 from ..solver.report import SolveReport
 from ..solver.solve import solve, stack_jacobian
+from ..trajectories.dual import spherical_targets
 from .build import Setup, build
 from .config import Scenario
 from .library import get_scenario
@@ -81,16 +80,6 @@ def log_fields(robot: MobileManipulator, levels: int) -> dict[str, tuple[int, ..
     }
 
 
-def _spherical_now(ee: np.ndarray, pose: np.ndarray, height: float, planar: bool) -> np.ndarray:
-    """One row of :func:`spherical_targets` (no cap), in scalars: D, α, β [m, rad, rad]."""
-    dx, dy, dz = ee[0] - pose[0], ee[1] - pose[1], ee[2] - height
-    rho = math.hypot(dx, dy)
-    D = rho if planar else math.sqrt(dx * dx + dy * dy + dz * dz)
-    alpha = (math.atan2(dy, dx) - pose[2] + math.pi) % (2 * math.pi) - math.pi
-    beta = 0.0 if planar else math.atan2(dz, rho)
-    return np.array([D, alpha, beta])
-
-
 def log_row(
     setup: Setup,
     k: int,
@@ -140,45 +129,86 @@ def _row(
     qdot: np.ndarray,
     values: tuple[np.ndarray, np.ndarray, np.ndarray, float, float],
 ) -> dict[str, Any]:
-    """The log row's fields from the kinematics of ``state``, however they were computed.
+    """One log row from the kinematics of ``state``: :func:`_rows` on a block of one.
 
     ``J_ee``: the end-effector task's rows of J_world_ee; ``J_ee_solver``: the same in the
     solver's space (× B on a track); ``J_stack``: the active levels stacked, likewise.
     """
+    n = setup.robot.n
+    met, residual, damping, singular, scale = values
+    manips = [manipulability(J_ee[:, :n]), manipulability(J_ee_solver), manipulability(J_stack)]
+    block = _rows(
+        setup, k, state.arm[None], state.base[None], np.asarray(qdot, float)[None],
+        np.asarray(ee_pos, float)[None], np.asarray(ee_rot, float)[None],
+        np.array([platform_z]), np.array([manips]),
+        (np.asarray(met, float)[None], np.asarray(residual, float)[None],
+         np.asarray(damping, float)[None], np.array([singular]), np.array([scale])),
+    )  # fmt: skip
+    return {key: value[0] for key, value in block.items()}
+
+
+def _rows(
+    setup: Setup,
+    k0: int,
+    arm: np.ndarray,
+    base: np.ndarray,
+    qdot: np.ndarray,
+    ee_pos: np.ndarray,
+    ee_rot: np.ndarray,
+    platform_z: np.ndarray,
+    manips: np.ndarray,
+    values: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+) -> dict[str, np.ndarray]:
+    """Log rows k0 … k0 + m − 1 (every field (m, *shape)) from their states and kinematics.
+
+    Args:
+        setup: The built scenario.
+        k0: Waypoint of the first row.
+        arm: (m, n) arm positions [rad].
+        base: (m, 3) platform poses [m, m, rad].
+        qdot: (m, n + 2) the velocities that led there.
+        ee_pos: (m, 3) E's position [m].
+        ee_rot: (m, 3, 3) E's rotation.
+        platform_z: (m,) P's height [m].
+        manips: (m, 3) manipulabilities of the arm, of the end-effector task in the
+            solver's space, and of the stack.
+        values: (m, K) met, residual, damping per level; (m,) singular, scale.
+    """
     robot, traj, sc = setup.robot, setup.trajectory, setup.scenario
-    n = robot.n
-    pose = np.array([state.x, state.y, state.phi])
-    s_actual = setup.track.arclength_of(state.x, state.y)
+    n, m = robot.n, len(arm)
+    ks = np.arange(k0, k0 + m)
+    s_actual = setup.track.arclength_of_many(base[:, 0], base[:, 1])
     if setup.constraint is not None and setup.progress_task is None:
         # free translation: the desired platform pose is the track at the platform's own s
-        platform_des = setup.track.pose(s_actual)
+        platform_des = np.array([setup.track.pose(s) for s in s_actual]).reshape(m, 3)
     else:
-        platform_des = traj.platform_pose[k]
+        platform_des = traj.platform_pose[ks]
     met, residual, damping, singular, scale = values
+    left, right = robot.drive.wheel_rates(qdot[:, n], qdot[:, n + 1])
     return {
-        "t": k * sc.dt,
-        "progress": traj.progress[k],
-        "ee_pos_des": traj.ee_position[k],
-        "ee_rot_des": traj.ee_rotation[k],
+        "t": ks * sc.dt,
+        "progress": traj.progress[ks],
+        "ee_pos_des": traj.ee_position[ks],
+        "ee_rot_des": traj.ee_rotation[ks],
         "ee_pos": ee_pos,
         "ee_rot": ee_rot,
         "platform_des": platform_des,
-        "platform": pose,
-        "spherical_des": setup.spherical_targets[k],
-        "spherical": _spherical_now(ee_pos, pose, platform_z, sc.planar),
+        "platform": base,
+        "spherical_des": setup.spherical_targets[ks],
+        "spherical": spherical_targets(ee_pos, base, platform_z, planar=sc.planar),
         "track_s": s_actual,
-        "arm": state.arm,
+        "arm": arm,
         "qdot": qdot,
-        "wheel_speed": np.array(robot.drive.wheel_rates(qdot[n], qdot[n + 1])),
-        "manip_arm": manipulability(J_ee[:, :n]),
-        "manip_ee": manipulability(J_ee_solver),
-        "manip_stack": manipulability(J_stack),
+        "wheel_speed": np.column_stack([left, right]),
+        "manip_arm": manips[:, 0],
+        "manip_ee": manips[:, 1],
+        "manip_stack": manips[:, 2],
         "level_met": met,
         "level_residual": residual,
         "level_damping": damping,
         "singular": singular,
         "scale": scale,
-        "limit_margin": float(np.min(robot.limit_margin(state))),
+        "limit_margin": np.min(np.minimum(arm - robot.lower, robot.upper - arm), axis=1),
     }
 
 
@@ -232,20 +262,39 @@ def fast_solver(setup: Setup, solver: str = "auto") -> FastSolver | None:
     return fast
 
 
-def _precomputed_targets(setup: Setup) -> tuple[np.ndarray, np.ndarray | None]:
-    """Every waypoint's end-effector target (N, 4, 4) and capped spherical rows."""
+def _precomputed_targets(setup: Setup, fast: FastSolver) -> np.ndarray:
+    """Every waypoint's targets for every task of the fast path, packed (N, width):
+    what :meth:`Setup.set_targets` would give each task, as :func:`task_target` lays it out.
+    """
     traj = setup.trajectory
     N = len(traj)
-    ee = np.zeros((N, 4, 4))
-    ee[:, :3, :3] = traj.ee_rotation
-    ee[:, :3, 3] = traj.ee_position
-    ee[:, 3, 3] = 1.0
+    values = []
+    for task in fast.tasks:
+        if task is setup.ee_task or task is setup.orientation_task:
+            ee = np.zeros((N, 4, 4))
+            ee[:, :3, :3] = traj.ee_rotation
+            ee[:, :3, 3] = traj.ee_position
+            ee[:, 3, 3] = 1.0
+            values.append(ee.reshape(N, 16))
+        elif task is setup.spherical_task:
+            values.append(_capped_spherical(setup))
+        elif task is setup.platform_task:
+            fixed = task_target(task)[3:]  # heading radius, lookahead
+            values.append(np.column_stack([traj.platform_pose, np.tile(fixed, (N, 1))]))
+        else:  # a task the setup does not aim at its waypoints
+            raise InvalidValueError(f"task {task.name!r} has no waypoints in this scenario")
+    return fast.pack_targets(values)
+
+
+def _capped_spherical(setup: Setup) -> np.ndarray:
+    """The spherical task's rows at every waypoint, D capped as ``SphericalTask.set_target``
+    caps it.
+    """
     task = setup.spherical_task
-    if task is None:
-        return ee, None
+    N = len(setup.trajectory)
     idx = [("D", "alpha", "beta").index(c) for c in task.components]
     rows = np.array(setup.spherical_targets[:, idx], dtype=float)
-    if "D" in task.components and task.d_max is not None:  # as SphericalTask.set_target
+    if "D" in task.components and task.d_max is not None:
         i = task.components.index("D")
         a = task.components.index("alpha") if "alpha" in task.components else None
         if callable(task.d_max):
@@ -253,24 +302,12 @@ def _precomputed_targets(setup: Setup) -> tuple[np.ndarray, np.ndarray | None]:
         else:
             caps = np.full(N, float(task.d_max))
         rows[:, i] = np.minimum(rows[:, i], caps)
-    return ee, rows
+    return rows
 
 
-def _fast_row(
-    setup: Setup,
-    fast: FastSolver,
-    k: int,
-    state: State,
-    qdot: np.ndarray,
-    values: tuple[np.ndarray, np.ndarray, np.ndarray, float, float],
-) -> dict[str, Any]:
-    """:func:`log_row` from the fast path's kinematics of ``state`` (its last step)."""
-    T, P = fast.T_world_ee, fast.T_world_platform
-    J_ee = fast.J_world_ee()[setup.ee_task._index]
-    return _row(
-        setup, k, state, T[:3, 3], T[:3, :3], float(P[2, 3]), J_ee, J_ee, fast.J_stack(),
-        qdot, values,
-    )  # fmt: skip
+#: Steps per call into the compiled run loop: between calls the run shows progress,
+#: checkpoints its log and can be interrupted.
+ROLLOUT_CHUNK = 100
 
 
 def _run_fast(
@@ -281,48 +318,61 @@ def _run_fast(
     progress: bool,
     start: float,
 ) -> RunResult:
-    """The run loop on the fast path (spherical control without a track basis).
+    """The run loop on the fast path (spherical control: no track basis).
 
-    Targets come precomputed, and the platform moves by the exact arc
-    (:func:`wmra.base.arc_increment`, as :meth:`MobileManipulator.integrate`). Row k is
-    logged after step k + 1's solve, whose Pinocchio pass is at the state of row k, so
-    the kinematics are computed once per step. An interrupted run therefore loses the
-    last row as well.
+    :meth:`FastSolver.rollout` runs ``ROLLOUT_CHUNK`` steps at a time in the compiled
+    kernel: targets precomputed for every waypoint, the platform moved by the exact arc,
+    one kinematics pass per step (row k's kinematics come from step k + 1's pass). The
+    rows of each chunk are then logged in bulk by :func:`_rows`. An interrupted run keeps
+    every complete row.
     """
-    robot, traj, sc = setup.robot, setup.trajectory, setup.scenario
-    n, dt = robot.n, sc.dt
-    ee_targets, sph_targets = _precomputed_targets(setup)
-    state = setup.state0
-    pending: tuple | None = None
+    _robot, traj, sc = setup.robot, setup.trajectory, setup.scenario
+    N = len(traj)
+    targets = _precomputed_targets(setup, fast)
+    arm, base = setup.state0.arm.copy(), setup.state0.base.copy()
+    L = fast.rollout_layout()
+    rows = np.zeros((N, L["manip_stack"].stop))
+    log_rows = setup.ee_task._index
+    done = 1  # rows logged (row 0 by run())
+
+    def flush(upto: int) -> None:
+        nonlocal done
+        if upto <= done:
+            return
+        R = rows[done:upto]
+        c = {name: R[:, cols] for name, cols in L.items()}
+        manips = np.column_stack([c["manip_arm"], c["manip_ee"], c["manip_stack"]])
+        values = (c["level_met"], c["level_residual"], c["level_damping"], c["singular"][:, 0],
+                  c["scale"][:, 0])  # fmt: skip
+        writer.extend(
+            _rows(
+                setup, done, c["arm"], c["base"], c["qdot"], c["ee_pos"],
+                c["ee_rot"].reshape(-1, 3, 3), c["platform_z"][:, 0], manips, values,
+            )
+        )  # fmt: skip
+        done = upto
+
     try:
         with tqdm(
             total=traj.steps, desc=label, unit="step", disable=not progress, leave=False
         ) as bar:
-            for k in range(1, len(traj)):
-                qdot = fast.step(
-                    state,
-                    dt,
-                    ee_target=ee_targets[k],
-                    spherical_target=None if sph_targets is None else sph_targets[k],
-                )
-                if pending is not None:  # the kinematics just computed are those of row k-1
-                    writer.append(_fast_row(setup, fast, *pending))
-                values = fast.log_values()
-                x, y, phi = state.base
-                dx, dy, dphi = arc_increment(qdot[n] * dt, qdot[n + 1] * dt, phi)
-                state = State(state.arm + qdot[:n] * dt, (x + dx, y + dy, phi + dphi))
-                pending = (k, state, qdot, values)
-                bar.update()
-            if pending is not None:  # the last row's kinematics
-                last_sph = None if sph_targets is None else sph_targets[-1]
-                fast.step(state, dt, ee_target=ee_targets[-1], spherical_target=last_sph)
-                writer.append(_fast_row(setup, fast, *pending))
+            for k0 in range(1, N + 1, ROLLOUT_CHUNK):
+                k1 = min(k0 + ROLLOUT_CHUNK, N + 1)
+                reached = fast.rollout(k0, k1, arm, base, targets, sc.dt, log_rows, rows)
+                if reached < k1:  # step `reached` gave a non-finite velocity
+                    flush(reached)
+                    raise InvalidValueError(
+                        f"non-finite velocity at step {reached} (waypoint {reached}): a "
+                        "non-finite target or an unreachable state"
+                    )
+                flush(min(k1 - 1, N))  # row k1 - 1 waits for step k1's kinematics
+                bar.update(min(k1, N) - k0)
     except BaseException as exc:
         wall = time.perf_counter() - start
         writer.close(False, error=f"{type(exc).__name__}: {exc}", wall_time_s=wall)
         logger.error("%s interrupted at row %d: %s", label, writer.rows, exc)
         raise
-    setup.set_targets(len(traj) - 1)  # leave the tasks at the last waypoint, as run() does
+    setup.set_targets(N - 1)  # leave the tasks at the last waypoint, as run() does
     wall = time.perf_counter() - start
     log = writer.close(True, wall_time_s=wall)
     metrics = compute_metrics(log)
@@ -387,15 +437,10 @@ def run(
         ) as bar:
             for k in range(1, len(traj)):
                 setup.set_targets(k)
-                values = None
-                if fast is not None:
-                    qdot, report = fast.step(state, sc.dt), None
-                    values = fast.log_values()
-                else:
-                    qdot, report = solve(robot, kin, setup.stack, dt=sc.dt)
+                qdot, report = solve(robot, kin, setup.stack, dt=sc.dt)
                 state = setup.stack.integrate(robot, state, qdot, sc.dt)
                 kin = robot.forward(state)
-                writer.append(log_row(setup, k, state, kin, qdot, report, values=values))
+                writer.append(log_row(setup, k, state, kin, qdot, report))
                 bar.update()
     except BaseException as exc:
         wall = time.perf_counter() - start

@@ -29,11 +29,29 @@ except ImportError:  # pragma: no cover - exercised only without the extra
         return lambda f: f
 
 
-__all__ = ["FP_HEADER", "HAVE_NUMBA", "IP_HEADER", "out_size", "step_kernel"]
+__all__ = [
+    "CF_JOINT",
+    "CI_HEADER",
+    "EE_TARGET",
+    "FP_HEADER",
+    "HAVE_NUMBA",
+    "IP_HEADER",
+    "PLATFORM_TARGET",
+    "fk_kernel",
+    "fk_step_kernel",
+    "ip_size",
+    "kin_size",
+    "out_size",
+    "row_size",
+    "run_kernel",
+    "step_kernel",
+]
 
 _RANK_TOL = 1e-10
-# task kinds
-EE, SPHERICAL = 0, 1
+# task kinds, and the number of target values each reads from ``tgt``
+EE, SPHERICAL, PLATFORM = 0, 1, 2
+EE_TARGET = 16  # T_world_target, row-major [m]
+PLATFORM_TARGET = 5  # x, y [m], heading [rad] (nan: none), heading radius [m], lookahead [m]
 # damping kinds
 NONE, CONST, SR = 0, 1, 2
 
@@ -326,10 +344,40 @@ def _arm_gradient(J_ee, rows, n, anc):
     return w, g
 
 
-#: ``ip`` header: nv, n, K, M, planar, use_jla, use_obj, position_limits, m_obj, spare
-IP_HEADER = 10
+@njit(cache=True)
+def _platform_error(g, base):
+    """``PlatformTask.compute_error``: g = (x_d, y_d, φ_d or nan, heading radius,
+    lookahead or nan), base = (x, y, φ); (distance or along-track [m], angle [rad]).
+    """
+    x, y, phi = base[0], base[1], base[2]
+    dx, dy = g[0] - x, g[1] - y
+    heading, lookahead = g[2], g[4]
+    if math.isfinite(lookahead) and math.isfinite(heading):
+        c, s_ = math.cos(heading), math.sin(heading)
+        along, lateral = c * dx + s_ * dy, -s_ * dx + c * dy
+        return along, _wrap(heading + math.atan2(lateral, lookahead) - phi)
+    dist = math.hypot(dx, dy)
+    if dist <= g[3]:
+        return 0.0, (0.0 if not math.isfinite(heading) else _wrap(heading - phi))
+    ang = _wrap(math.atan2(dy, dx) - phi)
+    if abs(ang) > 0.5 * math.pi:  # behind: reverse
+        return -dist, _wrap(ang + math.pi)
+    return dist, ang
+
+
+#: ``ip`` header: nv, n, K (levels), M (rows), planar, use_jla, use_obj,
+#: position_limits, m_obj, T (tasks), then the offset of ``v_cols``
+IP_HEADER = 11
+IP_VCOLS = 10
 #: ``fp`` header: eps, jla_max, obj_gain, wheel_cap, W (2 × 2, row-major)
 FP_HEADER = 8
+
+
+def ip_size(nv: int, K: int, M: int, T: int, m_obj: int) -> int:
+    """Length of ``ip``: the header, task kinds, task and level row starts, rows, spherical
+    components, damping kinds, objective rows, target offsets, v_cols.
+    """
+    return IP_HEADER + T + (T + 1) + (K + 1) + 2 * M + K + m_obj + (T + 1) + nv
 
 
 def out_size(nv: int, K: int, M: int) -> int:
@@ -338,20 +386,37 @@ def out_size(nv: int, K: int, M: int) -> int:
 
 
 @njit(cache=True)
-def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, phi, ee_T, sph_target, gains, dt,
-                ip, fp, anc, J, out):  # fmt: skip
-    """One solve of an end-effector / spherical stack (``solve`` with its tasks).
+def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
+    """One solve from Pinocchio's kinematics: :func:`_solve` on the Jacobians' columns
+    ``v_cols`` (``J_ee_pin``, ``J_p_pin``: world-aligned, over Pinocchio's velocity).
+    """
+    nv = ip[0]
+    o_vcols = ip[IP_VCOLS]
+    J_ee = np.empty((6, nv))
+    J_p = np.empty((6, nv))
+    for r in range(6):
+        for j in range(nv):
+            J_ee[r, j] = J_ee_pin[r, ip[o_vcols + j]]
+            J_p[r, j] = J_p_pin[r, ip[o_vcols + j]]
+    return _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out)
+
+
+@njit(cache=True)
+def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
+    """One solve of an end-effector / spherical / platform stack (``solve`` with its
+    tasks); True when the velocity is finite.
 
     Args:
-        J_ee_pin: World-aligned frame Jacobian of E over Pinocchio's velocity.
-        J_p_pin: The same for the platform frame P.
+        J_ee: World-aligned Jacobian of E over ``[θ̇.., Ṡ, φ̇]`` (6 × nv).
+        J_p: The same for the platform frame P.
         T_ee: World placement of E (4 × 4) [m].
         T_p: World placement of P (4 × 4) [m].
         arm: Arm positions (n,) [rad].
-        phi: Platform heading [rad].
-        ee_T: End-effector target (4 × 4) [m].
-        sph_target: Spherical targets, one per spherical row [m, rad].
-        gains: Gain per task row [1/s].
+        base: Platform pose (x, y, φ) [m, m, rad].
+        tgt: Every task's target, in task order (``EE_TARGET`` values for an end-effector
+            task, one per row for a spherical task, ``PLATFORM_TARGET`` for a platform
+            task).
+        gff: (2, M): gain [1/s] and feed-forward [row units / s] per task row.
         dt: Control period [s] (≤ 0: none).
         ip: Packed integers (``IP_HEADER``, then the segments FastSolver writes).
         fp: Packed floats (``FP_HEADER``, then the segments FastSolver writes).
@@ -362,21 +427,24 @@ def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, phi, ee_T, sph_target, gains,
     """
     nv, n, K, M = ip[0], ip[1], ip[2], ip[3]
     planar, use_jla, use_obj = ip[4] != 0, ip[5] != 0, ip[6] != 0
-    pos_limits, m_obj = ip[7] != 0, ip[8]
+    pos_limits, m_obj, T = ip[7] != 0, ip[8], ip[9]
     o_kinds = IP_HEADER
-    o_starts = o_kinds + K
-    o_rows = o_starts + K + 1
+    o_tstart = o_kinds + T
+    o_lstart = o_tstart + T + 1
+    o_rows = o_lstart + K + 1
     o_comps = o_rows + M
     o_dkind = o_comps + M
     o_obj = o_dkind + K
-    o_vcols = o_obj + m_obj
-    kinds = ip[o_kinds:o_starts]
-    tstart = ip[o_starts:o_rows]
+    o_tgt = o_obj + m_obj
+    kinds = ip[o_kinds:o_tstart]
+    tstart = ip[o_tstart:o_lstart]
+    lstart = ip[o_lstart:o_rows]
     trow = ip[o_rows:o_comps]
     comps = ip[o_comps:o_dkind]
     dkind = ip[o_dkind:o_obj]
-    obj_rows = ip[o_obj:o_vcols]
-    v_cols = ip[o_vcols : o_vcols + nv]
+    obj_rows = ip[o_obj:o_tgt]
+    tgt_start = ip[o_tgt : o_tgt + T + 1]
+    phi = base[2]
     eps, jla_max, obj_gain, wheel_cap = fp[0], fp[1], fp[2], fp[3]
     da = fp[FP_HEADER : FP_HEADER + K]
     db = fp[FP_HEADER + K : FP_HEADER + 2 * K]
@@ -386,21 +454,16 @@ def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, phi, ee_T, sph_target, gains,
     q_hi = fp[o + 2 * n : o + 3 * n]
     jla_lo = fp[o + 3 * n : o + 4 * n]
     jla_hi = fp[o + 4 * n : o + 5 * n]
-    # -- the Jacobians over [θ̇.., Ṡ, φ̇] ----------------------------------------------
-    J_ee = np.empty((6, nv))
-    J_p = np.empty((6, nv))
-    for r in range(6):
-        for j in range(nv):
-            J_ee[r, j] = J_ee_pin[r, v_cols[j]]
-            J_p[r, j] = J_p_pin[r, v_cols[j]]
     e = np.zeros(M)
     for i in range(M):
         for j in range(nv):
             J[i, j] = 0.0
     # -- task rows ------------------------------------------------------------------
-    for t in range(K):
+    for t in range(T):
         r0 = tstart[t]
+        g0 = tgt_start[t]
         if kinds[t] == EE:
+            ee_T = tgt[g0 : g0 + EE_TARGET].reshape((4, 4))
             # Luh: ½ vee(R_d Rᵀ − R R_dᵀ)
             Mo = np.zeros((3, 3))
             for a in range(3):
@@ -417,6 +480,11 @@ def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, phi, ee_T, sph_target, gains,
                     e[r0 + r] = eo[row - 3]
                 for j in range(nv):
                     J[r0 + r, j] = J_ee[row, j]
+        elif kinds[t] == PLATFORM:
+            e0, e1 = _platform_error(tgt[g0 : g0 + PLATFORM_TARGET], base)
+            e[r0], e[r0 + 1] = e0, e1
+            J[r0, nv - 2] = 1.0
+            J[r0 + 1, nv - 1] = 1.0
         else:
             dx = T_ee[0, 3] - T_p[0, 3]
             dy = T_ee[1, 3] - T_p[1, 3]
@@ -432,7 +500,7 @@ def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, phi, ee_T, sph_target, gains,
             for r in range(tstart[t + 1] - r0):
                 c = comps[r0 + r]
                 i = r0 + r
-                target = sph_target[r]
+                target = tgt[g0 + r]
                 if c == 0:  # D
                     e[i] = target - D
                     if D < eps:
@@ -456,13 +524,15 @@ def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, phi, ee_T, sph_target, gains,
                         for j in range(nv):
                             grad_rho = (dx * Jd[0, j] + dy * Jd[1, j]) / rho
                             J[i, j] = (rho * Jd[2, j] - dz * grad_rho) / (D * D)
-    rdot = gains * e
+    rdot = np.empty(M)
+    for i in range(M):
+        rdot[i] = gff[1, i] + gff[0, i] * e[i]
     # -- priority solve, with joint-limit weights (Eq. 4.24) --------------------------
     partial = np.zeros((K + 1, nv))
     info = np.zeros((K, 3))
     weights = np.ones(nv)
     isw = np.ones(nv)
-    u, N = _prioritised(J, rdot, tstart, dkind, da, db, isw, partial, info)
+    u, N = _prioritised(J, rdot, lstart, dkind, da, db, isw, partial, info)
     if use_jla:
         for i in range(n):
             lo, hi, qi = jla_lo[i], jla_hi[i], arm[i]
@@ -483,7 +553,7 @@ def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, phi, ee_T, sph_target, gains,
             weights[i] = min(wi, jla_max)
         for i in range(nv):
             isw[i] = 1.0 / math.sqrt(weights[i])
-        u, N = _prioritised(J, rdot, tstart, dkind, da, db, isw, partial, info)
+        u, N = _prioritised(J, rdot, lstart, dkind, da, db, isw, partial, info)
     n_terms = K
     objective = math.nan
     if use_obj:
@@ -562,3 +632,272 @@ def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, phi, ee_T, sph_target, gains,
     out[p], out[p + 1] = scale, objective
     p += 2
     out[p : p + nv] = weights
+    finite = True
+    for i in range(nv):
+        if not math.isfinite(qdot[i]):
+            finite = False
+    return finite
+
+
+# -- compiled kinematics ---------------------------------------------------------------
+# joint types of a compiled chain
+J_NONE, J_REVOLUTE, J_PRISMATIC, J_PLANAR = 0, 1, 2, 3
+#: ``ci`` header: joints (universe included), E's parent joint, P's parent joint, nv
+CI_HEADER = 4
+#: floats per joint in ``cf``: placement R (row-major), p, axis
+CF_JOINT = 15
+
+
+def kin_size(nv: int) -> int:
+    """Length of the ``kin`` buffer: T_ee, T_p (4 × 4 each), J_ee, J_p (6 × nv each)."""
+    return 32 + 12 * nv
+
+
+@njit(cache=True)
+def _fk(ci, cf, arm, base, kin):
+    """Forward kinematics of a compiled chain into ``kin``: T_ee, T_p, J_ee, J_p.
+
+    The same quantities as ``pin.computeJointJacobians`` + ``updateFramePlacement`` +
+    ``getFrameJacobian(LOCAL_WORLD_ALIGNED)`` on the chain's Pinocchio model, with the
+    Jacobians over ``[θ̇.., Ṡ, φ̇]`` (``tests/test_fast.py`` compares them).
+
+    ``oMi = oMparent · placement · M(q)``: M is a rotation by θ about the joint's axis
+    (revolute), a translation by its length along the axis (prismatic), or
+    ``[R_z(φ), (x, y, 0)]`` (the planar base). A column of the world-aligned Jacobian at a
+    frame's origin p_f for a joint frame (R_i, p_i) and local axis a: rotational
+    ``[ω × (p_f − p_i); ω]`` with ω = R_i a; translational ``[R_i a; 0]``.
+    """
+    nj, f_ee, f_p, nv = ci[0], ci[1], ci[2], ci[3]
+    R = np.empty((nj, 3, 3))
+    p = np.empty((nj, 3))
+    for a in range(3):
+        p[0, a] = 0.0
+        for b in range(3):
+            R[0, a, b] = 1.0 if a == b else 0.0
+    Rl = np.empty((3, 3))
+    for j in range(1, nj):
+        parent, typ, ai = (
+            ci[CI_HEADER + 3 * j],
+            ci[CI_HEADER + 3 * j + 1],
+            ci[CI_HEADER + 3 * j + 2],
+        )
+        o = CF_JOINT * j
+        # parent · placement
+        for a in range(3):
+            t = p[parent, a]
+            for c in range(3):
+                t += R[parent, a, c] * cf[o + 9 + c]
+            p[j, a] = t
+            for b in range(3):
+                t = 0.0
+                for c in range(3):
+                    t += R[parent, a, c] * cf[o + 3 * c + b]
+                R[j, a, b] = t
+        if typ == J_REVOLUTE or typ == J_PLANAR:
+            if typ == J_REVOLUTE:
+                th = arm[ai]
+                ux, uy, uz = cf[o + 12], cf[o + 13], cf[o + 14]
+            else:
+                th = base[2]
+                ux, uy, uz = 0.0, 0.0, 1.0
+                for a in range(3):  # the translation (x, y, 0) in the joint's parent frame
+                    p[j, a] += R[j, a, 0] * base[0] + R[j, a, 1] * base[1]
+            c_, s_ = math.cos(th), math.sin(th)
+            v = 1.0 - c_
+            # Rodrigues: R(u, θ) = c I + s [u]× + (1 − c) u uᵀ
+            Rl[0, 0] = c_ + ux * ux * v
+            Rl[0, 1] = ux * uy * v - uz * s_
+            Rl[0, 2] = ux * uz * v + uy * s_
+            Rl[1, 0] = uy * ux * v + uz * s_
+            Rl[1, 1] = c_ + uy * uy * v
+            Rl[1, 2] = uy * uz * v - ux * s_
+            Rl[2, 0] = uz * ux * v - uy * s_
+            Rl[2, 1] = uz * uy * v + ux * s_
+            Rl[2, 2] = c_ + uz * uz * v
+            for a in range(3):
+                r0, r1, r2 = R[j, a, 0], R[j, a, 1], R[j, a, 2]
+                for b in range(3):
+                    R[j, a, b] = r0 * Rl[0, b] + r1 * Rl[1, b] + r2 * Rl[2, b]
+        elif typ == J_PRISMATIC:
+            d = arm[ai]
+            for a in range(3):
+                p[j, a] += d * (R[j, a, 0] * cf[o + 12] + R[j, a, 1] * cf[o + 13]
+                                + R[j, a, 2] * cf[o + 14])  # fmt: skip
+    # frames E and P
+    o_f = CF_JOINT * nj
+    for f in range(2):
+        jf = f_ee if f == 0 else f_p
+        of = o_f + 12 * f
+        ok = 16 * f
+        for a in range(3):
+            t = p[jf, a]
+            for c in range(3):
+                t += R[jf, a, c] * cf[of + 9 + c]
+            kin[ok + 4 * a + 3] = t
+            for b in range(3):
+                t = 0.0
+                for c in range(3):
+                    t += R[jf, a, c] * cf[of + 3 * c + b]
+                kin[ok + 4 * a + b] = t
+        kin[ok + 12], kin[ok + 13], kin[ok + 14], kin[ok + 15] = 0.0, 0.0, 0.0, 1.0
+    # Jacobian columns
+    o_c = CI_HEADER + 3 * nj
+    o_ax = o_f + 24
+    for f in range(2):
+        ok = 32 + 6 * nv * f
+        pfx, pfy, pfz = kin[16 * f + 3], kin[16 * f + 7], kin[16 * f + 11]
+        for c in range(nv):
+            jc, rot, sup = ci[o_c + 4 * c], ci[o_c + 4 * c + 1], ci[o_c + 4 * c + 2 + f]
+            if sup == 0:
+                for r in range(6):
+                    kin[ok + r * nv + c] = 0.0
+                continue
+            ax, ay, az = cf[o_ax + 3 * c], cf[o_ax + 3 * c + 1], cf[o_ax + 3 * c + 2]
+            wx = R[jc, 0, 0] * ax + R[jc, 0, 1] * ay + R[jc, 0, 2] * az
+            wy = R[jc, 1, 0] * ax + R[jc, 1, 1] * ay + R[jc, 1, 2] * az
+            wz = R[jc, 2, 0] * ax + R[jc, 2, 1] * ay + R[jc, 2, 2] * az
+            if rot != 0:
+                rx, ry, rz = pfx - p[jc, 0], pfy - p[jc, 1], pfz - p[jc, 2]
+                kin[ok + c] = wy * rz - wz * ry
+                kin[ok + nv + c] = wz * rx - wx * rz
+                kin[ok + 2 * nv + c] = wx * ry - wy * rx
+                kin[ok + 3 * nv + c] = wx
+                kin[ok + 4 * nv + c] = wy
+                kin[ok + 5 * nv + c] = wz
+            else:
+                kin[ok + c] = wx
+                kin[ok + nv + c] = wy
+                kin[ok + 2 * nv + c] = wz
+                kin[ok + 3 * nv + c] = 0.0
+                kin[ok + 4 * nv + c] = 0.0
+                kin[ok + 5 * nv + c] = 0.0
+
+
+@njit(cache=True)
+def fk_kernel(ci, cf, arm, base, kin):
+    """:func:`_fk` alone (for tests and for a log's last row)."""
+    _fk(ci, cf, arm, base, kin)
+
+
+@njit(cache=True)
+def fk_step_kernel(arm, base, tgt, gff, dt, ip, fp, anc, ci, cf, J, out, kin):
+    """One step on a compiled chain: :func:`_fk` at (arm, base), then :func:`_solve`;
+    True when the velocity is finite.
+    """
+    nv = ci[3]
+    _fk(ci, cf, arm, base, kin)
+    T_ee = kin[0:16].reshape((4, 4))
+    T_p = kin[16:32].reshape((4, 4))
+    J_ee = kin[32 : 32 + 6 * nv].reshape((6, nv))
+    J_p = kin[32 + 6 * nv : 32 + 12 * nv].reshape((6, nv))
+    return _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out)
+
+
+@njit(cache=True)
+def _manip(J, rows, cols):
+    """√det(J Jᵀ) of J[rows, :cols] (0 with more rows than columns), as
+    ``wmra.robot.manipulability``.
+    """
+    m = rows.size
+    if m > cols:
+        return 0.0
+    A = np.empty((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            t = 0.0
+            for c in range(cols):
+                t += J[rows[i], c] * J[rows[j], c]
+            A[i, j] = t
+            A[j, i] = t
+    L = np.zeros((m, m))
+    if _cholesky(A, m, L):
+        w = 1.0
+        for i in range(m):
+            w *= L[i, i]
+        return w
+    det = np.linalg.det(A)
+    return math.sqrt(det) if det > 0.0 else 0.0
+
+
+def row_size(n: int, nv: int, K: int) -> int:
+    """Width of one row of :func:`run_kernel`'s ``rows``: arm (n), base (3), qdot (nv),
+    met, residual, damping (K each), singular, scale, ee_pos (3), ee_rot (9, row-major),
+    platform z, manip_arm, manip_ee, manip_stack.
+    """
+    return n + 3 + nv + 3 * K + 2 + 16
+
+
+@njit(cache=True)
+def run_kernel(k0, k1, arm, base, targets, gff, dt, tol, log_rows, ip, fp, anc, ci, cf, J, out,
+               kin, rows):  # fmt: skip
+    """Steps k0 … k1 − 1 of a run on a compiled chain, every row into ``rows``.
+
+    Step k solves at the state of row k − 1 toward waypoint k, logs row k − 1's
+    kinematics (they are those of that state), then integrates one period: arm by
+    Euler, the platform along the exact arc (``wmra.base.arc_increment``), and logs
+    row k's state, velocity and level values. Step k = N (``len(targets)``, the
+    waypoints) only logs the last row's kinematics. ``arm`` and ``base`` carry the state
+    in and out; ``targets`` (N, len(tgt)) is every waypoint's ``tgt``.
+
+    Returns:
+        k1, or the first step whose velocity is not finite (its row is not written, the
+        row before it is complete).
+    """
+    n, nv, K, M, T = ip[1], ip[0], ip[2], ip[3], ip[9]
+    o_lstart = IP_HEADER + 2 * T + 1
+    lstart = ip[o_lstart : o_lstart + K + 1]
+    n_way = targets.shape[0]
+    o_val = n + 3 + nv
+    o_kin = o_val + 3 * K + 2
+    all_rows = np.arange(M)
+    for k in range(k0, k1):
+        finite = fk_step_kernel(arm, base, targets[min(k, n_way - 1)], gff, dt, ip, fp, anc,
+                                ci, cf, J, out, kin)  # fmt: skip
+        # row k − 1's kinematics
+        r = rows[k - 1]
+        for a in range(3):
+            r[o_kin + a] = kin[4 * a + 3]
+            for b in range(3):
+                r[o_kin + 3 + 3 * a + b] = kin[4 * a + b]
+        r[o_kin + 12] = kin[16 + 11]
+        J_ee = kin[32 : 32 + 6 * nv].reshape((6, nv))
+        r[o_kin + 13] = _manip(J_ee, log_rows, n)
+        r[o_kin + 14] = _manip(J_ee, log_rows, nv)
+        r[o_kin + 15] = _manip(J, all_rows, nv)
+        if k == n_way:
+            return k1
+        if not finite:
+            return k
+        r = rows[k]
+        for i in range(n):
+            arm[i] += out[i] * dt
+        half = 0.5 * (out[n + 1] * dt)  # as arc_increment(Ṡ dt, φ̇ dt, φ)
+        chord = out[n] * dt * (math.sin(half) / half if half != 0.0 else 1.0)
+        mid = base[2] + half
+        base[0] += chord * math.cos(mid)
+        base[1] += chord * math.sin(mid)
+        base[2] += out[n + 1] * dt
+        for i in range(n):
+            r[i] = arm[i]
+        for i in range(3):
+            r[n + i] = base[i]
+        for i in range(nv):
+            r[n + 3 + i] = out[i]
+        singular = 0.0
+        p_info = nv + 3 * M
+        for lv in range(K):
+            res, nrm = 0.0, 0.0
+            for i in range(lstart[lv], lstart[lv + 1]):
+                d = out[nv + M + i] - out[nv + 2 * M + i]
+                res += d * d
+                nrm += out[nv + M + i] * out[nv + M + i]
+            res, nrm = math.sqrt(res), math.sqrt(nrm)
+            damping = out[p_info + 3 * lv]
+            r[o_val + lv] = 1.0 if res <= tol * (1.0 + nrm) else 0.0
+            r[o_val + K + lv] = res
+            r[o_val + 2 * K + lv] = damping
+            if damping > 0.0:
+                singular = 1.0
+        r[o_val + 3 * K] = singular
+        r[o_val + 3 * K + 1] = out[p_info + 3 * K + K + 1]
+    return k1

@@ -11,8 +11,10 @@ calls per step, and on this project's machines that costs 0.4–1 ms
 - gradient projection of the arm's manipulability (analytic, revolute arm joints);
 - the speed caps and the position-limit bound.
 
-Per step it makes four Pinocchio calls (joint Jacobians with forward kinematics, two frame
-placements, two frame Jacobians) and one compiled kernel (:mod:`wmra.solver._kernels`). It
+Per step it makes one call into a compiled kernel (:mod:`wmra.solver._kernels`), which
+computes the forward kinematics and the two frame Jacobians it needs from the robot's
+chain (:mod:`wmra.solver.chain`, read from the Pinocchio model and checked against it),
+then solves. ``kinematics="pinocchio"`` takes them from four Pinocchio calls instead. It
 returns the same velocity as :func:`solve` to round-off (``tests/test_fast.py``).
 
 A stack it cannot compile raises :class:`UnsupportedStackError`, which names what is not
@@ -21,6 +23,7 @@ covered; use :func:`solve` for those.
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 from dataclasses import dataclass
@@ -28,24 +31,46 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ..errors import InvalidValueError, WmraError
+from ..errors import InvalidValueError, WmraError, choices
 from ..robot import MobileManipulator, State
 from ..tasks.end_effector import ROWS, EndEffectorTask
+from ..tasks.platform import PlatformTask
 from ..tasks.spherical import SphericalTask
 from . import _kernels as K  # noqa: N812 - the kernels' namespace
+from .chain import compile_chain
 from .report import LevelReport, SolveReport
 from .stack import SRDamping, Stack
 
-__all__ = ["FastResult", "FastSolver", "UnsupportedStackError"]
+__all__ = ["KINEMATICS", "FastResult", "FastSolver", "UnsupportedStackError", "task_target"]
 
 logger = logging.getLogger(__name__)
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _COMPONENTS = ("D", "alpha", "beta")
+#: Values of :class:`FastSolver`'s ``kinematics``.
+KINEMATICS = ("compiled", "pinocchio")
 
 
 class UnsupportedStackError(WmraError):
     """A stack the fast path does not cover (the message says what); use ``solve``."""
+
+
+def task_target(task: EndEffectorTask | SphericalTask | PlatformTask) -> np.ndarray:
+    """A task's current target as the kernel reads it.
+
+    End-effector: T_world_target row-major (16) [m]; spherical: its rows' targets (capped)
+    [m, rad]; platform: x, y [m], heading [rad] (nan: none), heading radius [m] and
+    lookahead [m] (nan: none).
+    """
+    if isinstance(task, EndEffectorTask):
+        return task._target_flat
+    if isinstance(task, SphericalTask):
+        return task._target
+    heading = task._target_heading
+    return np.array([
+        task._target[0], task._target[1], math.nan if heading is None else heading,
+        task.heading_radius, math.nan if task.lookahead is None else task.lookahead,
+    ])  # fmt: skip
 
 
 @dataclass
@@ -97,46 +122,65 @@ class FastSolver:
     Args:
         robot: The robot.
         stack: The stack (see the module docstring for what is covered).
+        kinematics: ``"compiled"`` (forward kinematics inside the kernel, one call per
+            step) or ``"pinocchio"`` (four Pinocchio calls per step, then the kernel).
 
     Raises:
         UnsupportedStackError: Something in the stack the fast path does not cover.
+        InvalidValueError: An unknown ``kinematics``.
     """
 
-    def __init__(self, robot: MobileManipulator, stack: Stack) -> None:
+    def __init__(
+        self, robot: MobileManipulator, stack: Stack, kinematics: str = "compiled"
+    ) -> None:
+        if kinematics not in KINEMATICS:
+            raise InvalidValueError(
+                f"unknown kinematics {kinematics!r}; valid choices: {choices(KINEMATICS)}"
+            )
         self.robot = robot
         self.stack = stack
+        self.kinematics = kinematics
+        self.chain = compile_chain(robot) if kinematics == "compiled" else None
         levels = stack.active_levels
         if stack.basis is not None:
             raise UnsupportedStackError("a track basis (TrackConstraint) is not covered")
-        kinds, rows, starts, comps = [], [], [0], []
-        self._tasks = []
+        kinds, rows, comps, tstart, lstart, tgt_start = [], [], [], [0], [0], [0]
+        self._tasks: list = []
         planar, eps = False, 1e-9
         n_sph = 0
         for lv in levels:
-            if len(lv.tasks) != 1:
-                raise UnsupportedStackError(f"level {lv.name!r} has several tasks")
-            task = lv.tasks[0]
-            if isinstance(task, EndEffectorTask):
-                if task.frame not in (None, robot.ee_frame) or task.orientation != "luh":
+            for task in lv.tasks:
+                if isinstance(task, EndEffectorTask):
+                    if task.frame not in (None, robot.ee_frame) or task.orientation != "luh":
+                        raise UnsupportedStackError(
+                            f"{task.name!r}: only the robot's end-effector with the 'luh' "
+                            "orientation error is covered"
+                        )
+                    kinds.append(K.EE)
+                    rows += [ROWS.index(r) for r in task.rows]
+                    comps += [0] * task.dim
+                    width = K.EE_TARGET
+                elif isinstance(task, SphericalTask):
+                    n_sph += 1
+                    kinds.append(K.SPHERICAL)
+                    rows += [0] * task.dim
+                    comps += [_COMPONENTS.index(c) for c in task.components]
+                    planar, eps = task.planar, task.eps
+                    width = task.dim
+                elif isinstance(task, PlatformTask):
+                    kinds.append(K.PLATFORM)
+                    rows += [0, 0]
+                    comps += [0, 0]
+                    width = K.PLATFORM_TARGET
+                else:
                     raise UnsupportedStackError(
-                        f"{task.name!r}: only the robot's end-effector with the 'luh' "
-                        "orientation error is covered"
+                        f"task {task.name!r} ({type(task).__name__}) is not covered; covered: "
+                        "EndEffectorTask, SphericalTask, PlatformTask"
                     )
-                kinds.append(K.EE)
-                rows += [ROWS.index(r) for r in task.rows]
-            elif isinstance(task, SphericalTask):
-                n_sph += 1
-                kinds.append(K.SPHERICAL)
-                rows += [0] * task.dim
-                comps += [_COMPONENTS.index(c) for c in task.components]
-                planar, eps = task.planar, task.eps
-            else:
-                raise UnsupportedStackError(
-                    f"task {task.name!r} ({type(task).__name__}) is not covered; covered: "
-                    "EndEffectorTask, SphericalTask"
-                )
-            self._tasks.append(task)
-            starts.append(len(rows))
+                self._tasks.append(task)
+                tstart.append(len(rows))
+                tgt_start.append(tgt_start[-1] + width)
+            lstart.append(len(rows))
         if n_sph > 1:
             raise UnsupportedStackError("at most one SphericalTask is covered")
         dkind, da, db = [], [], []
@@ -158,26 +202,17 @@ class FastSolver:
         self._data = model.createData()
         self._q = pin.neutral(model)
         self._ee, self._platform = robot._ee_id, robot._platform_id
-        n, nv, M, K_ = robot.n, robot.nv, len(rows), len(levels)
+        n, nv, M, K_, T = robot.n, robot.nv, len(rows), len(levels), len(self._tasks)
         jla = stack.joint_limits
         lo, hi = jla._limits(robot) if jla is not None else (robot.lower, robot.upper)
         obj_rows = list(obj.row_index) if obj is not None else []
         d = robot.drive
         W = np.array([d.wheel_rates(1.0, 0.0), d.wheel_rates(0.0, 1.0)]).T
-        header = [nv, n, K_, M, int(planar), int(jla is not None), int(obj is not None),
-                  int(stack.position_limits), len(obj_rows), 0]  # fmt: skip
-        comps_rows = []
-        ci = 0
-        for kind, a, b in zip(kinds, starts[:-1], starts[1:], strict=True):
-            if kind == K.SPHERICAL:
-                comps_rows += comps[ci : ci + (b - a)]
-                ci += b - a
-            else:
-                comps_rows += [0] * (b - a)
-        self._ip = np.array(
-            header + kinds + starts + rows + comps_rows + dkind + obj_rows
-            + list(robot._v_cols), dtype=np.int64,
-        )  # fmt: skip
+        head = [nv, n, K_, M, int(planar), int(jla is not None), int(obj is not None),
+                int(stack.position_limits), len(obj_rows), T]  # fmt: skip
+        body = kinds + tstart + lstart + rows + comps + dkind + obj_rows + tgt_start
+        v_at = K.IP_HEADER + len(body)
+        self._ip = np.array([*head, v_at, *body, *list(robot._v_cols)], dtype=np.int64)
         self._fp = np.concatenate(
             [
                 [eps, float(jla.max_weight) if jla is not None else 1e8,
@@ -186,7 +221,7 @@ class FastSolver:
                 robot.lower, robot.upper, np.asarray(lo, float), np.asarray(hi, float),
             ]
         ).astype(float)  # fmt: skip
-        assert self._ip.size == K.IP_HEADER + 3 * K_ + 1 + 2 * M + len(obj_rows) + nv
+        assert self._ip.size == K.ip_size(nv, K_, M, T, len(obj_rows))
         assert self._fp.size == K.FP_HEADER + 2 * K_ + 5 * n
         # anc[k, i]: arm joint k is arm joint i or one of its ancestors
         ids = robot._joint_ids
@@ -196,55 +231,69 @@ class FastSolver:
             for k, jk in enumerate(ids):
                 anc[k, i] = jk in support
         self._anc = anc
-        self._starts = np.array(starts)
-        self._sph_level = next((i for i, k in enumerate(kinds) if k == K.SPHERICAL), None)
-        self._ee_level = next((i for i, k in enumerate(kinds) if k == K.EE), None)
-        self._gains = np.zeros(M)
-        self._gain_key: tuple[float, ...] = ()
-        self._sph_target = np.zeros(3)
-        self._ee_T = np.eye(4)
+        self._starts = np.array(lstart)  # level row bounds
+        self._task_rows = [(a, b) for a, b in itertools.pairwise(tstart)]
+        self._task_tgt = [(a, b) for a, b in itertools.pairwise(tgt_start)]
+        self._gff = np.zeros((2, M))  # gain, feed-forward per row
+        self._gain_key = [math.nan] * T
+        self._ff_set = [False] * T
+        self._tgt = np.zeros(tgt_start[-1])
+        self._seen: list = [None] * T  # the target arrays last copied into _tgt
         self._J = np.zeros((M, nv))
-        #: World placements of E and P at the last step's state (4 × 4) [m].
-        self.T_world_ee = np.eye(4)
-        self.T_world_platform = np.eye(4)
-        self._J_ee_pin = np.zeros((6, model.nv))
+        # T_ee, T_p, J_ee, J_p at the last step's state (the compiled kernel writes them)
+        self._kin = np.zeros(K.kin_size(nv))
+        self._kin[[15, 31]] = 1.0
         self._out = np.zeros(K.out_size(nv, K_, M))
+        self._qdot = self._out[:nv]
         self._M, self._K = M, K_
 
-    def _read_tasks(self, targets: bool = True) -> None:
-        tasks = self._tasks
-        gains = tuple(t.gain for t in tasks)
-        if gains != self._gain_key:  # rebuild the per-row gains only when one changed
-            for i, g in enumerate(gains):
-                self._gains[self._starts[i] : self._starts[i + 1]] = g
-            self._gain_key = gains
-        for task in tasks:
-            if task._feedforward is not None:
-                raise UnsupportedStackError(f"task {task.name!r} has a feed-forward velocity")
-        if not targets:
-            return
-        if self._ee_level is not None:
-            self._ee_T = tasks[self._ee_level]._target.homogeneous
-        if self._sph_level is not None:
-            self._sph_target = tasks[self._sph_level]._target
+    @property
+    def tasks(self) -> tuple:
+        """The stack's tasks in the order their targets are packed (level by level)."""
+        return tuple(self._tasks)
 
-    def step(
-        self,
-        state: State,
-        dt: float | None = None,
-        *,
-        ee_target: np.ndarray | None = None,
-        spherical_target: np.ndarray | None = None,
-    ) -> np.ndarray:
+    def target_width(self, task: object) -> int:
+        """Number of values of ``task``'s target in a packed target row."""
+        i = self._tasks.index(task)
+        a, b = self._task_tgt[i]
+        return b - a
+
+    def _read_tasks(self, targets: bool = True) -> None:
+        """Gains and feed-forwards (and, with ``targets``, the targets) from the tasks."""
+        gff, key, ff_set, seen = self._gff, self._gain_key, self._ff_set, self._seen
+        for i, task in enumerate(self._tasks):
+            g = task._gain
+            if g != key[i]:  # rewrite the row gains only when one changed
+                a, b = self._task_rows[i]
+                gff[0, a:b] = g
+                key[i] = g
+            ff = task._feedforward
+            if ff is not None:
+                a, b = self._task_rows[i]
+                gff[1, a:b] = ff
+                ff_set[i] = True
+            elif ff_set[i]:
+                a, b = self._task_rows[i]
+                gff[1, a:b] = 0.0
+                ff_set[i] = False
+            if targets:
+                # a task's set_target stores a new array: copy only what changed
+                src = task._target_flat if type(task) is EndEffectorTask else task._target
+                if src is not seen[i] or type(task) is PlatformTask:
+                    a, b = self._task_tgt[i]
+                    self._tgt[a:b] = task_target(task)
+                    seen[i] = src
+
+    def step(self, state: State, dt: float | None = None, *, targets: np.ndarray | None = None
+             ) -> np.ndarray:  # fmt: skip
         """Solve the stack at ``state``: the velocity ``solve`` would return.
 
         Args:
             state: Current state.
             dt: Control period [s] (needed for the position-limit bound, as in ``solve``).
-            ee_target: With ``spherical_target``: targets for this step in place of the
-                tasks' own (4 × 4 [m]; the spherical rows [m, rad], already capped), for
-                a loop that has them precomputed. The tasks are left as they are.
-            spherical_target: See ``ee_target``.
+            targets: A packed target row (:meth:`pack_targets`) in place of the tasks' own
+                targets, for a loop that has them precomputed. The tasks are left as they
+                are (their gains and feed-forwards are still read).
 
         Returns:
             ``[θ̇_1..θ̇_n, Ṡ, φ̇]`` [rad/s, m/s, rad/s]; :meth:`result` has the rest.
@@ -252,50 +301,177 @@ class FastSolver:
         Raises:
             InvalidValueError: A state of the wrong size, or a non-finite state or result.
         """
-        robot = self.robot
         arm, base = state.arm, state.base
-        if arm.size != robot.n:
-            raise InvalidValueError(f"state needs {robot.n} arm values: {state!r}")
-        q = self._q
+        if arm.size != self.robot.n:
+            raise InvalidValueError(f"state needs {self.robot.n} arm values: {state!r}")
+        if targets is None:
+            self._read_tasks()
+            tgt = self._tgt
+        else:
+            self._read_tasks(targets=False)
+            tgt = targets
+        dt_ = -1.0 if dt is None else float(dt)
+        try:
+            if self.chain is not None:
+                ok = K.fk_step_kernel(
+                    arm, base, tgt, self._gff, dt_, self._ip, self._fp, self._anc,
+                    self.chain.ci, self.chain.cf, self._J, self._out, self._kin,
+                )  # fmt: skip
+            else:
+                T_ee, T_p, J_ee, J_p = self._pinocchio(state)
+                ok = K.step_kernel(
+                    J_ee, J_p, T_ee, T_p, arm, base, tgt, self._gff, dt_, self._ip, self._fp,
+                    self._anc, self._J, self._out,
+                )  # fmt: skip
+        except (np.linalg.LinAlgError, ZeroDivisionError) as exc:  # NaN reached the SVD
+            raise InvalidValueError(f"non-finite velocity: state {state!r} ({exc})") from None
+        # a non-finite state propagates through the kinematics into the velocity
+        if not ok:
+            raise InvalidValueError(f"non-finite velocity: state {state!r} or a task target")
+        return self._qdot.copy()
+
+    def pack_targets(self, values: list[np.ndarray]) -> np.ndarray:
+        """Per-waypoint targets of every task as rows for :meth:`step` and :meth:`rollout`.
+
+        Args:
+            values: One (N, :meth:`target_width`) array per task of :attr:`tasks`, in
+                that order, laid out as :func:`task_target` lays out one target.
+
+        Returns:
+            (N, total width), C-contiguous.
+        """
+        if len(values) != len(self._tasks):
+            raise InvalidValueError(
+                f"pack_targets needs {len(self._tasks)} arrays (one per task), got {len(values)}"
+            )
+        cols = []
+        for task, v, (a, b) in zip(self._tasks, values, self._task_tgt, strict=True):
+            v = np.asarray(v, dtype=float)
+            if v.ndim != 2 or v.shape[1] != b - a:
+                raise InvalidValueError(
+                    f"targets of {task.name!r} need shape (N, {b - a}), got {v.shape}"
+                )
+            cols.append(v)
+        return np.ascontiguousarray(np.concatenate(cols, axis=1))
+
+    def _pinocchio(self, state: State) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """T_ee, T_p and their Jacobians from Pinocchio (also stored in the kin buffer)."""
+        robot, q = self.robot, self._q
+        base = state.base
         q[0], q[1] = base[0], base[1]
         q[2], q[3] = math.cos(base[2]), math.sin(base[2])
         if robot._continuous:
             q[:] = robot.to_configuration(state)
         else:
-            q[robot._arm_q_idx] = arm
+            q[robot._arm_q_idx] = state.arm
         model, data = robot.model, self._data
         pin.computeJointJacobians(model, data, q)
         T_ee = pin.updateFramePlacement(model, data, self._ee).homogeneous
         T_p = pin.updateFramePlacement(model, data, self._platform).homogeneous
         J_ee = pin.getFrameJacobian(model, data, self._ee, _LWA)
         J_p = pin.getFrameJacobian(model, data, self._platform, _LWA)
-        if ee_target is None and spherical_target is None:
-            self._read_tasks()
-        else:
-            self._read_tasks(targets=False)
-            if ee_target is not None:
-                self._ee_T = ee_target
-            if spherical_target is not None:
-                self._sph_target = spherical_target
-        self.T_world_ee, self.T_world_platform, self._J_ee_pin = T_ee, T_p, J_ee
-        out = self._out
-        try:
-            K.step_kernel(
-                J_ee, J_p, T_ee, T_p, arm, float(base[2]), self._ee_T, self._sph_target,
-                self._gains, -1.0 if dt is None else float(dt), self._ip, self._fp, self._anc,
-                self._J, out,
-            )  # fmt: skip
-        except (np.linalg.LinAlgError, ZeroDivisionError) as exc:  # NaN reached the SVD
-            raise InvalidValueError(f"non-finite velocity: state {state!r} ({exc})") from None
-        qdot = out[: robot.nv].copy()
-        # a non-finite state propagates through the kinematics into the velocity
-        if not math.isfinite(qdot.sum()):
-            raise InvalidValueError(f"non-finite velocity: state {state!r} or a task target")
-        return qdot
+        nv, kin, cols = robot.nv, self._kin, robot._v_cols
+        kin[0:16], kin[16:32] = T_ee.reshape(-1), T_p.reshape(-1)
+        kin[32 : 32 + 6 * nv] = J_ee[:, cols].reshape(-1)
+        kin[32 + 6 * nv :] = J_p[:, cols].reshape(-1)
+        return T_ee, T_p, J_ee, J_p
+
+    @property
+    def T_world_ee(self) -> np.ndarray:
+        """World placement of E at the last step's state (4 × 4, a copy) [m]."""
+        return self._kin[0:16].reshape(4, 4).copy()
+
+    @property
+    def T_world_platform(self) -> np.ndarray:
+        """World placement of P at the last step's state (4 × 4, a copy) [m]."""
+        return self._kin[16:32].reshape(4, 4).copy()
+
+    def rollout_layout(self) -> dict[str, slice]:
+        """Columns of one row of :meth:`rollout`'s ``rows``, by name (ee_rot row-major)."""
+        n, nv, K_ = self.robot.n, self.robot.nv, self._K
+        sizes = {"arm": n, "base": 3, "qdot": nv, "level_met": K_, "level_residual": K_,
+                 "level_damping": K_, "singular": 1, "scale": 1, "ee_pos": 3, "ee_rot": 9,
+                 "platform_z": 1, "manip_arm": 1, "manip_ee": 1, "manip_stack": 1}  # fmt: skip
+        layout, p = {}, 0
+        for name, size in sizes.items():
+            layout[name] = slice(p, p + size)
+            p += size
+        assert p == K.row_size(n, nv, K_)
+        return layout
+
+    def rollout(
+        self,
+        k0: int,
+        k1: int,
+        arm: np.ndarray,
+        base: np.ndarray,
+        targets: np.ndarray,
+        dt: float,
+        log_rows: np.ndarray,
+        rows: np.ndarray,
+    ) -> int:
+        """Steps k0 … k1 − 1 of a resolved-rate run, entirely in the compiled kernel.
+
+        Step k solves at the state of row k − 1 toward waypoint k and integrates one
+        period (the arm by Euler, the platform along the exact arc, as
+        :meth:`MobileManipulator.integrate`). It writes row k's state, velocity and level
+        values and row k − 1's kinematics (E's pose, P's height, the manipulabilities of
+        the arm, of ``J_world_ee[log_rows]`` and of the stack); the step k = N (the number
+        of waypoints) writes only the last row's kinematics. The tasks' gains are read
+        once per call; their targets are not used.
+
+        Args:
+            k0: First step (≥ 1).
+            k1: One past the last step (≤ N + 1).
+            arm: Arm positions of row k0 − 1, updated in place [rad].
+            base: Platform pose of row k0 − 1, updated in place [m, m, rad].
+            targets: (N, width) packed targets per waypoint (:meth:`pack_targets`).
+            dt: Control period [s].
+            log_rows: End-effector rows (indices into x, y, z, wx, wy, wz) of the logged
+                manipulabilities.
+            rows: (N, width) output (:meth:`rollout_layout`).
+
+        Returns:
+            k1, or the first step whose velocity is not finite (its row is not written;
+            the row before it is complete).
+
+        Raises:
+            UnsupportedStackError: The solver was built with ``kinematics="pinocchio"``.
+        """
+        if self.chain is None:
+            raise UnsupportedStackError("rollout needs kinematics='compiled'")
+        self._read_tasks(targets=False)
+        if targets.ndim != 2 or targets.shape[1] != self._tgt.size:
+            raise InvalidValueError(
+                f"rollout targets need shape (N, {self._tgt.size}), got {targets.shape}"
+            )
+        return int(
+            K.run_kernel(
+                int(k0),
+                int(k1),
+                arm,
+                base,
+                targets,
+                self._gff,
+                float(dt),
+                float(self.stack.tolerance),
+                np.asarray(log_rows, dtype=np.int64),
+                self._ip,
+                self._fp,
+                self._anc,
+                self.chain.ci,
+                self.chain.cf,
+                self._J,
+                self._out,
+                self._kin,
+                rows,
+            )
+        )
 
     def J_world_ee(self) -> np.ndarray:
-        """The end-effector Jacobian over ``[θ̇.., Ṡ, φ̇]`` at the last step's state."""
-        return self._J_ee_pin[:, self.robot._v_cols]
+        """The end-effector Jacobian over ``[θ̇.., Ṡ, φ̇]`` at the last step's state (a copy)."""
+        nv = self.robot.nv
+        return self._kin[32 : 32 + 6 * nv].reshape(6, nv).copy()
 
     def J_stack(self) -> np.ndarray:
         """The active levels' task Jacobians stacked, at the last step's state (a copy)."""
@@ -355,14 +531,14 @@ class FastSolver:
         r = res.level_rows
         tol = self.stack.tolerance
         levels = []
-        for i, (lv, task) in enumerate(zip(self.stack.active_levels, self._tasks, strict=True)):
+        for i, lv in enumerate(self.stack.active_levels):
             e = res.errors[r[i] : r[i + 1]]
             rdot, achieved = res.desired[r[i] : r[i + 1]], res.achieved[r[i] : r[i + 1]]
             residual = float(np.linalg.norm(rdot - achieved))
             levels.append(
                 LevelReport(
                     name=lv.name,
-                    units=tuple(task.units),
+                    units=tuple(u for task in lv.tasks for u in task.units),
                     error=e,
                     desired=rdot,
                     achieved=achieved,
@@ -386,4 +562,7 @@ class FastSolver:
         )
 
     def __repr__(self) -> str:
-        return f"FastSolver(robot={self.robot.name!r}, stack={self.stack!r})"
+        return (
+            f"FastSolver(robot={self.robot.name!r}, stack={self.stack!r}, "
+            f"kinematics={self.kinematics!r})"
+        )

@@ -84,6 +84,7 @@ class EndEffectorTask(Task):
         self.orientation = orientation
         super().__init__(gain=gain, name=name or "end_effector")
         self._target = pin.SE3.Identity()
+        self._target_flat = np.eye(4).reshape(-1)
         if target is not None:
             self.set_target(target)
 
@@ -110,6 +111,7 @@ class EndEffectorTask(Task):
         if np.abs(R.T @ R - _EYE3).max() > 1e-6 or det < 0:
             raise InvalidValueError("EndEffectorTask target rotation is not a rotation matrix")
         self._target = pin.SE3(R.copy(), M[:3, 3].copy())
+        self._target_flat = self._target.homogeneous.reshape(-1)  # for the fast path
 
     def set_target_from(self, kin: Kinematics) -> None:
         """Take the frame's current placement as target."""

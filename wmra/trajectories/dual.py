@@ -25,7 +25,7 @@ def _wrap(a: np.ndarray) -> np.ndarray:
 def spherical_targets(
     ee_position: np.ndarray,
     platform_pose: np.ndarray,
-    platform_height: float,
+    platform_height: float | np.ndarray,
     d_max: float | Callable[[float], float] | None = None,
     planar: bool = False,
 ) -> np.ndarray:
@@ -39,7 +39,7 @@ def spherical_targets(
     Args:
         ee_position: (N, 3) end-effector waypoints [m].
         platform_pose: (N, 3) platform waypoints (x, y, φ) [m, m, rad].
-        platform_height: Height of the platform frame P [m].
+        platform_height: Height of the platform frame P [m] (or one per waypoint).
         d_max: Cap on D [m] or None.
         planar: Measure D in the horizontal plane.
 
@@ -52,7 +52,8 @@ def spherical_targets(
         raise DimensionError(
             f"spherical_targets needs (N, 3) and (N, 3) arrays, got {E.shape} and {P.shape}"
         )
-    delta = E - np.column_stack([P[:, 0], P[:, 1], np.full(len(P), float(platform_height))])
+    height = np.broadcast_to(np.asarray(platform_height, dtype=float), (len(P),))
+    delta = E - np.column_stack([P[:, 0], P[:, 1], height])
     rho = np.hypot(delta[:, 0], delta[:, 1])
     D = rho.copy() if planar else np.linalg.norm(delta, axis=1)
     alpha = _wrap(np.arctan2(delta[:, 1], delta[:, 0]) - P[:, 2])
@@ -158,13 +159,13 @@ def sample_dual(
                 "platform_timing 'x' needs a GraphTrack (y = f(x)); use 'uniform' for "
                 f"{type(track).__name__}"
             )
-        s = np.array([track.s_of_x(track.x_start + (v - u[0])) for v in u])
+        s = track.s_of_x_many(track.x_start + (u - u[0]))
     else:
         s = fraction * track.length
     return DualTrajectory(
         progress=u,
         ee_position=ee_path.sample(u),
-        ee_rotation=np.array([orientation.at(f) for f in fraction]),
-        platform_pose=np.array([track.pose(v) for v in s]),
+        ee_rotation=orientation.many(fraction),
+        platform_pose=track.poses(s),
         track_s=s,
     )

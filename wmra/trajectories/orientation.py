@@ -58,5 +58,19 @@ class OrientationProfile:
             return self.R_start.copy()
         return pin.exp3(self.axis * (self.angle * lam)) @ self.R_start
 
+    def many(self, fractions: np.ndarray) -> np.ndarray:
+        """:meth:`at` for an array of fractions: (len, 3, 3), by Rodrigues' formula."""
+        lam = np.clip(np.asarray(fractions, dtype=float).reshape(-1), 0.0, 1.0)
+        if self.angle == 0.0:
+            return np.broadcast_to(self.R_start, (lam.size, 3, 3)).copy()
+        a = self.axis
+        K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+        th = self.angle * lam
+        R = (
+            np.eye(3)[None] + np.sin(th)[:, None, None] * K[None]
+            + (1.0 - np.cos(th))[:, None, None] * (K @ K)[None]
+        )  # fmt: skip
+        return R @ self.R_start
+
     def __repr__(self) -> str:
         return f"OrientationProfile(axis={self.axis.tolist()}, angle={self.angle})"

@@ -129,5 +129,20 @@ class SinePath(Path):
     def derivative(self, u: float) -> np.ndarray:
         return np.array([1.0, self._slope(self.y, u), self._slope(self.z, u)])
 
+    def sample(self, u: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Positions (N, 3) [m] at the parameters u (vectorised :meth:`point`)."""
+        u = np.asarray(u, dtype=float)
+        if u.ndim != 1 or not np.all(np.isfinite(u)):
+            raise InvalidValueError("path parameters must be a finite 1-D sequence")
+        out = np.empty((len(u), 3))
+        out[:, 0] = u
+        for col, spec, const in ((1, self.y, self.y0), (2, self.z, self.z0)):
+            if spec is None:
+                out[:, col] = const
+            else:
+                d, a, f = spec
+                out[:, col] = d + a * np.sin(math.pi * (u - self.x0) / f)
+        return out
+
     def __repr__(self) -> str:
         return f"SinePath(x0={self.x0}, length={self.length}, y={self.y}, z={self.z})"

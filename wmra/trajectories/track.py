@@ -49,6 +49,16 @@ class Track(ABC):
     def arclength_of(self, x: float, y: float) -> float:
         """Arc length [m] of the track point nearest to (x, y) [m]."""
 
+    def arclength_of_many(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """:meth:`arclength_of` for arrays of points [m] (a track may vectorise it)."""
+        return np.array([self.arclength_of(a, b) for a, b in zip(x, y, strict=True)])
+
+    def poses(self, s: np.ndarray) -> np.ndarray:
+        """:meth:`pose` at each arc length of ``s`` [m]: (len(s), 3) (a track may
+        vectorise it).
+        """
+        return np.array([self.pose(v) for v in np.asarray(s, dtype=float)]).reshape(-1, 3)
+
     def pose(self, s: float) -> np.ndarray:
         """Platform pose ``[x, y, phi]`` [m, m, rad] on the track at arc length s [m]."""
         p = self.point(s)
@@ -76,9 +86,7 @@ class GraphTrack(Track):
         self.x_start = float(x_start)
         self.x_end = float(x_end)
         self._knots = np.linspace(self.x_start, self.x_end, segments + 1)
-        pieces = np.array(
-            [self._integral(a, b) for a, b in zip(self._knots[:-1], self._knots[1:], strict=True)]
-        )
+        pieces = self._integrals(self._knots[:-1], self._knots[1:])
         self._s_knots = np.concatenate([[0.0], np.cumsum(pieces)])
         self._x_cache: dict[float, float] = {}
 
@@ -105,6 +113,11 @@ class GraphTrack(Track):
     def _integral(self, a: float, b: float) -> float:
         half, mid = 0.5 * (b - a), 0.5 * (b + a)
         return float(half * np.dot(_GL_W, self._speed(mid + half * _GL_X)))
+
+    def _integrals(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """:meth:`_integral` over arrays of intervals."""
+        half, mid = 0.5 * (b - a), 0.5 * (b + a)
+        return half * (self._speed(mid[:, None] + half[:, None] * _GL_X[None, :]) @ _GL_W)
 
     @property
     def length(self) -> float:
@@ -171,6 +184,50 @@ class GraphTrack(Track):
             if abs(step) < 1e-14:
                 break
         return self.s_of_x(u)
+
+    def s_of_x_many(self, x: np.ndarray) -> np.ndarray:
+        """:meth:`s_of_x` for an array of abscissae [m]."""
+        x = np.clip(np.asarray(x, dtype=float), self.x_start, self.x_end)
+        i = np.minimum(np.searchsorted(self._knots, x, side="right") - 1, len(self._knots) - 2)
+        return self._s_knots[i] + self._integrals(self._knots[i], x)
+
+    def x_of_s_many(self, s: np.ndarray) -> np.ndarray:
+        """:meth:`x_of_s` for an array of arc lengths [m]: the same Newton iteration,
+        vectorised (a value stops once its step is below 1e-14).
+        """
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        x = np.interp(s, self._s_knots, self._knots)
+        active = np.ones(s.shape, dtype=bool)
+        for _ in range(8):
+            step = np.where(active, (self.s_of_x_many(x) - s) / self._speed(x), 0.0)
+            x = np.where(active, np.clip(x - step, self.x_start, self.x_end), x)
+            active &= np.abs(step) >= 1e-14
+            if not active.any():
+                break
+        return x
+
+    def poses(self, s: np.ndarray) -> np.ndarray:
+        x = self.x_of_s_many(s)
+        return np.column_stack([x, self.f(x), np.arctan(self.df(x))])
+
+    def arclength_of_many(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """:meth:`arclength_of` for arrays of points: the same Newton iteration, vectorised
+        (a point stops when its step is below 1e-14 or the distance is not convex there).
+        """
+        x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        u = np.clip(x, self.x_start, self.x_end)
+        active = np.ones(u.shape, dtype=bool)
+        for _ in range(20):
+            fx, d1, d2 = self.f(u), self.df(u), self.ddf(u)
+            grad = (u - x) + (fx - y) * d1
+            hess = 1.0 + d1 * d1 + (fx - y) * d2
+            active &= hess > 0
+            step = np.where(active, grad / np.where(hess > 0, hess, 1.0), 0.0)
+            u = np.where(active, np.clip(u - step, self.x_start, self.x_end), u)
+            active &= np.abs(step) >= 1e-14
+            if not active.any():
+                break
+        return self.s_of_x_many(u)
 
 
 class SineTrack(GraphTrack):
