@@ -13,7 +13,8 @@ and the median over blocks, in µs. The JSON is a list of rows
 versions under ``"meta"`` when written with ``--json``). The step names are those of
 :mod:`bench.contenders`, plus ``pink_solve_ik`` and ``placo_solve``. The chains
 (``chainN``, nv = 5 … 30) give the scaling curve. ``--scenarios`` adds the whole
-``wmra-spherical`` run (step ``scenario``, its µs in total); ``--icp`` adds the
+``wmra-spherical`` run by both paths (step ``scenario``: ``run()`` in total, robot
+loaded beforehand; ``scenario_loop``: the run loop alone, its min; µs); ``--icp`` adds the
 odometry's registration of one 640×480 frame (step ``icp_frame``).
 """
 
@@ -84,13 +85,13 @@ def table(rows: list[dict]) -> str:
     """Rows as a text table: one line per (robot, step), with the ratio to the floor."""
     floor = {r["robot"]: r["min_us"] for r in rows if r["step"] == "floor"}
     lines = [
-        f"{'robot':<9} {'nv':>3}  {'library':<15} {'step':<24} {'min µs':>10} "
+        f"{'robot':<9} {'nv':>3}  {'library':<26} {'step':<24} {'min µs':>10} "
         f"{'median µs':>10} {'÷floor':>7}"
     ]
     for r in rows:
         ratio = r["min_us"] / floor[r["robot"]] if r["robot"] in floor else float("nan")
         lines.append(
-            f"{r['robot']:<9} {r['nv']:>3}  {r['library']:<15} {r['step']:<24} "
+            f"{r['robot']:<9} {r['nv']:>3}  {r['library']:<26} {r['step']:<24} "
             f"{r['min_us']:>10.1f} {r['median_us']:>10.1f} {ratio:>7.1f}"
         )
     return "\n".join(lines) + "\n"
@@ -117,6 +118,7 @@ def main(argv: list[str] | None = None) -> int:
         robots = _robots(names, Path(tmp))
         for robot in robots:
             fast, reference = wmra_steps(robot), wmra_steps(robot, fast=False)
+            pin_kin = wmra_steps(robot, kinematics="pinocchio")
             for step in STEPS:
                 per_block = args.per_block if step != "priority2_gpm_fd" else max(
                     1, args.per_block // 5
@@ -128,6 +130,9 @@ def main(argv: list[str] | None = None) -> int:
                 if step != "priority2_gpm_fd":
                     t = time_call(fast[step], args.blocks, per_block)
                     rows.append(_row("wmra", robot, step, t))
+                if step == "priority2_gpm_analytic":
+                    t = time_call(pin_kin[step], args.blocks, per_block)
+                    rows.append(_row("wmra-pinocchio-kinematics", robot, step, t))
                 t = time_call(reference[step], args.blocks, max(1, per_block // 2))
                 rows.append(_row("wmra-reference", robot, step, t))
             if not args.no_pink:
@@ -145,9 +150,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.scenarios:
         from .scenarios import measure
 
-        s = measure("wmra-spherical", "ee-first-all", 3)
-        rows.append({"library": "wmra", "robot": "wmra", "nv": s["nv"], "step": "scenario",
-                     "min_us": 1e6 * s["min_s"], "median_us": 1e6 * s["median_s"]})  # fmt: skip
+        for solver in ("auto", "reference"):
+            s = measure("wmra-spherical", "ee-first-all", 5 if solver == "auto" else 3, solver)
+            common = {"library": s["library"], "robot": "wmra", "nv": s["nv"]}
+            rows.append({**common, "step": "scenario", "min_us": 1e6 * s["min_s"],
+                         "median_us": 1e6 * s["median_s"]})  # fmt: skip
+            rows.append({**common, "step": "scenario_loop", "min_us": 1e6 * s["min_loop_s"],
+                         "median_us": 1e6 * s["min_loop_s"]})  # fmt: skip
     if args.icp:
         rows.append(_icp_row(args.blocks))
     order = {n: i for i, n in enumerate([r.name for r in robots])}

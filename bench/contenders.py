@@ -1,7 +1,9 @@
 """One control step of each contender, on one robot, as a zero-argument callable.
 
 Every wmra step solves one stack at one state. Library ``wmra`` is the fast path,
-:class:`wmra.solver.fast.FastSolver` (four Pinocchio calls and one compiled kernel).
+:class:`wmra.solver.fast.FastSolver`: one compiled kernel, with the kinematics compiled
+from the Pinocchio model (``wmra-pinocchio-kinematics``: the same kernel fed by four
+Pinocchio calls).
 ``wmra-reference`` is the general path, ``robot.forward(state)`` (one forward-kinematics
 pass, shared by all tasks) followed by ``solve(robot, kin, stack, dt)``. Both give the
 same velocity. The stacks differ:
@@ -64,11 +66,15 @@ def _targets(robot: wmra.MobileManipulator, state: wmra.State) -> tuple[pin.SE3,
     return target, kin.T_world_platform.translation
 
 
-def wmra_steps(robot: wmra.MobileManipulator, fast: bool = True) -> dict[str, Callable[[], object]]:
+def wmra_steps(
+    robot: wmra.MobileManipulator, fast: bool = True, kinematics: str = "compiled"
+) -> dict[str, Callable[[], object]]:
     """The wmra contenders (and the Pinocchio floor) on ``robot``, by step name.
 
     ``fast``: the steps the fast path covers run through :class:`FastSolver` (the
-    finite-difference gradient always runs through the general ``solve``).
+    finite-difference gradient always runs through the general ``solve``), with its
+    ``kinematics`` (``"compiled"``: inside the kernel; ``"pinocchio"``: four Pinocchio
+    calls per step).
     """
     state = _start(robot)
     T_target, _ = _targets(robot, state)
@@ -97,7 +103,7 @@ def wmra_steps(robot: wmra.MobileManipulator, fast: bool = True) -> dict[str, Ca
     steps: dict[str, Callable[[], object]] = {"floor": _floor(robot, state)}
     for name, stack in stacks.items():
         if fast and name != "priority2_gpm_fd":
-            steps[name] = _fast_step(FastSolver(robot, stack), state)
+            steps[name] = _fast_step(FastSolver(robot, stack, kinematics=kinematics), state)
         else:
             steps[name] = _solve_step(robot, state, stack)
     return steps

@@ -21,20 +21,24 @@ from wmra.scenarios import get_scenario, run, scenario_names, scenario_robot
 from ._io import write_json
 
 
-def measure(name: str, variant: str, repeat: int) -> dict:
-    """Time one scenario variant ``repeat`` times; one result row."""
+def measure(name: str, variant: str, repeat: int, solver: str = "auto") -> dict:
+    """Time one scenario variant ``repeat`` times; one result row.
+
+    ``min_loop_s`` is the run loop alone (the log's ``wall_time_s``: no build, no metrics).
+    """
     sc = get_scenario(name)
     robot = scenario_robot(sc)
-    times = []
+    times, loops = [], []
     steps = 0
     for _ in range(repeat):
         t0 = time.perf_counter()
-        result = run(sc, variant, robot=robot)
+        result = run(sc, variant, robot=robot, solver=solver)
         times.append(time.perf_counter() - t0)
+        loops.append(result.log.meta["wall_time_s"])
         steps = result.metrics["steps"]
     best, median = min(times), statistics.median(times)
     return {
-        "library": "wmra",
+        "library": "wmra" if result.log.meta["solver"] == "fast" else "wmra-reference",
         "scenario": name,
         "variant": variant,
         "robot": sc.robot,
@@ -43,6 +47,7 @@ def measure(name: str, variant: str, repeat: int) -> dict:
         "min_s": best,
         "median_s": median,
         "min_us_per_step": 1e6 * best / steps,
+        "min_loop_s": min(loops),
     }
 
 

@@ -88,23 +88,6 @@ def _cholesky(A, m, L):
 
 
 @njit(cache=True)
-def _chol_solve(L, m, B, X):
-    """X = A⁻¹ B for A = L Lᵀ (m × m), B and X (m, c)."""
-    c = B.shape[1]
-    for col in range(c):
-        for i in range(m):  # forward
-            t = B[i, col]
-            for k in range(i):
-                t -= L[i, k] * X[k, col]
-            X[i, col] = t / L[i, i]
-        for i in range(m - 1, -1, -1):  # backward
-            t = X[i, col]
-            for k in range(i + 1, m):
-                t -= L[k, i] * X[k, col]
-            X[i, col] = t / L[i, i]
-
-
-@njit(cache=True)
 def _damping(kind, a, b, w):
     if kind == CONST:
         return a
@@ -113,21 +96,6 @@ def _damping(kind, a, b, w):
             return 0.0
         return a * (1.0 - w / b) ** 2
     return 0.0
-
-
-@njit(cache=True)
-def _mm(A, B):
-    """A @ B by loops (small matrices: cheaper than a BLAS call)."""
-    m, k = A.shape
-    c = B.shape[1]
-    out = np.zeros((m, c))
-    for i in range(m):
-        for p in range(k):
-            a = A[i, p]
-            if a != 0.0:
-                for j in range(c):
-                    out[i, j] += a * B[p, j]
-    return out
 
 
 @njit(cache=True)
@@ -159,59 +127,89 @@ def _aat(A):
 
 
 @njit(cache=True)
-def _atb(A, B):
-    """Aᵀ B by loops."""
-    k, m = A.shape
-    c = B.shape[1]
-    out = np.zeros((m, c))
-    for p in range(k):
-        for i in range(m):
-            a = A[p, i]
-            if a != 0.0:
-                for j in range(c):
-                    out[i, j] += a * B[p, j]
-    return out
+def _tri_inverse(L, m, Li):
+    """Li = L⁻¹ for lower-triangular L (m × m), row by row; returns ‖L⁻¹‖²_F."""
+    frob = 0.0
+    for i in range(m):
+        d = 1.0 / L[i, i]
+        for j in range(i):
+            t = 0.0
+            for k in range(j, i):
+                t += L[i, k] * Li[k, j]
+            Li[i, j] = -t * d
+            frob += Li[i, j] * Li[i, j]
+        Li[i, i] = d
+        frob += d * d
+        for j in range(i + 1, m):
+            Li[i, j] = 0.0
+    return frob
 
 
 @njit(cache=True)
-def _level(Jh, m, dim, kind, a, b, Jstar, P):
-    """Ĵ* into Jstar (dim, m) and the row-space projector into P (dim, dim); (k, w, rank).
+def _lower_times(Li, m, B, Y):
+    """Y = Li B for lower-triangular Li (m × m) and B (m, c), rows contiguous."""
+    c = B.shape[1]
+    for i in range(m):
+        for j in range(c):
+            Y[i, j] = 0.0
+        for k in range(i + 1):
+            a = Li[i, k]
+            for j in range(c):
+                Y[i, j] += a * B[k, j]
 
-    Cholesky when A = Ĵ Ĵᵀ is proven well-conditioned (as ``solve._level_cholesky``),
-    else the SVD (as ``solve._level_svd``).
+
+@njit(cache=True)
+def _level(Jh, m, dim, kind, a, b, r, du, P):
+    """One level: du = Ĵ* r into ``du`` (dim) and the row-space projector Ĵ⁺Ĵ into ``P``
+    (dim, dim); returns (k, w, rank).
+
+    Cholesky when A = Ĵ Ĵᵀ is proven well-conditioned (as ``solve._level_cholesky``): with
+    A = L Lᵀ and Y = L⁻¹ Ĵ, P = Yᵀ Y and, undamped, Ĵ* r = Yᵀ (L⁻¹ r); damped by k,
+    the same with the factor of A + k I. Else the SVD (as ``solve._level_svd``).
     """
     A = _aat(Jh)
     L = np.zeros((m, m))
+    Li = np.empty((m, m))
     trace = 0.0
     for i in range(m):
         trace += A[i, i]
     use_chol = m <= dim and _cholesky(A, m, L)
     if use_chol:
-        # λ_min ≥ 1/‖L⁻¹‖²_F: L⁻¹ by forward substitution, column by column
-        bound = 0.0
-        col = np.empty(m)
-        for jc in range(m):
-            for i in range(m):
-                t = 1.0 if i == jc else 0.0
-                for kk in range(i):
-                    t -= L[i, kk] * col[kk]
-                col[i] = t / L[i, i]
-                bound += col[i] * col[i]
+        # λ_min ≥ 1/‖L⁻¹‖²_F
+        bound = _tri_inverse(L, m, Li)
         use_chol = math.isfinite(bound) and bound * 1e-12 * max(trace, 1.0) <= 1.0
     if use_chol:
         w = 1.0
         for i in range(m):
             w *= L[i, i]
         k = _damping(kind, a, b, w)
-        X = np.empty((m, dim))
-        _chol_solve(L, m, Jh, X)  # A⁻¹ Ĵ
-        P[:, :] = _atb(Jh, X)
+        Y = np.empty((m, dim))
+        _lower_times(Li, m, Jh, Y)
+        for i in range(dim):  # P = Yᵀ Y, symmetric
+            for j in range(i + 1):
+                t = 0.0
+                for q in range(m):
+                    t += Y[q, i] * Y[q, j]
+                P[i, j] = t
+                P[j, i] = t
         if k > 0.0:
             for i in range(m):
                 A[i, i] += k
             _cholesky(A, m, L)
-            _chol_solve(L, m, Jh, X)
-        Jstar[:, :] = X.T
+            _tri_inverse(L, m, Li)
+            _lower_times(Li, m, Jh, Y)
+        z = np.empty(m)  # L⁻¹ r
+        for i in range(m):
+            t = 0.0
+            for q in range(i + 1):
+                t += Li[i, q] * r[q]
+            z[i] = t
+        for j in range(dim):
+            du[j] = 0.0
+        for q in range(m):
+            zq = z[q]
+            for j in range(dim):
+                du[j] += Y[q, j] * zq
         return k, w, m
     U, s, Vt = np.linalg.svd(Jh, full_matrices=False)
     w = 1.0
@@ -232,44 +230,68 @@ def _level(Jh, m, dim, kind, a, b, Jstar, P):
             inv[i] = s[i] / (s[i] * s[i] + k)
         elif i < rank:
             inv[i] = 1.0 / s[i]
-    for i in range(dim):
+    # du = V diag(inv) Uᵀ r
+    c = np.zeros(s.size)
+    for q in range(s.size):
+        t = 0.0
         for j in range(m):
-            t = 0.0
-            for r in range(s.size):
-                t += Vt[r, i] * inv[r] * U[j, r]
-            Jstar[i, j] = t
+            t += U[j, q] * r[j]
+        c[q] = inv[q] * t
+    for i in range(dim):
+        t = 0.0
+        for q in range(s.size):
+            t += Vt[q, i] * c[q]
+        du[i] = t
     for i in range(dim):
         for j in range(dim):
             t = 0.0
-            for r in range(rank):
-                t += Vt[r, i] * Vt[r, j]
+            for q in range(rank):
+                t += Vt[q, i] * Vt[q, j]
             P[i, j] = t
     return k, w, rank
 
 
 @njit(cache=True)
-def _prioritised(J, rdot, starts, dkind, da, db, isw, partial, info):
-    """Recursive null-space solution (``solve._prioritised``); returns (u, N)."""
+def _prioritised(J, rdot, starts, dkind, da, db, isw, partial, info, u, N):
+    """Recursive null-space solution (``solve._prioritised``) into u (dim) and N
+    (dim, dim): u_i = u_{i−1} + Ĵ_i* (ṙ_i − J_i u_{i−1}), Ĵ_i = J_i N_{i−1},
+    N_i = N_{i−1} − Ĵ_i⁺ Ĵ_i.
+    """
     dim = isw.size
     K = starts.size - 1
-    u = np.zeros(dim)
-    N = np.eye(dim)
+    for i in range(dim):
+        u[i] = 0.0
+        for j in range(dim):
+            N[i, j] = 1.0 if i == j else 0.0
+    P = np.empty((dim, dim))
+    du = np.empty(dim)
     for lv in range(K):
         r0, r1 = starts[lv], starts[lv + 1]
         m = r1 - r0
         Jw = np.empty((m, dim))
+        r = np.empty(m)
         for i in range(m):
+            t = 0.0
             for j in range(dim):
                 Jw[i, j] = J[r0 + i, j] * isw[j]
-        Jh = _mm(Jw, N)
-        Jstar = np.empty((dim, m))
-        P = np.empty((dim, dim))
-        k, w, rank = _level(Jh, m, dim, dkind[lv], da[lv], db[lv], Jstar, P)
-        u = u + _mv(Jstar, rdot[r0:r1] - _mv(Jw, u))
-        N = N - P
+                t += Jw[i, j] * u[j]
+            r[i] = rdot[r0 + i] - t
+        if lv == 0:  # N = I
+            Jh = Jw
+        else:
+            Jh = np.zeros((m, dim))
+            for i in range(m):
+                for q in range(dim):
+                    a = Jw[i, q]
+                    for j in range(dim):
+                        Jh[i, j] += a * N[q, j]
+        k, w, rank = _level(Jh, m, dim, dkind[lv], da[lv], db[lv], r, du, P)
+        for i in range(dim):
+            u[i] += du[i]
+            for j in range(dim):
+                N[i, j] -= P[i, j]
         info[lv, 0], info[lv, 1], info[lv, 2] = k, w, rank
         partial[lv, :] = u
-    return u, N
 
 
 @njit(cache=True)
@@ -314,8 +336,16 @@ def _arm_gradient(J_ee, rows, n, anc):
     w = 1.0
     for i in range(m):
         w *= L[i, i]
-    X = np.empty((m, n))
-    _chol_solve(L, m, J, X)  # (J Jᵀ)⁻¹ J
+    Li = np.empty((m, m))
+    _tri_inverse(L, m, Li)
+    Y = np.empty((m, n))
+    _lower_times(Li, m, J, Y)  # L⁻¹ J
+    X = np.zeros((m, n))  # (J Jᵀ)⁻¹ J = L⁻ᵀ Y
+    for q in range(m):
+        for i in range(q, m):
+            a = Li[i, q]
+            for j in range(n):
+                X[q, j] += a * Y[i, j]
     dcol = np.empty(6)
     for k in range(n):
         wk = J_ee[3:6, k]
@@ -532,7 +562,9 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
     info = np.zeros((K, 3))
     weights = np.ones(nv)
     isw = np.ones(nv)
-    u, N = _prioritised(J, rdot, lstart, dkind, da, db, isw, partial, info)
+    u = np.empty(nv)
+    N = np.empty((nv, nv))
+    _prioritised(J, rdot, lstart, dkind, da, db, isw, partial, info, u, N)
     if use_jla:
         for i in range(n):
             lo, hi, qi = jla_lo[i], jla_hi[i], arm[i]
@@ -553,7 +585,7 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
             weights[i] = min(wi, jla_max)
         for i in range(nv):
             isw[i] = 1.0 / math.sqrt(weights[i])
-        u, N = _prioritised(J, rdot, lstart, dkind, da, db, isw, partial, info)
+        _prioritised(J, rdot, lstart, dkind, da, db, isw, partial, info, u, N)
     n_terms = K
     objective = math.nan
     if use_obj:
@@ -901,3 +933,95 @@ def run_kernel(k0, k1, arm, base, targets, gff, dt, tol, log_rows, ip, fp, anc, 
         r[o_val + 3 * K] = singular
         r[o_val + 3 * K + 1] = out[p_info + 3 * K + K + 1]
     return k1
+
+
+# -- compiled tracks ---------------------------------------------------------------------
+# track kinds
+TRACK_SINE, TRACK_SEGMENTS = 0, 1
+#: floats of a segment track's piece: s0, x0, y0, heading0, length, radius (0: line),
+#: sign, centre x, centre y
+SEGMENT_FLOATS = 9
+
+
+@njit(cache=True)
+def _sine_speed(tf, x):
+    d1 = tf[4] * tf[5] * math.cos(tf[5] * x)
+    return math.sqrt(1.0 + d1 * d1)
+
+
+@njit(cache=True)
+def _sine_s_of_x(tf, nk, x):
+    """``GraphTrack.s_of_x`` of a sine track: the knot table plus an 8-point
+    Gauss-Legendre integral over the last piece."""
+    x = min(max(x, tf[1]), tf[2])
+    o_k = 22
+    o_s = o_k + nk
+    # searchsorted(knots, x, "right") - 1, at most nk - 2
+    lo, hi = 0, nk
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if tf[o_k + mid] <= x:
+            lo = mid + 1
+        else:
+            hi = mid
+    i = min(lo - 1, nk - 2)
+    a = tf[o_k + i]
+    half, mid_x = 0.5 * (x - a), 0.5 * (x + a)
+    t = 0.0
+    for j in range(8):
+        t += tf[14 + j] * _sine_speed(tf, mid_x + half * tf[6 + j])
+    return tf[o_s + i] + half * t
+
+
+@njit(cache=True)
+def _sine_x_of_s(tf, nk, s):
+    """``GraphTrack.x_of_s``: Newton on s_of_x from the table's linear interpolation."""
+    s = min(max(s, 0.0), tf[0])
+    o_k = 22
+    o_s = o_k + nk
+    x = np.interp(s, tf[o_s : o_s + nk], tf[o_k : o_k + nk])
+    for _ in range(8):
+        step = (_sine_s_of_x(tf, nk, x) - s) / _sine_speed(tf, x)
+        x = min(max(x - step, tf[1]), tf[2])
+        if abs(step) < 1e-14:
+            break
+    return x
+
+
+@njit(cache=True)
+def track_eval(tk, tf, s):
+    """(x, y, heading, κ, dκ/ds) of a compiled track at arc length s (clipped)
+    [m, m, rad, 1/m, 1/m²], as the track's ``pose``, ``curvature`` and
+    ``curvature_rate``."""
+    if tk[0] == TRACK_SINE:
+        x = _sine_x_of_s(tf, tk[1], s)
+        d, a, w = tf[3], tf[4], tf[5]
+        sn, cs = math.sin(w * x), math.cos(w * x)
+        f0 = d + a * sn
+        d1, d2, d3 = a * w * cs, -a * w * w * sn, -a * w * w * w * cs
+        g = 1.0 + d1 * d1
+        kappa = d2 / g**1.5
+        dkappa = (d3 / g**1.5 - 3.0 * d1 * d2 * d2 / g**2.5) / math.sqrt(g)
+        return x, f0, math.atan(d1), kappa, dkappa
+    n_pieces = tk[1]
+    s = min(max(s, 0.0), tf[0])
+    k = 0
+    for j in range(n_pieces):  # the last piece starting at or before s
+        if tf[1 + SEGMENT_FLOATS * j] <= s:
+            k = j
+    o = 1 + SEGMENT_FLOATS * k
+    s0, x0, y0, h0, r, sign, cx, cy = (tf[o], tf[o + 1], tf[o + 2], tf[o + 3], tf[o + 5],
+                                       tf[o + 6], tf[o + 7], tf[o + 8])  # fmt: skip
+    sigma = s - s0
+    if r == 0.0:
+        return x0 + sigma * math.cos(h0), y0 + sigma * math.sin(h0), h0, 0.0, 0.0
+    h = h0 + sign * sigma / r
+    return cx + sign * r * math.sin(h), cy - sign * r * math.cos(h), h, sign / r, 0.0
+
+
+@njit(cache=True)
+def track_eval_many(tk, tf, s, out):
+    """:func:`track_eval` at every arc length of ``s`` into ``out`` (len(s), 5)."""
+    for i in range(s.size):
+        x, y, h, kappa, dkappa = track_eval(tk, tf, s[i])
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4] = x, y, h, kappa, dkappa

@@ -1,11 +1,12 @@
-"""The fast path: one stack compiled for one robot, solved in a handful of calls.
+"""The fast path: one stack compiled for one robot, solved in one call per step.
 
 :func:`wmra.solver.solve` is general: any task, any basis. It makes about 150 numpy-level
 calls per step, and on this project's machines that costs 0.4–1 ms
 (docs/performance.md). :class:`FastSolver` covers the common case:
 
-- levels of one :class:`EndEffectorTask` (the robot's end-effector, Luh orientation error)
-  or one :class:`SphericalTask` each;
+- levels of :class:`EndEffectorTask` (the robot's end-effector, Luh orientation error,
+  any rows), :class:`SphericalTask` (at most one) and :class:`PlatformTask`, several per
+  level, with their gains and feed-forwards;
 - SR, constant or no damping;
 - weighted-least-norm joint-limit avoidance;
 - gradient projection of the arm's manipulability (analytic, revolute arm joints);
@@ -14,10 +15,12 @@ calls per step, and on this project's machines that costs 0.4–1 ms
 Per step it makes one call into a compiled kernel (:mod:`wmra.solver._kernels`), which
 computes the forward kinematics and the two frame Jacobians it needs from the robot's
 chain (:mod:`wmra.solver.chain`, read from the Pinocchio model and checked against it),
-then solves. ``kinematics="pinocchio"`` takes them from four Pinocchio calls instead. It
-returns the same velocity as :func:`solve` to round-off (``tests/test_fast.py``).
+then solves. ``kinematics="pinocchio"`` takes them from four Pinocchio calls instead.
+:meth:`FastSolver.rollout` runs a whole resolved-rate run inside the kernel. It returns
+the same velocity as :func:`solve` to round-off (``tests/test_fast.py``).
 
-A stack it cannot compile raises :class:`UnsupportedStackError`, which names what is not
+A stack it cannot compile (a track basis, a :class:`TrackProgressTask`, the "ee" or
+"stack" manipulability) raises :class:`UnsupportedStackError`, which names what is not
 covered; use :func:`solve` for those.
 """
 

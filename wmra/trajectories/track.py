@@ -215,6 +215,8 @@ class GraphTrack(Track):
         (a point stops when its step is below 1e-14 or the distance is not convex there).
         """
         x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        if x.size <= 4:  # a few points: the scalar search costs less than numpy's overhead
+            return np.array([self.arclength_of(a, b) for a, b in zip(x, y, strict=True)])
         u = np.clip(x, self.x_start, self.x_end)
         active = np.ones(u.shape, dtype=bool)
         for _ in range(20):
