@@ -18,7 +18,7 @@ from wmra.tasks import (
     TrackConstraint,
     TrackProgressTask,
 )
-from wmra.trajectories import SineTrack
+from wmra.trajectories import Arc, Line, SegmentTrack, SineTrack
 
 DT = 0.05
 
@@ -140,8 +140,18 @@ def test_unsupported_stacks_say_what(wmra_robot):
     progress = TrackProgressTask(TrackConstraint(SineTrack(0.0, 0.1, 1.0, 0.0, 3.0)), 0.0)
     with pytest.raises(UnsupportedStackError, match="TrackProgressTask"):
         FastSolver(robot, Stack([Level([ee, progress])]))
-    with pytest.raises(UnsupportedStackError, match="'arm' manipulability"):
-        FastSolver(robot, Stack([Level(ee)], objective=ManipulabilityObjective("stack")))
+    sph = SphericalTask(("D", "alpha"))
+    stack_obj = ManipulabilityObjective("stack")
+    with pytest.raises(UnsupportedStackError, match="spherical rows"):
+        FastSolver(robot, Stack([Level(ee), Level(sph)], objective=stack_obj))
+    with pytest.raises(UnsupportedStackError, match="analytic gradient"):
+        FastSolver(robot, Stack([Level(ee)], objective=ManipulabilityObjective("ee", method="fd")))
+
+    class Wavy(SineTrack):  # a track type the kernel does not know
+        pass
+
+    with pytest.raises(UnsupportedStackError, match="Wavy is not covered; covered tracks"):
+        FastSolver(robot, Stack([Level(ee)], basis=TrackConstraint(Wavy(0, 0.1, 1, 0, 3))))
     with pytest.raises(UnsupportedStackError, match="orientation"):
         FastSolver(robot, Stack([Level(EndEffectorTask(kin.T_world_ee, orientation="log3"))]))
     fast = FastSolver(robot, Stack([Level(ee)]))
@@ -191,14 +201,38 @@ def test_scenario_run_fast_equals_reference(tiago, variant):
         assert fast.metrics[key] == pytest.approx(ref.metrics[key], rel=1e-9, abs=1e-12), key
 
 
-def test_track_runs_fall_back_to_the_general_solve(tiago):
-    from wmra.scenarios import run
+@pytest.mark.parametrize(
+    ("scenario", "variant"),
+    [("tiago-track", "ln"), ("tiago-track", "mm"), ("tiago-track", "predefined"),
+     ("wmra-pick-place", "mm")],
+)  # fmt: skip
+def test_track_run_fast_equals_reference(robots, scenario, variant):
+    from wmra.scenarios import get_scenario, run
 
-    # a track basis: "auto" falls back, "fast" says why
+    robot = robots[get_scenario(scenario).robot]
+    # every 4th waypoint of the track scenarios' path: a shorter run, the same tracks
+    fast = run(scenario, variant, robot=robot, solver="fast", step=0.02)
+    ref = run(scenario, variant, robot=robot, solver="reference", step=0.02)
+    assert fast.log.meta["solver"] == "fast" and ref.log.meta["solver"] == "reference"
+    assert fast.log.rows == ref.log.rows > 50
+    for field in ref.log.arrays:
+        np.testing.assert_allclose(fast.log[field], ref.log[field], atol=1e-9, err_msg=field)
+    np.testing.assert_array_equal(fast.log["level_met"], ref.log["level_met"])
+    for key in ("ee_pos_err_max", "manip_ee_mean", "platform_speed_max"):
+        assert fast.metrics[key] == pytest.approx(ref.metrics[key], rel=1e-9, abs=1e-12), key
+
+
+def test_runs_fall_back_to_the_general_solve(tiago, monkeypatch):
+    from wmra.scenarios import run, runner
+
+    def uncovered(robot, stack, **kwargs):
+        raise UnsupportedStackError("not covered (a test)")
+
+    monkeypatch.setattr(runner, "FastSolver", uncovered)
     auto = run("tiago-track", "ln", robot=tiago, step=0.1)
     assert auto.log.meta["solver"] == "reference"
-    with pytest.raises(UnsupportedStackError, match="TrackConstraint"):
-        run("tiago-track", "ln", robot=tiago, solver="fast")
+    with pytest.raises(UnsupportedStackError, match="a test"):
+        run("tiago-track", "ln", robot=tiago, solver="fast", step=0.1)
     with pytest.raises(wmra.InvalidValueError, match="valid choices"):
         run("tiago-spherical", robot=tiago, solver="numba")
 
@@ -373,3 +407,90 @@ def test_compiled_kinematics_match_pinocchio(robots, tmp_path):
         np.testing.assert_allclose(qdot, ref, atol=1e-9, rtol=1e-7, err_msg=kinematics)
     with pytest.raises(wmra.InvalidValueError, match="valid choices"):
         FastSolver(mixed, stack, kinematics="numba")
+
+
+TRACKS = {
+    "sine": lambda: SineTrack(0.2, -0.5, 1.7, -3.0, 6.0),
+    "segments": lambda: SegmentTrack(
+        [0.3, -0.2], 0.4, [Line(1.0), Arc(0.8, np.pi / 3), Arc(1.2, -np.pi / 2), Line(2.0)]
+    ),
+}
+
+
+def test_compiled_tracks_match_the_tracks():
+    from wmra.solver.compiled_track import compile_track
+
+    rng = np.random.default_rng(3)
+    for name, make in TRACKS.items():
+        track = make()
+        compiled = compile_track(track)
+        # inside, at the ends and beyond them (clipped)
+        for s in [*rng.uniform(0.0, track.length, 200), 0.0, track.length, -0.3, track.length + 1]:
+            x, y, h, kappa, dkappa = compiled.eval(s)
+            np.testing.assert_allclose([x, y, h], track.pose(s), atol=1e-12, err_msg=name)
+            inside = min(max(s, 0.0), track.length)
+            assert kappa == pytest.approx(track.curvature(inside), abs=1e-12), name
+            assert dkappa == pytest.approx(track.curvature_rate(inside), abs=1e-11), name
+
+
+def _track_stacks(robot, kin, constraint, name):
+    rows = ("x", "y") if name == "pmm" else ("x", "y", "z", "wx", "wy", "wz")
+    ee = EndEffectorTask(kin.T_world_ee, rows=rows, gain=1 / DT)
+    s0 = constraint.arclength(kin.state)
+    progress = TrackProgressTask(constraint, s0 + 0.004, gain=1 / DT)
+    sr = SRDamping(0.1, 0.001)
+    mm = {m: ManipulabilityObjective(m, gain=2.0, rows=rows) for m in ("arm", "ee", "stack")}
+    return {
+        "ln": Stack([Level(ee)], basis=constraint),
+        "jla": Stack([Level(ee, sr)], joint_limits=JointLimitAvoidance(), basis=constraint),
+        "mm_stack": Stack([Level(ee, sr)], objective=mm["stack"], basis=constraint),
+        "mm_ee": Stack([Level(ee, sr)], objective=mm["ee"], basis=constraint),
+        "mm_arm": Stack([Level(ee, sr)], objective=mm["arm"], basis=constraint),
+        "predefined": Stack([Level([ee, progress], sr)], basis=constraint),
+        "two_levels": Stack([Level(ee, sr), Level(progress)], objective=mm["ee"], basis=constraint),
+        "slow": Stack(
+            [Level(ee, sr)],
+            objective=mm["stack"],
+            max_joint_speed=0.05,
+            max_wheel_speed=0.3,
+            basis=constraint,
+        ),
+        # the "ee" and "stack" measures without a basis (the stack with platform rows)
+        "ee_free": Stack([Level(ee, sr)], objective=mm["ee"]),
+        "stack_free": Stack(
+            [Level(ee, sr), Level(PlatformTask([0.1, 0.0]))], objective=mm["stack"]
+        ),
+    }
+
+
+@pytest.mark.parametrize("track", TRACKS)
+@pytest.mark.parametrize("name", ["pmm", "wmra", "tiago"])
+def test_fast_on_a_track_equals_solve(robots, name, track):
+    robot = robots[name]
+    constraint = TrackConstraint(TRACKS[track]())
+    rng = np.random.default_rng(17)
+    checked = 0
+    for _ in range(6):
+        s = rng.uniform(0.2, constraint.track.length - 0.2)
+        state = constraint.state_at(robot, robot.random_state(rng).arm, s)
+        kin = robot.forward(state)
+        T0 = kin.T_world_ee.homogeneous.copy()
+        for label, stack in _track_stacks(robot, kin, constraint, name).items():
+            T = T0.copy()
+            T[:3, 3] += rng.normal(scale=0.02, size=3)
+            stack.levels[0].tasks[0].set_target(T)
+            fast = FastSolver(robot, stack)
+            qdot = fast.step(state, DT)
+            ref, report = solve(robot, robot.forward(state), stack, dt=DT)
+            np.testing.assert_allclose(qdot, ref, atol=1e-9, rtol=1e-7, err_msg=label)
+            res = fast.result()
+            np.testing.assert_allclose(res.weights, report.weights, rtol=1e-9, err_msg=label)
+            np.testing.assert_allclose(
+                res.manipulability, [lv.manipulability for lv in report.levels], rtol=1e-7,
+                atol=1e-12, err_msg=label,
+            )  # fmt: skip
+            if stack.uses_objective:
+                assert res.objective == pytest.approx(report.objective, rel=1e-9), label
+            assert fast.report(DT).qdot_reduced.shape == report.qdot_reduced.shape
+            checked += 1
+    assert checked == 6 * 10

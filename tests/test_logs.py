@@ -71,7 +71,8 @@ def test_interrupted_run_leaves_a_loadable_partial_log(
 
     monkeypatch.setattr(runner_module, "solve", failing)
     with pytest.raises(RuntimeError, match="motor fault"):
-        run("pmm-track", "ln", log_path=path, checkpoint_every=every, **SHORT)
+        # the general loop, whose solve is replaced (test_fast.py interrupts the fast one)
+        run("pmm-track", "ln", log_path=path, checkpoint_every=every, solver="reference", **SHORT)
     # csv: every row flushed; npz: the last checkpoint (written in the background, so the
     # one at row 10 may still be on its way)
     assert calls["seen"] == on_disk if suffix == ".csv" else calls["seen"] in (5, 10)
@@ -90,7 +91,7 @@ def test_keyboard_interrupt_also_saves(monkeypatch, tmp_path):
 
     monkeypatch.setattr(runner_module, "solve", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        run("pmm-track", "ln", log_path=path, **SHORT)
+        run("pmm-track", "ln", log_path=path, solver="reference", **SHORT)
     log = RunLog.load(path)
     assert log.rows == 1 and not log.complete
 
@@ -130,3 +131,25 @@ def test_end_effector_orientation_turned_about_one_axis():
     rel = log["ee_rot"][-1] @ log["ee_rot"][0].T
     np.testing.assert_allclose(pin.log3(rel), [0.0, 0.0, 0.2], atol=1e-4)
     assert result.metrics["ee_rot_err_max"] < 1e-4
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".npz"])
+def test_bulk_rows_equal_row_by_row(tmp_path, suffix):
+    from wmra.scenarios import LogWriter
+
+    fields = {"t": (), "q": (2,), "R": (2, 2)}
+    rng = np.random.default_rng(2)
+    rows = {"t": np.arange(23.0), "q": rng.normal(size=(23, 2)), "R": rng.normal(size=(23, 2, 2))}
+    one = LogWriter(tmp_path / f"one{suffix}", fields, 4, {"x": 1}, checkpoint_every=5)
+    bulk = LogWriter(tmp_path / f"bulk{suffix}", fields, 4, {"x": 1}, checkpoint_every=5)
+    for i in range(23):
+        one.append({k: v[i] for k, v in rows.items()})
+    for a, b in ((0, 3), (3, 3), (3, 11), (11, 23)):  # an empty block; growth past capacity
+        bulk.extend({k: v[a:b] for k, v in rows.items()})
+    logs = [w.close(True) for w in (one, bulk)]
+    for log in [*logs, RunLog.load(tmp_path / f"bulk{suffix}")]:
+        assert log.rows == 23
+        for k in fields:
+            np.testing.assert_allclose(log[k], rows[k], rtol=0, atol=1e-15)
+    with pytest.raises(LogError, match=r"miss fields \['R'\]"):
+        bulk.extend({"t": rows["t"], "q": rows["q"]})

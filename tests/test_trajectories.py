@@ -165,3 +165,29 @@ def test_sample_dual_x_timing_and_tangent_heading():
         sample_dual(path, seg, 0.005, np.eye(3))
     with pytest.raises(InvalidValueError, match="valid choices"):
         sample_dual(path, track, 0.005, np.eye(3), platform_timing="fast")
+
+
+def test_vectorised_forms_equal_the_scalar_ones(s_track):
+    """The array forms the fast run loop and the sampling use: the same numbers."""
+    rng = np.random.default_rng(11)
+    sine = SineTrack(0.3, 0.2, 1.0, 0.0, 5.0)
+    for track in (sine, s_track):
+        # around the track, beyond its ends, and the few-point shortcut
+        x, y = rng.uniform(-1.0, 6.0, 400), rng.uniform(-2.0, 2.0, 400)
+        for sl in (slice(None), slice(0, 3)):
+            many = track.arclength_of_many(x[sl], y[sl])
+            one = [track.arclength_of(a, b) for a, b in zip(x[sl], y[sl], strict=True)]
+            np.testing.assert_allclose(many, one, rtol=0, atol=1e-12)
+        s = rng.uniform(-0.5, track.length + 0.5, 300)
+        np.testing.assert_allclose(track.poses(s), [track.pose(v) for v in s], atol=1e-12)
+    xs = rng.uniform(-1.0, 6.0, 300)
+    np.testing.assert_allclose(sine.s_of_x_many(xs), [sine.s_of_x(v) for v in xs], atol=1e-12)
+    s = rng.uniform(0.0, sine.length, 300)
+    np.testing.assert_allclose(sine.x_of_s_many(s), [sine.x_of_s(v) for v in s], atol=1e-12)
+    path = SinePath(0.1, 2.0, y=(0.2, 0.1, 0.5), z=(0.6, 0.05, 0.7))
+    u = np.linspace(0.1, 2.1, 77)
+    np.testing.assert_allclose(path.sample(u), [path.point(v) for v in u], atol=1e-15)
+    profile = OrientationProfile(pin.exp3(np.array([0.1, -0.2, 0.3])), axis=[0.3, 0.2, 1.0],
+                                 angle=1.3)  # fmt: skip
+    f = np.linspace(-0.1, 1.1, 40)
+    np.testing.assert_allclose(profile.many(f), [profile.at(v) for v in f], atol=1e-14)

@@ -180,7 +180,7 @@ def _rows(
     s_actual = setup.track.arclength_of_many(base[:, 0], base[:, 1])
     if setup.constraint is not None and setup.progress_task is None:
         # free translation: the desired platform pose is the track at the platform's own s
-        platform_des = np.array([setup.track.pose(s) for s in s_actual]).reshape(m, 3)
+        platform_des = setup.track.poses(s_actual)
     else:
         platform_des = traj.platform_pose[ks]
     met, residual, damping, singular, scale = values
@@ -281,6 +281,8 @@ def _precomputed_targets(setup: Setup, fast: FastSolver) -> np.ndarray:
         elif task is setup.platform_task:
             fixed = task_target(task)[3:]  # heading radius, lookahead
             values.append(np.column_stack([traj.platform_pose, np.tile(fixed, (N, 1))]))
+        elif task is setup.progress_task:
+            values.append(np.asarray(traj.track_s, dtype=float).reshape(N, 1))
         else:  # a task the setup does not aim at its waypoints
             raise InvalidValueError(f"task {task.name!r} has no waypoints in this scenario")
     return fast.pack_targets(values)
@@ -318,18 +320,18 @@ def _run_fast(
     progress: bool,
     start: float,
 ) -> RunResult:
-    """The run loop on the fast path (spherical control: no track basis).
+    """The run loop on the fast path.
 
     :meth:`FastSolver.rollout` runs ``ROLLOUT_CHUNK`` steps at a time in the compiled
-    kernel: targets precomputed for every waypoint, the platform moved by the exact arc,
-    one kinematics pass per step (row k's kinematics come from step k + 1's pass). The
-    rows of each chunk are then logged in bulk by :func:`_rows`. An interrupted run keeps
-    every complete row.
+    kernel: targets precomputed for every waypoint, the platform moved by the exact arc
+    (or along its track, as ``TrackConstraint.integrate``), one kinematics pass per step
+    (row k's kinematics come from step k + 1's pass). The rows of each chunk are then
+    logged in bulk by :func:`_rows`. An interrupted run keeps every complete row.
     """
     _robot, traj, sc = setup.robot, setup.trajectory, setup.scenario
     N = len(traj)
     targets = _precomputed_targets(setup, fast)
-    arm, base = setup.state0.arm.copy(), setup.state0.base.copy()
+    arm, base = setup.state0.arm.copy(), fast.track_base(setup.state0)
     L = fast.rollout_layout()
     rows = np.zeros((N, L["manip_stack"].stop))
     log_rows = setup.ee_task._index
@@ -372,6 +374,12 @@ def _run_fast(
         writer.close(False, error=f"{type(exc).__name__}: {exc}", wall_time_s=wall)
         logger.error("%s interrupted at row %d: %s", label, writer.rows, exc)
         raise
+    if fast.track is not None and base[6] > 0:
+        logger.warning(
+            "%s: the platform reached an end of its track in %d steps; held at the end",
+            label,
+            int(base[6]),
+        )
     setup.set_targets(N - 1)  # leave the tasks at the last waypoint, as run() does
     wall = time.perf_counter() - start
     log = writer.close(True, wall_time_s=wall)

@@ -45,13 +45,17 @@ __all__ = [
     "row_size",
     "run_kernel",
     "step_kernel",
+    "track_eval",
+    "track_eval_many",
 ]
 
 _RANK_TOL = 1e-10
 # task kinds, and the number of target values each reads from ``tgt``
-EE, SPHERICAL, PLATFORM = 0, 1, 2
+EE, SPHERICAL, PLATFORM, PROGRESS = 0, 1, 2, 3
 EE_TARGET = 16  # T_world_target, row-major [m]
 PLATFORM_TARGET = 5  # x, y [m], heading [rad] (nan: none), heading radius [m], lookahead [m]
+# manipulability measures of the objective
+ARM, EE_MEASURE, STACK = 0, 1, 2
 # damping kinds
 NONE, CONST, SR = 0, 1, 2
 
@@ -375,6 +379,99 @@ def _arm_gradient(J_ee, rows, n, anc):
 
 
 @njit(cache=True)
+def _measure_gradient(Jm, src, J_ee, rotcol, anc, use_basis, kappa, dkappa):
+    """w and ∇w of the manipulability √det(G Gᵀ), G = Jm B (or Jm without a basis), over
+    the solver's velocity space (``ManipulabilityObjective.analytic_gradient`` on the
+    general path's ∂(J B)/∂q).
+
+    Jm (m, nv) is the measure's full-space Jacobian; ``src[r]`` names the end-effector row
+    (0..5) that row r is, or −1 for a constant row (a platform or progress task). The
+    derivative of column c along velocity column k, world-aligned at E:
+    [ω_k × v_c ; ω_k × ω_c] when k moves with c (``anc``) and is rotational, else
+    [ω_c × v_k ; 0] when c is rotational, else 0 (v, ω: the columns' linear and angular
+    parts; Ṡ and φ̇ both move with every column). On a track the Ṡ direction is
+    Ṡ + κ φ̇ and B itself changes with s: ∂B/∂s has dκ/ds at (φ̇, Ṡ).
+    """
+    m, nv = Jm.shape
+    dim = nv - 1 if use_basis else nv
+    n = nv - 2
+    g = np.zeros(dim)
+    G = np.empty((m, dim))
+    for r in range(m):
+        for j in range(dim):
+            G[r, j] = Jm[r, j]
+        if use_basis:
+            G[r, n] = Jm[r, n] + kappa * Jm[r, n + 1]
+    if m > dim:
+        return 0.0, g
+    A = _aat(G)
+    L = np.zeros((m, m))
+    if not _cholesky(A, m, L):
+        return 0.0, g
+    w = 1.0
+    for i in range(m):
+        w *= L[i, i]
+    Li = np.empty((m, m))
+    _tri_inverse(L, m, Li)
+    Y = np.empty((m, dim))
+    _lower_times(Li, m, G, Y)  # L⁻¹ G
+    X = np.zeros((m, dim))  # (G Gᵀ)⁻¹ G
+    for q in range(m):
+        for i in range(q, m):
+            a = Li[i, q]
+            for j in range(dim):
+                X[q, j] += a * Y[i, j]
+    # Σ_c' X[:, c'] (D B)[:, c'] = Σ_c (X Bᵀ)[:, c] D[:, c]
+    Xb = np.empty((m, nv))
+    for r in range(m):
+        for j in range(dim):
+            Xb[r, j] = X[r, j]
+        if use_basis:
+            Xb[r, n + 1] = kappa * X[r, n]
+    gfull = np.zeros(nv)
+    dcol = np.empty(6)
+    for k in range(nv):
+        wk0, wk1, wk2 = J_ee[3, k], J_ee[4, k], J_ee[5, k]
+        total = 0.0
+        for c in range(nv):
+            if anc[k, c]:
+                if rotcol[k] == 0:
+                    continue
+                a0, a1, a2 = wk0, wk1, wk2
+                v0, v1, v2 = J_ee[0, c], J_ee[1, c], J_ee[2, c]
+                b0, b1, b2 = J_ee[3, c], J_ee[4, c], J_ee[5, c]
+                dcol[3] = a1 * b2 - a2 * b1
+                dcol[4] = a2 * b0 - a0 * b2
+                dcol[5] = a0 * b1 - a1 * b0
+            else:
+                if rotcol[c] == 0:
+                    continue
+                a0, a1, a2 = J_ee[3, c], J_ee[4, c], J_ee[5, c]
+                v0, v1, v2 = J_ee[0, k], J_ee[1, k], J_ee[2, k]
+                dcol[3] = 0.0
+                dcol[4] = 0.0
+                dcol[5] = 0.0
+            dcol[0] = a1 * v2 - a2 * v1
+            dcol[1] = a2 * v0 - a0 * v2
+            dcol[2] = a0 * v1 - a1 * v0
+            for r in range(m):
+                if src[r] >= 0:
+                    total += Xb[r, c] * dcol[src[r]]
+        gfull[k] = w * total
+    if use_basis:
+        for k in range(n):
+            g[k] = gfull[k]
+        t = 0.0
+        for r in range(m):
+            t += X[r, n] * Jm[r, n + 1]
+        g[n] = gfull[n] + kappa * gfull[n + 1] + w * dkappa * t
+    else:
+        for k in range(nv):
+            g[k] = gfull[k]
+    return w, g
+
+
+@njit(cache=True)
 def _platform_error(g, base):
     """``PlatformTask.compute_error``: g = (x_d, y_d, φ_d or nan, heading radius,
     lookahead or nan), base = (x, y, φ); (distance or along-track [m], angle [rad]).
@@ -396,8 +493,9 @@ def _platform_error(g, base):
 
 
 #: ``ip`` header: nv, n, K (levels), M (rows), planar, use_jla, use_obj,
-#: position_limits, m_obj, T (tasks), then the offset of ``v_cols``
-IP_HEADER = 11
+#: position_limits, m_obj, T (tasks), the offset of ``v_cols``, track basis (0/1),
+#: objective measure (ARM, EE_MEASURE, STACK)
+IP_HEADER = 13
 IP_VCOLS = 10
 #: ``fp`` header: eps, jla_max, obj_gain, wheel_cap, W (2 × 2, row-major)
 FP_HEADER = 8
@@ -405,9 +503,9 @@ FP_HEADER = 8
 
 def ip_size(nv: int, K: int, M: int, T: int, m_obj: int) -> int:
     """Length of ``ip``: the header, task kinds, task and level row starts, rows, spherical
-    components, damping kinds, objective rows, target offsets, v_cols.
+    components, damping kinds, objective rows, target offsets, v_cols, rotational columns.
     """
-    return IP_HEADER + T + (T + 1) + (K + 1) + 2 * M + K + m_obj + (T + 1) + nv
+    return IP_HEADER + T + (T + 1) + (K + 1) + 2 * M + K + m_obj + (T + 1) + 2 * nv
 
 
 def out_size(nv: int, K: int, M: int) -> int:
@@ -442,7 +540,8 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
         T_ee: World placement of E (4 × 4) [m].
         T_p: World placement of P (4 × 4) [m].
         arm: Arm positions (n,) [rad].
-        base: Platform pose (x, y, φ) [m, m, rad].
+        base: Platform pose (x, y, φ) [m, m, rad]; with a track basis also the arc length
+            s [m], the curvature κ(s) [1/m] and dκ/ds [1/m²].
         tgt: Every task's target, in task order (``EE_TARGET`` values for an end-effector
             task, one per row for a spherical task, ``PLATFORM_TARGET`` for a platform
             task).
@@ -450,10 +549,13 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
         dt: Control period [s] (≤ 0: none).
         ip: Packed integers (``IP_HEADER``, then the segments FastSolver writes).
         fp: Packed floats (``FP_HEADER``, then the segments FastSolver writes).
-        anc: (n, n) ancestry of the arm joints.
-        J: (M, nv) output: the task rows' Jacobian.
+        anc: (nv, nv): velocity column k moves with (is, or is an ancestor of) column c.
+        J: (M, nv) output: the task rows' Jacobian (full velocity space).
         out: Output (``out_size``): qdot, e, rdot, achieved, info (k, w, rank per
-            level), term_scale, [scale, objective], weights.
+            level), term_scale, [scale, objective], weights (the solver's dim, padded).
+
+    With a track basis the solve runs in ``[θ̇.., Ṡ]`` on J B, B = [[I, 0], [0, 1],
+    [0, κ]] (``TrackConstraint``), and q̇ = B q̇_AS.
     """
     nv, n, K, M = ip[0], ip[1], ip[2], ip[3]
     planar, use_jla, use_obj = ip[4] != 0, ip[5] != 0, ip[6] != 0
@@ -474,7 +576,14 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
     dkind = ip[o_dkind:o_obj]
     obj_rows = ip[o_obj:o_tgt]
     tgt_start = ip[o_tgt : o_tgt + T + 1]
+    o_rot = ip[IP_VCOLS] + nv
+    rotcol = ip[o_rot : o_rot + nv]
+    use_basis, measure = ip[11] != 0, ip[12]
     phi = base[2]
+    dim = nv - 1 if use_basis else nv
+    s_now = base[3] if use_basis else 0.0
+    kappa = base[4] if use_basis else 0.0
+    dkappa = base[5] if use_basis else 0.0
     eps, jla_max, obj_gain, wheel_cap = fp[0], fp[1], fp[2], fp[3]
     da = fp[FP_HEADER : FP_HEADER + K]
     db = fp[FP_HEADER + K : FP_HEADER + 2 * K]
@@ -515,6 +624,9 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
             e[r0], e[r0 + 1] = e0, e1
             J[r0, nv - 2] = 1.0
             J[r0 + 1, nv - 1] = 1.0
+        elif kinds[t] == PROGRESS:  # TrackProgressTask: s_d − s, J = e_Ṡ
+            e[r0] = tgt[g0] - s_now
+            J[r0, n] = 1.0
         else:
             dx = T_ee[0, 3] - T_p[0, 3]
             dy = T_ee[1, 3] - T_p[1, 3]
@@ -557,14 +669,23 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
     rdot = np.empty(M)
     for i in range(M):
         rdot[i] = gff[1, i] + gff[0, i] * e[i]
+    # -- the solver's space: J B on a track (Eq. 6.4) ---------------------------------
+    if use_basis:
+        Js = np.empty((M, dim))
+        for i in range(M):
+            for j in range(n):
+                Js[i, j] = J[i, j]
+            Js[i, n] = J[i, n] + kappa * J[i, n + 1]
+    else:
+        Js = J
     # -- priority solve, with joint-limit weights (Eq. 4.24) --------------------------
-    partial = np.zeros((K + 1, nv))
+    partial = np.zeros((K + 1, dim))
     info = np.zeros((K, 3))
-    weights = np.ones(nv)
-    isw = np.ones(nv)
-    u = np.empty(nv)
-    N = np.empty((nv, nv))
-    _prioritised(J, rdot, lstart, dkind, da, db, isw, partial, info, u, N)
+    weights = np.ones(dim)
+    isw = np.ones(dim)
+    u = np.empty(dim)
+    N = np.empty((dim, dim))
+    _prioritised(Js, rdot, lstart, dkind, da, db, isw, partial, info, u, N)
     if use_jla:
         for i in range(n):
             lo, hi, qi = jla_lo[i], jla_hi[i], arm[i]
@@ -583,15 +704,26 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
             if (qi >= hi and u[i] > 0) or (qi <= lo and u[i] < 0):
                 wi = jla_max
             weights[i] = min(wi, jla_max)
-        for i in range(nv):
+        for i in range(dim):
             isw[i] = 1.0 / math.sqrt(weights[i])
-        _prioritised(J, rdot, lstart, dkind, da, db, isw, partial, info, u, N)
+        _prioritised(Js, rdot, lstart, dkind, da, db, isw, partial, info, u, N)
     n_terms = K
     objective = math.nan
     if use_obj:
-        objective, g = _arm_gradient(J_ee, obj_rows, n, anc)
-        h = np.zeros(nv)
-        for i in range(n):
+        if measure == ARM:
+            objective, g = _arm_gradient(J_ee, obj_rows, n, anc)
+        else:
+            if measure == STACK:
+                Jm = J
+            else:
+                Jm = np.empty((m_obj, nv))
+                for i in range(m_obj):
+                    for j in range(nv):
+                        Jm[i, j] = J_ee[obj_rows[i], j]
+            objective, g = _measure_gradient(Jm, obj_rows, J_ee, rotcol, anc, use_basis,
+                                             kappa, dkappa)  # fmt: skip
+        h = np.zeros(dim)
+        for i in range(g.size):
             h[i] = obj_gain * isw[i] * g[i]
         u = u + _mv(N, h)
         partial[K, :] = u
@@ -610,7 +742,7 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
             keep += 1
     has_wheels = math.isfinite(wheel_cap)
     R = keep + (2 if has_wheels else 0)
-    A = np.zeros((R, nv))
+    A = np.zeros((R, dim))
     lo = np.empty(R)
     hi = np.empty(R)
     r = 0
@@ -621,8 +753,11 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
             r += 1
     if has_wheels:
         for w_i in range(2):
-            A[r + w_i, n] = fp[4 + 2 * w_i] * isw[n]
-            A[r + w_i, n + 1] = fp[5 + 2 * w_i] * isw[n + 1]
+            if use_basis:  # the wheels of Ṡ and φ̇ = κ Ṡ
+                A[r + w_i, n] = (fp[4 + 2 * w_i] + fp[5 + 2 * w_i] * kappa) * isw[n]
+            else:
+                A[r + w_i, n] = fp[4 + 2 * w_i] * isw[n]
+                A[r + w_i, n + 1] = fp[5 + 2 * w_i] * isw[n + 1]
             lo[r + w_i], hi[r + w_i] = -wheel_cap, wheel_cap
     term_scale = np.ones(K + 1)
     scale = 1.0
@@ -644,8 +779,10 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
             u = u * scale
     # -- outputs ----------------------------------------------------------------------
     p = 0
-    for i in range(nv):
+    for i in range(dim):
         out[p + i] = isw[i] * u[i]
+    if use_basis:
+        out[p + n + 1] = kappa * out[p + n]
     qdot = out[p : p + nv]
     p += nv
     out[p : p + M] = e
@@ -663,7 +800,8 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
     p += K + 1
     out[p], out[p + 1] = scale, objective
     p += 2
-    out[p : p + nv] = weights
+    for i in range(nv):
+        out[p + i] = weights[i] if i < dim else 1.0
     finite = True
     for i in range(nv):
         if not math.isfinite(qdot[i]):
@@ -826,21 +964,21 @@ def fk_step_kernel(arm, base, tgt, gff, dt, ip, fp, anc, ci, cf, J, out, kin):
 
 
 @njit(cache=True)
-def _manip(J, rows, cols):
-    """√det(J Jᵀ) of J[rows, :cols] (0 with more rows than columns), as
-    ``wmra.robot.manipulability``.
+def _manip(J, rows, cols, use_basis, kappa):
+    """√det(G Gᵀ) of G = J[rows, :cols], or on a track (``use_basis``, cols = nv − 1) of
+    J[rows] B; 0 with more rows than columns (as ``wmra.robot.manipulability``).
     """
     m = rows.size
     if m > cols:
         return 0.0
-    A = np.empty((m, m))
+    n = J.shape[1] - 2
+    G = np.empty((m, cols))
     for i in range(m):
-        for j in range(i + 1):
-            t = 0.0
-            for c in range(cols):
-                t += J[rows[i], c] * J[rows[j], c]
-            A[i, j] = t
-            A[j, i] = t
+        for c in range(cols):
+            G[i, c] = J[rows[i], c]
+        if use_basis:
+            G[i, n] = J[rows[i], n] + kappa * J[rows[i], n + 1]
+    A = _aat(G)
     L = np.zeros((m, m))
     if _cholesky(A, m, L):
         w = 1.0
@@ -861,7 +999,7 @@ def row_size(n: int, nv: int, K: int) -> int:
 
 @njit(cache=True)
 def run_kernel(k0, k1, arm, base, targets, gff, dt, tol, log_rows, ip, fp, anc, ci, cf, J, out,
-               kin, rows):  # fmt: skip
+               kin, rows, tk, tf):  # fmt: skip
     """Steps k0 … k1 − 1 of a run on a compiled chain, every row into ``rows``.
 
     Step k solves at the state of row k − 1 toward waypoint k, logs row k − 1's
@@ -871,11 +1009,17 @@ def run_kernel(k0, k1, arm, base, targets, gff, dt, tol, log_rows, ip, fp, anc, 
     waypoints) only logs the last row's kinematics. ``arm`` and ``base`` carry the state
     in and out; ``targets`` (N, len(tgt)) is every waypoint's ``tgt``.
 
+    On a track (``tk``, ``tf``: :func:`track_eval`'s track) ``base`` is (x, y, φ, s, κ,
+    dκ/ds, clamps): the platform advances by s += Ṡ dt, clipped to the track (each clip
+    counted in ``base[6]``), and its pose is the track's at s (``TrackConstraint``).
+
     Returns:
         k1, or the first step whose velocity is not finite (its row is not written, the
         row before it is complete).
     """
     n, nv, K, M, T = ip[1], ip[0], ip[2], ip[3], ip[9]
+    use_basis = ip[11] != 0
+    dim = nv - 1 if use_basis else nv
     o_lstart = IP_HEADER + 2 * T + 1
     lstart = ip[o_lstart : o_lstart + K + 1]
     n_way = targets.shape[0]
@@ -893,9 +1037,10 @@ def run_kernel(k0, k1, arm, base, targets, gff, dt, tol, log_rows, ip, fp, anc, 
                 r[o_kin + 3 + 3 * a + b] = kin[4 * a + b]
         r[o_kin + 12] = kin[16 + 11]
         J_ee = kin[32 : 32 + 6 * nv].reshape((6, nv))
-        r[o_kin + 13] = _manip(J_ee, log_rows, n)
-        r[o_kin + 14] = _manip(J_ee, log_rows, nv)
-        r[o_kin + 15] = _manip(J, all_rows, nv)
+        kappa = base[4] if use_basis else 0.0
+        r[o_kin + 13] = _manip(J_ee, log_rows, n, False, 0.0)
+        r[o_kin + 14] = _manip(J_ee, log_rows, dim, use_basis, kappa)
+        r[o_kin + 15] = _manip(J, all_rows, dim, use_basis, kappa)
         if k == n_way:
             return k1
         if not finite:
@@ -903,12 +1048,20 @@ def run_kernel(k0, k1, arm, base, targets, gff, dt, tol, log_rows, ip, fp, anc, 
         r = rows[k]
         for i in range(n):
             arm[i] += out[i] * dt
-        half = 0.5 * (out[n + 1] * dt)  # as arc_increment(Ṡ dt, φ̇ dt, φ)
-        chord = out[n] * dt * (math.sin(half) / half if half != 0.0 else 1.0)
-        mid = base[2] + half
-        base[0] += chord * math.cos(mid)
-        base[1] += chord * math.sin(mid)
-        base[2] += out[n + 1] * dt
+        if use_basis:  # along the track (TrackConstraint.integrate)
+            s_new = base[3] + out[n] * dt
+            if s_new < 0.0 or s_new > tf[0]:
+                base[6] += 1.0
+                s_new = min(max(s_new, 0.0), tf[0])
+            x, y, h, kap, dkap = track_eval(tk, tf, s_new)
+            base[0], base[1], base[2], base[3], base[4], base[5] = x, y, h, s_new, kap, dkap
+        else:
+            half = 0.5 * (out[n + 1] * dt)  # as arc_increment(Ṡ dt, φ̇ dt, φ)
+            chord = out[n] * dt * (math.sin(half) / half if half != 0.0 else 1.0)
+            mid = base[2] + half
+            base[0] += chord * math.cos(mid)
+            base[1] += chord * math.sin(mid)
+            base[2] += out[n + 1] * dt
         for i in range(n):
             r[i] = arm[i]
         for i in range(3):
@@ -952,7 +1105,8 @@ def _sine_speed(tf, x):
 @njit(cache=True)
 def _sine_s_of_x(tf, nk, x):
     """``GraphTrack.s_of_x`` of a sine track: the knot table plus an 8-point
-    Gauss-Legendre integral over the last piece."""
+    Gauss-Legendre integral over the last piece.
+    """
     x = min(max(x, tf[1]), tf[2])
     o_k = 22
     o_s = o_k + nk
@@ -992,7 +1146,8 @@ def _sine_x_of_s(tf, nk, s):
 def track_eval(tk, tf, s):
     """(x, y, heading, κ, dκ/ds) of a compiled track at arc length s (clipped)
     [m, m, rad, 1/m, 1/m²], as the track's ``pose``, ``curvature`` and
-    ``curvature_rate``."""
+    ``curvature_rate``.
+    """
     if tk[0] == TRACK_SINE:
         x = _sine_x_of_s(tf, tk[1], s)
         d, a, w = tf[3], tf[4], tf[5]

@@ -5,11 +5,14 @@ calls per step, and on this project's machines that costs 0.4–1 ms
 (docs/performance.md). :class:`FastSolver` covers the common case:
 
 - levels of :class:`EndEffectorTask` (the robot's end-effector, Luh orientation error,
-  any rows), :class:`SphericalTask` (at most one) and :class:`PlatformTask`, several per
-  level, with their gains and feed-forwards;
+  any rows), :class:`SphericalTask` (at most one), :class:`PlatformTask` and
+  :class:`TrackProgressTask`, several per level, with their gains and feed-forwards;
+- a track basis (:class:`TrackConstraint`) on a :class:`SineTrack` or a
+  :class:`SegmentTrack`;
 - SR, constant or no damping;
 - weighted-least-norm joint-limit avoidance;
-- gradient projection of the arm's manipulability (analytic, revolute arm joints);
+- gradient projection of the manipulability, analytic: of the arm (revolute arm joints),
+  of the end-effector or of the stack (end-effector, platform and progress rows);
 - the speed caps and the position-limit bound.
 
 Per step it makes one call into a compiled kernel (:mod:`wmra.solver._kernels`), which
@@ -19,9 +22,9 @@ then solves. ``kinematics="pinocchio"`` takes them from four Pinocchio calls ins
 :meth:`FastSolver.rollout` runs a whole resolved-rate run inside the kernel. It returns
 the same velocity as :func:`solve` to round-off (``tests/test_fast.py``).
 
-A stack it cannot compile (a track basis, a :class:`TrackProgressTask`, the "ee" or
-"stack" manipulability) raises :class:`UnsupportedStackError`, which names what is not
-covered; use :func:`solve` for those.
+A stack it cannot compile (another track type, a finite-difference gradient, the
+"stack" measure over spherical rows, ...) raises :class:`UnsupportedStackError`, which
+names what is not covered; use :func:`solve` for those.
 """
 
 from __future__ import annotations
@@ -39,8 +42,11 @@ from ..robot import MobileManipulator, State
 from ..tasks.end_effector import ROWS, EndEffectorTask
 from ..tasks.platform import PlatformTask
 from ..tasks.spherical import SphericalTask
+from ..tasks.track import TrackConstraint
+from ..tasks.track_progress import TrackProgressTask
 from . import _kernels as K  # noqa: N812 - the kernels' namespace
 from .chain import compile_chain
+from .compiled_track import COMPILED_TRACKS, compile_track
 from .report import LevelReport, SolveReport
 from .stack import SRDamping, Stack
 
@@ -58,17 +64,21 @@ class UnsupportedStackError(WmraError):
     """A stack the fast path does not cover (the message says what); use ``solve``."""
 
 
-def task_target(task: EndEffectorTask | SphericalTask | PlatformTask) -> np.ndarray:
+def task_target(
+    task: EndEffectorTask | SphericalTask | PlatformTask | TrackProgressTask,
+) -> np.ndarray:
     """A task's current target as the kernel reads it.
 
     End-effector: T_world_target row-major (16) [m]; spherical: its rows' targets (capped)
     [m, rad]; platform: x, y [m], heading [rad] (nan: none), heading radius [m] and
-    lookahead [m] (nan: none).
+    lookahead [m] (nan: none); progress: the arc length [m].
     """
     if isinstance(task, EndEffectorTask):
         return task._target_flat
     if isinstance(task, SphericalTask):
         return task._target
+    if isinstance(task, TrackProgressTask):
+        return np.array([task._target])
     heading = task._target_heading
     return np.array([
         task._target[0], task._target[1], math.nan if heading is None else heading,
@@ -145,8 +155,19 @@ class FastSolver:
         self.kinematics = kinematics
         self.chain = compile_chain(robot) if kinematics == "compiled" else None
         levels = stack.active_levels
+        self.track = None
         if stack.basis is not None:
-            raise UnsupportedStackError("a track basis (TrackConstraint) is not covered")
+            if not isinstance(stack.basis, TrackConstraint):
+                raise UnsupportedStackError(
+                    f"basis {stack.basis!r} is not covered; covered: TrackConstraint"
+                )
+            self.track = compile_track(stack.basis.track)
+            if self.track is None:
+                raise UnsupportedStackError(
+                    f"a track basis on a {type(stack.basis.track).__name__} is not covered; "
+                    f"covered tracks: {', '.join(COMPILED_TRACKS)}"
+                )
+        use_basis = self.track is not None
         kinds, rows, comps, tstart, lstart, tgt_start = [], [], [], [0], [0], [0]
         self._tasks: list = []
         planar, eps = False, 1e-9
@@ -166,19 +187,29 @@ class FastSolver:
                 elif isinstance(task, SphericalTask):
                     n_sph += 1
                     kinds.append(K.SPHERICAL)
-                    rows += [0] * task.dim
+                    rows += [-2] * task.dim  # -2: no end-effector row (see obj_rows)
                     comps += [_COMPONENTS.index(c) for c in task.components]
                     planar, eps = task.planar, task.eps
                     width = task.dim
                 elif isinstance(task, PlatformTask):
                     kinds.append(K.PLATFORM)
-                    rows += [0, 0]
+                    rows += [-1, -1]
                     comps += [0, 0]
                     width = K.PLATFORM_TARGET
+                elif isinstance(task, TrackProgressTask):
+                    if task.constraint is not stack.basis:
+                        raise UnsupportedStackError(
+                            f"{task.name!r}: a TrackProgressTask is covered on its own "
+                            "constraint as the stack's basis"
+                        )
+                    kinds.append(K.PROGRESS)
+                    rows += [-1]
+                    comps += [0]
+                    width = 1
                 else:
                     raise UnsupportedStackError(
                         f"task {task.name!r} ({type(task).__name__}) is not covered; covered: "
-                        "EndEffectorTask, SphericalTask, PlatformTask"
+                        "EndEffectorTask, SphericalTask, PlatformTask, TrackProgressTask"
                     )
                 self._tasks.append(task)
                 tstart.append(len(rows))
@@ -195,12 +226,19 @@ class FastSolver:
             else:
                 dkind.append(K.CONST), da.append(float(lv.damping)), db.append(0.0)
         obj = stack.objective if stack.uses_objective else None
-        if obj is not None and (obj.measure != "arm" or obj.method != "analytic"):
-            raise UnsupportedStackError(
-                f"objective {obj!r}: only the analytic 'arm' manipulability is covered"
-            )
-        if obj is not None and any(k == "prismatic" for k in robot._kinds):
-            raise UnsupportedStackError("the analytic arm gradient needs revolute arm joints")
+        measure = K.ARM
+        if obj is not None:
+            if obj.method != "analytic":
+                raise UnsupportedStackError(
+                    f"objective {obj!r}: only the analytic gradient is covered"
+                )
+            measure = {"arm": K.ARM, "ee": K.EE_MEASURE, "stack": K.STACK}[obj.measure]
+            if measure == K.ARM and any(k == "prismatic" for k in robot._kinds):
+                raise UnsupportedStackError("the analytic arm gradient needs revolute arm joints")
+            if measure == K.STACK and -2 in rows:
+                raise UnsupportedStackError(
+                    "the 'stack' manipulability over spherical rows is not covered"
+                )
         model = robot.model
         self._data = model.createData()
         self._q = pin.neutral(model)
@@ -208,14 +246,24 @@ class FastSolver:
         n, nv, M, K_, T = robot.n, robot.nv, len(rows), len(levels), len(self._tasks)
         jla = stack.joint_limits
         lo, hi = jla._limits(robot) if jla is not None else (robot.lower, robot.upper)
-        obj_rows = list(obj.row_index) if obj is not None else []
+        if obj is None:
+            obj_rows = []
+        elif measure == K.STACK:  # per stack row its end-effector row, or -1 (constant)
+            obj_rows = [max(r, -1) for r in rows]
+        else:
+            obj_rows = list(obj.row_index)
+        rows = [max(r, 0) for r in rows]
         d = robot.drive
         W = np.array([d.wheel_rates(1.0, 0.0), d.wheel_rates(0.0, 1.0)]).T
         head = [nv, n, K_, M, int(planar), int(jla is not None), int(obj is not None),
                 int(stack.position_limits), len(obj_rows), T]  # fmt: skip
         body = kinds + tstart + lstart + rows + comps + dkind + obj_rows + tgt_start
         v_at = K.IP_HEADER + len(body)
-        self._ip = np.array([*head, v_at, *body, *list(robot._v_cols)], dtype=np.int64)
+        rotcol = [int(k != "prismatic") for k in robot._kinds] + [0, 1]
+        self._ip = np.array(
+            [*head, v_at, int(use_basis), measure, *body, *robot._v_cols, *rotcol],
+            dtype=np.int64,
+        )
         self._fp = np.concatenate(
             [
                 [eps, float(jla.max_weight) if jla is not None else 1e8,
@@ -226,14 +274,18 @@ class FastSolver:
         ).astype(float)  # fmt: skip
         assert self._ip.size == K.ip_size(nv, K_, M, T, len(obj_rows))
         assert self._fp.size == K.FP_HEADER + 2 * K_ + 5 * n
-        # anc[k, i]: arm joint k is arm joint i or one of its ancestors
+        # anc[k, c]: velocity column k moves with column c (arm joint k is joint c or one
+        # of its ancestors; the platform's Ṡ and φ̇ move with every column)
         ids = robot._joint_ids
-        anc = np.zeros((n, n), dtype=np.bool_)
+        anc = np.zeros((nv, nv), dtype=np.bool_)
         for i, ji in enumerate(ids):
             support = set(model.supports[ji])
             for k, jk in enumerate(ids):
                 anc[k, i] = jk in support
+        anc[n:, :] = True
         self._anc = anc
+        self._dim = nv - 1 if use_basis else nv
+        self._no_track = (np.zeros(2, dtype=np.int64), np.zeros(1))
         self._starts = np.array(lstart)  # level row bounds
         self._task_rows = [(a, b) for a, b in itertools.pairwise(tstart)]
         self._task_tgt = [(a, b) for a, b in itertools.pairwise(tgt_start)]
@@ -314,6 +366,10 @@ class FastSolver:
             self._read_tasks(targets=False)
             tgt = targets
         dt_ = -1.0 if dt is None else float(dt)
+        if self.track is not None:  # s, κ(s), dκ/ds(s) at the state, as B(s) reads them
+            s = self.stack.basis.arclength(state)
+            _, _, _, kappa, dkappa = self.track.eval(s)
+            base = np.array([base[0], base[1], base[2], s, kappa, dkappa])
         try:
             if self.chain is not None:
                 ok = K.fk_step_kernel(
@@ -427,7 +483,9 @@ class FastSolver:
             k0: First step (≥ 1).
             k1: One past the last step (≤ N + 1).
             arm: Arm positions of row k0 − 1, updated in place [rad].
-            base: Platform pose of row k0 − 1, updated in place [m, m, rad].
+            base: Platform pose of row k0 − 1, updated in place [m, m, rad]. On a track
+                (x, y, φ, s, κ, dκ/ds, clips) (:meth:`track_base`); clips counts the
+                steps that ran past an end of the track.
             targets: (N, width) packed targets per waypoint (:meth:`pack_targets`).
             dt: Control period [s].
             log_rows: End-effector rows (indices into x, y, z, wx, wy, wz) of the logged
@@ -448,6 +506,10 @@ class FastSolver:
             raise InvalidValueError(
                 f"rollout targets need shape (N, {self._tgt.size}), got {targets.shape}"
             )
+        size = 3 if self.track is None else 7
+        if base.shape != (size,):
+            raise InvalidValueError(f"rollout base needs {size} values, got {base.shape}")
+        tk, tf = self._no_track if self.track is None else (self.track.tk, self.track.tf)
         return int(
             K.run_kernel(
                 int(k0),
@@ -468,8 +530,20 @@ class FastSolver:
                 self._out,
                 self._kin,
                 rows,
+                tk,
+                tf,
             )
         )
+
+    def track_base(self, state: State) -> np.ndarray:
+        """The ``base`` argument of :meth:`rollout` at ``state``: (x, y, φ), or on a track
+        (x, y, φ, s, κ(s), dκ/ds(s), 0).
+        """
+        if self.track is None:
+            return state.base.copy()
+        s = self.stack.basis.arclength(state)
+        _, _, _, kappa, dkappa = self.track.eval(s)
+        return np.array([*state.base, s, kappa, dkappa, 0.0])
 
     def J_world_ee(self) -> np.ndarray:
         """The end-effector Jacobian over ``[θ̇.., Ṡ, φ̇]`` at the last step's state (a copy)."""
@@ -503,7 +577,7 @@ class FastSolver:
             term_scale=term_scale.copy(),
             scale=float(out[p]),
             objective=float(out[p + 1]),
-            weights=out[p + 2 : p + 2 + nv].copy(),
+            weights=out[p + 2 : p + 2 + self._dim].copy(),
         )
 
     def log_values(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
@@ -560,7 +634,7 @@ class FastSolver:
             weights=res.weights,
             objective=res.objective if uses_obj else None,
             gradient=None,
-            qdot_reduced=res.qdot,
+            qdot_reduced=res.qdot[: self._dim].copy(),
             objective_scale=float(res.term_scale[self._K]) if uses_obj else 1.0,
         )
 

@@ -115,5 +115,38 @@ class SegmentTrack(Track):
                     best, best_s = dist, s0 + sigma
         return best_s
 
+    def arclength_of_many(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """:meth:`arclength_of` for arrays of points: the same candidates in the same order,
+        each evaluated for all points at once.
+        """
+        x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        if x.size <= 4:  # a few points: the scalar search costs less than numpy's overhead
+            return np.array([self.arclength_of(a, b) for a, b in zip(x, y, strict=True)])
+        best = np.full(x.shape, math.inf)
+        best_s = np.zeros(x.shape)
+        for s0, x0, y0, h0, length, r, sign, cx, cy in self._planar:
+            if r == 0.0:
+                along = (x - x0) * math.cos(h0) + (y - y0) * math.sin(h0)
+                candidates = [(np.clip(along, 0.0, length), None)]
+            else:
+                a0 = math.atan2(y0 - cy, x0 - cx)
+                turn = np.mod(sign * (np.arctan2(y - cy, x - cx) - a0), 2 * math.pi)
+                inside = turn * r <= length
+                candidates = [(np.zeros(x.shape), None), (np.full(x.shape, length), None),
+                              (turn * r, inside)]  # fmt: skip
+            for sigma, valid in candidates:
+                if r == 0.0:
+                    px, py = x0 + sigma * math.cos(h0), y0 + sigma * math.sin(h0)
+                else:
+                    h = h0 + sign * sigma / r
+                    px, py = cx + sign * r * np.sin(h), cy - sign * r * np.cos(h)
+                dist = np.hypot(px - x, py - y)
+                better = dist < best - 1e-12
+                if valid is not None:
+                    better &= valid
+                best = np.where(better, dist, best)
+                best_s = np.where(better, s0 + sigma, best_s)
+        return best_s
+
     def __repr__(self) -> str:
         return f"SegmentTrack(length={self.length:.4f}, segments={len(self._path.segments)})"
