@@ -89,6 +89,19 @@ class SegmentTrack(Track):
     def pose(self, s: float) -> np.ndarray:
         return np.array(self._eval(*self._locate(s)))
 
+    def poses(self, s: np.ndarray) -> np.ndarray:
+        """:meth:`pose` at each arc length of ``s`` (vectorised)."""
+        s = np.clip(np.asarray(s, dtype=float).reshape(-1), 0.0, self.length)
+        P = np.array(self._planar).reshape(-1, 9)
+        k = np.maximum(0, np.searchsorted(P[:, 0], s, side="right") - 1)
+        s0, x0, y0, h0, _, r, sign, cx, cy = P[k].T
+        sigma = s - s0
+        line = r == 0.0
+        h = np.where(line, h0, h0 + sign * sigma / np.where(line, 1.0, r))
+        x = np.where(line, x0 + sigma * np.cos(h0), cx + sign * r * np.sin(h))
+        y = np.where(line, y0 + sigma * np.sin(h0), cy - sign * r * np.cos(h))
+        return np.column_stack([x, y, h])
+
     def curvature(self, s: float) -> float:
         seg = self._path.segments[self._path.piece_at(s)]
         return math.copysign(1.0 / seg.radius, seg.angle) if isinstance(seg, Arc) else 0.0
