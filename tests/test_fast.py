@@ -494,3 +494,38 @@ def test_fast_on_a_track_equals_solve(robots, name, track):
             assert fast.report(DT).qdot_reduced.shape == report.qdot_reduced.shape
             checked += 1
     assert checked == 6 * 10
+
+
+def test_rollout_and_step_check_their_arrays(wmra_robot):
+    """The kernels do not check bounds, so the Python side checks every shape."""
+    from wmra.scenarios import build, get_scenario
+    from wmra.scenarios.runner import _precomputed_targets
+
+    setup = build(get_scenario("wmra-spherical").with_variant("ee-first-all"), wmra_robot)
+    fast = FastSolver(setup.robot, setup.stack)
+    targets = _precomputed_targets(setup, fast)
+    N, width = len(targets), fast.rollout_layout()["manip_stack"].stop
+    arm, base = setup.state0.arm.copy(), fast.track_base(setup.state0)
+    rows = np.zeros((N, width))
+    good = {"arm": arm, "base": base, "targets": targets, "dt": DT, "log_rows": [0, 1, 2],
+            "rows": rows}  # fmt: skip
+    bad = {
+        "rows": np.zeros((N - 1, width)),
+        "base": np.zeros(7),
+        "arm": np.zeros(wmra_robot.n + 1),
+        "targets": targets[:, :-1],
+        "log_rows": [0, 6],
+    }
+    for name, value in bad.items():
+        with pytest.raises(wmra.InvalidValueError, match=name if name != "targets" else "targets"):
+            fast.rollout(1, 5, **{**good, name: value})
+    with pytest.raises(wmra.InvalidValueError, match="k0 <= k1"):
+        fast.rollout(0, 5, **good)
+    with pytest.raises(wmra.InvalidValueError, match="k0 <= k1"):
+        fast.rollout(1, N + 2, **good)
+    assert fast.rollout(1, 5, **good) == 5  # and the good call runs
+    with pytest.raises(wmra.InvalidValueError, match="targets need shape"):
+        fast.step(setup.state0, DT, targets=targets[0, :-1])
+    # step 1 of the rollout solved at the start toward waypoint 1: step() with that row
+    qdot = fast.step(setup.state0, DT, targets=targets[1])
+    np.testing.assert_allclose(rows[1, fast.rollout_layout()["qdot"]], qdot, rtol=0, atol=1e-15)

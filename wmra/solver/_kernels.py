@@ -46,7 +46,6 @@ __all__ = [
     "run_kernel",
     "step_kernel",
     "track_eval",
-    "track_eval_many",
 ]
 
 _RANK_TOL = 1e-10
@@ -319,6 +318,36 @@ def _max_step(a0, a1, lo, hi):
 
 
 @njit(cache=True)
+def _manip_dual(G, X):
+    """w = √det(G Gᵀ) and X = (G Gᵀ)⁻¹ G (into ``X``) by Cholesky, for the manipulability
+    gradients ∂w/∂q_k = w Σ X ∘ ∂G/∂q_k; 0 (X untouched) when G has more rows than
+    columns or G Gᵀ is not positive definite.
+    """
+    m, cols = G.shape
+    if m > cols:
+        return 0.0
+    A = _aat(G)
+    L = np.zeros((m, m))
+    if not _cholesky(A, m, L):
+        return 0.0
+    w = 1.0
+    for i in range(m):
+        w *= L[i, i]
+    Li = np.empty((m, m))
+    _tri_inverse(L, m, Li)
+    Y = np.empty((m, cols))
+    _lower_times(Li, m, G, Y)  # L⁻¹ G
+    for q in range(m):  # X = L⁻ᵀ Y
+        for j in range(cols):
+            X[q, j] = 0.0
+        for i in range(q, m):
+            a = Li[i, q]
+            for j in range(cols):
+                X[q, j] += a * Y[i, j]
+    return w
+
+
+@njit(cache=True)
 def _arm_gradient(J_ee, rows, n, anc):
     """w and ∇w of the arm manipulability √det(J Jᵀ), J = J_ee[rows, :n], revolute joints.
 
@@ -331,25 +360,10 @@ def _arm_gradient(J_ee, rows, n, anc):
         for j in range(n):
             J[r, j] = J_ee[rows[r], j]
     g = np.zeros(n)
-    if m > n:
+    X = np.zeros((m, n))
+    w = _manip_dual(J, X)
+    if w == 0.0:
         return 0.0, g
-    A = _aat(J)
-    L = np.zeros((m, m))
-    if not _cholesky(A, m, L):
-        return 0.0, g
-    w = 1.0
-    for i in range(m):
-        w *= L[i, i]
-    Li = np.empty((m, m))
-    _tri_inverse(L, m, Li)
-    Y = np.empty((m, n))
-    _lower_times(Li, m, J, Y)  # L⁻¹ J
-    X = np.zeros((m, n))  # (J Jᵀ)⁻¹ J = L⁻ᵀ Y
-    for q in range(m):
-        for i in range(q, m):
-            a = Li[i, q]
-            for j in range(n):
-                X[q, j] += a * Y[i, j]
     dcol = np.empty(6)
     for k in range(n):
         wk = J_ee[3:6, k]
@@ -402,25 +416,10 @@ def _measure_gradient(Jm, src, J_ee, rotcol, anc, use_basis, kappa, dkappa):
             G[r, j] = Jm[r, j]
         if use_basis:
             G[r, n] = Jm[r, n] + kappa * Jm[r, n + 1]
-    if m > dim:
+    X = np.zeros((m, dim))
+    w = _manip_dual(G, X)
+    if w == 0.0:
         return 0.0, g
-    A = _aat(G)
-    L = np.zeros((m, m))
-    if not _cholesky(A, m, L):
-        return 0.0, g
-    w = 1.0
-    for i in range(m):
-        w *= L[i, i]
-    Li = np.empty((m, m))
-    _tri_inverse(L, m, Li)
-    Y = np.empty((m, dim))
-    _lower_times(Li, m, G, Y)  # L⁻¹ G
-    X = np.zeros((m, dim))  # (G Gᵀ)⁻¹ G
-    for q in range(m):
-        for i in range(q, m):
-            a = Li[i, q]
-            for j in range(dim):
-                X[q, j] += a * Y[i, j]
     # Σ_c' X[:, c'] (D B)[:, c'] = Σ_c (X Bᵀ)[:, c] D[:, c]
     Xb = np.empty((m, nv))
     for r in range(m):
@@ -1172,11 +1171,3 @@ def track_eval(tk, tf, s):
         return x0 + sigma * math.cos(h0), y0 + sigma * math.sin(h0), h0, 0.0, 0.0
     h = h0 + sign * sigma / r
     return cx + sign * r * math.sin(h), cy - sign * r * math.cos(h), h, sign / r, 0.0
-
-
-@njit(cache=True)
-def track_eval_many(tk, tf, s, out):
-    """:func:`track_eval` at every arc length of ``s`` into ``out`` (len(s), 5)."""
-    for i in range(s.size):
-        x, y, h, kappa, dkappa = track_eval(tk, tf, s[i])
-        out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4] = x, y, h, kappa, dkappa

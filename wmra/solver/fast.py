@@ -364,7 +364,11 @@ class FastSolver:
             tgt = self._tgt
         else:
             self._read_tasks(targets=False)
-            tgt = targets
+            tgt = np.ascontiguousarray(targets, dtype=float)
+            if tgt.shape != self._tgt.shape:  # the kernel does not check bounds
+                raise InvalidValueError(
+                    f"targets need shape {self._tgt.shape} (pack_targets), got {tgt.shape}"
+                )
         dt_ = -1.0 if dt is None else float(dt)
         if self.track is not None:  # s, κ(s), dκ/ds(s) at the state, as B(s) reads them
             s = self.stack.basis.arclength(state)
@@ -502,13 +506,27 @@ class FastSolver:
         if self.chain is None:
             raise UnsupportedStackError("rollout needs kinematics='compiled'")
         self._read_tasks(targets=False)
-        if targets.ndim != 2 or targets.shape[1] != self._tgt.size:
+        if (targets.ndim != 2 or targets.shape[1] != self._tgt.size
+                or targets.dtype != np.float64 or not targets.flags.c_contiguous):  # fmt: skip
             raise InvalidValueError(
-                f"rollout targets need shape (N, {self._tgt.size}), got {targets.shape}"
+                f"rollout targets must be a C-contiguous float array of shape "
+                f"(N, {self._tgt.size}) (pack_targets), got {targets.dtype} {targets.shape}"
             )
+        # the kernel does not check bounds: every array's shape is checked here
         size = 3 if self.track is None else 7
-        if base.shape != (size,):
-            raise InvalidValueError(f"rollout base needs {size} values, got {base.shape}")
+        N, width = len(targets), self.rollout_layout()["manip_stack"].stop
+        for name, a, shape in (("arm", arm, (self.robot.n,)), ("base", base, (size,)),
+                               ("rows", rows, (N, width))):  # fmt: skip
+            if a.shape != shape or a.dtype != np.float64 or not a.flags.c_contiguous:
+                raise InvalidValueError(
+                    f"rollout {name} must be a C-contiguous float array of shape {shape}, "
+                    f"got {a.dtype} {a.shape}"
+                )
+        log_rows = np.asarray(log_rows, dtype=np.int64)
+        if log_rows.ndim != 1 or np.any((log_rows < 0) | (log_rows > 5)):
+            raise InvalidValueError(f"rollout log_rows are indices 0..5, got {log_rows}")
+        if not 1 <= k0 <= k1 <= N + 1:
+            raise InvalidValueError(f"rollout needs 1 <= k0 <= k1 <= {N + 1}, got {k0}, {k1}")
         tk, tf = self._no_track if self.track is None else (self.track.tk, self.track.tf)
         return int(
             K.run_kernel(
@@ -520,7 +538,7 @@ class FastSolver:
                 self._gff,
                 float(dt),
                 float(self.stack.tolerance),
-                np.asarray(log_rows, dtype=np.int64),
+                log_rows,
                 self._ip,
                 self._fp,
                 self._anc,
