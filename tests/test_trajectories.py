@@ -191,3 +191,15 @@ def test_vectorised_forms_equal_the_scalar_ones(s_track):
                                  angle=1.3)  # fmt: skip
     f = np.linspace(-0.1, 1.1, 40)
     np.testing.assert_allclose(profile.many(f), [profile.at(v) for v in f], atol=1e-14)
+
+
+def test_segment_path_sample_equals_point():
+    # 3-D arcs about tilted axes, lines between them, and parameters beyond both ends
+    path = SegmentPath(
+        [0.2, -0.1, 0.5],
+        [1.0, 0.0, 0.0],
+        [Line(0.3), Arc(0.25, math.pi / 2, axis=(0.0, 0.6, 0.8)), Line(0.2),
+         Arc(0.4, -math.pi / 3, axis=(1.0, 0.0, 0.0)), Line(0.1)],
+    )  # fmt: skip
+    u = np.concatenate([np.linspace(-0.1, path.length + 0.1, 301), path._starts])
+    np.testing.assert_allclose(path.sample(u), [path.point(v) for v in u], atol=1e-14)

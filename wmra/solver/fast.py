@@ -29,10 +29,12 @@ names what is not covered; use :func:`solve` for those.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import logging
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -62,6 +64,25 @@ KINEMATICS = ("compiled", "pinocchio")
 
 class UnsupportedStackError(WmraError):
     """A stack the fast path does not cover (the message says what); use ``solve``."""
+
+
+@functools.cache
+def _announce_compilation() -> None:
+    """Once per process: say so when numba has no cache of the kernels next to them yet,
+    since compiling them takes tens of seconds.
+    """
+    if not K.HAVE_NUMBA:
+        return
+    source = Path(K.__file__)
+    cache = source.parent / "__pycache__"
+    stamp = source.stat().st_mtime
+    fresh = [f for f in cache.glob(f"{source.stem}.run_kernel-*.nbi") if f.stat().st_mtime >= stamp]
+    if not fresh:
+        logger.info(
+            "numba compiles the fast path's kernels on this first use (about 40 s); they are "
+            "cached in %s afterwards",
+            cache,
+        )
 
 
 def task_target(
@@ -150,6 +171,7 @@ class FastSolver:
             raise InvalidValueError(
                 f"unknown kinematics {kinematics!r}; valid choices: {choices(KINEMATICS)}"
             )
+        _announce_compilation()
         self.robot = robot
         self.stack = stack
         self.kinematics = kinematics

@@ -173,6 +173,30 @@ class SegmentPath(Path):
         turn = math.copysign(sigma / seg.radius, seg.angle)
         return center + pin.exp3(axis * turn) @ (p0 - center)
 
+    def sample(self, u: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Positions (N, 3) [m] at the arc lengths u: :meth:`point` vectorised, the arcs
+        turned by Rodrigues' formula.
+        """
+        u = np.asarray(u, dtype=float)
+        if u.ndim != 1 or not np.all(np.isfinite(u)):
+            raise InvalidValueError("path parameters must be a finite 1-D sequence")
+        u = np.clip(u, 0.0, self._length)
+        k = np.maximum(0, np.searchsorted(self._starts, u, side="right") - 1)
+        out = np.empty((u.size, 3))
+        for j, (s0, p0, t0, seg, axis) in enumerate(self._pieces):
+            sel = k == j
+            sigma = u[sel] - s0
+            if axis is None:
+                out[sel] = p0 + sigma[:, None] * t0
+                continue
+            center = self._centers[j]
+            turn = np.copysign(sigma / seg.radius, seg.angle)[:, None]
+            v = p0 - center
+            # R(a, θ) v = v cos θ + (a × v) sin θ + a (a·v)(1 − cos θ)
+            out[sel] = (center + v * np.cos(turn) + np.cross(axis, v) * np.sin(turn)
+                        + axis * (axis @ v) * (1.0 - np.cos(turn)))  # fmt: skip
+        return out
+
     def derivative(self, u: float) -> np.ndarray:
         """Unit tangent at arc length u."""
         k, sigma = self._local(u)
