@@ -649,22 +649,19 @@ class FastSolver:
         tol = self.stack.tolerance
         levels = []
         for i, lv in enumerate(self.stack.active_levels):
-            e = res.errors[r[i] : r[i + 1]]
-            rdot, achieved = res.desired[r[i] : r[i + 1]], res.achieved[r[i] : r[i + 1]]
-            residual = float(np.linalg.norm(rdot - achieved))
+            rows = slice(r[i], r[i + 1])
             levels.append(
-                LevelReport(
-                    name=lv.name,
-                    units=tuple(u for task in lv.tasks for u in task.units),
-                    error=e,
-                    desired=rdot,
-                    achieved=achieved,
-                    error_after=None if dt is None else e - achieved * dt,
-                    damping=float(res.damping[i]),
-                    manipulability=float(res.manipulability[i]),
-                    rank=int(res.rank[i]),
-                    met=residual <= tol * (1.0 + float(np.linalg.norm(rdot))),
-                    scale=res.scale if i == 0 else float(res.term_scale[i]),
+                LevelReport.of(
+                    lv,
+                    res.errors[rows],
+                    res.desired[rows],
+                    res.achieved[rows],
+                    dt=dt,
+                    tolerance=tol,
+                    damping=res.damping[i],
+                    manipulability=res.manipulability[i],
+                    rank=res.rank[i],
+                    scale=res.scale if i == 0 else res.term_scale[i],
                 )
             )
         uses_obj = self.stack.uses_objective

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -39,6 +40,40 @@ class LevelReport:
     rank: int
     met: bool
     scale: float = 1.0
+
+    @classmethod
+    def of(
+        cls,
+        level: Any,
+        error: np.ndarray,
+        desired: np.ndarray,
+        achieved: np.ndarray,
+        *,
+        dt: float | None,
+        tolerance: float,
+        damping: float,
+        manipulability: float,
+        rank: int,
+        scale: float,
+    ) -> LevelReport:
+        """The report of ``level`` (a :class:`~wmra.solver.stack.Level`): its units from
+        its tasks, the predicted error after a step of ``dt`` [s], and met as
+        ‖ṙ − J q̇‖ ≤ tolerance (1 + ‖ṙ‖).
+        """
+        residual = float(np.linalg.norm(desired - achieved))
+        return cls(
+            name=level.name,
+            units=tuple(u for task in level.tasks for u in task.units),
+            error=error,
+            desired=desired,
+            achieved=achieved,
+            error_after=None if dt is None else error - achieved * dt,
+            damping=float(damping),
+            manipulability=float(manipulability),
+            rank=int(rank),
+            met=residual <= tolerance * (1.0 + float(np.linalg.norm(desired))),
+            scale=float(scale),
+        )
 
     @property
     def residual(self) -> float:

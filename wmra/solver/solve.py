@@ -366,20 +366,17 @@ def solve(
     for i, (level, e, J, rdot, (k, w, rank)) in enumerate(
         zip(levels, errors, Js, rdots, info, strict=True)
     ):
-        achieved = J @ qdot_s
-        residual = float(np.linalg.norm(rdot - achieved))
         reports.append(
-            LevelReport(
-                name=level.name,
-                units=tuple(u_ for t in level.tasks for u_ in t.units),
-                error=e,
-                desired=rdot,
-                achieved=achieved,
-                error_after=None if dt is None else e - achieved * dt,
+            LevelReport.of(
+                level,
+                e,
+                rdot,
+                J @ qdot_s,
+                dt=dt,
+                tolerance=tol,
                 damping=k,
                 manipulability=w,
                 rank=rank,
-                met=residual <= tol * (1.0 + float(np.linalg.norm(rdot))),
                 scale=scale if i == 0 else term_scale[i],
             )
         )
