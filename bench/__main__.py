@@ -16,6 +16,13 @@ versions under ``"meta"`` when written with ``--json``). The step names are thos
 ``wmra-spherical`` run by both paths (step ``scenario``: ``run()`` in total, robot
 loaded beforehand; ``scenario_loop``: the run loop alone, its min; µs); ``--icp`` adds the
 odometry's registration of one 640×480 frame (step ``icp_frame``).
+
+A contender that cannot be loaded does not stop the run: one line on stderr says what is
+missing and how to get it (pink: ``pip install 'wmra[bench]'``; placo: why its venv could
+not be created; the ICP row: the ``odometry`` extra), and its rows come out as
+``n/a (missing: …)`` in the table and with ``min_us``/``median_us`` null and a ``missing``
+field in the JSON (the full lines are under ``"meta"``/``"missing"``). The exit code is 0
+when wmra's own rows ran.
 """
 
 from __future__ import annotations
@@ -31,10 +38,11 @@ from pathlib import Path
 import pinocchio as pin
 
 import wmra
+from wmra.solver._kernels import HAVE_NUMBA
 
 from ._io import write_json
 from .chains import chain_robot
-from .contenders import STEPS, pink_step, time_call, wmra_steps
+from .contenders import STEPS, MissingContenderError, pink_step, require_pink, time_call, wmra_steps
 
 ROBOTS = ("pmm", "wmra", "tiago", "chains")
 CHAIN_NV = (5, 10, 15, 20, 25, 30)
@@ -81,19 +89,36 @@ def _row(library: str, robot: wmra.MobileManipulator, step: str, t: tuple[float,
     }
 
 
+def _missing_row(library: str, robot: str, nv: int, step: str, why: MissingContenderError) -> dict:
+    """The row of a contender that could not run: no times, ``missing``: what it lacks."""
+    return {"library": library, "robot": robot, "nv": nv, "step": step,
+            "min_us": None, "median_us": None, "missing": why.missing}  # fmt: skip
+
+
+def _report(why: MissingContenderError, missing: dict[str, str]) -> None:
+    """Say once, in one line on stderr, what a contender misses; keep it for the JSON."""
+    if why.contender not in missing:
+        missing[why.contender] = str(why)
+        sys.stderr.write(f"{why}\n")
+
+
 def table(rows: list[dict]) -> str:
-    """Rows as a text table: one line per (robot, step), with the ratio to the floor."""
-    floor = {r["robot"]: r["min_us"] for r in rows if r["step"] == "floor"}
+    """Rows as a text table: one line per (robot, step), with the ratio to the floor.
+
+    A row that could not run (``min_us`` None) reads ``n/a (missing: <what it lacks>)``.
+    """
+    floor = {r["robot"]: r["min_us"] for r in rows if r["step"] == "floor" and r["min_us"]}
     lines = [
         f"{'robot':<9} {'nv':>3}  {'library':<26} {'step':<24} {'min µs':>10} "
         f"{'median µs':>10} {'÷floor':>7}"
     ]
     for r in rows:
+        head = f"{r['robot']:<9} {r['nv']:>3}  {r['library']:<26} {r['step']:<24} "
+        if r["min_us"] is None:
+            lines.append(f"{head}n/a (missing: {r.get('missing', 'unknown')})")
+            continue
         ratio = r["min_us"] / floor[r["robot"]] if r["robot"] in floor else float("nan")
-        lines.append(
-            f"{r['robot']:<9} {r['nv']:>3}  {r['library']:<26} {r['step']:<24} "
-            f"{r['min_us']:>10.1f} {r['median_us']:>10.1f} {ratio:>7.1f}"
-        )
+        lines.append(f"{head}{r['min_us']:>10.1f} {r['median_us']:>10.1f} {ratio:>7.1f}")
     return "\n".join(lines) + "\n"
 
 
@@ -114,6 +139,19 @@ def main(argv: list[str] | None = None) -> int:
     if bad or args.blocks < 1 or args.per_block < 1:
         parser.error(f"robots from {', '.join(ROBOTS)}; blocks and per-block >= 1")
     rows: list[dict] = []
+    missing: dict[str, str] = {}  # contender -> the one line that said what it misses
+    if not HAVE_NUMBA:
+        sys.stderr.write(
+            "wmra: numba is not installed, so the fast path runs as plain Python and its rows "
+            "are not comparable — pip install 'wmra[bench]'\n"
+        )
+    pink_missing = None
+    if not args.no_pink:
+        try:
+            require_pink()
+        except MissingContenderError as why:
+            pink_missing = why
+            _report(why, missing)
     with tempfile.TemporaryDirectory(prefix="wmra-bench-") as tmp:
         robots = _robots(names, Path(tmp))
         for robot in robots:
@@ -135,17 +173,25 @@ def main(argv: list[str] | None = None) -> int:
                     rows.append(_row("wmra-pinocchio-kinematics", robot, step, t))
                 t = time_call(reference[step], args.blocks, max(1, per_block // 2))
                 rows.append(_row("wmra-reference", robot, step, t))
-            if not args.no_pink:
+            if pink_missing is not None:
+                why = pink_missing
+                rows.append(_missing_row("pink", robot.name, robot.nv, "pink_solve_ik", why))
+            elif not args.no_pink:
                 t = time_call(pink_step(robot), args.blocks, max(1, args.per_block // 2))
                 rows.append(_row("pink", robot, "pink_solve_ik", t))
             sys.stderr.write(f"{robot.name}: done\n")
-        placo_pin = None
+        placo_pin = placo_version = None
         if not args.no_placo:
-            from .placo_env import placo_rows
+            from .placo_env import PLACO_VERSION, placo_rows
 
-            placo_pin, placo = placo_rows(
-                [(r, LOCKED.get(r.name, {})) for r in robots], args.blocks, args.per_block
-            )
+            try:
+                placo_pin, placo = placo_rows(
+                    [(r, LOCKED.get(r.name, {})) for r in robots], args.blocks, args.per_block
+                )
+                placo_version = PLACO_VERSION
+            except MissingContenderError as why:
+                _report(why, missing)
+                placo = [_missing_row("placo", r.name, r.nv, "placo_solve", why) for r in robots]
             rows += placo
     if args.scenarios:
         from .scenarios import measure
@@ -158,7 +204,11 @@ def main(argv: list[str] | None = None) -> int:
             rows.append({**common, "step": "scenario_loop", "min_us": 1e6 * s["min_loop_s"],
                          "median_us": 1e6 * s["min_loop_s"]})  # fmt: skip
     if args.icp:
-        rows.append(_icp_row(args.blocks))
+        try:
+            rows.append(_icp_row(args.blocks))
+        except MissingContenderError as why:
+            _report(why, missing)
+            rows.append(_missing_row("wmra", "kinect-640x480", 0, "icp_frame", why))
     order = {n: i for i, n in enumerate([r.name for r in robots])}
     rows.sort(key=lambda r: (order.get(r["robot"], 99), r["library"] != "pinocchio"))
     sys.stderr.write(table(rows))
@@ -168,11 +218,14 @@ def main(argv: list[str] | None = None) -> int:
         "wmra": wmra.__version__,
         "pinocchio": pin.__version__,
         "pink": _version("pin-pink"),
+        "qpsolvers": _version("qpsolvers"),
         "quadprog": _version("quadprog"),
-        "placo": None if args.no_placo else "0.10.2",
+        "placo": placo_version,
         "placo_pinocchio": placo_pin,
+        "numba": _version("numba"),
         "blocks": args.blocks,
         "per_block": args.per_block,
+        "missing": missing,
     }
     write_json(args.json, {"meta": meta, "rows": rows} if args.json != "-" else rows)
     return 0
@@ -183,6 +236,12 @@ def _icp_row(blocks: int) -> dict:
 
     import numpy as np
 
+    try:
+        import open3d  # noqa: F401  (wmra.odometry imports it on first use)
+    except (ImportError, OSError) as exc:  # OSError: Open3D's libusb-1.0 is missing
+        raise MissingContenderError(
+            "icp", f"open3d does not import ({exc})", "pip install 'wmra[odometry]'"
+        ) from exc
     from wmra.odometry import DepthCamera, FrameRegistration, build_room, se2
 
     camera = DepthCamera(build_room())

@@ -37,10 +37,36 @@ from wmra.solver import Level, SRDamping, Stack, solve
 from wmra.solver.fast import FastSolver
 from wmra.tasks import EndEffectorTask, ManipulabilityObjective, SphericalTask
 
-__all__ = ["STEPS", "pink_step", "time_call", "wmra_steps"]
+__all__ = [
+    "BENCH_EXTRA",
+    "STEPS",
+    "MissingContenderError",
+    "pink_step",
+    "require_pink",
+    "time_call",
+    "wmra_steps",
+]
 
 STEPS = ("floor", "ln", "sr", "priority2", "priority2_gpm_fd", "priority2_gpm_analytic")
 DT = 0.05  # [s]
+#: How to get the contenders that install with wmra (see pyproject.toml's ``bench`` extra).
+BENCH_EXTRA = "pip install 'wmra[bench]'"
+
+
+class MissingContenderError(Exception):
+    """A contender that cannot run here. ``str()`` is one line: the contender, what is
+    missing and the fix (``"pink: not installed (no module pink) — pip install 'wmra[bench]'"``).
+
+    ``missing`` is the short form for its rows' ``missing`` field and the table's
+    ``n/a (missing: …)`` (default: the fix).
+    """
+
+    def __init__(
+        self, contender: str, reason: str, fix: str = BENCH_EXTRA, missing: str | None = None
+    ) -> None:
+        self.contender, self.reason, self.fix = contender, " ".join(reason.split()), fix
+        self.missing = fix if missing is None else missing
+        super().__init__(f"{contender}: {self.reason} — {fix}")
 
 
 def time_call(step: Callable[[], object], blocks: int, per_block: int) -> tuple[float, float]:
@@ -140,8 +166,24 @@ def _floor(robot: wmra.MobileManipulator, state: wmra.State) -> Callable[[], obj
     return step
 
 
+def require_pink(solver: str = "quadprog") -> None:
+    """Raise :class:`MissingContenderError` unless pink and its QP ``solver`` import."""
+    try:
+        import pink  # noqa: F401
+        import qpsolvers
+    except ImportError as exc:
+        raise MissingContenderError("pink", f"not installed (no module {exc.name or exc})") from exc
+    if solver not in qpsolvers.available_solvers:
+        raise MissingContenderError("pink", f"its QP solver {solver} is not installed")
+
+
 def pink_step(robot: wmra.MobileManipulator, solver: str = "quadprog") -> Callable[[], object]:
-    """pink's ``solve_ik`` (FrameTask + PostureTask, default limits) on ``robot``."""
+    """pink's ``solve_ik`` (FrameTask + PostureTask, default limits) on ``robot``.
+
+    Raises:
+        MissingContenderError: pink or its QP solver is not installed (extra ``bench``).
+    """
+    require_pink(solver)
     import pink
     from pink.tasks import FrameTask, PostureTask
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import wmra
-from wmra.cli import main
+from wmra.cli import _TIME_SCALE, _attach_negative_values, _build_parser, _Number, main
 
 
 def run(capsys, *argv):
@@ -116,14 +116,29 @@ def test_run_json_log_plot(capsys, tmp_path):
         (["run", "pmm-track", "--variant", "fast"], "has no variant 'fast'; valid choices:"),
         (["run", "pmm-track", "--log", "x.txt"], "unknown format; valid choices: '.npz', '.csv'"),
         (["run", "pmm-track", "--plot", "x.jpg"], "use a .png name"),
-        (["odometry", "square", "--loops", "0"], "--loops must be >= 1, got 0"),
+        (["odometry", "square", "--loops", "0"], "argument --loops: must be an integer in [1, 40]"),
         (["odometry", "square", "--plot", "x.jpg"], "use a .png name"),
         (["odometry", "square", "--mode", "fast"], "invalid choice: 'fast'"),
         (["odometry", "obstacle", "--plot", "x.svg"], "use a .png name"),
         (["hw", "run", "pmm-track", "--emulate"], "drives the WMRA-II; scenario 'pmm-track'"),
         (["hw", "run", "wmra-track"], "needs --arm HOST:PORT and --wheels HOST:PORT"),
-        (["hw", "run", "wmra-track", "--arm", "box", "--wheels", "b:1"], "--arm must be HOST:PORT"),
+        (
+            ["hw", "run", "wmra-track", "--arm", "box", "--wheels", "b:1"],
+            "--arm: must be HOST:PORT",
+        ),
         (["hw", "run", "wmra-trak", "--emulate"], "unknown scenario 'wmra-trak'"),
+        (
+            ["hw", "run", "wmra-track", "--emulate", "--time-scale", "10"],
+            "--time-scale paces a wall-clock emulated run: add --emulate --real-time",
+        ),
+        (
+            ["hw", "run", "wmra-track", "--arm", "a:1", "--wheels", "b:1", "--real-time"],
+            "--real-time is for --emulate",
+        ),
+        (
+            ["hw", "run", "wmra-track", "--emulate", "--arm", "a:1"],
+            "--arm and --wheels, or --emulate, not both",
+        ),
     ],
 )
 def test_run_bad_input_exit_2(capsys, argv, needle):
@@ -170,20 +185,22 @@ def test_hw_run_emulated_json_log_and_transcripts(capsys, tmp_path):
 
     log = tmp_path / "hw.npz"
     code, out, _ = run(
-        capsys, "hw", "run", "wmra-spherical", "--emulate", "--time-scale", "10", "--quiet",
-        "--json", "-", "--log", str(log),
+        capsys, "hw", "run", "wmra-spherical", "--emulate", "--quiet", "--json", "-",
+        "--log", str(log),
     )  # fmt: skip
     assert code == 0
     doc = json.loads(out)
-    assert 0 <= doc["overruns"] < 60  # periods that overran their 5 ms
-    # the command's wiring; the tracking precision under emulation is test_hw's claim
-    # (3.4-6 mm unloaded; 12 mm seen once on a busy machine)
-    assert doc["sim_vs_hw_ee_max_m"] < 0.03 and doc["sim_vs_hw_platform_max_m"] < 0.1
+    # lock-step virtual time: no overruns, and the same result on any machine under any
+    # load (measured: 2.47 mm / 20.5 mm from the pure simulation, as in test_hw)
+    assert doc["clock"] == "lock-step" and doc["overruns"] == 0 and doc["time_scale"] == 1.0
+    assert doc["sim_vs_hw_ee_max_m"] < 0.003 and doc["sim_vs_hw_platform_max_m"] < 0.025
     assert doc["faults"] == [] and doc["commands_sent"] > 4800 and doc["steps"] == 1200
     assert RunLog.load(log).complete
     arm = (tmp_path / "hw-arm.tsv").read_text().splitlines()
     assert any(line.split("\t")[1].startswith("JG ") for line in arm[1:])
     assert any(line.split("\t")[1] == "TP ABCDEFG" for line in arm[1:])
+    # the transcript's times are the virtual clock's: the last read at 60 s of the run
+    assert float(arm[-2].split("\t")[0]) == pytest.approx(60.0, abs=1e-9)
     assert arm[-1].split("\t")[1] == "ST"  # stopped at the end
 
 
@@ -194,8 +211,8 @@ def test_hw_run_emulated_json_log_and_transcripts(capsys, tmp_path):
         (["view", "pmm-track", "--log", "x.npz"], "exactly one"),
         (["view", "nope"], "unknown scenario 'nope'; valid choices:"),
         (["view", "pmm-track", "--screenshot", "a.jpg"], "--screenshot 'a.jpg'"),
-        (["view", "pmm-track", "--size", "10x10"], "expected WxH"),
-        (["view", "pmm-track", "--fps", "0"], "--fps must be > 0"),
+        (["view", "pmm-track", "--size", "10x10"], "--size: must be WxH"),
+        (["view", "pmm-track", "--fps", "0"], "--fps: must be a finite number > 0"),
         (["view", "--log", "missing.npz"], "does not exist"),
     ],
 )
@@ -205,3 +222,197 @@ def test_view_rejects_bad_input(capsys, argv, needle):
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert needle in err and err.count("\n") == 1
+
+
+# -- numbers on the command line (issue 14, items 3 and 4) ----------------------------------
+
+
+@pytest.fixture
+def no_heavy_command(monkeypatch):
+    """Commands that run an experiment or serve forever fail the test if they are reached."""
+
+    def reached(args):
+        pytest.fail(f"the command ran: {args}")
+
+    for name in ("_cmd_odometry_square", "_cmd_odometry_obstacle", "_cmd_hw_run",
+                 "_cmd_hw_emulator", "_cmd_view"):  # fmt: skip
+        monkeypatch.setattr(f"wmra.cli.{name}", reached)
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        # odometry square: SquareConfig, the room, the camera, the 100000-frame guard
+        (["odometry", "square", "--loops", "-1"], "--loops: must be an integer in [1, 40], got"),
+        (["odometry", "square", "--loops", "41"], "--loops: must be an integer in [1, 40], got"),
+        (["odometry", "square", "--loops", "1.5"], "--loops: must be an integer in [1, 40]"),
+        (["odometry", "square", "--side", "0"], "--side: must be a finite number in (0, 2.2] [m]"),
+        (["odometry", "square", "--side", "-2"], "--side: must be a finite number in (0, 2.2] [m]"),
+        (["odometry", "square", "--side", "3"], "--side: must be a finite number in (0, 2.2] [m]"),
+        (["odometry", "square", "--side", "nan"], "--side: must be a finite number in (0, 2.2]"),
+        (["odometry", "square", "--rate", "0"], "--rate: must be a finite number in [2, 30] [Hz]"),
+        (["odometry", "square", "--rate", "-5"], "--rate: must be a finite number in [2, 30] [Hz]"),
+        (["odometry", "square", "--rate", "1.5"], "--rate: must be a finite number in [2, 30]"),
+        (["odometry", "square", "--rate", "60"], "--rate: must be a finite number in [2, 30]"),
+        (["odometry", "square", "--rate", "nan"], "--rate: must be a finite number in [2, 30] "
+                                                  "[Hz], got 'nan'"),
+        (["odometry", "square", "--rate", "inf"], "--rate: must be a finite number in [2, 30]"),
+        (["odometry", "square", "--resolution", "0"], "--resolution: must be a finite number in "
+                                                      "[0.25, 1], got '0'"),
+        (["odometry", "square", "--resolution", "0.2"], "--resolution: must be a finite number in"),
+        (["odometry", "square", "--resolution", "1.5"], "--resolution: must be a finite number in"),
+        (["odometry", "square", "--resolution", "-0.5"], "--resolution: must be a finite number"),
+        (["odometry", "square", "--seed", "-1"], "--seed: must be an integer >= 0, got '-1'"),
+        (["odometry", "square", "--seed", "x"], "--seed: must be an integer >= 0, got 'x'"),
+        (["odometry", "obstacle", "--rate", "-inf"], "--rate: must be a finite number in [2, 30]"),
+        (["odometry", "obstacle", "--resolution", "2"], "--resolution: must be a finite number in "
+                                                        "[0.25, 1]"),
+        (["odometry", "obstacle", "--seed", "-3"], "--seed: must be an integer >= 0, got '-3'"),
+        # hw: axes and ports (wmra.hw.emulator), the time scale (Galil's JG range)
+        (["hw", "emulator", "--axes", "0"], "--axes: must be an integer in [1, 8], got '0'"),
+        (["hw", "emulator", "--axes", "9"], "--axes: must be an integer in [1, 8], got '9'"),
+        (["hw", "emulator", "--axes", "-1"], "--axes: must be an integer in [1, 8], got '-1'"),
+        (["hw", "emulator", "--port", "-1"], "--port: must be an integer in [0, 65535] (0: any "
+                                             "free port), got '-1'"),
+        (["hw", "emulator", "--port", "65536"], "--port: must be an integer in [0, 65535]"),
+        (["hw", "run", "wmra-spherical", "--emulate", "--time-scale", "-3"],
+         "--time-scale: must be a finite number in (0, 350], got '-3'"),
+        (["hw", "run", "wmra-spherical", "--emulate", "--time-scale", "0"],
+         "--time-scale: must be a finite number in (0, 350], got '0'"),
+        (["hw", "run", "wmra-spherical", "--emulate", "--time-scale", "nan"],
+         "--time-scale: must be a finite number in (0, 350], got 'nan'"),
+        (["hw", "run", "wmra-spherical", "--emulate", "--time-scale", "-inf"],
+         "--time-scale: must be a finite number in (0, 350], got '-inf'"),
+        (["hw", "run", "wmra-spherical", "--emulate", "--time-scale", "1000"],
+         "--time-scale: must be a finite number in (0, 350], got '1000'"),
+        (["hw", "run", "wmra-spherical", "--emulate", "--time", "-1e3"],  # abbreviated
+         "--time-scale: must be a finite number in (0, 350], got '-1e3'"),
+        (["hw", "run", "wmra-spherical", "--arm", "h:0", "--wheels", "h:23"],
+         "--arm: must be HOST:PORT with a port in [1, 65535], got 'h:0'"),
+        (["hw", "run", "wmra-spherical", "--arm", "h:23", "--wheels", "h:65536"],
+         "--wheels: must be HOST:PORT with a port in [1, 65535], got 'h:65536'"),
+        (["hw", "run", "wmra-spherical", "--arm", "h:23", "--wheels", "h:-1"],
+         "--wheels: must be HOST:PORT with a port in [1, 65535], got 'h:-1'"),
+        # view: wmra.viz (frame rate, serving time, headless Chromium's viewport)
+        (["view", "pmm-track", "--fps", "-1"], "--fps: must be a finite number > 0 [1/s], got"),
+        (["view", "pmm-track", "--fps", "inf"], "--fps: must be a finite number > 0 [1/s]"),
+        (["view", "pmm-track", "--fps", "nan"], "--fps: must be a finite number > 0 [1/s]"),
+        (["view", "pmm-track", "--duration", "0"], "--duration: must be a finite number > 0 [s]"),
+        (["view", "pmm-track", "--duration", "-2"], "--duration: must be a finite number > 0 [s]"),
+        (["view", "pmm-track", "--duration", "inf"], "--duration: must be a finite number > 0"),
+        (["view", "pmm-track", "--size", "-800x600"], "--size: must be WxH with W and H in "
+                                                      "[16, 8192] [px], got '-800x600'"),
+        (["view", "pmm-track", "--size", "9000x600"], "--size: must be WxH with W and H in "
+                                                      "[16, 8192] [px]"),
+        # fk: the lists (degrees and metres) must be finite
+        (["fk", "pmm", "--base", "-inf,0,0"], "--base must be finite numbers, got '-inf,0,0'"),
+        (["fk", "pmm", "--arm", "-nan,0,0"], "--arm must be finite numbers, got '-nan,0,0'"),
+    ],
+)  # fmt: skip
+def test_numeric_option_out_of_range_one_line_exit_2(capsys, no_heavy_command, argv, needle):
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith("wmra") and ": error: " in err
+    assert needle in err  # names the option and its valid range
+
+
+@pytest.mark.parametrize(
+    ("argv", "arm_deg", "base"),
+    [
+        (["wmra", "--arm", "-45,90,90,90,0,0,90", "--base", "-1.2,2,-30"],
+         [-45, 90, 90, 90, 0, 0, 90], [-1.2, 2, -30]),
+        (["pmm", "--base", "-0.5,-0.5,-35"], None, [-0.5, -0.5, -35]),
+        (["pmm", "--arm", "-.5,-1e1,100", "--base", "-0,-0.25,-1e-3"], [-0.5, -10, 100],
+         [0, -0.25, -1e-3]),
+        (["pmm", "--arm=-30,60,100", "--base=-1,-2,-3"], [-30, 60, 100], [-1, -2, -3]),
+    ],
+)  # fmt: skip
+def test_fk_lists_take_a_leading_minus(capsys, argv, arm_deg, base):
+    code, out, err = run(capsys, "fk", *argv, "--json")
+    assert code == 0, err
+    doc = json.loads(out)
+    if arm_deg is not None:
+        np.testing.assert_allclose(doc["arm"], np.deg2rad(arm_deg), atol=1e-12)
+    p = doc["platform"]
+    assert (p["x"], p["y"]) == pytest.approx(base[:2])
+    assert p["phi"] == pytest.approx(np.radians(base[2]))
+
+
+def _numeric_options() -> list[tuple[list[str], str]]:
+    """(command words, option) for every option of every command with a numeric type."""
+    found = []
+
+    def walk(parser, words):
+        for option, action in sorted(parser.value_options.items()):
+            if option.startswith("--") and isinstance(action.type, _Number):
+                found.append((words, option))
+        for name, sub in parser.commands.items():
+            walk(sub, [*words, name])
+
+    walk(_build_parser(), [])
+    return found
+
+
+NUMERIC_OPTIONS = _numeric_options()
+
+
+def test_every_numeric_option_is_found():
+    assert {(" ".join(w), o) for w, o in NUMERIC_OPTIONS} == {
+        ("odometry square", "--loops"), ("odometry square", "--side"),
+        ("odometry square", "--rate"), ("odometry square", "--resolution"),
+        ("odometry square", "--seed"), ("odometry obstacle", "--rate"),
+        ("odometry obstacle", "--resolution"), ("odometry obstacle", "--seed"),
+        ("hw emulator", "--axes"), ("hw emulator", "--port"), ("hw run", "--time-scale"),
+        ("view", "--fps"), ("view", "--duration"),
+    }  # fmt: skip
+
+
+@pytest.mark.parametrize("value", ["-1", "-2.5", "-.5", "-1e3", "-inf", "-nan"])
+@pytest.mark.parametrize(("words", "option"), NUMERIC_OPTIONS, ids=lambda x: str(x))
+def test_negative_number_reaches_the_range_check(capsys, words, option, value):
+    # every numeric option is positive: a negative value must get the range message, not
+    # argparse's 'expected one argument' (the parser only: no command runs)
+    parser = _build_parser()
+    with pytest.raises(SystemExit) as info:
+        parser.parse_args(_attach_negative_values(parser, [*words, option, value]))
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert f"argument {option}: must be " in err and f"got {value!r}" in err, err
+    assert "expected one argument" not in err
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["fk", "wmra", "--base", "-1,2,3"], ["fk", "wmra", "--base=-1,2,3"]),
+        (["fk", "wmra", "--base=-1,2,3"], ["fk", "wmra", "--base=-1,2,3"]),
+        (["fk", "wmra", "--arm", "-.5,1"], ["fk", "wmra", "--arm=-.5,1"]),
+        (["hw", "run", "x", "--time", "-3"], ["hw", "run", "x", "--time=-3"]),  # abbreviated
+        (["hw", "run", "x", "--arm", "-1"], ["hw", "run", "x", "--arm=-1"]),
+        (["odometry", "square", "--json", "-"], ["odometry", "square", "--json", "-"]),
+        (["odometry", "square", "--json", "--quiet"], ["odometry", "square", "--json", "--quiet"]),
+        (["odometry", "square", "--rate", "-inf"], ["odometry", "square", "--rate=-inf"]),
+        (["odometry", "--rate", "-1"], ["odometry", "--rate", "-1"]),  # not an option there
+        (["view", "x", "--play", "-1"], ["view", "x", "--play", "-1"]),  # takes no value
+        (["run", "--variant", "fk", "--json", "-1.json"], ["run", "--variant", "fk",
+                                                           "--json=-1.json"]),
+        (["fk", "--", "--base", "-1"], ["fk", "--", "--base", "-1"]),
+    ],
+)  # fmt: skip
+def test_attach_negative_values(argv, expected):
+    assert _attach_negative_values(_build_parser(), argv) == expected
+
+
+def test_time_scale_bound_keeps_jog_speeds_in_galil_range():
+    # at the supervisor's caps, every jog speed times the time scale fits Galil's JG range
+    from wmra.hw import Wmra2Mapping
+    from wmra.hw.galil import LIMITS
+
+    robot, mapping = wmra.load_robot("wmra"), Wmra2Mapping()
+    caps = [*robot.velocity_limit, robot.drive.max_wheel_speed, robot.drive.max_wheel_speed]
+    axes = [*mapping.arm, *mapping.wheels]
+    fastest = max(cap * a.counts_per_rad for cap, a in zip(caps, axes, strict=True))
+    assert _TIME_SCALE.hi * fastest <= LIMITS["JG"][1]

@@ -1,4 +1,10 @@
-"""The Galil client against the emulator: framing, errors, timeouts, the jog hazard."""
+"""The Galil client against the emulator: framing, errors, timeouts, the jog hazard.
+
+The emulators run on a :class:`VirtualClock` with in-process links (lock-step time):
+every timing claim is made on that clock, so no test depends on the machine's speed or
+load. A few tests go over real TCP on the wall clock, for what only sockets show
+(segments, a fresh socket for the emergency stop); they assert no upper bound on time.
+"""
 
 from __future__ import annotations
 
@@ -7,23 +13,53 @@ import time
 import pytest
 
 from wmra.errors import InvalidValueError
-from wmra.hw import GalilClient, GalilCommandError, GalilEmulator, LinkBrokenError
+from wmra.hw import (
+    GalilClient,
+    GalilCommandError,
+    GalilEmulator,
+    LinkBrokenError,
+    VirtualClock,
+)
 
 
 @pytest.fixture
-def emu():
-    with GalilEmulator(axes=8, lag=0.005) as e:
-        yield e
+def clock():
+    return VirtualClock()
+
+
+@pytest.fixture
+def emu(clock):
+    e = GalilEmulator(axes=8, lag=0.005, clock=clock)
+    yield e
+    e.close()
 
 
 @pytest.fixture
 def client(emu):
-    c = GalilClient(emu.host, emu.port, timeout=0.3)
+    c = GalilClient.in_process(emu, timeout=0.3)
     yield c
     c.close()
 
 
-def _wait_until(predicate, timeout=1.0):
+@pytest.fixture
+def tcp():
+    """An emulator serving TCP on the wall clock, and a client on a socket."""
+    with GalilEmulator(axes=8, lag=0.005) as e:
+        c = GalilClient(e.host, e.port, timeout=0.3)
+        yield e, c
+        c.close()
+
+
+@pytest.fixture(params=["in-process", "tcp"])
+def linked(request, emu, client):
+    """(emulator, client) over either link: the protocol is the same on both."""
+    if request.param == "in-process":
+        return emu, client
+    return request.getfixturevalue("tcp")
+
+
+def _wait_until(predicate, timeout=10.0):
+    """Wall-clock wait for a TCP test: generous, it only fails if the event never comes."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if predicate():
@@ -32,11 +68,53 @@ def _wait_until(predicate, timeout=1.0):
     return predicate()
 
 
-def test_framing_plain_data_compound_and_split(emu, client):
+# -- clocks --------------------------------------------------------------------------------
+def test_virtual_clock_runs_timers_in_order_at_their_due_times():
+    clock = VirtualClock(start=1.0)
+    seen = []
+    a = clock.every(0.3, lambda: seen.append(("a", round(clock.now(), 9))), "a")
+    clock.every(0.5, lambda: seen.append(("b", round(clock.now(), 9))), "b")
+    clock.sleep(0.2)
+    assert seen == [] and clock.now() == pytest.approx(1.2)
+    clock.advance(0.8)
+    assert seen == [("a", 1.3), ("b", 1.5), ("a", 1.6), ("a", 1.9), ("b", 2.0)]
+    a.cancel()
+    clock.advance(0.6)
+    assert seen[5:] == [("b", 2.5)]
+    with pytest.raises(InvalidValueError, match="finite time >= 0"):
+        clock.advance(-1.0)
+    with pytest.raises(InvalidValueError, match="interval"):
+        clock.every(0.0, lambda: None, "z")
+
+
+def test_a_callback_that_sleeps_moves_the_clock_on():
+    clock = VirtualClock()
+    times = []
+
+    def slow():
+        times.append(clock.now())
+        clock.sleep(0.25)  # e.g. a client waiting out its timeout inside the watchdog
+
+    others = []
+    clock.every(0.1, slow, "slow")
+    clock.every(0.15, lambda: others.append(clock.now()), "other")
+    clock.advance(0.3)
+    # fired at 0.1, slept to 0.35: its own ticks at 0.2 and 0.3 were skipped, the other
+    # timer's at 0.15 and 0.3 ran during that sleep
+    assert times == [pytest.approx(0.1)] and clock.now() == pytest.approx(0.35)
+    assert others == [pytest.approx(0.15), pytest.approx(0.3)]
+    clock.advance(0.1)
+    assert times == [pytest.approx(0.1), pytest.approx(0.4)]
+    assert clock.now() == pytest.approx(0.65)
+
+
+# -- the client ----------------------------------------------------------------------------
+def test_framing_plain_data_compound_and_split(linked):
+    emu, client = linked
     assert client.command("WH") == ["IHA"]  # data, then CR LF and ':'
     assert client.command("SH A") == [""]  # just ':'
     assert client.command("DP 100,-5;TP AB") == ["", "100, -5"]  # one ':' per part
-    emu.faults.split = True  # every byte in its own TCP segment
+    emu.faults.split = True  # every byte on its own (one TCP segment, one recv)
     assert client.tell_position("AB") == {"A": 100, "B": -5}
     emu.faults.split = False
     emu.faults.unsolicited = True  # high-bit bytes (CW1) before the reply are dropped
@@ -44,7 +122,8 @@ def test_framing_plain_data_compound_and_split(emu, client):
     assert emu.log[-1] == "TP A"
 
 
-def test_rejected_command_carries_tc1_text(emu, client):
+def test_rejected_command_carries_tc1_text(linked):
+    emu, client = linked
     with pytest.raises(GalilCommandError, match="TC 1: Unrecognized command") as info:
         client.command("bg A")  # case-sensitive
     assert info.value.code == 1 and info.value.command == "bg A"
@@ -76,27 +155,61 @@ def test_range_and_line_checks_send_nothing(emu, client):
     assert client.commands_sent == sent and emu.log == []
 
 
-def test_timeout_breaks_the_link_and_the_stop_goes_on_a_fresh_socket(emu, client):
+def test_timeout_breaks_the_link_and_the_stop_goes_on_a_fresh_link(emu, client, clock):
     client.jog({"A": 5000})
     client.begin("A")
-    assert _wait_until(lambda: emu.speeds()["A"] > 4900)
+    clock.advance(0.1)  # 20 ms ramp at the default AC, then the 5 ms lag
+    assert emu.speeds()["A"] == pytest.approx(5000, abs=1)
     emu.faults.frozen = True  # the controller stops answering
-    t0 = time.monotonic()
-    with pytest.raises(LinkBrokenError, match="timeout"):
+    t0 = clock.now()
+    with pytest.raises(LinkBrokenError, match=r"timeout after 0\.3 s"):
         client.tell_position("A")
-    assert 0.25 < time.monotonic() - t0 < 1.0
+    assert clock.now() - t0 == pytest.approx(0.3)  # exactly the timeout, on the clock
     assert client.broken is not None
     sent = client.commands_sent
     with pytest.raises(LinkBrokenError, match="reopen"):
         client.jog({"A": 0})  # never sent on a broken link
     assert client.commands_sent == sent
-    assert emu.speeds()["A"] > 4900  # still jogging: the hazard
+    assert emu.speeds()["A"] == pytest.approx(5000, abs=1)  # still jogging: the hazard
+    # a frozen controller still executes what it reads: the stop is sent, not acknowledged
+    assert client.emergency_stop() is False
+    assert emu.log[-1] == "ST"
+    clock.advance(0.1)  # 20 ms ramp down at the default DC, then the 5 ms lag
+    assert emu.speeds()["A"] == 0.0
+    emu.faults.frozen = False
+    assert client.emergency_stop() is True
+
+
+def test_timeout_over_tcp_and_emergency_stop_on_a_fresh_socket(tcp):
+    emu, client = tcp
+    client.jog({"A": 5000})
+    client.begin("A")
+    assert _wait_until(lambda: emu.speeds()["A"] > 4900)
+    emu.faults.frozen = True
+    t0 = time.monotonic()
+    with pytest.raises(LinkBrokenError, match="timeout"):
+        client.tell_position("A")
+    assert time.monotonic() - t0 >= 0.29  # never before the timeout (a load only adds)
+    assert client.broken is not None
+    emu.faults.frozen = False
     client.emergency_stop()
     assert emu.log[-1] == "ST"
     assert _wait_until(lambda: abs(emu.speeds()["A"]) < 1.0)
 
 
-def test_garbled_reply_breaks_the_link(emu, client):
+def test_delayed_reply_lets_its_delay_pass_and_a_longer_one_times_out(emu, client, clock):
+    emu.faults.delay = 0.1
+    t0 = clock.now()
+    assert client.tell_position("A") == {"A": 0}
+    assert clock.now() - t0 == pytest.approx(0.1)
+    emu.faults.delay = 0.5  # longer than the 0.3 s timeout
+    with pytest.raises(LinkBrokenError, match="timeout"):
+        client.tell_position("A")
+    assert clock.now() - t0 == pytest.approx(0.4)
+
+
+def test_garbled_reply_breaks_the_link(linked):
+    emu, client = linked
     emu.faults.garble = 1
     with pytest.raises(LinkBrokenError, match="garbled"):
         client.tell_position("A")
@@ -104,38 +217,52 @@ def test_garbled_reply_breaks_the_link(emu, client):
     assert client.tell_position("A") == {"A": 0}
 
 
-def test_dropped_link_leaves_the_axis_jogging_until_a_stop(emu, client):
+def test_dropped_link_leaves_the_axis_jogging_until_a_stop(emu, client, clock):
     client.jog({"B": -3000})
     client.begin("B")
     emu.faults.drop_after = len(emu.log)  # the next command kills the connection
-    with pytest.raises(LinkBrokenError):
+    with pytest.raises(LinkBrokenError, match="closed by the controller"):
         client.tell_position("B")
-    time.sleep(0.1)
-    assert emu.speeds()["B"] == pytest.approx(-3000, abs=5)  # keeps jogging
+    clock.advance(0.1)
+    assert emu.speeds()["B"] == pytest.approx(-3000, abs=1e-3)  # keeps jogging
     emu.faults.drop_after = None
     client.reopen()
-    assert emu.speeds()["B"] == pytest.approx(-3000, abs=5)  # reopening resumes nothing new
+    clock.advance(0.1)
+    assert emu.speeds()["B"] == pytest.approx(-3000, abs=1e-3)  # reopening resumes nothing new
     client.stop("B")
-    assert _wait_until(lambda: abs(emu.speeds()["B"]) < 1.0)
+    clock.advance(0.1)
+    assert emu.speeds()["B"] == 0.0
 
 
-def test_emulator_ramps_at_ac_and_dc(emu, client):
+def test_emulator_ramps_at_ac_and_dc(emu, client, clock):
     client.acceleration({"C": 20_000})
     client.deceleration({"C": 40_000})
     client.jog({"C": 2000})
     client.begin("C")
-    time.sleep(0.05)  # the 0.1 s ramp to 2000 counts/s is half done
-    assert 500 < emu.speeds()["C"] < 1500
-    assert _wait_until(lambda: emu.speeds()["C"] > 1990)
+    clock.advance(0.05)  # the 0.1 s ramp to 2000 counts/s is half done, 5 ms lag behind
+    assert 1000 - 20_000 * 0.005 == pytest.approx(emu.speeds()["C"], abs=15)
+    clock.advance(0.15)
+    assert emu.speeds()["C"] == pytest.approx(2000, abs=1e-3)
     client.stop("C")
-    time.sleep(0.025)  # 0.05 s ramp down
-    assert 100 < emu.speeds()["C"] < 1700
-    assert _wait_until(lambda: abs(emu.speeds()["C"]) < 1.0)
+    clock.advance(0.025)  # half of the 0.05 s ramp down, 5 ms lag behind
+    assert 1000 + 40_000 * 0.005 == pytest.approx(emu.speeds()["C"], abs=30)
+    clock.advance(0.1)
+    assert emu.speeds()["C"] == 0.0
     counts = client.tell_position("C")["C"]
-    assert isinstance(counts, int) and counts > 0
+    # 0.1 s ramp (100) + 0.1 s at speed (200) + 0.05 s ramp down (50): 350 counts
+    assert isinstance(counts, int) and counts == pytest.approx(350, abs=2)
     client.motor_off("C")
     with pytest.raises(GalilCommandError, match="TC 20"):
         client.begin("C")  # begin with the motor off
+
+
+def test_emulator_rejects_bad_construction():
+    with pytest.raises(InvalidValueError, match="axes must be an integer in 1-8"):
+        GalilEmulator(axes=9)
+    with pytest.raises(InvalidValueError, match="lag must be a finite number >= 0"):
+        GalilEmulator(lag=float("nan"))
+    with pytest.raises(InvalidValueError, match="timeout must be a finite number > 0"):
+        GalilClient("127.0.0.1", 1, timeout=0.0, connect=False)
 
 
 # -- WMRA-II mapping ---------------------------------------------------------------------
@@ -247,133 +374,155 @@ def test_slew_limit(wmra_robot):
     assert arm[0] == pytest.approx(0.2)
 
 
-def test_watchdog_stall_faults_and_stops(guarded, wmra_robot):
+def test_watchdog_stall_faults_and_stops(wmra_robot, clock):
+    import numpy as np
+
+    from wmra.hw import Supervisor
+
+    stops = []
+    sup = Supervisor(wmra_robot, stops.append, deadline=0.05, clock=clock)
+    sup.arm()
+    sup.start_watchdog()  # checks every deadline / 4 = 12.5 ms of the clock
+    try:
+        sup.command(np.zeros(9), wmra_robot.state(wmra_robot.home, [0, 0, 0]), 0.05)
+        clock.advance(0.05)
+        assert sup.state == "armed" and not stops  # not late yet
+        clock.advance(0.0125)  # the check at 62.5 ms finds 62.5 ms without a command
+        assert sup.state == "faulted" and "watchdog" in sup.fault_reason
+        assert stops == ["watchdog: no command for more than 0.05 s"]
+    finally:
+        sup.stop_watchdog()
+
+
+def test_watchdog_thread_on_the_wall_clock(guarded, wmra_robot):
     import numpy as np
 
     sup, stops = guarded
     sup.start_watchdog()
     try:
         sup.command(np.zeros(9), wmra_robot.state(wmra_robot.home, [0, 0, 0]), 0.05)
-        assert _wait_until(lambda: sup.state == "faulted", timeout=0.5)
+        assert _wait_until(lambda: sup.state == "faulted")
         assert "watchdog" in sup.fault_reason and stops
     finally:
         sup.stop_watchdog()
 
 
-def test_session_stops_on_keyboard_interrupt_and_reraises(wmra_robot, emu, client):
+def test_session_stops_on_keyboard_interrupt_and_reraises(wmra_robot, emu, client, clock):
     from wmra.hw import Supervisor
 
-    sup = Supervisor(wmra_robot, lambda reason: client.stop(), deadline=1.0)
+    sup = Supervisor(wmra_robot, lambda reason: client.stop(), deadline=1.0, clock=clock)
     client.jog({"A": 2000})
     client.begin("A")
+    clock.advance(0.1)
     with pytest.raises(KeyboardInterrupt), sup.session():
         raise KeyboardInterrupt
     assert "ST" in emu.log and sup.state == "faulted"
-    assert _wait_until(lambda: abs(emu.speeds()["A"]) < 1.0)
+    clock.advance(0.1)
+    assert emu.speeds()["A"] == 0.0
 
 
 # -- the loop ------------------------------------------------------------------------------
-def _rig(lag=0.001):
-    from wmra.hw import Wmra2Mapping
+def _rig():
+    """Two emulators (10 ms motor lag) on one virtual clock, wired in-process."""
     from wmra.hw.loop import HardwareRig
 
-    arm, wheels = GalilEmulator(axes=8, lag=lag).start(), GalilEmulator(axes=2, lag=lag).start()
-    rig = HardwareRig(
-        GalilClient(arm.host, arm.port, timeout=0.3),
-        GalilClient(wheels.host, wheels.port, timeout=0.3),
-        Wmra2Mapping(),
-    )
-    return arm, wheels, rig
+    return HardwareRig.lockstep(lag=0.01, timeout=0.3)
 
 
 @pytest.mark.parametrize(
     ("variant", "ee_bound", "platform_bound"),
-    # measured: 3.5-6 mm / 50-53 mm and 18.5 mm / 3.0 mm (10 ms lag, ramps at 100 rad/s²)
-    [("ee-first-all", 0.01, 0.1), ("platform-first-all", 0.04, 0.01)],
+    # measured in lock-step: 2.47 mm / 20.5 mm and 5.44 mm / 1.24 mm
+    [("ee-first-all", 0.003, 0.025), ("platform-first-all", 0.006, 0.0015)],
 )
 def test_wmra_spherical_through_the_emulators_tracks_the_simulation(
     scenario_run, variant, ee_bound, platform_bound
 ):
+    import numpy as np
+
     from wmra.hw.loop import compare, run_hardware
     from wmra.scenarios import build, get_scenario
 
     sim = scenario_run("wmra-spherical", variant)
-    arm, wheels, rig = _rig()
-    try:
-        sc = get_scenario("wmra-spherical").with_variant(variant)
-        hw = run_hardware(build(sc), rig, time_scale=10.0)
-    finally:
-        arm.close()
-        wheels.close()
-    # the bounds hold when the loop keeps its 5 ms periods; on a loaded machine periods
-    # overrun, the emulated robot moves further than commanded and the comparison means
-    # nothing, so that is reported as such (measured here: 0 overruns when unloaded)
-    assert hw.overruns < 0.05 * 1200, f"{hw.overruns} of 1200 periods overran: machine load"
-    assert hw.log.meta["overruns"] == hw.overruns
+    sc = get_scenario("wmra-spherical").with_variant(variant)
+    runs = []
+    for _ in range(2):
+        rig, arm, wheels = _rig()
+        try:
+            runs.append(run_hardware(build(sc), rig))
+        finally:
+            arm.close()
+            wheels.close()
+        assert rig.clock.now() == pytest.approx(1200 * sc.dt)  # 60 s of lock-step time
+    hw = runs[0]
+    assert hw.overruns == 0 and hw.log.meta["overruns"] == 0  # none in lock-step time
     d = compare(hw.log, sim.log)
     assert d["sim_vs_hw_ee_max_m"] < ee_bound
     assert d["sim_vs_hw_platform_max_m"] < platform_bound
     assert hw.faults == [] and hw.log.complete and hw.log.rows == 1201
     assert hw.commands_sent > 4 * 1200  # two jogs and two reads per period
     assert arm.log[-1] == "ST" and wheels.log[-1] == "ST"  # stopped at the end
+    # deterministic: the second run read the same encoder counts
+    for field in ("arm", "platform", "ee_pos"):
+        np.testing.assert_array_equal(runs[1].log[field], hw.log[field])
 
 
 def test_link_lost_mid_run_stops_every_axis():
     from wmra.hw.loop import run_hardware
     from wmra.scenarios import build, get_scenario
 
-    arm, wheels, rig = _rig()
+    rig, arm, wheels = _rig()
     try:
-        sc = get_scenario("wmra-spherical").with_variant("ee-first-all")
-        setup = build(sc)
+        setup = build(get_scenario("wmra-spherical").with_variant("ee-first-all"))
         arm.faults.drop_after = 400  # the arm controller's link dies mid-run
         with pytest.raises(LinkBrokenError):
-            run_hardware(setup, rig, time_scale=10.0)
-        t0 = time.monotonic()
-        assert _wait_until(lambda: max(abs(v) for v in arm.speeds().values()) < 1.0, timeout=0.5)
-        assert _wait_until(lambda: max(abs(v) for v in wheels.speeds().values()) < 1.0, timeout=0.5)
-        # within the supervisor's deadline plus one period (20 ms and 5 ms of wall time)
-        assert time.monotonic() - t0 < 0.2
+            run_hardware(setup, rig)
+        t_fault = rig.clock.now()
+        assert 0.0 < t_fault < 60.0
         assert "ST" in arm.log[-3:] and "ST" in wheels.log[-3:]
+        assert max(abs(v) for v in arm.speeds().values()) > 1.0  # moving when it broke
+        rig.clock.advance(0.1)  # ramps at 100 rad/s² from < 1 rad/s, then the 10 ms lag
+        assert max(abs(v) for v in arm.speeds().values()) < 1.0  # [counts/s]
+        assert max(abs(v) for v in wheels.speeds().values()) < 1.0
     finally:
         arm.close()
         wheels.close()
 
 
-def test_joint_limits_never_crossed_under_random_commands(wmra_robot):
+def test_joint_limits_never_crossed_under_random_commands(wmra_robot, clock):
     import numpy as np
 
     from wmra.hw import Supervisor, Wmra2Mapping
 
     mapping, dt, a = Wmra2Mapping(), 0.01, 20.0
     rng = np.random.default_rng(11)
-    with GalilEmulator(axes=8, lag=0.001) as emu:
-        client = GalilClient(emu.host, emu.port, timeout=0.3)
-        q = wmra_robot.upper - np.radians(8.0)  # every joint 8° from its upper limit
-        q[::2] = wmra_robot.lower[::2] + np.radians(8.0)  # every other one near the lower
-        client.define_position(mapping.arm_counts(q))
-        ramp = {m.axis: round(a * m.counts_per_rad) for m in mapping.arm}  # axes ramp at a
-        client.acceleration(ramp)
-        client.deceleration(ramp)
-        client.jog({m.axis: 0 for m in mapping.arm})
-        client.begin(mapping.arm_axes)
-        sup = Supervisor(wmra_robot, lambda r: client.stop(), max_joint_accel=a, deadline=1.0)
-        sup.arm()
-        worst = -np.inf
-        for _ in range(150):
-            state = wmra_robot.state(q, [0, 0, 0])
-            toward = np.where(np.arange(7) % 2 == 0, -1.0, 1.0)  # mostly toward the limits
-            qdot = np.concatenate([toward * rng.uniform(-0.5, 3.0, 7), [0, 0]])
-            arm, _ = sup.command(qdot, state, dt)
-            client.jog(mapping.arm_jog(arm))
-            time.sleep(dt)
-            q = mapping.arm_angles(client.tell_position(mapping.arm_axes))
-            worst = max(
-                worst, float(np.max(np.maximum(q - wmra_robot.upper, wmra_robot.lower - q)))
-            )
-        client.stop()
-        client.close()
-    assert worst < 0.0  # never past a limit (measured: about −1° at the closest)
+    emu = GalilEmulator(axes=8, lag=0.001, clock=clock)
+    client = GalilClient.in_process(emu, timeout=0.3)
+    q = wmra_robot.upper - np.radians(8.0)  # every joint 8° from its upper limit
+    q[::2] = wmra_robot.lower[::2] + np.radians(8.0)  # every other one near the lower
+    client.define_position(mapping.arm_counts(q))
+    ramp = {m.axis: round(a * m.counts_per_rad) for m in mapping.arm}  # axes ramp at a
+    client.acceleration(ramp)
+    client.deceleration(ramp)
+    client.jog({m.axis: 0 for m in mapping.arm})
+    client.begin(mapping.arm_axes)
+    sup = Supervisor(
+        wmra_robot, lambda r: client.stop(), max_joint_accel=a, deadline=1.0, clock=clock
+    )
+    sup.arm()
+    worst = -np.inf
+    for _ in range(150):
+        state = wmra_robot.state(q, [0, 0, 0])
+        toward = np.where(np.arange(7) % 2 == 0, -1.0, 1.0)  # mostly toward the limits
+        qdot = np.concatenate([toward * rng.uniform(-0.5, 3.0, 7), [0, 0]])
+        arm, _ = sup.command(qdot, state, dt)
+        client.jog(mapping.arm_jog(arm))
+        clock.sleep(dt)
+        q = mapping.arm_angles(client.tell_position(mapping.arm_axes))
+        worst = max(worst, float(np.max(np.maximum(q - wmra_robot.upper, wmra_robot.lower - q))))
+    client.stop()
+    client.close()
+    emu.close()
+    assert worst < 0.0  # never past a limit (measured: -0.9992° at the closest)
     assert worst > np.radians(-3.0)  # and the commands did drive the joints up to the margin
 
 
@@ -381,7 +530,7 @@ def test_rejected_command_mid_run_stops_and_raises():
     from wmra.hw.loop import run_hardware
     from wmra.scenarios import build, get_scenario
 
-    arm, wheels, rig = _rig()
+    rig, arm, wheels = _rig()
     try:
         setup = build(get_scenario("wmra-spherical").with_variant("ee-first-all"))
         real = rig.wheels.jog
@@ -395,12 +544,35 @@ def test_rejected_command_mid_run_stops_and_raises():
 
         rig.wheels.jog = jog
         with pytest.raises(GalilCommandError, match="TC 7"):
-            run_hardware(setup, rig, time_scale=10.0)
+            run_hardware(setup, rig)
         assert arm.log[-1] == "ST" and wheels.log[-1] == "ST"
-        assert _wait_until(lambda: max(abs(v) for v in arm.speeds().values()) < 1.0)
+        rig.clock.advance(0.1)
+        assert max(abs(v) for v in arm.speeds().values()) < 1.0  # [counts/s]
     finally:
         arm.close()
         wheels.close()
+
+
+def test_real_time_emulated_loop_over_tcp_runs_and_stops():
+    """The wall-clock loop over sockets (a short stretch): it runs, logs and stops.
+
+    Its tracking and its overruns depend on the machine's load, so they are reported by
+    ``python -m bench.hw``, not asserted here.
+    """
+    from wmra.hw import Wmra2Mapping
+    from wmra.hw.loop import HardwareRig, run_hardware
+    from wmra.scenarios import build, get_scenario
+
+    sc = get_scenario("wmra-spherical").with_variant("ee-first-all")
+    with GalilEmulator(axes=8, lag=5e-4) as arm, GalilEmulator(axes=2, lag=5e-4) as wheels:
+        rig = HardwareRig(
+            GalilClient(arm.host, arm.port), GalilClient(wheels.host, wheels.port), Wmra2Mapping()
+        )
+        hw = run_hardware(build(sc), rig, time_scale=20.0)  # 3 s of wall time
+        assert hw.faults == [] and hw.log.complete
+        assert 0 <= hw.overruns <= hw.log.rows - 1 and hw.log.meta["overruns"] == hw.overruns
+        assert arm.log[-1] == "ST" and wheels.log[-1] == "ST"
+        assert _wait_until(lambda: max(abs(v) for v in arm.speeds().values()) < 1.0)
 
 
 def test_sigterm_in_a_session_stops_and_raises(wmra_robot):

@@ -4,7 +4,9 @@ Degrees and the dissertation's conventions only at this edge: arm angles and the
 heading are given in degrees on the command line; everything printed as JSON is in metres
 and radians.
 
-Bad input prints one line ``wmra: error: ...`` on stderr and exits with code 2.
+Bad input prints one line ``wmra: error: ...`` on stderr and exits with code 2. Every
+numeric option is range-checked by its argparse ``type=`` before any work, and negative
+numbers are accepted in the natural form (``--base -1.2,2,-30``, ``--seed -1``).
 """
 
 from __future__ import annotations
@@ -14,10 +16,12 @@ import json
 import logging
 import math
 import os
+import re
 import signal
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -35,11 +39,219 @@ __all__ = ["main"]
 EXIT_USAGE = 2
 
 
+#: a value that argparse would take for an option: a negative number or a list starting with one
+_NEGATIVE_VALUE = re.compile(r"-(\d|\.\d|inf|nan)", re.IGNORECASE)
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (no usage dump) and exit code 2."""
+    """argparse with one-line errors (no usage dump) and exit code 2.
+
+    It also remembers, from the actions that the public ``add_argument`` and
+    ``add_subparsers`` calls return, its options, which of them take one value, and its
+    commands (for :func:`_attach_negative_values`).
+
+    Attributes:
+        option_names: Every option string (``--rate``, ``-h``, ...).
+        value_options: The options that take one value, with their actions.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self.option_names: set[str] = set()
+        self.value_options: dict[str, argparse.Action] = {}
+        self._commands: argparse.Action | None = None
+        super().__init__(*args, **kwargs)  # adds --help through add_argument
 
     def error(self, message: str) -> NoReturn:
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+    def add_argument(self, *args: Any, **kwargs: Any) -> argparse.Action:
+        action = super().add_argument(*args, **kwargs)
+        self._remember(action)
+        return action
+
+    def add_argument_group(self, *args: Any, **kwargs: Any) -> Any:
+        return self._recording(super().add_argument_group(*args, **kwargs))
+
+    def add_mutually_exclusive_group(self, **kwargs: Any) -> Any:
+        return self._recording(super().add_mutually_exclusive_group(**kwargs))
+
+    def add_subparsers(self, **kwargs: Any) -> Any:
+        self._commands = super().add_subparsers(**kwargs)
+        return self._commands
+
+    @property
+    def commands(self) -> dict[str, _Parser]:
+        """The parsers of this parser's commands, by name."""
+        found = {} if self._commands is None else dict(self._commands.choices or {})
+        return {name: p for name, p in found.items() if isinstance(p, _Parser)}
+
+    def value_option(self, token: str) -> bool:
+        """Whether ``token`` names an option that takes one value (or abbreviates one)."""
+        if token in self.option_names:
+            return token in self.value_options
+        if not (self.allow_abbrev and token.startswith("--")):
+            return False
+        matches = [o for o in self.option_names if o.startswith(token)]
+        return len(matches) == 1 and matches[0] in self.value_options
+
+    def _remember(self, action: argparse.Action) -> None:
+        self.option_names.update(action.option_strings)
+        if action.nargs in (None, 1, "?"):
+            self.value_options.update(dict.fromkeys(action.option_strings, action))
+
+    def _recording(self, group: Any) -> Any:
+        add = group.add_argument
+
+        def add_argument(*args: Any, **kwargs: Any) -> argparse.Action:
+            action = add(*args, **kwargs)
+            self._remember(action)
+            return action
+
+        group.add_argument = add_argument
+        return group
+
+
+def _attach_negative_values(parser: _Parser, argv: Sequence[str]) -> list[str]:
+    """Rewrite ``--opt -1.2,2`` as ``--opt=-1.2,2`` where ``--opt`` takes one value.
+
+    argparse reads a value that starts with '-' as an option (``--base -1.2,2,-30``:
+    "expected one argument") unless it is a plain negative number, and what counts as
+    one differs between Python versions. The (sub)parser is followed through the command
+    names, so each word is looked up among the options of the command it belongs to.
+    """
+    out: list[str] = []
+    current = parser
+    words = list(argv)
+    i = 0
+    while i < len(words):
+        word = words[i]
+        if word == "--":  # the rest is positional
+            out.extend(words[i:])
+            break
+        if current.value_option(word) and i + 1 < len(words):
+            value = words[i + 1]
+            if _NEGATIVE_VALUE.match(value):
+                out.append(f"{word}={value}" if word.startswith("--") else word + value)
+            else:
+                out.extend((word, value))  # a value, even if it is a command's name
+            i += 2
+            continue
+        if not word.startswith("-"):
+            current = current.commands.get(word, current)
+        out.append(word)
+        i += 1
+    return out
+
+
+@dataclass(frozen=True)
+class _Number:
+    """An argparse ``type=``: a finite number (or an integer) in a range.
+
+    Out of range, not a number, NaN or infinite, it raises the one-line message
+    ``must be a finite number in (0, 350], got '-3'`` (argparse prefixes the option).
+
+    Args:
+        lo: Lower bound (None: none).
+        hi: Upper bound (None: none).
+        lo_open: The lower bound itself is out of range.
+        hi_open: The upper bound itself is out of range.
+        unit: Unit, shown after the range.
+        integer: Integers only.
+        note: Shown after the range, e.g. ``0: any free port``.
+    """
+
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    unit: str = ""
+    integer: bool = False
+    note: str = ""
+
+    @property
+    def range(self) -> str:
+        """The valid range as text: ``in [2, 30] [Hz]``, ``> 0 [s]``."""
+        if self.lo is not None and self.hi is not None:
+            text = (
+                f"in {'(' if self.lo_open else '['}{self.lo:g}, "
+                f"{self.hi:g}{')' if self.hi_open else ']'}"
+            )
+        elif self.lo is not None:
+            text = f"{'>' if self.lo_open else '>='} {self.lo:g}"
+        elif self.hi is not None:
+            text = f"{'<' if self.hi_open else '<='} {self.hi:g}"
+        else:
+            text = ""
+        unit = f" [{self.unit}]" if self.unit else ""
+        note = f" ({self.note})" if self.note else ""
+        return f"{text}{unit}{note}".strip()
+
+    def contains(self, value: float) -> bool:
+        """Whether a (finite) value is in the range."""
+        if self.lo is not None and (value <= self.lo if self.lo_open else value < self.lo):
+            return False
+        return self.hi is None or not (value >= self.hi if self.hi_open else value > self.hi)
+
+    def __call__(self, text: str) -> float | int:
+        what = "an integer" if self.integer else "a finite number"
+        try:
+            value: float | int = int(text) if self.integer else float(text)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and self.contains(value)):
+            raise argparse.ArgumentTypeError(f"must be {what} {self.range}, got {text!r}")
+        return value
+
+
+def _real(
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    unit: str = "",
+) -> _Number:
+    """A finite float in [lo, hi] (``lo_open`` / ``hi_open``: without that end)."""
+    return _Number(lo, hi, lo_open, hi_open, unit)
+
+
+def _positive(unit: str = "") -> _Number:
+    """A finite float > 0."""
+    return _Number(0.0, lo_open=True, unit=unit)
+
+
+def _integer(lo: int | None = None, hi: int | None = None, *, note: str = "") -> _Number:
+    """An integer in [lo, hi]."""
+    return _Number(lo, hi, integer=True, note=note)
+
+
+def _port(any_port: bool = False) -> _Number:
+    """A TCP port: 1-65535, or 0-65535 where 0 asks the system for any free port."""
+    return _integer(0 if any_port else 1, 65535, note="0: any free port" if any_port else "")
+
+
+_CONNECT_PORT = _port()
+
+# The ranges that the code downstream supports (SquareConfig and its run, the camera, the
+# Galil limits); each option's help and error message show its range.
+#: the square's side: the 5 m room (wmra.odometry.sensor.build_room, x and y from -1.5 m to
+#: 3.5 m) has its furniture from 2.9 m; the true path overshoots the corners by up to 12 %
+#: of the side (wheel errors), and the platform is 0.56 m wide
+_SIDE = _real(0.0, 2.2, lo_open=True, unit="m")
+#: rotate-then-translate control (gains 2-3 1/s) does not settle below about 1.6 Hz (the
+#: run then stops after 100000 frames); a Kinect v1 delivers at most 30 frames/s
+_RATE = _real(2.0, 30.0, unit="Hz")
+#: a fraction of the Kinect's 640x480 (it only scales down); below 0.25 (160x120) the
+#: online registration gets fewer than the 50 points that ICP needs
+_RESOLUTION = _real(0.25, 1.0)
+#: run_square stops after 100000 frames; a loop of the largest square at the highest rate
+#: takes about 2100
+_LOOPS = _integer(1, 40)
+_SEED = _integer(0)  # numpy's generators take seeds >= 0 (the calibration run: seed + 1000)
+#: the supervisor's wheel cap (the drive's 10 rad/s) times the time scale, in counts/s
+#: through the 19.7:1 gearbox and 2000 counts/rev, must stay within Galil's JG range
+#: (22e6 counts/s): at most 350x (the arm's joints allow 460x)
+_TIME_SCALE = _real(0.0, 350.0, lo_open=True)
 
 
 def _write_json(target: str | None, doc: Any) -> None:
@@ -59,9 +271,12 @@ def _check_png(path: str | None, option: str = "--plot") -> None:
 
 
 def _pixels(text: str) -> tuple[int, int]:
+    """An argparse ``type=``: ``WxH`` in pixels, each in [16, 8192] (headless Chromium)."""
     w, sep, h = text.lower().partition("x")
     if not sep or not w.isdigit() or not h.isdigit() or not (16 <= int(w) <= 8192 >= int(h) >= 16):
-        raise argparse.ArgumentTypeError(f"expected WxH in pixels (16..8192), got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"must be WxH with W and H in [16, 8192] [px], got {text!r}"
+        )
     return int(w), int(h)
 
 
@@ -217,8 +432,6 @@ def _cmd_odometry_square(args: argparse.Namespace) -> int:
     from .viz.odometry_plots import plot_square
 
     _check_png(args.plot)
-    if args.loops < 1:
-        raise WmraError(f"--loops must be >= 1, got {args.loops}")
     _setup_logging(args.quiet)
     config = odo.SquareConfig(
         side=args.side,
@@ -296,10 +509,20 @@ def _odometry_table(doc: dict[str, Any]) -> str:
 
 
 def _address(text: str, what: str) -> tuple[str, int]:
+    """HOST:PORT as (host, port); ``what`` names the option in the error."""
     host, sep, port = text.rpartition(":")
-    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise WmraError(f"{what} must be HOST:PORT, got {text!r}")
+    if not sep or not host or not port.isdigit() or not _CONNECT_PORT.contains(int(port)):
+        raise WmraError(f"{what} must be HOST:PORT with a port {_CONNECT_PORT.range}, got {text!r}")
     return host, int(port)
+
+
+def _host_port(text: str) -> str:
+    """An argparse ``type=``: a HOST:PORT address (checked, returned as given)."""
+    try:
+        _address(text, "")
+    except WmraError as exc:
+        raise argparse.ArgumentTypeError(str(exc).strip()) from None
+    return text
 
 
 def _cmd_hw_emulator(args: argparse.Namespace) -> int:
@@ -316,53 +539,77 @@ def _cmd_hw_emulator(args: argparse.Namespace) -> int:
             return 0
 
 
-def _cmd_hw_run(args: argparse.Namespace) -> int:
+def _hw_rig(args: argparse.Namespace, transcripts: tuple[str | None, str | None]):
+    """The rig of ``hw run``: lock-step emulators, real-time emulators, or the controllers.
+
+    Returns (rig, emulators to close, time scale, clock name).
+    """
     from .hw import GalilClient, GalilEmulator, Wmra2Mapping
-    from .hw.loop import HardwareRig, compare, run_hardware
+    from .hw.loop import HardwareRig
+
+    if args.emulate and not args.real_time:
+        # lock-step virtual time: the loop advances the emulators' clock, nothing sleeps
+        rig, arm, wheels = HardwareRig.lockstep(lag=0.01, transcripts=transcripts)
+        return rig, [arm, wheels], 1.0, "lock-step"
+    if args.emulate:
+        time_scale = 1.0 if args.time_scale is None else args.time_scale
+        lag = 0.01 / time_scale  # a 10 ms motor lag in the scenario's time
+        emulators = [GalilEmulator(axes=8, lag=lag).start(), GalilEmulator(axes=2, lag=lag).start()]
+        arm_at = (emulators[0].host, emulators[0].port)
+        wheels_at = (emulators[1].host, emulators[1].port)
+    else:
+        emulators, time_scale = [], 1.0  # real hardware runs in real time
+        arm_at, wheels_at = _address(args.arm, "--arm"), _address(args.wheels, "--wheels")
+    try:
+        rig = HardwareRig(
+            GalilClient(*arm_at, transcript=transcripts[0]),
+            GalilClient(*wheels_at, transcript=transcripts[1]),
+            Wmra2Mapping(),
+        )
+    except BaseException:
+        for emu in emulators:
+            emu.close()
+        raise
+    return rig, emulators, time_scale, "wall"
+
+
+def _cmd_hw_run(args: argparse.Namespace) -> int:
+    from .hw.loop import compare, run_hardware
     from .scenarios import build
     from .viz.plots import plot_hardware
 
     sc = get_scenario(args.scenario).with_variant(args.variant)
     if sc.robot != "wmra":
         raise WmraError(f"hw run drives the WMRA-II; scenario {sc.name!r} is for {sc.robot!r}")
+    if args.emulate and (args.arm is not None or args.wheels is not None):
+        raise WmraError("hw run takes --arm and --wheels, or --emulate, not both")
     if not args.emulate and (args.arm is None or args.wheels is None):
         raise WmraError("hw run needs --arm HOST:PORT and --wheels HOST:PORT, or --emulate")
+    if args.real_time and not args.emulate:
+        raise WmraError("--real-time is for --emulate; real controllers always run in real time")
+    if args.time_scale is not None and not args.real_time:
+        raise WmraError(
+            "--time-scale paces a wall-clock emulated run: add --emulate --real-time "
+            "(a lock-step run takes no wall time; real controllers run at 1)"
+        )
     _check_png(args.plot)
     _setup_logging(args.quiet)
-    emulators = []
-    if args.emulate:
-        # a 10 ms motor lag in the scenario's time, whatever the time scale
-        lag = 0.01 / args.time_scale
-        emulators = [GalilEmulator(axes=8, lag=lag).start(), GalilEmulator(axes=2, lag=lag).start()]
-        arm_at = (emulators[0].host, emulators[0].port)
-        wheels_at = (emulators[1].host, emulators[1].port)
-        time_scale = args.time_scale
-    else:
-        arm_at, wheels_at = _address(args.arm, "--arm"), _address(args.wheels, "--wheels")
-        time_scale = 1.0  # real hardware runs in real time
+    transcripts: tuple[str | None, str | None] = (None, None)
+    if args.log is not None:  # every command and reply, next to the log
+        stem = Path(args.log).with_suffix("")
+        transcripts = (f"{stem}-arm.tsv", f"{stem}-wheels.tsv")
+        for t in transcripts:
+            Path(t).write_text("# time [s]\tcommand\treply\n", encoding="utf-8")
+    sim = run(sc, progress=False)
+    rig, emulators, time_scale, clock = _hw_rig(args, transcripts)
     try:
-        transcripts = [None, None]
-        if args.log is not None:  # every command and reply, next to the log
-            stem = Path(args.log).with_suffix("")
-            transcripts = [f"{stem}-arm.tsv", f"{stem}-wheels.tsv"]
-            for t in transcripts:
-                Path(t).write_text("# time [s]\tcommand\treply\n", encoding="utf-8")
-        rig = HardwareRig(
-            GalilClient(*arm_at, transcript=transcripts[0]),
-            GalilClient(*wheels_at, transcript=transcripts[1]),
-            Wmra2Mapping(),
-        )
-        sim = run(sc, progress=False)
         hw = run_hardware(
             build(sc), rig, time_scale=time_scale, log_path=args.log, progress=not args.quiet
         )
     finally:
-        for client in (
-            (getattr(rig, "arm", None), getattr(rig, "wheels", None)) if "rig" in locals() else ()
-        ):
-            if client is not None:
-                client.close()
-                client.close_transcript()
+        for client in (rig.arm, rig.wheels):
+            client.close()
+            client.close_transcript()
         for emu in emulators:
             emu.close()
     doc = dict(hw.metrics) | compare(hw.log, sim.log)
@@ -371,6 +618,7 @@ def _cmd_hw_run(args: argparse.Namespace) -> int:
         "faults": hw.faults,
         "overruns": hw.overruns,
         "time_scale": time_scale,
+        "clock": clock,
     }
     if args.plot is not None:
         plot_hardware(hw.log, sim.log, args.plot)
@@ -399,10 +647,6 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
     if (args.scenario is None) == (args.log is None):
         raise WmraError("give a SCENARIO or --log FILE (exactly one)")
-    if args.duration is not None and not args.duration > 0:
-        raise WmraError(f"--duration must be > 0 s, got {args.duration}")
-    if not args.fps > 0:
-        raise WmraError(f"--fps must be > 0, got {args.fps}")
     _check_png(args.screenshot, "--screenshot")
     if args.html is not None and Path(args.html).suffix.lower() != ".html":
         raise WmraError(f"--html {args.html!r}: the page is written as HTML; use a .html name")
@@ -459,7 +703,24 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def _build_parser() -> argparse.ArgumentParser:
+def _add_camera_options(parser: argparse.ArgumentParser) -> None:
+    """--rate, --resolution and --seed of the odometry experiments (a SquareConfig)."""
+    parser.add_argument(
+        "--rate",
+        type=_RATE,
+        default=30.0,
+        help=f"camera and control rate, {_RATE.range} (default 30)",
+    )
+    parser.add_argument(
+        "--resolution",
+        type=_RESOLUTION,
+        default=1.0,
+        help=f"of the camera's 640x480, {_RESOLUTION.range} (0.5: 320x240)",
+    )
+    parser.add_argument("--seed", type=_SEED, default=0, help=f"random seed, {_SEED.range}")
+
+
+def _build_parser() -> _Parser:
     parser = _Parser(prog="wmra", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"wmra {__version__}")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
@@ -491,8 +752,10 @@ def _build_parser() -> argparse.ArgumentParser:
     odo_sub = odo.add_subparsers(dest="experiment", parser_class=_Parser, metavar="EXPERIMENT")
     odo.set_defaults(func=lambda a: (odo.print_help(), EXIT_USAGE)[1])
     sq = odo_sub.add_parser("square", help="square path: encoder vs ICP vs EKF")
-    sq.add_argument("--loops", type=int, default=5, help="loops of the square (default 5)")
-    sq.add_argument("--side", type=float, default=2.0, help="side [m] (default 2)")
+    sq.add_argument(
+        "--loops", type=_LOOPS, default=5, help=f"loops of the square, {_LOOPS.range} (default 5)"
+    )
+    sq.add_argument("--side", type=_SIDE, default=2.0, help=f"side, {_SIDE.range} (default 2)")
     sq.add_argument("--mode", choices=("offline", "online", "both"), default="offline")
     sq.add_argument(
         "--registration",
@@ -500,9 +763,7 @@ def _build_parser() -> argparse.ArgumentParser:
         default="keyframe",
         help="against keyframes or each previous frame ('both': a list of documents)",
     )
-    sq.add_argument("--rate", type=float, default=30.0, help="camera and control rate [Hz]")
-    sq.add_argument("--resolution", type=float, default=1.0, help="1: 640x480, 0.5: 320x240")
-    sq.add_argument("--seed", type=int, default=0)
+    _add_camera_options(sq)
     sq.add_argument("--clockwise", action="store_true")
     sq.add_argument(
         "--encoder-bias",
@@ -514,9 +775,7 @@ def _build_parser() -> argparse.ArgumentParser:
     sq.add_argument("--quiet", action="store_true")
     sq.set_defaults(func=_cmd_odometry_square)
     ob = odo_sub.add_parser("obstacle", help="map, plan and drive around an obstacle")
-    ob.add_argument("--rate", type=float, default=30.0, help="camera and control rate [Hz]")
-    ob.add_argument("--resolution", type=float, default=1.0, help="1: 640x480, 0.5: 320x240")
-    ob.add_argument("--seed", type=int, default=0)
+    _add_camera_options(ob)
     ob.add_argument("--json", metavar="FILE|-")
     ob.add_argument("--plot", metavar="FILE")
     ob.add_argument("--quiet", action="store_true")
@@ -526,18 +785,36 @@ def _build_parser() -> argparse.ArgumentParser:
     hw_sub = hw.add_subparsers(dest="hw_command", parser_class=_Parser, metavar="HW_COMMAND")
     hw.set_defaults(func=lambda a: (hw.print_help(), EXIT_USAGE)[1])
     emu = hw_sub.add_parser("emulator", help="serve an emulated Galil controller")
-    emu.add_argument("--axes", type=int, default=8, choices=range(1, 9), metavar="1-8")
+    axes, port = _integer(1, 8), _port(any_port=True)
+    emu.add_argument("--axes", type=axes, default=8, metavar="N", help=f"axes, {axes.range}")
     emu.add_argument("--host", default="127.0.0.1")
-    emu.add_argument("--port", type=int, default=0, help="TCP port (0: any free port)")
+    emu.add_argument("--port", type=port, default=0, help=f"TCP port, {port.range}")
     emu.set_defaults(func=_cmd_hw_emulator)
     hwrun = hw_sub.add_parser("run", help="run a WMRA scenario on the controllers")
     hwrun.add_argument("scenario", metavar="SCENARIO")
     hwrun.add_argument("--variant", metavar="V")
-    hwrun.add_argument("--arm", metavar="HOST:PORT", help="the arm controller (axes A-G)")
-    hwrun.add_argument("--wheels", metavar="HOST:PORT", help="the wheel controller (axes A, B)")
-    hwrun.add_argument("--emulate", action="store_true", help="start two emulators instead")
     hwrun.add_argument(
-        "--time-scale", type=float, default=1.0, help="with --emulate: run this many times faster"
+        "--arm", type=_host_port, metavar="HOST:PORT", help="the arm controller (axes A-G)"
+    )
+    hwrun.add_argument(
+        "--wheels", type=_host_port, metavar="HOST:PORT", help="the wheel controller (axes A, B)"
+    )
+    hwrun.add_argument(
+        "--emulate",
+        action="store_true",
+        help="two emulators instead, in lock-step virtual time (deterministic, no waiting)",
+    )
+    hwrun.add_argument(
+        "--real-time",
+        action="store_true",
+        help="with --emulate: emulators over TCP on the wall clock, the loop sleeping out "
+        "each period (overruns then depend on the machine)",
+    )
+    hwrun.add_argument(
+        "--time-scale",
+        type=_TIME_SCALE,
+        default=None,
+        help=f"with --emulate --real-time: run this many times faster, {_TIME_SCALE.range}",
     )
     hwrun.add_argument("--json", metavar="FILE|-")
     hwrun.add_argument("--plot", metavar="FILE")
@@ -556,7 +833,8 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     view.add_argument("--variant", metavar="V", help="variant name (default: the scenario's)")
     view.add_argument("--log", metavar="FILE", help="view a run log (.npz or .csv) instead")
-    view.add_argument("--fps", type=float, default=25.0, help="animation frame rate [1/s]")
+    fps = _positive("1/s")
+    view.add_argument("--fps", type=fps, default=25.0, help=f"animation frame rate, {fps.range}")
     view.add_argument("--play", action="store_true", help="start the animation at once")
     view.add_argument("--no-animation", action="store_true", help="paths and frames only")
     view.add_argument("--html", metavar="FILE", help="also write a self-contained page")
@@ -569,7 +847,10 @@ def _build_parser() -> argparse.ArgumentParser:
         "--size", type=_pixels, default=(800, 600), metavar="WxH", help="screenshot size [px]"
     )
     view.add_argument(
-        "--duration", type=float, metavar="S", help="serve for S seconds (default: until Ctrl-C)"
+        "--duration",
+        type=_positive("s"),
+        metavar="S",
+        help="serve for S > 0 seconds (default: until Ctrl-C)",
     )
     view.add_argument("--quiet", action="store_true", help="no progress bar")
     view.set_defaults(func=_cmd_view)
@@ -584,7 +865,9 @@ def _build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``wmra`` command; returns the exit code."""
     parser = _build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(
+        _attach_negative_values(parser, sys.argv[1:] if argv is None else argv)
+    )
     if args.command is None:
         parser.print_help()
         return EXIT_USAGE

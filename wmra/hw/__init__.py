@@ -1,10 +1,13 @@
-"""Hardware layer: a Galil controller client, an emulator (more to come: WMRA-II mapping,
-safety supervisor, the loop). Nothing here is imported by the core library.
+"""Hardware layer: a Galil controller client over a byte link, an emulator, the WMRA-II
+mapping, the safety supervisor, clocks (wall or lock-step virtual). The loop is in
+:mod:`wmra.hw.loop`. Nothing here is imported by the core library.
 """
 
-from .emulator import AxisState, GalilEmulator
+from .clock import Clock, VirtualClock, WallClock
+from .emulator import AxisState, GalilEmulator, LockstepLink
 from .errors import GalilCommandError, HardwareError, LinkBrokenError
 from .galil import AXES, LIMITS, GalilClient
+from .link import Link, SocketLink
 from .supervisor import STATES, Supervisor, SupervisorFaultError
 from .wmra2 import AxisMap, Wmra2Mapping
 
@@ -14,12 +17,18 @@ __all__ = [
     "STATES",
     "AxisMap",
     "AxisState",
+    "Clock",
     "GalilClient",
     "GalilCommandError",
     "GalilEmulator",
     "HardwareError",
+    "Link",
     "LinkBrokenError",
+    "LockstepLink",
+    "SocketLink",
     "Supervisor",
     "SupervisorFaultError",
+    "VirtualClock",
+    "WallClock",
     "Wmra2Mapping",
 ]

@@ -7,6 +7,14 @@ out-of-range values TC 6. Like the real hazard, a jogging axis keeps jogging whe
 client disappears. Fault hooks: drop the connections after N commands, delay or freeze
 the replies, garble them, split them into single bytes, inject unsolicited high-bit
 bytes, force an error on a command. Every command received is logged.
+
+Time comes from a :class:`~wmra.hw.clock.Clock`. On the wall clock (the default) the
+emulator serves TCP like a controller. On a :class:`~wmra.hw.clock.VirtualClock`, with
+clients connected in-process (:meth:`GalilEmulator.connect`,
+:meth:`wmra.hw.GalilClient.in_process`), it runs in lock-step with the loop: the axes
+move only as far as the clock has advanced, a delayed reply lets its delay pass on that
+clock, and a withheld one lets the client's timeout pass; so tracking and fault results
+do not depend on the machine's speed or load.
 """
 
 from __future__ import annotations
@@ -16,11 +24,14 @@ import math
 import socket
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
+from ..errors import InvalidValueError
+from .clock import Clock, WallClock
 from .galil import AXES, LIMITS
 
-__all__ = ["AxisState", "GalilEmulator"]
+__all__ = ["AxisState", "GalilEmulator", "LockstepLink"]
 
 logger = logging.getLogger(__name__)
 
@@ -69,23 +80,38 @@ class GalilEmulator:
         host: Address to listen on.
         port: TCP port (0: any free port).
         lag: Time constant of the axes' first-order lag [s].
+        clock: The emulator's time (default the wall clock; a
+            :class:`~wmra.hw.clock.VirtualClock` for lock-step runs).
     """
 
-    def __init__(self, axes: int = 8, host: str = "127.0.0.1", port: int = 0, lag: float = 0.01):
-        if not 1 <= axes <= 8:
-            raise ValueError(f"axes must be 1-8, got {axes}")
+    def __init__(
+        self,
+        axes: int = 8,
+        host: str = "127.0.0.1",
+        port: int = 0,
+        lag: float = 0.01,
+        clock: Clock | None = None,
+    ):
+        if isinstance(axes, bool) or not isinstance(axes, int) or not 1 <= axes <= 8:
+            raise InvalidValueError(f"axes must be an integer in 1-8, got {axes!r}")
+        if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+            raise InvalidValueError(f"port must be an integer in 0-65535 (0: any), got {port!r}")
+        if not 0.0 <= lag < math.inf:
+            raise InvalidValueError(f"lag must be a finite number >= 0 s, got {lag}")
         self.names = AXES[:axes]
         self.axes = {a: AxisState() for a in self.names}
         self.lag = float(lag)
+        self.clock: Clock = WallClock() if clock is None else clock
         self.faults = Faults()
         self.log: list[str] = []
         self.tc = 0
         self._lock = threading.RLock()
-        self._t = time.monotonic()
+        self._t = self.clock.now()
         self._server = socket.create_server((host, port))
         self._server.settimeout(0.1)
         self.host, self.port = self._server.getsockname()[:2]
         self._clients: list[socket.socket] = []
+        self._links: list[LockstepLink] = []
         self._running = False
         self._threads: list[threading.Thread] = []
 
@@ -122,12 +148,22 @@ class GalilEmulator:
                     pass
                 c.close()
             self._clients.clear()
+            for link in self._links:
+                link.closed = True
+            self._links.clear()
+
+    def connect(self) -> LockstepLink:
+        """A new in-process connection (what a TCP client would get, without a socket)."""
+        link = LockstepLink(self)
+        with self._lock:
+            self._links.append(link)
+        return link
 
     # -- simulation ---------------------------------------------------------------------
     def advance(self) -> None:
-        """Integrate every axis up to now."""
+        """Integrate every axis up to now (1 ms sub-steps)."""
         with self._lock:
-            now = time.monotonic()
+            now = self.clock.now()
             dt_total, self._t = now - self._t, now
             steps = max(1, math.ceil(dt_total / 0.001))
             dt = dt_total / steps
@@ -194,17 +230,28 @@ class GalilEmulator:
                     self._clients.remove(conn)
             conn.close()
 
+    def _shape(self, reply: bytes) -> bytes | None:
+        """The reply as the faults make it: None when withheld (frozen)."""
+        f = self.faults
+        if f.frozen:
+            return None
+        if f.garble > 0:
+            f.garble -= 1
+            reply = b"\x01\x02#@!\x03"
+        if f.unsolicited:
+            reply = bytes([0x80 | ord(c) for c in "MG 1\r\n"]) + reply
+        return reply
+
     def _send(self, conn: socket.socket, reply: bytes) -> None:
         f = self.faults
         if f.frozen:
             return
         if f.delay:
             time.sleep(f.delay)
-        if f.garble > 0:
-            f.garble -= 1
-            reply = b"\x01\x02#@!\x03"
-        if f.unsolicited:
-            reply = bytes([0x80 | ord(c) for c in "MG 1\r\n"]) + reply
+        shaped = self._shape(reply)
+        if shaped is None:
+            return
+        reply = shaped
         try:
             if f.split:
                 for b in reply:
@@ -311,6 +358,62 @@ class GalilEmulator:
             if name == "WH" and not arg:
                 return "IHA"
         raise _RejectError(1)
+
+
+class LockstepLink:
+    """An in-process connection to an emulator (a :class:`~wmra.hw.link.Link`).
+
+    ``send`` hands each complete line to the emulator at once; its reply becomes
+    readable ``faults.delay`` [s] later on the emulator's clock, or never if the
+    emulator is frozen. ``recv`` lets the clock run until the reply is readable, or for
+    the whole timeout if it will not be — on a virtual clock that is lock-step time.
+    With ``faults.split`` each ``recv`` returns one byte.
+    """
+
+    def __init__(self, emulator: GalilEmulator) -> None:
+        self.emulator = emulator
+        self.closed = False
+        self._inbox = b""
+        self._replies: deque[tuple[float, bytes]] = deque()  # (readable at [s], bytes)
+
+    def send(self, data: bytes) -> None:
+        if self.closed:
+            raise BrokenPipeError("connection closed by the controller")
+        emu = self.emulator
+        self._inbox += data
+        while b"\r" in self._inbox:
+            line, self._inbox = self._inbox.split(b"\r", 1)
+            reply = emu._line(line.decode("ascii", "replace").strip("\n"))
+            if reply is None or self.closed:
+                return  # dropped with every other connection
+            shaped = emu._shape(reply)
+            if shaped is not None:
+                self._replies.append((emu.clock.now() + emu.faults.delay, shaped))
+
+    def recv(self, timeout: float) -> bytes:
+        clock = self.emulator.clock
+        if not self._replies:
+            if self.closed:
+                return b""
+            clock.sleep(max(timeout, 0.0))
+            raise TimeoutError("no reply")
+        at, data = self._replies[0]
+        wait = at - clock.now()
+        if wait > timeout:
+            clock.sleep(max(timeout, 0.0))
+            raise TimeoutError("no reply yet")
+        clock.sleep(max(wait, 0.0))
+        if self.emulator.faults.split and len(data) > 1:
+            self._replies[0] = (at, data[1:])
+            return data[:1]
+        self._replies.popleft()
+        return data
+
+    def close(self) -> None:
+        self.closed = True
+        with self.emulator._lock:
+            if self in self.emulator._links:
+                self.emulator._links.remove(self)
 
 
 class _RejectError(Exception):

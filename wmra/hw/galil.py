@@ -10,19 +10,27 @@ characters.
 Safety: one command in flight; every exchange has a timeout; a timeout, a lost link or a
 garbled reply marks the client *broken* — every later call raises
 :class:`LinkBrokenError` until :meth:`reopen` — and nothing resumes motion by itself.
-:meth:`emergency_stop` sends ``ST`` on a fresh socket, for when the link is broken.
+:meth:`emergency_stop` sends ``ST`` on a fresh connection, for when the link is broken.
+
+The bytes travel over a :class:`~wmra.hw.link.Link`: TCP to a controller, or in-process
+into an emulator (:meth:`GalilClient.in_process`), where timeouts are measured on the
+emulator's clock — with a :class:`~wmra.hw.clock.VirtualClock`, in lock-step.
 """
 
 from __future__ import annotations
 
 import logging
 import re
-import socket
-import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING
 
 from ..errors import InvalidValueError, choices
+from .clock import Clock, WallClock
 from .errors import GalilCommandError, LinkBrokenError
+from .link import Link, SocketLink
+
+if TYPE_CHECKING:
+    from .emulator import GalilEmulator
 
 __all__ = ["AXES", "LIMITS", "GalilClient"]
 
@@ -54,11 +62,13 @@ class GalilClient:
     Args:
         host: Controller address.
         port: TCP port (23).
-        timeout: Seconds allowed for each exchange.
+        timeout: Time allowed for each exchange [s].
         line_limit: Longest command line accepted by the controller [characters].
         connect: Open the connection now.
         transcript: File to which every exchange is appended and flushed at once
             (time [s], command, reply), so an interrupted run keeps its record.
+        clock: Where timeouts and transcript times are measured (default: the wall clock).
+        opener: Opens a new link given the timeout [s] (default: TCP to host:port).
     """
 
     def __init__(
@@ -70,29 +80,61 @@ class GalilClient:
         line_limit: int = 80,
         connect: bool = True,
         transcript: str | None = None,
+        clock: Clock | None = None,
+        opener: Callable[[float], Link] | None = None,
     ) -> None:
         self.host, self.port = host, int(port)
         self.timeout, self.line_limit = float(timeout), int(line_limit)
-        self._sock: socket.socket | None = None
+        if not self.timeout > 0.0 or self.timeout == float("inf"):
+            raise InvalidValueError(f"timeout must be a finite number > 0 s, got {timeout}")
+        self.clock: Clock = WallClock() if clock is None else clock
+        self._open: Callable[[float], Link] = opener or (
+            lambda t: SocketLink(self.host, self.port, t)
+        )
+        self._link: Link | None = None
         self._buf = b""
         self.broken: str | None = None
         self.commands_sent = 0
-        self._t0 = time.monotonic()
+        self._t0 = self.clock.now()
         self.transcript = transcript
         self._fh = None
         if connect:
             self.reopen()
+
+    @classmethod
+    def in_process(
+        cls,
+        emulator: GalilEmulator,
+        *,
+        timeout: float = 1.0,
+        line_limit: int = 80,
+        transcript: str | None = None,
+    ) -> GalilClient:
+        """A client wired straight into an emulator, on the emulator's clock.
+
+        With a :class:`~wmra.hw.clock.VirtualClock` the exchange takes no time unless
+        the emulator delays or withholds its reply; a timeout then lets exactly
+        ``timeout`` [s] pass on that clock.
+        """
+        return cls(
+            emulator.host,
+            emulator.port,
+            timeout=timeout,
+            line_limit=line_limit,
+            transcript=transcript,
+            clock=emulator.clock,
+            opener=lambda t: emulator.connect(),
+        )
 
     # -- connection ---------------------------------------------------------------------
     def reopen(self) -> None:
         """(Re)connect; clears the broken state. Motion is not resumed."""
         self.close()
         try:
-            self._sock = socket.create_connection((self.host, self.port), timeout=self.timeout)
+            self._link = self._open(self.timeout)
         except OSError as exc:
             self.broken = f"cannot connect to {self.host}:{self.port}: {exc}"
             raise LinkBrokenError(self.broken) from exc
-        self._sock.settimeout(self.timeout)
         self._buf = b""
         self.broken = None
 
@@ -101,7 +143,7 @@ class GalilClient:
             return
         if self._fh is None:
             self._fh = open(self.transcript, "a", encoding="utf-8")
-        self._fh.write(f"{time.monotonic() - self._t0:.6f}\t{line}\t{reply}\n")
+        self._fh.write(f"{self.clock.now() - self._t0:.6f}\t{line}\t{reply}\n")
         self._fh.flush()  # on disk at once: an interrupted run keeps its record
 
     def close_transcript(self) -> None:
@@ -111,12 +153,12 @@ class GalilClient:
             self._fh = None
 
     def close(self) -> None:
-        """Close the socket (motion on the controller is not touched)."""
-        if self._sock is not None:
+        """Close the link (motion on the controller is not touched)."""
+        if self._link is not None:
             try:
-                self._sock.close()
+                self._link.close()
             finally:
-                self._sock = None
+                self._link = None
 
     def __enter__(self) -> GalilClient:
         return self
@@ -164,14 +206,14 @@ class GalilClient:
         return [data for _, data in replies]
 
     def _exchange(self, line: str, terminators: int) -> list[tuple[bool, str]]:
-        if self._sock is None:
+        if self._link is None:
             raise self._break("not connected")
         try:
-            self._sock.sendall(line.encode("ascii") + b"\r")
+            self._link.send(line.encode("ascii") + b"\r")
         except (OSError, UnicodeEncodeError) as exc:
             raise self._break(f"send failed: {exc}") from exc
         self.commands_sent += 1
-        deadline = time.monotonic() + self.timeout
+        deadline = self.clock.now() + self.timeout
         out: list[tuple[bool, str]] = []
         while len(out) < terminators:
             reply = self._next_reply(deadline)
@@ -198,12 +240,11 @@ class GalilClient:
                     raise self._break(f"garbled reply {data!r}") from None
             if len(buf) > 4096 or any(c < 0x20 and c not in (0x0A, 0x0D) for c in buf):
                 raise self._break(f"garbled reply {buf[:40]!r}")
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
+            remaining = deadline - self.clock.now()
+            if remaining <= 0 or self._link is None:
                 raise self._break(f"timeout after {self.timeout:.3g} s waiting for a reply")
             try:
-                self._sock.settimeout(remaining)
-                chunk = self._sock.recv(4096)
+                chunk = self._link.recv(remaining)
             except TimeoutError:
                 raise self._break(
                     f"timeout after {self.timeout:.3g} s waiting for a reply"
@@ -293,19 +334,27 @@ class GalilClient:
         return dict(zip(axes, values, strict=True))
 
     def emergency_stop(self) -> bool:
-        """Send ``ST`` on a fresh socket (the link may be broken); True if acknowledged."""
+        """Send ``ST`` on a fresh link (the link may be broken); True if acknowledged."""
         try:
-            with socket.create_connection((self.host, self.port), timeout=self.timeout) as s:
-                s.settimeout(self.timeout)
-                s.sendall(b"ST\r")
+            link = self._open(self.timeout)
+            try:
+                link.send(b"ST\r")
                 data = b""
-                deadline = time.monotonic() + self.timeout
-                while b":" not in data and b"?" not in data and time.monotonic() < deadline:
-                    chunk = s.recv(64)
+                deadline = self.clock.now() + self.timeout
+                while b":" not in data and b"?" not in data:
+                    remaining = deadline - self.clock.now()
+                    if remaining <= 0:
+                        break
+                    try:
+                        chunk = link.recv(remaining)
+                    except TimeoutError:
+                        break  # sent, not acknowledged
                     if not chunk:
                         break
-                    data += chunk
+                    data += bytes(b for b in chunk if b < 0x80)
                 ok = b":" in data
+            finally:
+                link.close()
         except OSError as exc:
             logger.error("emergency stop on %s:%d failed: %s", self.host, self.port, exc)
             return False

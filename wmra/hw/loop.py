@@ -6,8 +6,16 @@ encoders of all axes are read, and the measured deltas — not the commanded one
 the new joint angles and, through the wheel odometry (Eq. 3.19), the new platform pose.
 Whatever the hardware failed to execute is in the next step's error.
 
-``time_scale`` runs the loop faster than the scenario's clock (a period of dt/time_scale
-wall seconds, speeds and accelerations scaled to match), for emulated tests.
+Time is the rig's :class:`~wmra.hw.clock.Clock`. On real controllers it is the wall clock
+and the loop sleeps out each period; a period whose computation took longer than the
+period is an *overrun* (the robot then moved further than planned). With emulators on a
+:class:`~wmra.hw.clock.VirtualClock` (:meth:`HardwareRig.in_process`) the loop runs in
+lock-step: each period's sleep advances the emulators' clock, nothing waits, there are
+no overruns, and the run gives the same result on any machine under any load.
+
+``time_scale`` runs a wall-clock loop faster than the scenario's clock (a period of
+dt/time_scale wall seconds, speeds and accelerations scaled to match), for real-time
+emulated runs (``python -m bench.hw``).
 
 The scenarios' waypoint scheme commands the whole error to the next waypoint in one
 period (gain 1/dt); through axes that ramp at AC/DC it needs fast ramps. Measured on the
@@ -19,8 +27,7 @@ emulator (wmra-spherical, largest end-effector distance from the pure simulation
 from __future__ import annotations
 
 import logging
-import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -28,12 +35,15 @@ import numpy as np
 from tqdm import tqdm
 
 from ..base import integrate_odometry
+from ..errors import InvalidValueError
 from ..robot import State
 from ..scenarios.build import Setup
 from ..scenarios.log import LogWriter, RunLog
 from ..scenarios.metrics import compute_metrics
 from ..scenarios.runner import fast_solver, log_fields, log_row, run_meta
 from ..solver.solve import solve
+from .clock import Clock, VirtualClock, WallClock
+from .emulator import GalilEmulator
 from .galil import GalilClient
 from .supervisor import Supervisor
 from .wmra2 import Wmra2Mapping
@@ -45,11 +55,63 @@ logger = logging.getLogger(__name__)
 
 @dataclass
 class HardwareRig:
-    """The two controllers and how the robot maps onto them."""
+    """The two controllers, how the robot maps onto them, and the clock they run on."""
 
     arm: GalilClient
     wheels: GalilClient
     mapping: Wmra2Mapping
+    clock: Clock = field(default_factory=WallClock)
+
+    @classmethod
+    def in_process(
+        cls,
+        arm: GalilEmulator,
+        wheels: GalilEmulator,
+        mapping: Wmra2Mapping | None = None,
+        *,
+        timeout: float = 1.0,
+        transcripts: tuple[str | None, str | None] = (None, None),
+    ) -> HardwareRig:
+        """Clients wired in-process into two emulators that share one clock.
+
+        Args:
+            arm: The arm's emulator.
+            wheels: The wheels' emulator (on the same clock as ``arm``).
+            mapping: Axis mapping (default WMRA-II).
+            timeout: Exchange timeout [s] of the emulators' clock.
+            transcripts: Transcript files of the arm's and the wheels' client.
+        """
+        if arm.clock is not wheels.clock:
+            raise InvalidValueError("the arm's and the wheels' emulators must share one clock")
+        return cls(
+            GalilClient.in_process(arm, timeout=timeout, transcript=transcripts[0]),
+            GalilClient.in_process(wheels, timeout=timeout, transcript=transcripts[1]),
+            Wmra2Mapping() if mapping is None else mapping,
+            arm.clock,
+        )
+
+    @classmethod
+    def lockstep(
+        cls,
+        *,
+        lag: float = 0.01,
+        timeout: float = 1.0,
+        transcripts: tuple[str | None, str | None] = (None, None),
+    ) -> tuple[HardwareRig, GalilEmulator, GalilEmulator]:
+        """Two WMRA-II emulators (8 arm axes, 2 wheel axes) on a new virtual clock.
+
+        Returns the rig and the two emulators (arm, wheels); close the emulators after.
+
+        Args:
+            lag: The emulated motors' lag [s].
+            timeout: Exchange timeout [s] of the virtual clock.
+            transcripts: Transcript files of the arm's and the wheels' client.
+        """
+        clock = VirtualClock()
+        arm = GalilEmulator(axes=8, lag=lag, clock=clock)
+        wheels = GalilEmulator(axes=2, lag=lag, clock=clock)
+        rig = cls.in_process(arm, wheels, timeout=timeout, transcripts=transcripts)
+        return rig, arm, wheels
 
     def stop_all(self, reason: str) -> None:
         """ST on both controllers, on fresh sockets if a link is broken."""
@@ -111,15 +173,18 @@ def run_hardware(
 
     Args:
         setup: The scenario (:func:`wmra.scenarios.build`).
-        rig: The controllers.
-        time_scale: Run this many times faster than the scenario's clock.
+        rig: The controllers (and their clock).
+        time_scale: Run this many times faster than the scenario's clock (> 0).
         accel: Axis acceleration and deceleration (AC, DC) [rad/s² of the joint].
         max_joint_accel: The supervisor's slew limit on joint rates [rad/s²].
         max_wheel_accel: The supervisor's slew limit on wheel rates [rad/s²].
         log_path: Log file (.npz or .csv), kept loadable throughout.
         progress: Show a tqdm bar.
     """
+    if not 0.0 < time_scale < float("inf"):
+        raise InvalidValueError(f"time_scale must be a finite number > 0, got {time_scale}")
     robot, sc, traj, m = setup.robot, setup.scenario, setup.trajectory, rig.mapping
+    clock = rig.clock
     dt, period = sc.dt, sc.dt / time_scale
     faults: list[str] = []
 
@@ -134,6 +199,7 @@ def run_hardware(
         deadline=max(4 * period, 0.05),
         max_joint_accel=max_joint_accel,
         max_wheel_accel=max_wheel_accel,
+        clock=clock,
     )
     # the controllers start where the model starts
     state = setup.state0
@@ -160,7 +226,7 @@ def run_hardware(
         # load (or, the first time ever, compile) the kernel now, not inside the real-time
         # loop, where the supervisor's watchdog would trip over the pause
         fast.step(setup.state0, dt)
-    next_tick = time.monotonic()
+    next_tick = clock.now()
     completed = False
     overruns = 0
     try:
@@ -180,10 +246,10 @@ def run_hardware(
                 rig.arm.jog(m.arm_jog(arm_rates * time_scale))
                 rig.wheels.jog(m.wheel_jog(*(wheel_rates * time_scale)))
                 next_tick += period
-                slack = next_tick - time.monotonic()
+                slack = next_tick - clock.now()
                 if slack < 0.0:
                     overruns += 1
-                time.sleep(max(0.0, slack))
+                clock.sleep(max(0.0, slack))
                 arm, wheels = _read(rig)
                 d_left = (wheels[0] - wheels_prev[0]) * robot.drive.wheel_radius
                 d_right = (wheels[1] - wheels_prev[1]) * robot.drive.wheel_radius

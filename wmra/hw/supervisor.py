@@ -26,12 +26,12 @@ import logging
 import math
 import signal
 import threading
-import time
 from collections.abc import Callable, Iterator
 
 import numpy as np
 
 from ..robot import MobileManipulator, State
+from .clock import Clock, Timer, WallClock
 from .errors import HardwareError
 
 __all__ = ["STATES", "Supervisor", "SupervisorFaultError"]
@@ -60,6 +60,8 @@ class Supervisor:
         latency: How late a command acts after the reading it was computed from [s]
             (None: one period).
         deadline: Watchdog deadline [s].
+        clock: Where the deadline is measured (default the wall clock; the watchdog then
+            runs in a thread, on a :class:`~wmra.hw.clock.VirtualClock` as its timer).
     """
 
     def __init__(
@@ -74,8 +76,10 @@ class Supervisor:
         limit_margin: float = math.radians(1.0),
         deadline: float = 0.2,
         latency: float | None = None,
+        clock: Clock | None = None,
     ) -> None:
         self.robot = robot
+        self.clock: Clock = WallClock() if clock is None else clock
         self._stop = stop
         self.joint_caps = (
             robot.velocity_limit if joint_caps is None else np.asarray(joint_caps, float)
@@ -88,10 +92,9 @@ class Supervisor:
         self.state = "disarmed"
         self.fault_reason: str | None = None
         self._prev = np.zeros(robot.n + 2)  # last [arm rates, left, right] sent
-        self._last_tick = time.monotonic()
+        self._last_tick = self.clock.now()
         self._lock = threading.Lock()
-        self._watchdog: threading.Thread | None = None
-        self._watching = False
+        self._watchdog: Timer | None = None
         self.stops = 0
 
     # -- states -------------------------------------------------------------------------
@@ -104,7 +107,7 @@ class Supervisor:
                 )
             self.state = "armed"
             self._prev[:] = 0.0
-            self._last_tick = time.monotonic()
+            self._last_tick = self.clock.now()
 
     def rearm(self) -> None:
         """Clear a latched fault (the state becomes ``disarmed``)."""
@@ -168,7 +171,7 @@ class Supervisor:
         cmd[:n] = self._limit_guard(cmd[:n], state.arm, dt)
         with self._lock:
             self._prev = cmd.copy()
-            self._last_tick = time.monotonic()
+            self._last_tick = self.clock.now()
         return cmd[:n], cmd[n:]
 
     def _limit_guard(self, arm: np.ndarray, q: np.ndarray, dt: float) -> np.ndarray:
@@ -192,30 +195,21 @@ class Supervisor:
     # -- watchdog -----------------------------------------------------------------------
     def check(self) -> bool:
         """Fault if armed and no command came within the deadline; True while healthy."""
-        if self.state == "armed" and time.monotonic() - self._last_tick > self.deadline:
+        if self.state == "armed" and self.clock.now() - self._last_tick > self.deadline:
             self.fault(f"watchdog: no command for more than {self.deadline:.3g} s")
             return False
         return self.state != "faulted"
 
     def start_watchdog(self) -> None:
-        """Check the deadline in a background thread."""
+        """Check the deadline every quarter deadline, on the supervisor's clock."""
         if self._watchdog is not None:
             return
-        self._watching = True
-
-        def watch() -> None:
-            while self._watching:
-                self.check()
-                time.sleep(self.deadline / 4)
-
-        self._watchdog = threading.Thread(target=watch, name="wmra-watchdog", daemon=True)
-        self._watchdog.start()
+        self._watchdog = self.clock.every(self.deadline / 4, self.check, "wmra-watchdog")
 
     def stop_watchdog(self) -> None:
-        """End the watchdog thread."""
-        self._watching = False
+        """End the watchdog."""
         if self._watchdog is not None:
-            self._watchdog.join(timeout=1.0)
+            self._watchdog.cancel()
             self._watchdog = None
 
     @contextlib.contextmanager
