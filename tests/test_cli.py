@@ -416,3 +416,39 @@ def test_time_scale_bound_keeps_jog_speeds_in_galil_range():
     axes = [*mapping.arm, *mapping.wheels]
     fastest = max(cap * a.counts_per_rad for cap, a in zip(caps, axes, strict=True))
     assert _TIME_SCALE.hi * fastest <= LIMITS["JG"][1]
+
+
+@pytest.mark.parametrize(
+    ("exc", "needle"),
+    [
+        (
+            ImportError("No module named 'open3d'", name="open3d"),
+            "need the 'odometry' extra (open3d is missing): pip install 'wmra[odometry]'",
+        ),
+        (
+            ImportError(
+                "libusb-1.0.so.0: cannot open shared object file: No such file or directory",
+                name="open3d.cpu.pybind",
+            ),
+            "cannot load the system library libusb-1.0.so.0 (libusb-1.0.so.0: cannot open "
+            "shared object file: No such file or directory); on Debian or Ubuntu: apt-get "
+            "install libusb-1.0-0",
+        ),
+    ],
+)
+def test_odometry_without_its_extra_or_its_system_library(monkeypatch, capsys, exc, needle):
+    import builtins
+
+    real_import = builtins.__import__
+
+    def failing(name, globals=None, locals=None, fromlist=(), level=0):
+        if level == 1 and fromlist and "odometry" in fromlist:
+            raise exc
+        return real_import(name, globals, locals, fromlist, level)
+
+    monkeypatch.setattr(builtins, "__import__", failing)
+    with pytest.raises(SystemExit) as info:
+        main(["odometry", "square", "--loops", "1", "--quiet"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert needle in err and err.count("\n") == 1

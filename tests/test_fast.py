@@ -529,29 +529,3 @@ def test_rollout_and_step_check_their_arrays(wmra_robot):
     # step 1 of the rollout solved at the start toward waypoint 1: step() with that row
     qdot = fast.step(setup.state0, DT, targets=targets[1])
     np.testing.assert_allclose(rows[1, fast.rollout_layout()["qdot"]], qdot, rtol=0, atol=1e-15)
-
-
-def test_first_compilation_is_announced(tmp_path, monkeypatch, caplog):
-    import logging
-    import os
-
-    from wmra.solver import _kernels as K  # noqa: N812 - the kernels' namespace
-    from wmra.solver import fast as fast_module
-
-    source = tmp_path / "_kernels.py"
-    source.write_text("# stand-in\n")
-    monkeypatch.setattr(K, "__file__", str(source))
-    monkeypatch.setattr(K, "HAVE_NUMBA", True)
-    announce = fast_module._announce_compilation.__wrapped__
-    with caplog.at_level(logging.INFO, logger="wmra.solver.fast"):
-        announce()  # no cache yet
-        assert "compiles the fast path's kernels" in caplog.text
-        caplog.clear()
-        index = tmp_path / "__pycache__" / "_kernels.run_kernel-1000.py311.nbi"
-        index.parent.mkdir()
-        index.write_text("")
-        announce()  # a cache newer than the source
-        assert caplog.text == ""
-        os.utime(index, (1.0, 1.0))  # a stale cache (the source changed since)
-        announce()
-        assert "compiles" in caplog.text

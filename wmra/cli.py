@@ -416,14 +416,27 @@ def _setup_logging(quiet: bool) -> None:
     )
 
 
+def _odometry_missing(exc: ImportError | OSError) -> str:
+    """What to tell a user whose ``import wmra.odometry`` failed, in one line."""
+    text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    if "shared object" in text or "cannot open" in text or isinstance(exc, OSError):
+        # the packages are there, a system library is not (Open3D needs libusb-1.0)
+        lib = text.split(":", 1)[0].strip()
+        return (
+            f"the odometry commands cannot load the system library {lib} ({text}); "
+            "on Debian or Ubuntu: apt-get install libusb-1.0-0"
+        )
+    return (
+        f"the odometry commands need the 'odometry' extra ({exc.name or text} is missing): "
+        "pip install 'wmra[odometry]'"
+    )
+
+
 def _odometry():
     try:
         from . import odometry
-    except ImportError as exc:  # open3d / filterpy missing
-        raise WmraError(
-            f"the odometry commands need the 'odometry' extra ({exc.name} is missing): "
-            "pip install 'wmra[odometry]'"
-        ) from None
+    except (ImportError, OSError) as exc:  # open3d / filterpy, or a system library missing
+        raise WmraError(_odometry_missing(exc)) from None
     return odometry
 
 

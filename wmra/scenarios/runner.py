@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -436,6 +437,13 @@ def run(
     state = setup.state0
     kin = robot.forward(state)
     writer.append(log_row(setup, 0, state, kin, np.zeros(robot.nv), None))
+    if fast is not None:
+        # load the run's kernel now, or compile it on its first use ever, saying so on stderr
+        # when progress is shown: the bar then counts only steps, and wall_time_s only them
+        fast.warm_up(
+            rollout=True,
+            announce=(lambda m: tqdm.write(f"{label}: {m}", file=sys.stderr)) if progress else None,
+        )
     start = time.perf_counter()
     if fast is not None:
         return _run_fast(setup, fast, writer, label, progress, start)

@@ -294,7 +294,8 @@ def _prioritised(J, rdot, starts, dkind, da, db, isw, partial, info, u, N):
             for j in range(dim):
                 N[i, j] -= P[i, j]
         info[lv, 0], info[lv, 1], info[lv, 2] = k, w, rank
-        partial[lv, :] = u
+        for j in range(dim):
+            partial[lv, j] = u[j]
 
 
 @njit(cache=True)
@@ -725,7 +726,8 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
         for i in range(g.size):
             h[i] = obj_gain * isw[i] * g[i]
         u = u + _mv(N, h)
-        partial[K, :] = u
+        for j in range(dim):
+            partial[K, j] = u[j]
         n_terms = K + 1
     # -- caps and position limits, lowest-priority terms first --------------------------
     lo_b = np.empty(n)
@@ -784,18 +786,18 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
         out[p + n + 1] = kappa * out[p + n]
     qdot = out[p : p + nv]
     p += nv
-    out[p : p + M] = e
-    p += M
-    out[p : p + M] = rdot
-    p += M
     ach = _mv(J, qdot)
-    out[p : p + M] = ach
-    p += M
+    for i in range(M):
+        out[p + i] = e[i]
+        out[p + M + i] = rdot[i]
+        out[p + 2 * M + i] = ach[i]
+    p += 3 * M
     for lv in range(K):
         for c in range(3):
             out[p + 3 * lv + c] = info[lv, c]
     p += 3 * K
-    out[p : p + K + 1] = term_scale
+    for i in range(K + 1):
+        out[p + i] = term_scale[i]
     p += K + 1
     out[p], out[p + 1] = scale, objective
     p += 2
@@ -1025,9 +1027,18 @@ def run_kernel(k0, k1, arm, base, targets, gff, dt, tol, log_rows, ip, fp, anc, 
     o_val = n + 3 + nv
     o_kin = o_val + 3 * K + 2
     all_rows = np.arange(M)
+    # False typed as a run-time bool: the literal would compile a second _manip
+    arm_only = use_basis and False
+    T_ee = kin[0:16].reshape((4, 4))
+    T_p = kin[16:32].reshape((4, 4))
+    J_ee = kin[32 : 32 + 6 * nv].reshape((6, nv))
+    J_p = kin[32 + 6 * nv : 32 + 12 * nv].reshape((6, nv))
     for k in range(k0, k1):
-        finite = fk_step_kernel(arm, base, targets[min(k, n_way - 1)], gff, dt, ip, fp, anc,
-                                ci, cf, J, out, kin)  # fmt: skip
+        # fk_step_kernel's two calls, not fk_step_kernel itself: a run then compiles no
+        # step kernel (every compiled function is optimised again inside each caller)
+        _fk(ci, cf, arm, base, kin)
+        finite = _solve(J_ee, J_p, T_ee, T_p, arm, base, targets[min(k, n_way - 1)], gff, dt,
+                        ip, fp, anc, J, out)  # fmt: skip
         # row k − 1's kinematics
         r = rows[k - 1]
         for a in range(3):
@@ -1035,9 +1046,8 @@ def run_kernel(k0, k1, arm, base, targets, gff, dt, tol, log_rows, ip, fp, anc, 
             for b in range(3):
                 r[o_kin + 3 + 3 * a + b] = kin[4 * a + b]
         r[o_kin + 12] = kin[16 + 11]
-        J_ee = kin[32 : 32 + 6 * nv].reshape((6, nv))
         kappa = base[4] if use_basis else 0.0
-        r[o_kin + 13] = _manip(J_ee, log_rows, n, False, 0.0)
+        r[o_kin + 13] = _manip(J_ee, log_rows, n, arm_only, 0.0)
         r[o_kin + 14] = _manip(J_ee, log_rows, dim, use_basis, kappa)
         r[o_kin + 15] = _manip(J, all_rows, dim, use_basis, kappa)
         if k == n_way:
@@ -1127,12 +1137,41 @@ def _sine_s_of_x(tf, nk, x):
 
 
 @njit(cache=True)
+def _interp(x, xp, fp):
+    """Piecewise-linear interpolation of (xp, fp) at a scalar x, clamped at both ends.
+
+    xp non-decreasing and finite (the track's arc-length table); at a repeated xp the
+    last of its values counts, as in ``np.interp``. It evaluates the segment's
+    line as ``slope (x − xp[j]) + fp[j]``, the formula ``np.interp`` uses, so the result
+    is the same to the last bit, without the array machinery numba compiles for it.
+    """
+    n = xp.size
+    if math.isnan(x):
+        return x
+    if x < xp[0]:
+        return fp[0]
+    if x >= xp[n - 1]:
+        return fp[n - 1]
+    lo, hi = 0, n - 1  # invariant: xp[lo] <= x < xp[hi]; lo ends at the last such index
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if xp[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    if xp[lo] == x:
+        return fp[lo]
+    slope = (fp[hi] - fp[lo]) / (xp[hi] - xp[lo])
+    return slope * (x - xp[lo]) + fp[lo]
+
+
+@njit(cache=True)
 def _sine_x_of_s(tf, nk, s):
     """``GraphTrack.x_of_s``: Newton on s_of_x from the table's linear interpolation."""
     s = min(max(s, 0.0), tf[0])
     o_k = 22
     o_s = o_k + nk
-    x = np.interp(s, tf[o_s : o_s + nk], tf[o_k : o_k + nk])
+    x = _interp(s, tf[o_s : o_s + nk], tf[o_k : o_k + nk])
     for _ in range(8):
         step = (_sine_s_of_x(tf, nk, x) - s) / _sine_speed(tf, x)
         x = min(max(x - step, tf[1]), tf[2])

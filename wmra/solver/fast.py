@@ -22,6 +22,10 @@ then solves. ``kinematics="pinocchio"`` takes them from four Pinocchio calls ins
 :meth:`FastSolver.rollout` runs a whole resolved-rate run inside the kernel. It returns
 the same velocity as :func:`solve` to round-off (``tests/test_fast.py``).
 
+Numba compiles the kernels on their first use ever and caches them on disk;
+:meth:`FastSolver.warm_up` loads (or compiles) the one a loop needs before the loop starts,
+and says so when it compiles (:func:`compile_notice`).
+
 A stack it cannot compile (another track type, a finite-difference gradient, the
 "stack" measure over spherical rows, ...) raises :class:`UnsupportedStackError`, which
 names what is not covered; use :func:`solve` for those.
@@ -29,12 +33,13 @@ names what is not covered; use :func:`solve` for those.
 
 from __future__ import annotations
 
-import functools
 import itertools
 import logging
 import math
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -52,7 +57,15 @@ from .compiled_track import COMPILED_TRACKS, compile_track
 from .report import LevelReport, SolveReport
 from .stack import SRDamping, Stack
 
-__all__ = ["KINEMATICS", "FastResult", "FastSolver", "UnsupportedStackError", "task_target"]
+__all__ = [
+    "COMPILE_SECONDS",
+    "KINEMATICS",
+    "FastResult",
+    "FastSolver",
+    "UnsupportedStackError",
+    "compile_notice",
+    "task_target",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -66,23 +79,89 @@ class UnsupportedStackError(WmraError):
     """A stack the fast path does not cover (the message says what); use ``solve``."""
 
 
-@functools.cache
-def _announce_compilation() -> None:
-    """Once per process: say so when numba has no cache of the kernels next to them yet,
-    since compiling them takes tens of seconds.
+#: About how long numba takes to compile a run's kernels on their first use ever [s]: 15 s
+#: of the 18 s (wall and CPU) of the first ``wmra demo`` on a shared 2-core Xeon, with
+#: some room for a loaded machine; ``step``'s kernel takes 2 s more. Later processes load
+#: them from numba's cache in about 0.2 s.
+COMPILE_SECONDS = 20
+
+#: Kernels loaded (or compiled) in this process, by :meth:`FastSolver.warm_up`.
+_LOADED: set[str] = set()
+
+
+if K.HAVE_NUMBA:
+    from numba.core import event as _event
+
+    class _CompileWatch(_event.Listener):
+        """Listens to numba's ``numba:compile`` events, which numba sends only when it
+        compiles (a cache miss), never when it loads a function from its cache.
+        """
+
+        def __init__(self, say: Callable[[str], None]) -> None:
+            self.say = say
+            self.seconds = 0.0
+            self._depth = 0
+            self._t0 = 0.0
+
+        def on_start(self, event: _event.Event) -> None:
+            if self._depth == 0:
+                if self.seconds == 0.0:
+                    self.say(
+                        f"compiling the fast path's kernels (first run only, up to about "
+                        f"{COMPILE_SECONDS} s)..."
+                    )
+                self._t0 = time.perf_counter()
+            self._depth += 1
+
+        def on_end(self, event: _event.Event) -> None:
+            self._depth -= 1
+            if self._depth == 0:
+                self.seconds += max(time.perf_counter() - self._t0, 1e-9)
+
+
+class _NoWatch:
+    """Without numba there is nothing to compile."""
+
+    seconds = 0.0
+
+
+@contextmanager
+def compile_notice(
+    announce: Callable[[str], object] | None = None,
+) -> Iterator[_CompileWatch | _NoWatch]:
+    """Say so when numba compiles inside the block, and how long it took.
+
+    Numba compiles a kernel on its first use ever and caches it on disk (next to the
+    source in ``__pycache__``, or under ``NUMBA_CACHE_DIR``); a stale or missing cache
+    means compiling again. This asks numba itself (its ``numba:compile`` event, sent
+    only for a cache miss) instead of guessing from the cache's files. As a compilation
+    starts: "compiling the fast path's kernels (first run only, up to about 20 s)..."; after
+    the block: "compiled in 15.3 s (cached for the next runs)". Nothing when the kernels
+    come from the cache.
+
+    Args:
+        announce: Where the two lines go (e.g. a progress display on stderr); they are
+            then logged at DEBUG only. Default: this module's logger at INFO.
+
+    Yields:
+        An object whose ``seconds`` is the time numba spent compiling (0.0: none).
     """
     if not K.HAVE_NUMBA:
+        yield _NoWatch()
         return
-    source = Path(K.__file__)
-    cache = source.parent / "__pycache__"
-    stamp = source.stat().st_mtime
-    fresh = [f for f in cache.glob(f"{source.stem}.run_kernel-*.nbi") if f.stat().st_mtime >= stamp]
-    if not fresh:
-        logger.info(
-            "numba compiles the fast path's kernels on this first use (about 40 s); they are "
-            "cached in %s afterwards",
-            cache,
-        )
+
+    def say(message: str) -> None:
+        if announce is None:
+            logger.info(message)
+        else:
+            logger.debug(message)
+            announce(message)
+
+    watch = _CompileWatch(say)
+    with _event.install_listener("numba:compile", watch):
+        yield watch
+    if watch.seconds > 0.0:
+        say(f"compiled in {watch.seconds:.1f} s (cached for the next runs)")
 
 
 def task_target(
@@ -171,7 +250,6 @@ class FastSolver:
             raise InvalidValueError(
                 f"unknown kinematics {kinematics!r}; valid choices: {choices(KINEMATICS)}"
             )
-        _announce_compilation()
         self.robot = robot
         self.stack = stack
         self.kinematics = kinematics
@@ -323,6 +401,7 @@ class FastSolver:
         self._out = np.zeros(K.out_size(nv, K_, M))
         self._qdot = self._out[:nv]
         self._M, self._K = M, K_
+        self._warm_step = self._warm_rollout = False
 
     @property
     def tasks(self) -> tuple:
@@ -334,6 +413,80 @@ class FastSolver:
         i = self._tasks.index(task)
         a, b = self._task_tgt[i]
         return b - a
+
+    def warm_up(
+        self, *, rollout: bool = False, announce: Callable[[str], object] | None = None
+    ) -> float:
+        """Load the compiled kernel that :meth:`step` (with ``rollout``: :meth:`rollout`)
+        calls, compiling it first if numba's cache does not have it, so that a loop (or a
+        progress bar) started afterwards does not pause for it.
+
+        It calls the kernel once on scratch arrays of the types :meth:`step` and
+        :meth:`rollout` pass (a rollout of no steps; a step on copies of the buffers), so
+        this solver's state and results are untouched. :func:`compile_notice` says so
+        when numba compiles, to ``announce`` or the logger. :meth:`step` and
+        :meth:`rollout` call it on their first call when it has not been called.
+
+        Returns:
+            Seconds numba spent compiling: 0.0 when the kernel came from its cache or
+            was loaded already in this process (or numba is not installed).
+        """
+        key = "rollout" if rollout else f"step-{self.kinematics}"
+        if rollout and self.chain is None:
+            raise UnsupportedStackError("rollout needs kinematics='compiled'")
+        seconds = 0.0
+        if key not in _LOADED:
+            t0 = time.perf_counter()
+            with compile_notice(announce) as watch:
+                if rollout:
+                    self._scratch_rollout()
+                else:
+                    self._scratch_step()
+                if self.track is not None:
+                    self.track.eval(0.0)
+            seconds = watch.seconds
+            if seconds == 0.0 and K.HAVE_NUMBA:
+                logger.debug(
+                    "fast path's %s kernel loaded in %.2f s", key, time.perf_counter() - t0
+                )
+            _LOADED.add(key)
+        if rollout:
+            self._warm_rollout = True
+        else:
+            self._warm_step = True
+        return seconds
+
+    def _scratch_step(self) -> None:
+        """One :meth:`step` kernel call at the robot's home on copies of the buffers."""
+        robot = self.robot
+        state = robot.state()
+        base = np.zeros(3 if self.track is None else 6)
+        base[:3] = state.base
+        args = (state.arm, base, self._tgt.copy(), self._gff.copy(), 0.05, self._ip, self._fp,
+                self._anc)  # fmt: skip
+        J, out = self._J.copy(), self._out.copy()
+        try:
+            if self.chain is not None:
+                K.fk_step_kernel(*args, self.chain.ci, self.chain.cf, J, out, self._kin.copy())
+            else:
+                kin = self._kin.copy()
+                T_ee, T_p, J_ee, J_p = self._pinocchio(state)
+                self._kin[:] = kin
+                K.step_kernel(J_ee, J_p, T_ee, T_p, *args, J, out)
+        except (np.linalg.LinAlgError, ZeroDivisionError):  # scratch values: only the
+            pass  # compilation matters
+
+    def _scratch_rollout(self) -> None:
+        """One :meth:`rollout` kernel call of no steps (k0 = k1): nothing is written."""
+        width = self.rollout_layout()["manip_stack"].stop
+        base = np.zeros(3 if self.track is None else 7)
+        tk, tf = self._no_track if self.track is None else (self.track.tk, self.track.tf)
+        K.run_kernel(
+            1, 1, np.zeros(self.robot.n), base, np.zeros((1, self._tgt.size)), self._gff, 0.05,
+            float(self.stack.tolerance), np.zeros(1, dtype=np.int64), self._ip, self._fp,
+            self._anc, self.chain.ci, self.chain.cf, self._J, self._out, self._kin,
+            np.zeros((1, width)), tk, tf,
+        )  # fmt: skip
 
     def _read_tasks(self, targets: bool = True) -> None:
         """Gains and feed-forwards (and, with ``targets``, the targets) from the tasks."""
@@ -378,6 +531,8 @@ class FastSolver:
         Raises:
             InvalidValueError: A state of the wrong size, or a non-finite state or result.
         """
+        if not self._warm_step:  # announce numba's first compilation, if it is one
+            self.warm_up()
         arm, base = state.arm, state.base
         if arm.size != self.robot.n:
             raise InvalidValueError(f"state needs {self.robot.n} arm values: {state!r}")
@@ -527,6 +682,8 @@ class FastSolver:
         """
         if self.chain is None:
             raise UnsupportedStackError("rollout needs kinematics='compiled'")
+        if not self._warm_rollout:  # announce numba's first compilation, if it is one
+            self.warm_up(rollout=True)
         self._read_tasks(targets=False)
         if (targets.ndim != 2 or targets.shape[1] != self._tgt.size
                 or targets.dtype != np.float64 or not targets.flags.c_contiguous):  # fmt: skip
@@ -544,7 +701,7 @@ class FastSolver:
                     f"rollout {name} must be a C-contiguous float array of shape {shape}, "
                     f"got {a.dtype} {a.shape}"
                 )
-        log_rows = np.asarray(log_rows, dtype=np.int64)
+        log_rows = np.ascontiguousarray(log_rows, dtype=np.int64)  # the type warm_up compiled
         if log_rows.ndim != 1 or np.any((log_rows < 0) | (log_rows > 5)):
             raise InvalidValueError(f"rollout log_rows are indices 0..5, got {log_rows}")
         if not 1 <= k0 <= k1 <= N + 1:
