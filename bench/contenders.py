@@ -33,9 +33,10 @@ import numpy as np
 import pinocchio as pin
 
 import wmra
+from wmra.objectives import ManipulabilityObjective
 from wmra.solver import Level, SRDamping, Stack, solve
 from wmra.solver.fast import FastSolver
-from wmra.tasks import EndEffectorTask, ManipulabilityObjective, SphericalTask
+from wmra.tasks import EndEffectorTask, SphericalTask
 
 __all__ = [
     "BENCH_EXTRA",

@@ -7,18 +7,18 @@ import pinocchio as pin
 import pytest
 
 import wmra
+from wmra.bases import TrackConstraint
+from wmra.objectives import ManipulabilityObjective
 from wmra.solver import Level, SRDamping, Stack, solve
 from wmra.solver.fast import FastSolver, UnsupportedStackError
 from wmra.tasks import (
     EndEffectorTask,
-    JointLimitAvoidance,
-    ManipulabilityObjective,
     PlatformTask,
     SphericalTask,
-    TrackConstraint,
     TrackProgressTask,
 )
 from wmra.trajectories import Arc, Line, SegmentTrack, SineTrack
+from wmra.weightings import JointLimitAvoidance
 
 DT = 0.05
 
@@ -48,7 +48,7 @@ def _stacks(robot, kin, name):
         "all": Stack(
             [Level(ee, SRDamping(0.1, 0.001)), Level(sph, SRDamping(0.1, 0.01))],
             objective=obj,
-            joint_limits=JointLimitAvoidance(),
+            weighting=JointLimitAvoidance(),
         ),
         "terms1": Stack([Level(ee), Level(sph)], objective=obj, terms=1),
         "slow": Stack(  # caps that bind: the lower terms give up first
@@ -67,7 +67,7 @@ def _stacks(robot, kin, name):
         "platform_first": Stack(
             [Level(platform, SRDamping(0.1, 0.001)), Level([sph, orient], SRDamping(0.1, 0.01))],
             objective=obj,
-            joint_limits=JointLimitAvoidance(),
+            weighting=JointLimitAvoidance(),
         ),
         "pursuit": Stack([Level(pursuit), Level(ee)]),
         "feedforward": Stack([Level(ff_ee, SRDamping(0.1, 0.001)), Level(sph)]),
@@ -442,7 +442,7 @@ def _track_stacks(robot, kin, constraint, name):
     mm = {m: ManipulabilityObjective(m, gain=2.0, rows=rows) for m in ("arm", "ee", "stack")}
     return {
         "ln": Stack([Level(ee)], basis=constraint),
-        "jla": Stack([Level(ee, sr)], joint_limits=JointLimitAvoidance(), basis=constraint),
+        "jla": Stack([Level(ee, sr)], weighting=JointLimitAvoidance(), basis=constraint),
         "mm_stack": Stack([Level(ee, sr)], objective=mm["stack"], basis=constraint),
         "mm_ee": Stack([Level(ee, sr)], objective=mm["ee"], basis=constraint),
         "mm_arm": Stack([Level(ee, sr)], objective=mm["arm"], basis=constraint),

@@ -122,12 +122,12 @@ def test_manipulability_is_sqrt_det(wmra_robot):
 # ---------------------------------------------------------------------------------------
 # Tasks: ė = −J q̇, so d(error)/dq along each velocity direction must equal −J.
 # ---------------------------------------------------------------------------------------
+from wmra.bases import TrackConstraint  # noqa: E402
+from wmra.objectives import ManipulabilityObjective  # noqa: E402
 from wmra.tasks import (  # noqa: E402
     EndEffectorTask,
-    ManipulabilityObjective,
     PlatformTask,
     SphericalTask,
-    TrackConstraint,
     TrackProgressTask,
 )
 from wmra.trajectories import Arc, Line, SegmentTrack, SineTrack  # noqa: E402

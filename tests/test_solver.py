@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import wmra
+from wmra.objectives import ManipulabilityObjective
 from wmra.solver import (
     Level,
     SRDamping,
@@ -22,12 +23,11 @@ from wmra.solver import (
 )
 from wmra.tasks import (
     EndEffectorTask,
-    JointLimitAvoidance,
-    ManipulabilityObjective,
     PlatformTask,
     SphericalTask,
     Task,
 )
+from wmra.weightings import JointLimitAvoidance
 
 DT = 0.05
 
@@ -189,7 +189,7 @@ def _limit_run(jla: bool):
     ee = EndEffectorTask(rows=("x", "y"), gain=1 / DT)
     stack = Stack(
         [ee],
-        joint_limits=JointLimitAvoidance() if jla else None,
+        weighting=JointLimitAvoidance() if jla else None,
         position_limits=False,
         **NO_CAPS,
     )

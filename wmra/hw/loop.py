@@ -196,6 +196,7 @@ def run_hardware(
     supervisor = Supervisor(
         robot,
         stop,
+        limits=setup.stack.limits,  # the solver's caps and position limits, enforced again
         deadline=max(4 * period, 0.05),
         max_joint_accel=max_joint_accel,
         max_wheel_accel=max_wheel_accel,

@@ -26,10 +26,11 @@ import logging
 import math
 import signal
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 
 import numpy as np
 
+from ..limits import JointPositionLimit, JointSpeedLimit, Limit, WheelSpeedLimit
 from ..robot import MobileManipulator, State
 from .clock import Clock, Timer, WallClock
 from .errors import HardwareError
@@ -51,8 +52,13 @@ class Supervisor:
     Args:
         robot: The robot (joint limits, speed limits, wheel geometry).
         stop: Called with the reason whenever the axes must stop (sends ST).
-        joint_caps: Arm rate caps [rad/s] (default the robot's velocity limits).
-        wheel_cap: Wheel rate cap [rad/s] (default the drive's).
+        limits: The stack's limits (:mod:`wmra.limits`), so the guard enforces the same
+            caps as the solver: the tightest :class:`JointSpeedLimit` and
+            :class:`WheelSpeedLimit` caps, and position limits inside both the robot's and
+            every :class:`JointPositionLimit`'s. The robot's own caps and limits hold
+            in any case: limits only tighten them.
+        joint_caps: Arm rate caps [rad/s], overriding ``limits``'.
+        wheel_cap: Wheel rate cap [rad/s], overriding ``limits``'.
         max_joint_accel: Largest change of a joint rate [rad/s²].
         max_wheel_accel: Largest change of a wheel rate [rad/s²].
         limit_margin: Distance to a position limit inside which motion toward it is
@@ -69,6 +75,7 @@ class Supervisor:
         robot: MobileManipulator,
         stop: Callable[[str], None],
         *,
+        limits: Sequence[Limit] | None = None,
         joint_caps: np.ndarray | None = None,
         wheel_cap: float | None = None,
         max_joint_accel: float = 5.0,
@@ -81,10 +88,23 @@ class Supervisor:
         self.robot = robot
         self.clock: Clock = WallClock() if clock is None else clock
         self._stop = stop
-        self.joint_caps = (
-            robot.velocity_limit if joint_caps is None else np.asarray(joint_caps, float)
-        )
-        self.wheel_cap = robot.drive.max_wheel_speed if wheel_cap is None else float(wheel_cap)
+        # the robot's own caps always hold; the limits can only tighten them
+        caps = np.asarray(robot.velocity_limit, dtype=float).copy()
+        drive_cap = robot.drive.max_wheel_speed
+        wheel = np.inf if drive_cap is None else float(drive_cap)
+        self.lower, self.upper = robot.lower.copy(), robot.upper.copy()
+        for lim in () if limits is None else limits:
+            if isinstance(lim, JointSpeedLimit):
+                caps = np.minimum(caps, lim.caps(robot))
+            elif isinstance(lim, WheelSpeedLimit):
+                wheel = min(wheel, lim.cap(robot))
+            elif isinstance(lim, JointPositionLimit):
+                if lim.lower is not None:
+                    self.lower = np.maximum(self.lower, lim.lower)
+                if lim.upper is not None:
+                    self.upper = np.minimum(self.upper, lim.upper)
+        self.joint_caps = caps if joint_caps is None else np.asarray(joint_caps, float)
+        self.wheel_cap = float(wheel) if wheel_cap is None else float(wheel_cap)
         self.max_joint_accel, self.max_wheel_accel = float(max_joint_accel), float(max_wheel_accel)
         self.limit_margin = float(limit_margin)
         self.deadline = float(deadline)
@@ -182,7 +202,7 @@ class Supervisor:
         limit − margin; so v ≤ a (√(h² + 2 room/a) − h).
         """
         arm = arm.copy()
-        lo, hi = self.robot.lower, self.robot.upper
+        lo, hi = self.lower, self.upper
         a, h = self.max_joint_accel, dt + (dt if self.latency is None else self.latency)
         for sign, room in ((1.0, hi - self.limit_margin - q), (-1.0, q - lo - self.limit_margin)):
             room = np.maximum(room, 0.0)

@@ -8,16 +8,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..bases.track import TrackConstraint
 from ..errors import InvalidValueError
 from ..models import load_robot
+from ..objectives.manipulability import ManipulabilityObjective
 from ..robot import MobileManipulator, State
 from ..solver.stack import Level, SRDamping, Stack
 from ..tasks.end_effector import EndEffectorTask
-from ..tasks.joint_limits import JointLimitAvoidance
-from ..tasks.manipulability import ManipulabilityObjective
 from ..tasks.platform import PlatformTask
 from ..tasks.spherical import SphericalTask, reach_limit
-from ..tasks.track import TrackConstraint
 from ..tasks.track_progress import TrackProgressTask
 from ..trajectories.dual import DualTrajectory, sample_dual
 from ..trajectories.orientation import OrientationProfile
@@ -25,6 +24,7 @@ from ..trajectories.path import Path, SinePath
 from ..trajectories.segment_track import SegmentTrack
 from ..trajectories.segments import SegmentPath
 from ..trajectories.track import SineTrack, Track
+from ..weightings.joint_limits import JointLimitAvoidance
 from .config import Scenario, SegmentSpec, SineSpec
 
 __all__ = ["PICK_PLACE_LIMITS_DEG", "TRACK_MARGIN", "Setup", "build", "scenario_robot"]
@@ -184,7 +184,7 @@ def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
                 setup_kw["orientation_task"] = orient
             levels = [Level(platform_task, upper, "platform"), Level(second, lower, "spherical")]
             setup_kw["platform_task"] = platform_task
-        stack = Stack(levels, objective=objective, joint_limits=jla, terms=sc.terms)
+        stack = Stack(levels, objective=objective, weighting=jla, terms=sc.terms)
         setup_kw["spherical_task"] = sph_task
     else:
         constraint = TrackConstraint(track)
@@ -199,7 +199,7 @@ def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
         stack = Stack(
             [Level(first, upper, "ee" if len(first) == 1 else "ee+track_s")],
             objective=objective if sc.translation == "mm" else None,
-            joint_limits=jla,
+            weighting=jla,
             basis=constraint,
         )
     setup = Setup(

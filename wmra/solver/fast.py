@@ -44,12 +44,13 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from ..bases.track import TrackConstraint
 from ..errors import InvalidValueError, WmraError, choices
+from ..limits import JointPositionLimit, JointSpeedLimit, WheelSpeedLimit
 from ..robot import MobileManipulator, State
 from ..tasks.end_effector import ROWS, EndEffectorTask
 from ..tasks.platform import PlatformTask
 from ..tasks.spherical import SphericalTask
-from ..tasks.track import TrackConstraint
 from ..tasks.track_progress import TrackProgressTask
 from . import _kernels as K  # noqa: N812 - the kernels' namespace
 from .chain import compile_chain
@@ -162,6 +163,36 @@ def compile_notice(
         yield watch
     if watch.seconds > 0.0:
         say(f"compiled in {watch.seconds:.1f} s (cached for the next runs)")
+
+
+def _compiled_limits(
+    robot: MobileManipulator, stack: Stack
+) -> tuple[np.ndarray, float, np.ndarray, np.ndarray, bool]:
+    """The stack's limits as the kernel bounds them: per-joint caps [rad/s], the wheel cap
+    [rad/s], joint position limits [rad] and whether they apply.
+
+    Several limits of one kind combine into their intersection (the tightest caps, the
+    innermost position limits), which bounds the velocity exactly as their rows together
+    do in :func:`~wmra.solver.solve`.
+    """
+    caps, wheel_cap = stack.joint_caps(robot), stack.wheel_cap(robot)
+    q_lo, q_hi = np.full(robot.n, -np.inf), np.full(robot.n, np.inf)
+    positions = False
+    for lim in stack.limits:
+        if isinstance(lim, JointPositionLimit):
+            lower = robot.lower if lim.lower is None else lim.lower
+            upper = robot.upper if lim.upper is None else lim.upper
+            q_lo, q_hi = np.maximum(q_lo, lower), np.minimum(q_hi, upper)
+            positions = True
+        elif not isinstance(lim, (JointSpeedLimit, WheelSpeedLimit)):
+            raise UnsupportedStackError(
+                f"limit {lim!r}: the fast path covers JointSpeedLimit, JointPositionLimit "
+                "and WheelSpeedLimit"
+            )
+    if not positions:
+        q_lo, q_hi = robot.lower, robot.upper  # unused by the kernel
+    return (np.asarray(caps, dtype=float), float(wheel_cap), np.asarray(q_lo, dtype=float),
+            np.asarray(q_hi, dtype=float), positions)  # fmt: skip
 
 
 def task_target(
@@ -344,8 +375,9 @@ class FastSolver:
         self._q = pin.neutral(model)
         self._ee, self._platform = robot._ee_id, robot._platform_id
         n, nv, M, K_, T = robot.n, robot.nv, len(rows), len(levels), len(self._tasks)
-        jla = stack.joint_limits
+        jla = stack.weighting
         lo, hi = jla._limits(robot) if jla is not None else (robot.lower, robot.upper)
+        caps, wheel_cap, q_lo, q_hi, pos_limits = _compiled_limits(robot, stack)
         if obj is None:
             obj_rows = []
         elif measure == K.STACK:  # per stack row its end-effector row, or -1 (constant)
@@ -356,7 +388,7 @@ class FastSolver:
         d = robot.drive
         W = np.array([d.wheel_rates(1.0, 0.0), d.wheel_rates(0.0, 1.0)]).T
         head = [nv, n, K_, M, int(planar), int(jla is not None), int(obj is not None),
-                int(stack.position_limits), len(obj_rows), T]  # fmt: skip
+                int(pos_limits), len(obj_rows), T]  # fmt: skip
         body = kinds + tstart + lstart + rows + comps + dkind + obj_rows + tgt_start
         v_at = K.IP_HEADER + len(body)
         rotcol = [int(k != "prismatic") for k in robot._kinds] + [0, 1]
@@ -367,9 +399,9 @@ class FastSolver:
         self._fp = np.concatenate(
             [
                 [eps, float(jla.max_weight) if jla is not None else 1e8,
-                 float(obj.gain) if obj is not None else 0.0, float(stack.wheel_cap(robot))],
-                W.reshape(-1), da, db, np.asarray(stack.joint_caps(robot), dtype=float),
-                robot.lower, robot.upper, np.asarray(lo, float), np.asarray(hi, float),
+                 float(obj.gain) if obj is not None else 0.0, wheel_cap],
+                W.reshape(-1), da, db, caps, q_lo, q_hi, np.asarray(lo, float),
+                np.asarray(hi, float),
             ]
         ).astype(float)  # fmt: skip
         assert self._ip.size == K.ip_size(nv, K_, M, T, len(obj_rows))

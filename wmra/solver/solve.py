@@ -151,36 +151,19 @@ def _bound_rows(
     inv_sqrt_w: np.ndarray,
     dt: float | None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Speed caps and position limits as lo <= A u <= hi on u (q̇ = B W^-1/2 u).
+    """The stack's limits as lo <= A u <= hi on u (q̇ = B W^-1/2 u).
 
-    Arm rates are capped by the joint speed caps and, when ``dt`` is given and the stack
-    keeps position limits, by what keeps each joint inside its limits over one period:
-    (q_min − q)/dt <= θ̇ <= (q_max − q)/dt (never excluding θ̇ = 0). Wheel rates are
-    capped by the wheel speed cap.
+    Each limit gives lo ≤ A_q q̇ ≤ hi for the state and period (:mod:`wmra.limits`: joint
+    speed caps, joint positions over the period, wheel speed caps); on u the rows are
+    A_q B W^(−½).
     """
-    n = robot.n
     M = (np.eye(robot.nv) if B is None else B) * inv_sqrt_w[None, :]
-    caps = stack.joint_caps(robot)
-    lo, hi = -caps, caps.copy()
-    if dt is not None and stack.position_limits:
-        q = kin.state.arm
-        lo = np.maximum(lo, np.minimum(0.0, (robot.lower - q) / dt))
-        hi = np.minimum(hi, np.maximum(0.0, (robot.upper - q) / dt))
-    rows, los, his = [], [], []
-    keep = np.isfinite(lo) | np.isfinite(hi)
-    if np.any(keep):
-        rows.append(M[:n][keep])
-        los.append(lo[keep])
-        his.append(hi[keep])
-    wheel_cap = stack.wheel_cap(robot)
-    if math.isfinite(wheel_cap):
-        W = np.array([robot.drive.wheel_rates(1.0, 0.0), robot.drive.wheel_rates(0.0, 1.0)]).T
-        rows.append(W @ M[n:])
-        los.append(np.full(2, -wheel_cap))
-        his.append(np.full(2, wheel_cap))
+    rows = [lim.rows(robot, kin.state, dt) for lim in stack.limits]
+    rows = [r for r in rows if r.A.shape[0]]
     if not rows:
         return np.zeros((0, M.shape[1])), np.zeros(0), np.zeros(0)
-    return np.vstack(rows), np.concatenate(los), np.concatenate(his)
+    A = np.vstack([r.A for r in rows])
+    return A @ M, np.concatenate([r.lo for r in rows]), np.concatenate([r.hi for r in rows])
 
 
 def _fits(a: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
@@ -322,10 +305,10 @@ def solve(
 
     weights = np.ones(dim)
     u, N, info, partial = _prioritised(Js, rdots, levels, weights)
-    if stack.joint_limits is not None:
+    if stack.weighting is not None:
         # Eq. 4.24 decided on the unweighted candidate: weight joints moving outward
         candidate = u if B is None else B @ u
-        w_full = stack.joint_limits.weights(robot, kin.state, candidate)
+        w_full = stack.weighting.weights(robot, kin.state, candidate)
         weights = w_full if B is None else np.concatenate([w_full[: robot.n], [1.0]])
         u, N, info, partial = _prioritised(Js, rdots, levels, 1.0 / np.sqrt(weights))
     inv_sqrt_w = 1.0 / np.sqrt(weights)

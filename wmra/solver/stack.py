@@ -1,19 +1,21 @@
-"""A stack of tasks: priority levels, damping, weights, objective, caps, velocity basis."""
+"""A stack of tasks: priority levels, damping, weighting, objective, limits, velocity basis."""
 
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..bases.track import TrackConstraint
 from ..errors import InvalidValueError
+from ..limits import JointPositionLimit, JointSpeedLimit, Limit, WheelSpeedLimit
+from ..objectives.manipulability import ManipulabilityObjective
 from ..robot import MobileManipulator, State
-from ..tasks.joint_limits import JointLimitAvoidance
-from ..tasks.manipulability import ManipulabilityObjective
 from ..tasks.task import Task
-from ..tasks.track import TrackConstraint
+from ..weightings.joint_limits import JointLimitAvoidance
 from .inverses import sr_damping
 
 __all__ = ["Level", "SRDamping", "Stack"]
@@ -87,6 +89,25 @@ class Level:
         return f"Level({self.name!r}, dim={self.dim}, damping={self.damping!r})"
 
 
+_KEYWORD_DEFAULTS = {"max_joint_speed": "urdf", "max_wheel_speed": "urdf", "position_limits": True}
+
+
+def default_limits(
+    max_joint_speed: float | Sequence[float] | str | None = "urdf",
+    max_wheel_speed: float | str | None = "urdf",
+    position_limits: bool = True,
+) -> tuple[Limit, ...]:
+    """The limits a :class:`Stack` gets from its keywords (None: that limit left out)."""
+    out: list[Limit] = []
+    if max_joint_speed is not None:
+        out.append(JointSpeedLimit(max_joint_speed))
+    if position_limits:
+        out.append(JointPositionLimit())
+    if max_wheel_speed is not None:
+        out.append(WheelSpeedLimit(max_wheel_speed))
+    return tuple(out)
+
+
 class Stack:
     """Tasks in strict priority order plus what shapes the solution.
 
@@ -98,19 +119,23 @@ class Stack:
     Args:
         levels: Levels in priority order (a Task or a list of Tasks is made a Level).
         objective: Gradient-projection objective (Eq. 6.6), applied in the remaining
-            null space.
-        joint_limits: Weighted-least-norm joint-limit avoidance (Eq. 4.21-4.24).
-        basis: Velocity basis, e.g. a :class:`TrackConstraint` (the solver then works
-            in [θ̇.., Ṡ]).
+            null space (:mod:`wmra.objectives`).
+        weighting: Weighted-least-norm joint weights, e.g. the joint-limit avoidance of
+            Eq. 4.21-4.24 (:mod:`wmra.weightings`).
+        basis: Velocity basis, e.g. a :class:`~wmra.bases.TrackConstraint` (the solver
+            then works in [θ̇.., Ṡ]).
         terms: Keep only the first k terms (None: all).
-        max_joint_speed: Arm speed caps [rad/s]: a number, n numbers, ``"urdf"`` (the
-            robot's velocity limits) or ``None`` (no cap).
-        max_wheel_speed: Wheel speed cap [rad/s]: a number, ``"urdf"`` or ``None``.
+        limits: Bounds lo ≤ A q̇ ≤ hi (:mod:`wmra.limits`), met by the lowest-priority
+            terms giving way first. Default: built from the three keywords below.
+        max_joint_speed: Without ``limits``: arm speed caps [rad/s], a number, n numbers,
+            ``"urdf"`` (the robot's velocity limits) or ``None`` (no cap).
+        max_wheel_speed: Without ``limits``: wheel speed cap [rad/s], a number,
+            ``"urdf"`` or ``None``.
+        position_limits: Without ``limits``: when the solve is given dt, bound each arm
+            rate so the joint stays inside its position limits over the period.
         tolerance: A level counts as met when its residual ‖ṙ − J q̇‖ ≤ tolerance ·
             (1 + ‖ṙ‖).
-        position_limits: When the solve is given dt, bound each arm rate so the joint
-            stays inside its position limits over the period (like the speed caps, the
-            lowest-priority terms give way first).
+        joint_limits: Deprecated name of ``weighting``.
     """
 
     def __init__(
@@ -118,13 +143,15 @@ class Stack:
         levels: Sequence[Level | Task | Sequence[Task]],
         *,
         objective: ManipulabilityObjective | None = None,
-        joint_limits: JointLimitAvoidance | None = None,
+        weighting: JointLimitAvoidance | None = None,
         basis: TrackConstraint | None = None,
         terms: int | None = None,
+        limits: Sequence[Limit] | None = None,
         max_joint_speed: float | Sequence[float] | str | None = "urdf",
         max_wheel_speed: float | str | None = "urdf",
         tolerance: float = 1e-6,
         position_limits: bool = True,
+        joint_limits: JointLimitAvoidance | None = None,
     ) -> None:
         self.levels = tuple(lv if isinstance(lv, Level) else Level(lv) for lv in levels)
         if not self.levels:
@@ -134,20 +161,47 @@ class Stack:
             raise InvalidValueError(
                 f"terms must be an integer in 1..{n_terms} or None, got {terms!r}"
             )
-        for name, value in (("objective", objective), ("joint_limits", joint_limits)):
+        if joint_limits is not None:
+            if weighting is not None:
+                raise InvalidValueError("give weighting= (joint_limits= is its old name), not both")
+            warnings.warn(
+                "Stack(joint_limits=...) is now Stack(weighting=...)", DeprecationWarning, 2
+            )
+            weighting = joint_limits
+        for name, value in (("objective", objective), ("weighting", weighting)):
             expected = ManipulabilityObjective if name == "objective" else JointLimitAvoidance
             if value is not None and not isinstance(value, expected):
                 raise InvalidValueError(f"{name} must be a {expected.__name__}, got {value!r}")
         if basis is not None and not isinstance(basis, TrackConstraint):
             raise InvalidValueError(f"basis must be a TrackConstraint, got {basis!r}")
+        keywords = {
+            "max_joint_speed": max_joint_speed,
+            "max_wheel_speed": max_wheel_speed,
+            "position_limits": position_limits,
+        }
+        if limits is None:
+            limits = default_limits(max_joint_speed, max_wheel_speed, bool(position_limits))
+        else:
+            changed = [k for k, v in keywords.items() if v != _KEYWORD_DEFAULTS[k]]
+            if changed:
+                raise InvalidValueError(
+                    f"give limits= or {', '.join(changed)}=, not both (limits replaces them)"
+                )
+            limits = tuple(limits)
+            bad = [lim for lim in limits if not isinstance(lim, Limit)]
+            if bad:
+                raise InvalidValueError(f"limits must be wmra.limits.Limit objects, got {bad!r}")
         self.objective = objective
-        self.joint_limits = joint_limits
+        self.weighting = weighting
         self.basis = basis
         self.terms = terms
-        self.max_joint_speed = max_joint_speed
-        self.max_wheel_speed = max_wheel_speed
+        self.limits: tuple[Limit, ...] = tuple(limits)
         self.tolerance = float(tolerance)
-        self.position_limits = bool(position_limits)
+
+    @property
+    def joint_limits(self) -> JointLimitAvoidance | None:
+        """Deprecated name of :attr:`weighting`."""
+        return self.weighting
 
     @property
     def active_levels(self) -> tuple[Level, ...]:
@@ -165,35 +219,17 @@ class Stack:
         return tuple(t for lv in self.levels for t in lv.tasks)
 
     def joint_caps(self, robot: MobileManipulator) -> np.ndarray:
-        """Arm speed caps [rad/s] (inf where none)."""
-        cap = self.max_joint_speed
-        if cap is None:
-            return np.full(robot.n, np.inf)
-        if isinstance(cap, str):
-            if cap != "urdf":
-                raise InvalidValueError(
-                    f"max_joint_speed {cap!r}: a number, n numbers, 'urdf' or None"
-                )
-            return robot.velocity_limit
-        arr = np.broadcast_to(np.asarray(cap, dtype=float), (robot.n,)).copy()
-        if np.any(arr <= 0) or np.any(np.isnan(arr)):
-            raise InvalidValueError(f"max_joint_speed must be > 0 [rad/s], got {arr.tolist()}")
-        return arr
+        """Arm speed caps [rad/s] of all :class:`JointSpeedLimit` limits (inf where none)."""
+        caps = np.full(robot.n, np.inf)
+        for lim in self.limits:
+            if isinstance(lim, JointSpeedLimit):
+                caps = np.minimum(caps, lim.caps(robot))
+        return caps
 
     def wheel_cap(self, robot: MobileManipulator) -> float:
-        """Wheel speed cap [rad/s] (inf where none)."""
-        cap = self.max_wheel_speed
-        if cap is None:
-            return math.inf
-        if isinstance(cap, str):
-            if cap != "urdf":
-                raise InvalidValueError(f"max_wheel_speed {cap!r}: a number, 'urdf' or None")
-            v = robot.drive.max_wheel_speed
-            return math.inf if v is None else v
-        cap = float(cap)
-        if not cap > 0:
-            raise InvalidValueError(f"max_wheel_speed must be > 0 [rad/s], got {cap}")
-        return cap
+        """Wheel speed cap [rad/s] of all :class:`WheelSpeedLimit` limits (inf if none)."""
+        caps = [lim.cap(robot) for lim in self.limits if isinstance(lim, WheelSpeedLimit)]
+        return min(caps, default=math.inf)
 
     def integrate(
         self, robot: MobileManipulator, state: State, qdot: np.ndarray, dt: float
@@ -206,5 +242,6 @@ class Stack:
     def __repr__(self) -> str:
         return (
             f"Stack(levels={[lv.name for lv in self.levels]}, objective={self.objective!r}, "
-            f"joint_limits={self.joint_limits!r}, basis={self.basis!r}, terms={self.terms})"
+            f"weighting={self.weighting!r}, basis={self.basis!r}, terms={self.terms}, "
+            f"limits={list(self.limits)!r})"
         )

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..bases.track import TrackConstraint
 from ..robot import Kinematics
 from .task import Task
-from .track import TrackConstraint
 
 __all__ = ["TrackProgressTask"]
 

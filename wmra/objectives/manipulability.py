@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import InvalidValueError, choices
 from ..robot import manipulability
-from .end_effector import ROWS
+from ..tasks.end_effector import ROWS
 
 __all__ = ["MEASURES", "METHODS", "ManipulabilityObjective"]
 

@@ -1,0 +1,48 @@
+"""The limit interface: a bound lo ≤ A q̇ ≤ hi on the robot's velocity at one state.
+
+q̇ = [θ̇_1 … θ̇_n, Ṡ, φ̇] [rad/s, m/s, rad/s] is the full velocity; A has one row per bounded
+quantity, lo and hi may be ±inf. The stack's solver maps the rows into its own variables
+(A B W^(−½) on a track and with joint weights) and meets them by its bounds policy
+(:mod:`wmra.solver.solve`: the lowest-priority terms give way first).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import NamedTuple
+
+import numpy as np
+
+from ..robot import MobileManipulator, State
+
+__all__ = ["Limit", "LimitRows"]
+
+
+class LimitRows(NamedTuple):
+    """lo ≤ A q̇ ≤ hi: A (m × nv), lo and hi (m) in the rows' units."""
+
+    A: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+    @classmethod
+    def empty(cls, nv: int) -> LimitRows:
+        """No rows."""
+        return cls(np.zeros((0, nv)), np.zeros(0), np.zeros(0))
+
+
+class Limit(ABC):
+    """A bound on the velocity, for the current state and control period."""
+
+    #: report label
+    name: str = "limit"
+
+    @abstractmethod
+    def rows(self, robot: MobileManipulator, state: State, dt: float | None) -> LimitRows:
+        """The limit's rows at ``state`` for a period ``dt`` [s] (None: no period known).
+
+        Rows whose bounds are both infinite are left out.
+        """
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
