@@ -416,12 +416,30 @@ def test_platform_task_lookahead_follows_the_path():
         PlatformTask(lookahead=0.0)
 
 
-def test_cholesky_path_equals_the_svd_path():
-    """The priority solve by Cholesky (well-conditioned levels) matches the SVD solve, and
-    near-singular levels fall back to the SVD (same rank decision)."""
-    import importlib
+def _svd_prioritised(Js, rdots, dampings, isw):
+    """The recursion by the SVD alone, in numpy (the textbook route)."""
+    dim = isw.size
+    u, N, info = np.zeros(dim), np.eye(dim), []
+    for J, r, (k0, w0, const) in zip(Js, rdots, dampings, strict=True):
+        Jw = J * isw
+        Jh = Jw @ N
+        U, s, Vt = np.linalg.svd(Jh, full_matrices=False)
+        w = float(np.prod(s)) if J.shape[0] <= dim else 0.0
+        k = const if const is not None else (k0 * (1 - w / w0) ** 2 if w < w0 else 0.0)
+        rank = int(np.sum(s > 1e-10 * max(s[0], 1.0)))
+        inv = s / (s * s + k) if k > 0 else np.r_[1.0 / s[:rank], np.zeros(s.size - rank)]
+        u = u + (Vt.T * inv) @ U.T @ (r - Jw @ u)
+        N = N - Vt[:rank].T @ Vt[:rank]
+        info.append((k, w, rank))
+    return u, N, info
 
-    solve_mod = importlib.import_module("wmra.solver.solve")
+
+def test_core_solve_by_cholesky_equals_the_svd_route():
+    """The core's level solve (Cholesky where its factor proves the level well-conditioned,
+    else the SVD) matches the SVD route, and near-singular levels get the same rank."""
+    from wmra.solver import core
+    from wmra.solver.solve import damping_kinds
+
     rng = np.random.default_rng(8)
     for trial in range(40):
         dim = int(rng.integers(5, 12))
@@ -436,11 +454,17 @@ def test_cholesky_path_equals_the_svd_path():
             Level(FixedTask(Js[0], rdots[0]), SRDamping(0.1, 0.5)),
             Level(FixedTask(Js[1], rdots[1]), 0.01),
         )
-        w = rng.uniform(0.5, 2.0, size=dim)
-        fast = solve_mod._prioritised(Js, rdots, levels, w, method="auto")
-        ref = solve_mod._prioritised(Js, rdots, levels, w, method="svd")
-        np.testing.assert_allclose(fast[0], ref[0], atol=1e-9, rtol=1e-9)
-        np.testing.assert_allclose(fast[1], ref[1], atol=1e-9)
-        for (k, wf, rank), (k_ref, w_ref, rank_ref) in zip(fast[2], ref[2], strict=True):
+        isw = rng.uniform(0.5, 2.0, size=dim)
+        starts = np.array([0, sizes[0], sum(sizes)], dtype=np.int64)
+        u, N = np.empty(dim), np.empty((dim, dim))
+        info, partial = np.zeros((2, 3)), np.zeros((3, dim))
+        kinds, a, b = damping_kinds(levels)
+        core.prioritised(np.vstack(Js), np.concatenate(rdots), starts, kinds, a, b, isw,
+                         partial, info, u, N)  # fmt: skip
+        ref = _svd_prioritised(Js, rdots, [(0.1, 0.5, None), (0, 0, 0.01)], isw)
+        np.testing.assert_allclose(u, ref[0], atol=1e-9, rtol=1e-9)
+        np.testing.assert_allclose(N, ref[1], atol=1e-9)
+        np.testing.assert_allclose(partial[1], u, rtol=0, atol=0)
+        for (k, wf, rank), (k_ref, w_ref, rank_ref) in zip(info, ref[2], strict=True):
             assert rank == rank_ref and k == pytest.approx(k_ref, abs=1e-12)
             assert wf == pytest.approx(w_ref, rel=1e-9, abs=1e-12)  # round-off when singular

@@ -15,19 +15,20 @@ import math
 
 import numpy as np
 
-try:  # the `fast` extra
-    from numba import njit
+from . import core
+from ._jit import HAVE_NUMBA, drop_stale_cache, njit
+from .core import aat as _aat
+from .core import cholesky as _cholesky
+from .core import give_way as _give_way
+from .core import joint_limit_weights as _joint_limit_weights
+from .core import lower_times as _lower_times
+from .core import mv as _mv
+from .core import prioritised as _prioritised
+from .core import tri_inverse as _tri_inverse
 
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - exercised only without the extra
-    HAVE_NUMBA = False
-
-    def njit(*args, **kwargs):  # type: ignore[no-redef]
-        """Without numba: leave the function as it is."""
-        if len(args) == 1 and callable(args[0]) and not kwargs:
-            return args[0]
-        return lambda f: f
-
+# this file's kernels compile core's functions into themselves: a change there must
+# recompile them (numba checks only this file's stamp)
+drop_stale_cache(__file__, [core.__file__, __file__])
 
 __all__ = [
     "CF_JOINT",
@@ -48,15 +49,12 @@ __all__ = [
     "track_eval",
 ]
 
-_RANK_TOL = 1e-10
 # task kinds, and the number of target values each reads from ``tgt``
 EE, SPHERICAL, PLATFORM, PROGRESS = 0, 1, 2, 3
 EE_TARGET = 16  # T_world_target, row-major [m]
 PLATFORM_TARGET = 5  # x, y [m], heading [rad] (nan: none), heading radius [m], lookahead [m]
 # manipulability measures of the objective
 ARM, EE_MEASURE, STACK = 0, 1, 2
-# damping kinds
-NONE, CONST, SR = 0, 1, 2
 
 
 @njit(cache=True)
@@ -67,255 +65,6 @@ def _wrap(a):
     if a <= -math.pi:
         a = math.pi
     return a
-
-
-@njit(cache=True)
-def _cholesky(A, m, L):
-    """Lower Cholesky factor of A[:m, :m] into L; False if A is not positive definite."""
-    for j in range(m):
-        s = A[j, j]
-        for k in range(j):
-            s -= L[j, k] * L[j, k]
-        if not s > 0.0:
-            return False
-        d = math.sqrt(s)
-        L[j, j] = d
-        for i in range(j + 1, m):
-            t = A[i, j]
-            for k in range(j):
-                t -= L[i, k] * L[j, k]
-            L[i, j] = t / d
-        for i in range(j):
-            L[i, j] = 0.0
-    return True
-
-
-@njit(cache=True)
-def _damping(kind, a, b, w):
-    if kind == CONST:
-        return a
-    if kind == SR:
-        if b <= 0.0 or w >= b:
-            return 0.0
-        return a * (1.0 - w / b) ** 2
-    return 0.0
-
-
-@njit(cache=True)
-def _mv(A, x):
-    """A @ x by loops."""
-    m, k = A.shape
-    out = np.zeros(m)
-    for i in range(m):
-        t = 0.0
-        for p in range(k):
-            t += A[i, p] * x[p]
-        out[i] = t
-    return out
-
-
-@njit(cache=True)
-def _aat(A):
-    """A Aᵀ by loops."""
-    m, k = A.shape
-    out = np.empty((m, m))
-    for i in range(m):
-        for j in range(i + 1):
-            t = 0.0
-            for p in range(k):
-                t += A[i, p] * A[j, p]
-            out[i, j] = t
-            out[j, i] = t
-    return out
-
-
-@njit(cache=True)
-def _tri_inverse(L, m, Li):
-    """Li = L⁻¹ for lower-triangular L (m × m), row by row; returns ‖L⁻¹‖²_F."""
-    frob = 0.0
-    for i in range(m):
-        d = 1.0 / L[i, i]
-        for j in range(i):
-            t = 0.0
-            for k in range(j, i):
-                t += L[i, k] * Li[k, j]
-            Li[i, j] = -t * d
-            frob += Li[i, j] * Li[i, j]
-        Li[i, i] = d
-        frob += d * d
-        for j in range(i + 1, m):
-            Li[i, j] = 0.0
-    return frob
-
-
-@njit(cache=True)
-def _lower_times(Li, m, B, Y):
-    """Y = Li B for lower-triangular Li (m × m) and B (m, c), rows contiguous."""
-    c = B.shape[1]
-    for i in range(m):
-        for j in range(c):
-            Y[i, j] = 0.0
-        for k in range(i + 1):
-            a = Li[i, k]
-            for j in range(c):
-                Y[i, j] += a * B[k, j]
-
-
-@njit(cache=True)
-def _level(Jh, m, dim, kind, a, b, r, du, P):
-    """One level: du = Ĵ* r into ``du`` (dim) and the row-space projector Ĵ⁺Ĵ into ``P``
-    (dim, dim); returns (k, w, rank).
-
-    Cholesky when A = Ĵ Ĵᵀ is proven well-conditioned (as ``solve._level_cholesky``): with
-    A = L Lᵀ and Y = L⁻¹ Ĵ, P = Yᵀ Y and, undamped, Ĵ* r = Yᵀ (L⁻¹ r); damped by k,
-    the same with the factor of A + k I. Else the SVD (as ``solve._level_svd``).
-    """
-    A = _aat(Jh)
-    L = np.zeros((m, m))
-    Li = np.empty((m, m))
-    trace = 0.0
-    for i in range(m):
-        trace += A[i, i]
-    use_chol = m <= dim and _cholesky(A, m, L)
-    if use_chol:
-        # λ_min ≥ 1/‖L⁻¹‖²_F
-        bound = _tri_inverse(L, m, Li)
-        use_chol = math.isfinite(bound) and bound * 1e-12 * max(trace, 1.0) <= 1.0
-    if use_chol:
-        w = 1.0
-        for i in range(m):
-            w *= L[i, i]
-        k = _damping(kind, a, b, w)
-        Y = np.empty((m, dim))
-        _lower_times(Li, m, Jh, Y)
-        for i in range(dim):  # P = Yᵀ Y, symmetric
-            for j in range(i + 1):
-                t = 0.0
-                for q in range(m):
-                    t += Y[q, i] * Y[q, j]
-                P[i, j] = t
-                P[j, i] = t
-        if k > 0.0:
-            for i in range(m):
-                A[i, i] += k
-            _cholesky(A, m, L)
-            _tri_inverse(L, m, Li)
-            _lower_times(Li, m, Jh, Y)
-        z = np.empty(m)  # L⁻¹ r
-        for i in range(m):
-            t = 0.0
-            for q in range(i + 1):
-                t += Li[i, q] * r[q]
-            z[i] = t
-        for j in range(dim):
-            du[j] = 0.0
-        for q in range(m):
-            zq = z[q]
-            for j in range(dim):
-                du[j] += Y[q, j] * zq
-        return k, w, m
-    U, s, Vt = np.linalg.svd(Jh, full_matrices=False)
-    w = 1.0
-    if m <= dim and s.size == m:
-        for i in range(m):
-            w *= s[i]
-    else:
-        w = 0.0
-    k = _damping(kind, a, b, w)
-    smax = s[0] if s.size > 0 else 0.0
-    rank = 0
-    for i in range(s.size):
-        if s[i] > _RANK_TOL * max(smax, 1.0):
-            rank += 1
-    inv = np.zeros(s.size)
-    for i in range(s.size):
-        if k > 0.0:
-            inv[i] = s[i] / (s[i] * s[i] + k)
-        elif i < rank:
-            inv[i] = 1.0 / s[i]
-    # du = V diag(inv) Uᵀ r
-    c = np.zeros(s.size)
-    for q in range(s.size):
-        t = 0.0
-        for j in range(m):
-            t += U[j, q] * r[j]
-        c[q] = inv[q] * t
-    for i in range(dim):
-        t = 0.0
-        for q in range(s.size):
-            t += Vt[q, i] * c[q]
-        du[i] = t
-    for i in range(dim):
-        for j in range(dim):
-            t = 0.0
-            for q in range(rank):
-                t += Vt[q, i] * Vt[q, j]
-            P[i, j] = t
-    return k, w, rank
-
-
-@njit(cache=True)
-def _prioritised(J, rdot, starts, dkind, da, db, isw, partial, info, u, N):
-    """Recursive null-space solution (``solve._prioritised``) into u (dim) and N
-    (dim, dim): u_i = u_{i−1} + Ĵ_i* (ṙ_i − J_i u_{i−1}), Ĵ_i = J_i N_{i−1},
-    N_i = N_{i−1} − Ĵ_i⁺ Ĵ_i.
-    """
-    dim = isw.size
-    K = starts.size - 1
-    for i in range(dim):
-        u[i] = 0.0
-        for j in range(dim):
-            N[i, j] = 1.0 if i == j else 0.0
-    P = np.empty((dim, dim))
-    du = np.empty(dim)
-    for lv in range(K):
-        r0, r1 = starts[lv], starts[lv + 1]
-        m = r1 - r0
-        Jw = np.empty((m, dim))
-        r = np.empty(m)
-        for i in range(m):
-            t = 0.0
-            for j in range(dim):
-                Jw[i, j] = J[r0 + i, j] * isw[j]
-                t += Jw[i, j] * u[j]
-            r[i] = rdot[r0 + i] - t
-        if lv == 0:  # N = I
-            Jh = Jw
-        else:
-            Jh = np.zeros((m, dim))
-            for i in range(m):
-                for q in range(dim):
-                    a = Jw[i, q]
-                    for j in range(dim):
-                        Jh[i, j] += a * N[q, j]
-        k, w, rank = _level(Jh, m, dim, dkind[lv], da[lv], db[lv], r, du, P)
-        for i in range(dim):
-            u[i] += du[i]
-            for j in range(dim):
-                N[i, j] -= P[i, j]
-        info[lv, 0], info[lv, 1], info[lv, 2] = k, w, rank
-        for j in range(dim):
-            partial[lv, j] = u[j]
-
-
-@njit(cache=True)
-def _fits(a, lo, hi):
-    for i in range(a.size):
-        tol = 1e-12 * (1.0 + abs(a[i]))
-        if a[i] < lo[i] - tol or a[i] > hi[i] + tol:
-            return False
-    return True
-
-
-@njit(cache=True)
-def _max_step(a0, a1, lo, hi):
-    c = 1.0
-    for i in range(a0.size):
-        if a1[i] > 0.0:
-            c = min(c, (hi[i] - a0[i]) / a1[i])
-        elif a1[i] < 0.0:
-            c = min(c, (lo[i] - a0[i]) / a1[i])
-    return max(0.0, c)
 
 
 @njit(cache=True)
@@ -686,24 +435,8 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
     u = np.empty(dim)
     N = np.empty((dim, dim))
     _prioritised(Js, rdot, lstart, dkind, da, db, isw, partial, info, u, N)
-    if use_jla:
-        for i in range(n):
-            lo, hi, qi = jla_lo[i], jla_hi[i], arm[i]
-            grad = 0.0
-            if math.isfinite(lo) and math.isfinite(hi):
-                r = hi - lo
-                a, b = hi - qi, qi - lo
-                den = 4.0 * a * a * b * b
-                if den != 0.0:
-                    grad = r * r * (2.0 * qi - hi - lo) / den
-                    if not math.isfinite(grad):
-                        grad = math.copysign(math.inf, 2.0 * qi - hi - lo)
-                else:
-                    grad = math.copysign(math.inf, 2.0 * qi - hi - lo)
-            wi = 1.0 + abs(grad) if grad * u[i] > 0.0 else 1.0
-            if (qi >= hi and u[i] > 0) or (qi <= lo and u[i] < 0):
-                wi = jla_max
-            weights[i] = min(wi, jla_max)
+    if use_jla:  # Eq. 4.24 decided on the unweighted candidate
+        _joint_limit_weights(arm, u, jla_lo, jla_hi, jla_max, weights)
         for i in range(dim):
             isw[i] = 1.0 / math.sqrt(weights[i])
         _prioritised(Js, rdot, lstart, dkind, da, db, isw, partial, info, u, N)
@@ -761,23 +494,7 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
                 A[r + w_i, n + 1] = fp[5 + 2 * w_i] * isw[n + 1]
             lo[r + w_i], hi[r + w_i] = -wheel_cap, wheel_cap
     term_scale = np.ones(K + 1)
-    scale = 1.0
-    if R > 0 and not _fits(_mv(A, u), lo, hi):
-        u = partial[0].copy()
-        done = False
-        for j in range(n_terms - 1, 0, -1):
-            base = partial[j - 1]
-            a0 = _mv(A, base)
-            if _fits(a0, lo, hi):
-                c = _max_step(a0, _mv(A, partial[j] - base), lo, hi)
-                u = base + c * (partial[j] - base)
-                term_scale[j] = c
-                done = True
-                break
-            term_scale[j] = 0.0
-        if not done:
-            scale = _max_step(np.zeros(R), _mv(A, u), lo, hi)
-            u = u * scale
+    u, scale = _give_way(A, lo, hi, u, partial, n_terms, term_scale)
     # -- outputs ----------------------------------------------------------------------
     p = 0
     for i in range(dim):

@@ -53,6 +53,7 @@ from ..tasks.platform import PlatformTask
 from ..tasks.spherical import SphericalTask
 from ..tasks.track_progress import TrackProgressTask
 from . import _kernels as K  # noqa: N812 - the kernels' namespace
+from . import core
 from .chain import compile_chain
 from .compiled_track import COMPILED_TRACKS, compile_track
 from .report import LevelReport, SolveReport
@@ -351,11 +352,11 @@ class FastSolver:
         dkind, da, db = [], [], []
         for lv in levels:
             if lv.damping is None:
-                dkind.append(K.NONE), da.append(0.0), db.append(0.0)
+                dkind.append(core.NONE), da.append(0.0), db.append(0.0)
             elif isinstance(lv.damping, SRDamping):
-                dkind.append(K.SR), da.append(lv.damping.k0), db.append(lv.damping.w0)
+                dkind.append(core.SR), da.append(lv.damping.k0), db.append(lv.damping.w0)
             else:
-                dkind.append(K.CONST), da.append(float(lv.damping)), db.append(0.0)
+                dkind.append(core.CONST), da.append(float(lv.damping)), db.append(0.0)
         obj = stack.objective if stack.uses_objective else None
         measure = K.ARM
         if obj is not None:

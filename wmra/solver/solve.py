@@ -18,24 +18,24 @@ first: each increment u_k − u_{k−1} (and the gradient term) lies in the null
 the levels above it, so it is shortened by the largest factor c ∈ [0, 1] that fits the
 caps, or dropped, without disturbing the levels above. Only when level 1 alone exceeds
 a cap is the whole solution scaled uniformly, keeping its direction.
+
+The level solve, the recursion over levels, the joint weights and the bounds policy are
+compiled once in :mod:`wmra.solver.core` and shared with the fast path; this module
+stacks (J, ṙ) from any tasks (a user's own included), computes the objective's gradient
+and the limits' rows, and writes the report.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
-from scipy.linalg.lapack import dpotrf as _dpotrf
-from scipy.linalg.lapack import dpotrs as _dpotrs
 
 from ..errors import DimensionError, InvalidValueError
 from ..robot import Kinematics, MobileManipulator
+from . import core
 from .report import LevelReport, SolveReport
-from .stack import Level, Stack
+from .stack import Level, SRDamping, Stack
 
 __all__ = ["solve", "stack_jacobian"]
-
-_RANK_TOL = 1e-10
 
 
 def _level_terms(level: Level, kin: Kinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -166,105 +166,39 @@ def _bound_rows(
     return A @ M, np.concatenate([r.lo for r in rows]), np.concatenate([r.hi for r in rows])
 
 
-def _fits(a: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
-    tol = 1e-12 * (1.0 + np.abs(a))
-    return bool(np.all(a >= lo - tol) and np.all(a <= hi + tol))
+def damping_kinds(levels: tuple[Level, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each level's damping as the core reads it: (kind, a, b) per level.
 
-
-def _max_step(a0: np.ndarray, a1: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
-    """Largest c in [0, 1] with lo <= a0 + c a1 <= hi, given lo <= a0 <= hi."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        up = np.where(a1 > 0, (hi - a0) / a1, np.inf)
-        down = np.where(a1 < 0, (lo - a0) / a1, np.inf)
-    return max(
-        0.0, min(1.0, float(np.min(up, initial=np.inf)), float(np.min(down, initial=np.inf)))
-    )
-
-
-def _level_svd(
-    Jh: np.ndarray, level: Level, dim: int
-) -> tuple[np.ndarray, np.ndarray, float, float, int]:
-    """Ĵ* and Ĵ's row-space projector by SVD (any rank); also (k, w, rank)."""
-    U, s, Vt = np.linalg.svd(Jh, full_matrices=False)
-    m = Jh.shape[0]
-    w = float(np.prod(s)) if m <= dim and s.size == m else 0.0
-    k = level.damping_factor(w)
-    smax = s[0] if s.size else 0.0
-    rank = int(np.sum(s > _RANK_TOL * max(smax, 1.0)))
-    if k > 0.0:
-        inv = s / (s * s + k)
-    else:
-        inv = np.zeros_like(s)
-        inv[:rank] = 1.0 / s[:rank]
-    V = Vt[:rank]
-    return (Vt.T * inv) @ U.T, V.T @ V, k, w, rank
-
-
-def _level_cholesky(
-    Jh: np.ndarray, level: Level
-) -> tuple[np.ndarray, np.ndarray, float, float, int] | None:
-    """The same by Cholesky of A = Ĵ Ĵᵀ, or None when A is not safely full rank.
-
-    For full row rank Ĵ* = Ĵᵀ(A + kI)⁻¹ and the row-space projector is Ĵᵀ A⁻¹ Ĵ, with
-    w = √det A = Π diag(L). It is used only when the Cholesky pivots prove σ_min ≥ 1e-6
-    σ_max (λ_min ≥ d_min^(2m) / tr(A)^(m−1) for pivots d_i = L_ii), far from the SVD's
-    rank threshold (1e-10), so both paths decide the rank alike.
+    None → (NONE, 0, 0); a constant k → (CONST, k, 0); :class:`SRDamping` →
+    (SR, k0, w0).
     """
-    m = Jh.shape[0]
-    A = Jh @ Jh.T
-    L, info = _dpotrf(A, lower=1, clean=0)
-    if info != 0:
-        return None
-    d = L.diagonal()
-    trace = float(A.trace())
-    d_min = float(d.min())
-    if d_min <= 0.0 or trace <= 0.0:
-        return None
-    # log of the lower bound on λ_min, against (1e-6 σ_max)² with σ_max² ≤ tr(A)
-    log_lam_min = 2 * m * math.log(d_min) - (m - 1) * math.log(trace)
-    if log_lam_min < 2 * math.log(1e-6) + math.log(max(trace, 1.0)):
-        return None
-    w = float(np.prod(d))
-    k = level.damping_factor(w)
-    X, _ = _dpotrs(L, Jh, lower=1)  # A⁻¹ Ĵ
-    if k > 0.0:
-        Lk, info = _dpotrf(A + k * np.eye(m), lower=1, clean=0)
-        if info != 0:
-            return None
-        Xk, _ = _dpotrs(Lk, Jh, lower=1)
-        inv = Xk.T
-    else:
-        inv = X.T
-    return inv, Jh.T @ X, k, w, m
+    kinds, a, b = [], [], []
+    for lv in levels:
+        if lv.damping is None:
+            kinds.append(core.NONE), a.append(0.0), b.append(0.0)
+        elif isinstance(lv.damping, SRDamping):
+            kinds.append(core.SR), a.append(lv.damping.k0), b.append(lv.damping.w0)
+        else:
+            kinds.append(core.CONST), a.append(float(lv.damping)), b.append(0.0)
+    return np.array(kinds, dtype=np.int64), np.array(a), np.array(b)
 
 
 def _prioritised(
-    levels_J: list[np.ndarray],
-    rdots: list[np.ndarray],
-    levels: tuple[Level, ...],
+    J: np.ndarray,
+    rdot: np.ndarray,
+    starts: np.ndarray,
+    damping: tuple[np.ndarray, np.ndarray, np.ndarray],
     inv_sqrt_w: np.ndarray,
-    method: str = "auto",
-) -> tuple[np.ndarray, np.ndarray, list[tuple[float, float, int]], list[np.ndarray]]:
-    """Recursive null-space solution; also the cumulative solution after each level.
-
-    ``method``: "auto" (Cholesky where well-conditioned, else SVD) or "svd" (always).
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`wmra.solver.core.prioritised` on the stacked levels: (u, N, info, partial),
+    info[k] = (damping, manipulability, rank) of level k, partial[k] the solution after it
+    (one spare row for the gradient term).
     """
-    dim = inv_sqrt_w.size
-    u = np.zeros(dim)
-    N = np.eye(dim)
-    info = []
-    partial = []
-    for level, J, rdot in zip(levels, levels_J, rdots, strict=True):
-        Jw = J * inv_sqrt_w[None, :]
-        Jh = Jw @ N
-        out = _level_cholesky(Jh, level) if method == "auto" and J.shape[0] <= dim else None
-        if out is None:
-            out = _level_svd(Jh, level, dim)
-        Jh_star, P, k, w, rank = out
-        u = u + Jh_star @ (rdot - Jw @ u)
-        N = N - P
-        info.append((k, w, rank))
-        partial.append(u.copy())
+    K, dim = starts.size - 1, inv_sqrt_w.size
+    u, N = np.empty(dim), np.empty((dim, dim))
+    info, partial = np.zeros((K, 3)), np.zeros((K + 1, dim))
+    kinds, a, b = damping
+    core.prioritised(J, rdot, starts, kinds, a, b, inv_sqrt_w, partial, info, u, N)
     return u, N, info, partial
 
 
@@ -302,43 +236,34 @@ def solve(
         Js_full.append(J)
         Js.append(J if B is None else J @ B)
         rdots.append(rdot)
+    J_all = np.ascontiguousarray(np.vstack(Js))
+    rdot_all = np.concatenate(rdots)
+    starts = np.concatenate([[0], np.cumsum([J.shape[0] for J in Js])]).astype(np.int64)
+    damping = damping_kinds(levels)
 
     weights = np.ones(dim)
-    u, N, info, partial = _prioritised(Js, rdots, levels, weights)
+    u, N, info, partial = _prioritised(J_all, rdot_all, starts, damping, weights)
     if stack.weighting is not None:
         # Eq. 4.24 decided on the unweighted candidate: weight joints moving outward
         candidate = u if B is None else B @ u
         w_full = stack.weighting.weights(robot, kin.state, candidate)
         weights = w_full if B is None else np.concatenate([w_full[: robot.n], [1.0]])
-        u, N, info, partial = _prioritised(Js, rdots, levels, 1.0 / np.sqrt(weights))
+        u, N, info, partial = _prioritised(J_all, rdot_all, starts, damping, 1.0 / np.sqrt(weights))
     inv_sqrt_w = 1.0 / np.sqrt(weights)
+    K = len(levels)
+    n_terms = K
 
     objective_value = gradient = None
     if stack.uses_objective:
         objective_value, gradient = _objective_gradient(robot, kin, stack, B, np.vstack(Js_full))
         u = u + N @ (stack.objective.gain * inv_sqrt_w * gradient)
-        partial.append(u)
+        partial[K] = u
+        n_terms = K + 1
 
-    # speed caps and position limits, lo <= A u <= hi: give up the lowest-priority
-    # terms first (each term's increment lies in the null space of the terms above it,
-    # so shortening it leaves them intact); if level 1 alone does not fit, scale it
-    # uniformly (direction kept; u = 0 always fits)
-    A, lo, hi = _bound_rows(robot, kin, stack, B, 1.0 / np.sqrt(weights), dt)
-    term_scale = [1.0] * len(partial)
-    scale = 1.0
-    if A.shape[0] and not _fits(A @ u, lo, hi):
-        u = partial[0]
-        for j in range(len(partial) - 1, 0, -1):
-            base = partial[j - 1]
-            if _fits(A @ base, lo, hi):
-                c = _max_step(A @ base, A @ (partial[j] - base), lo, hi)
-                u = base + c * (partial[j] - base)
-                term_scale[j] = c
-                break
-            term_scale[j] = 0.0
-        else:
-            scale = _max_step(np.zeros(len(lo)), A @ u, lo, hi)
-            u = u * scale
+    # the limits, lo <= A u <= hi: the lowest-priority terms give way first (core.give_way)
+    A, lo, hi = _bound_rows(robot, kin, stack, B, inv_sqrt_w, dt)
+    term_scale = np.ones(K + 1)
+    u, scale = core.give_way(np.ascontiguousarray(A), lo, hi, u, partial, n_terms, term_scale)
     qdot_s = inv_sqrt_w * u
     qdot = qdot_s if B is None else B @ qdot_s
     if not np.all(np.isfinite(qdot)):
@@ -347,7 +272,7 @@ def solve(
     reports = []
     tol = stack.tolerance
     for i, (level, e, J, rdot, (k, w, rank)) in enumerate(
-        zip(levels, errors, Js, rdots, info, strict=True)
+        zip(levels, errors, Js, rdots, info.tolist(), strict=True)
     ):
         reports.append(
             LevelReport.of(
@@ -359,8 +284,8 @@ def solve(
                 tolerance=tol,
                 damping=k,
                 manipulability=w,
-                rank=rank,
-                scale=scale if i == 0 else term_scale[i],
+                rank=int(rank),
+                scale=scale if i == 0 else float(term_scale[i]),
             )
         )
     report = SolveReport(
@@ -370,6 +295,6 @@ def solve(
         objective=objective_value,
         gradient=gradient,
         qdot_reduced=qdot_s,
-        objective_scale=term_scale[-1] if stack.uses_objective else 1.0,
+        objective_scale=float(term_scale[K]) if stack.uses_objective else 1.0,
     )
     return qdot, report

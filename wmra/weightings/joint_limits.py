@@ -67,16 +67,21 @@ class JointLimitAvoidance:
         return g
 
     def weights(self, robot: MobileManipulator, state: State, qdot: np.ndarray) -> np.ndarray:
-        """Diagonal of W_q over ``[θ̇.., Ṡ, φ̇]`` for a candidate velocity (Eq. 4.24)."""
+        """Diagonal of W_q over ``[θ̇.., Ṡ, φ̇]`` for a candidate velocity (Eq. 4.24),
+        by :func:`wmra.solver.core.joint_limit_weights` (the fast path's too).
+        """
+        from ..solver import core
+
         lo, hi = self._limits(robot)
-        q = state.arm
-        grad = self.gradient(robot, state)
         w = np.ones(robot.nv)
-        outward = grad * qdot[: robot.n] > 0.0  # |∂H/∂q| grows
-        arm = np.where(outward, 1.0 + np.abs(grad), 1.0)
-        beyond = ((q >= hi) & (qdot[: robot.n] > 0)) | ((q <= lo) & (qdot[: robot.n] < 0))
-        arm[beyond] = self.max_weight
-        w[: robot.n] = np.minimum(arm, self.max_weight)
+        core.joint_limit_weights(
+            np.ascontiguousarray(state.arm, dtype=float),
+            np.ascontiguousarray(qdot, dtype=float),
+            np.ascontiguousarray(lo, dtype=float),
+            np.ascontiguousarray(hi, dtype=float),
+            self.max_weight,
+            w,
+        )
         return w
 
     def __repr__(self) -> str:
