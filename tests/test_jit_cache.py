@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from wmra.solver._jit import cache_dirs, drop_stale_cache
+from wmra._jit import cache_dirs, drop_stale_cache
 
 
 def test_a_stale_kernel_cache_is_dropped_and_a_fresh_one_kept(tmp_path, monkeypatch):

@@ -15,8 +15,13 @@ import math
 
 import numpy as np
 
+from .._jit import HAVE_NUMBA, drop_stale_cache, njit
+from ..tasks import end_effector, platform, spherical, track_progress
+from ..tasks.end_effector import end_effector_rows
+from ..tasks.platform import PLATFORM_TARGET, platform_rows
+from ..tasks.spherical import spherical_rows
+from ..tasks.track_progress import progress_rows
 from . import core
-from ._jit import HAVE_NUMBA, drop_stale_cache, njit
 from .core import aat as _aat
 from .core import cholesky as _cholesky
 from .core import give_way as _give_way
@@ -28,7 +33,11 @@ from .core import tri_inverse as _tri_inverse
 
 # this file's kernels compile core's functions into themselves: a change there must
 # recompile them (numba checks only this file's stamp)
-drop_stale_cache(__file__, [core.__file__, __file__])
+drop_stale_cache(
+    __file__,
+    [core.__file__, __file__, end_effector.__file__, platform.__file__, spherical.__file__,
+     track_progress.__file__],
+)  # fmt: skip
 
 __all__ = [
     "CF_JOINT",
@@ -52,19 +61,8 @@ __all__ = [
 # task kinds, and the number of target values each reads from ``tgt``
 EE, SPHERICAL, PLATFORM, PROGRESS = 0, 1, 2, 3
 EE_TARGET = 16  # T_world_target, row-major [m]
-PLATFORM_TARGET = 5  # x, y [m], heading [rad] (nan: none), heading radius [m], lookahead [m]
 # manipulability measures of the objective
 ARM, EE_MEASURE, STACK = 0, 1, 2
-
-
-@njit(cache=True)
-def _wrap(a):
-    """Wrap to (−π, π] like wmra.tasks.wrap_angle."""
-    two_pi = 2.0 * math.pi
-    a = a - two_pi * math.floor((a + math.pi) / two_pi)  # in [−π, π)
-    if a <= -math.pi:
-        a = math.pi
-    return a
 
 
 @njit(cache=True)
@@ -220,27 +218,6 @@ def _measure_gradient(Jm, src, J_ee, rotcol, anc, use_basis, kappa, dkappa):
     return w, g
 
 
-@njit(cache=True)
-def _platform_error(g, base):
-    """``PlatformTask.compute_error``: g = (x_d, y_d, φ_d or nan, heading radius,
-    lookahead or nan), base = (x, y, φ); (distance or along-track [m], angle [rad]).
-    """
-    x, y, phi = base[0], base[1], base[2]
-    dx, dy = g[0] - x, g[1] - y
-    heading, lookahead = g[2], g[4]
-    if math.isfinite(lookahead) and math.isfinite(heading):
-        c, s_ = math.cos(heading), math.sin(heading)
-        along, lateral = c * dx + s_ * dy, -s_ * dx + c * dy
-        return along, _wrap(heading + math.atan2(lateral, lookahead) - phi)
-    dist = math.hypot(dx, dy)
-    if dist <= g[3]:
-        return 0.0, (0.0 if not math.isfinite(heading) else _wrap(heading - phi))
-    ang = _wrap(math.atan2(dy, dx) - phi)
-    if abs(ang) > 0.5 * math.pi:  # behind: reverse
-        return -dist, _wrap(ang + math.pi)
-    return dist, ang
-
-
 #: ``ip`` header: nv, n, K (levels), M (rows), planar, use_jla, use_obj,
 #: position_limits, m_obj, T (tasks), the offset of ``v_cols``, track basis (0/1),
 #: objective measure (ARM, EE_MEASURE, STACK)
@@ -346,75 +323,20 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
     for i in range(M):
         for j in range(nv):
             J[i, j] = 0.0
-    # -- task rows ------------------------------------------------------------------
+    # -- task rows: each task kind's compiled row function (its own file) -------------
     for t in range(T):
-        r0 = tstart[t]
-        g0 = tgt_start[t]
+        r0, r1, g0 = tstart[t], tstart[t + 1], tgt_start[t]
+        e_t, J_t = e[r0:r1], J[r0:r1]
         if kinds[t] == EE:
-            ee_T = tgt[g0 : g0 + EE_TARGET].reshape((4, 4))
-            # Luh: ½ vee(R_d Rᵀ − R R_dᵀ)
-            Mo = np.zeros((3, 3))
-            for a in range(3):
-                for b in range(3):
-                    for c in range(3):
-                        Mo[a, b] += ee_T[a, c] * T_ee[b, c]
-            eo = (0.5 * (Mo[2, 1] - Mo[1, 2]), 0.5 * (Mo[0, 2] - Mo[2, 0]),
-                  0.5 * (Mo[1, 0] - Mo[0, 1]))  # fmt: skip
-            for r in range(tstart[t + 1] - r0):
-                row = trow[r0 + r]
-                if row < 3:
-                    e[r0 + r] = ee_T[row, 3] - T_ee[row, 3]
-                else:
-                    e[r0 + r] = eo[row - 3]
-                for j in range(nv):
-                    J[r0 + r, j] = J_ee[row, j]
+            T_target = tgt[g0 : g0 + EE_TARGET].reshape((4, 4))
+            end_effector_rows(T_ee, J_ee, T_target, trow[r0:r1], e_t, J_t)
         elif kinds[t] == PLATFORM:
-            e0, e1 = _platform_error(tgt[g0 : g0 + PLATFORM_TARGET], base)
-            e[r0], e[r0 + 1] = e0, e1
-            J[r0, nv - 2] = 1.0
-            J[r0 + 1, nv - 1] = 1.0
-        elif kinds[t] == PROGRESS:  # TrackProgressTask: s_d − s, J = e_Ṡ
-            e[r0] = tgt[g0] - s_now
-            J[r0, n] = 1.0
+            platform_rows(tgt[g0 : g0 + PLATFORM_TARGET], base, e_t, J_t)
+        elif kinds[t] == PROGRESS:
+            progress_rows(tgt[g0], s_now, n, e_t, J_t)
         else:
-            dx = T_ee[0, 3] - T_p[0, 3]
-            dy = T_ee[1, 3] - T_p[1, 3]
-            dz = 0.0 if planar else T_ee[2, 3] - T_p[2, 3]
-            Jd = np.empty((3, nv))
-            for a in range(3):
-                for j in range(nv):
-                    Jd[a, j] = J_ee[a, j] - J_p[a, j]
-            if planar:
-                Jd[2, :] = 0.0
-            D = math.sqrt(dx * dx + dy * dy + dz * dz)
-            rho = math.hypot(dx, dy)
-            for r in range(tstart[t + 1] - r0):
-                c = comps[r0 + r]
-                i = r0 + r
-                target = tgt[g0 + r]
-                if c == 0:  # D
-                    e[i] = target - D
-                    if D < eps:
-                        e[i] = 0.0
-                    else:
-                        for j in range(nv):
-                            J[i, j] = (dx * Jd[0, j] + dy * Jd[1, j] + dz * Jd[2, j]) / D
-                elif c == 1:  # alpha
-                    e[i] = _wrap(target - _wrap(math.atan2(dy, dx) - phi))
-                    if rho < eps:
-                        e[i] = 0.0
-                    else:
-                        for j in range(nv):
-                            J[i, j] = (dx * Jd[1, j] - dy * Jd[0, j]) / (rho * rho)
-                        J[i, nv - 1] -= 1.0
-                else:  # beta
-                    e[i] = target - math.atan2(dz, rho)
-                    if rho < eps:
-                        e[i] = 0.0
-                    else:
-                        for j in range(nv):
-                            grad_rho = (dx * Jd[0, j] + dy * Jd[1, j]) / rho
-                            J[i, j] = (rho * Jd[2, j] - dz * grad_rho) / (D * D)
+            spherical_rows(T_ee, T_p, J_ee, J_p, phi, comps[r0:r1], tgt[g0 : g0 + r1 - r0],
+                           planar, eps, e_t, J_t)  # fmt: skip
     rdot = np.empty(M)
     for i in range(M):
         rdot[i] = gff[1, i] + gff[0, i] * e[i]

@@ -49,7 +49,7 @@ from ..errors import InvalidValueError, WmraError, choices
 from ..limits import JointPositionLimit, JointSpeedLimit, WheelSpeedLimit
 from ..robot import MobileManipulator, State
 from ..tasks.end_effector import ROWS, EndEffectorTask
-from ..tasks.platform import PlatformTask
+from ..tasks.platform import PLATFORM_TARGET, PlatformTask
 from ..tasks.spherical import SphericalTask
 from ..tasks.track_progress import TrackProgressTask
 from . import _kernels as K  # noqa: N812 - the kernels' namespace
@@ -205,17 +205,7 @@ def task_target(
     [m, rad]; platform: x, y [m], heading [rad] (nan: none), heading radius [m] and
     lookahead [m] (nan: none); progress: the arc length [m].
     """
-    if isinstance(task, EndEffectorTask):
-        return task._target_flat
-    if isinstance(task, SphericalTask):
-        return task._target
-    if isinstance(task, TrackProgressTask):
-        return np.array([task._target])
-    heading = task._target_heading
-    return np.array([
-        task._target[0], task._target[1], math.nan if heading is None else heading,
-        task.heading_radius, math.nan if task.lookahead is None else task.lookahead,
-    ])  # fmt: skip
+    return task.compiled_target().reshape(-1)
 
 
 @dataclass
@@ -327,7 +317,7 @@ class FastSolver:
                     kinds.append(K.PLATFORM)
                     rows += [-1, -1]
                     comps += [0, 0]
-                    width = K.PLATFORM_TARGET
+                    width = PLATFORM_TARGET
                 elif isinstance(task, TrackProgressTask):
                     if task.constraint is not stack.basis:
                         raise UnsupportedStackError(

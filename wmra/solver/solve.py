@@ -42,8 +42,8 @@ def _level_terms(level: Level, kin: Kinematics) -> tuple[np.ndarray, np.ndarray,
     errors, jacobians, rdots = [], [], []
     nv = kin.robot.nv
     for task in level.tasks:
-        e = np.asarray(task.compute_error(kin), dtype=float)
-        J = np.asarray(task.compute_jacobian(kin), dtype=float)
+        e, J = task.compute(kin)
+        e, J = np.asarray(e, dtype=float), np.asarray(J, dtype=float)
         if e.shape != (task.dim,) or J.shape != (task.dim, nv):
             raise DimensionError(
                 f"task {task.name!r} returned error {e.shape} and Jacobian {J.shape}; "

@@ -7,11 +7,12 @@ from collections.abc import Sequence
 import numpy as np
 import pinocchio as pin
 
+from .._jit import njit
 from ..errors import InvalidValueError, choices
 from ..robot import Kinematics
 from .task import Task
 
-__all__ = ["EndEffectorTask", "orientation_error"]
+__all__ = ["EndEffectorTask", "end_effector_rows", "orientation_error"]
 
 ROWS = ("x", "y", "z", "wx", "wy", "wz")
 _EYE3 = np.eye(3)
@@ -38,6 +39,35 @@ def orientation_error(R_world_ee: np.ndarray, R_world_target: np.ndarray, kind: 
     raise InvalidValueError(
         f"unknown orientation error {kind!r}; valid choices: {choices(ORIENTATION_ERRORS)}"
     )
+
+
+@njit(cache=True)
+def end_effector_rows(T, J_frame, T_target, rows, e, J):
+    """The task's rows, compiled once for both paths (Luh orientation error).
+
+    e = [p_d − p ; ½ vee(R_d Rᵀ − R R_dᵀ)] and J = the frame's world-aligned Jacobian, each
+    restricted to ``rows`` (indices into x, y, z, wx, wy, wz).
+
+    Args:
+        T: The frame's placement T_world_frame (4 × 4) [m].
+        J_frame: Its world-aligned Jacobian (6 × nv) over [θ̇.., Ṡ, φ̇].
+        T_target: T_world_target (4 × 4) [m].
+        rows: Row indices (m).
+        e: Output error (m) [m, rad].
+        J: Output Jacobian (m × nv).
+    """
+    M = np.zeros((3, 3))  # R_d Rᵀ
+    for a in range(3):
+        for b in range(3):
+            for c in range(3):
+                M[a, b] += T_target[a, c] * T[b, c]
+    eo = (0.5 * (M[2, 1] - M[1, 2]), 0.5 * (M[0, 2] - M[2, 0]), 0.5 * (M[1, 0] - M[0, 1]))
+    nv = J_frame.shape[1]
+    for r in range(rows.size):
+        row = rows[r]
+        e[r] = T_target[row, 3] - T[row, 3] if row < 3 else eo[row - 3]
+        for j in range(nv):
+            J[r, j] = J_frame[row, j]
 
 
 class EndEffectorTask(Task):
@@ -78,7 +108,7 @@ class EndEffectorTask(Task):
                 f"{choices(ORIENTATION_ERRORS)}"
             )
         self.rows = rows
-        self._index = np.array([ROWS.index(r) for r in rows])
+        self._index = np.array([ROWS.index(r) for r in rows], dtype=np.int64)
         self.units = tuple(_UNITS[i] for i in self._index)
         self.frame = frame
         self.orientation = orientation
@@ -120,7 +150,25 @@ class EndEffectorTask(Task):
     def _frame(self, kin: Kinematics) -> str:
         return self.frame or kin.robot.ee_frame
 
+    def compiled_target(self) -> np.ndarray:
+        """The target as :func:`end_effector_rows` reads it: T_world_target (4 × 4) [m]."""
+        return self._target_flat.reshape(4, 4)
+
+    def compute(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+        if self.orientation != "luh":
+            return self.compute_error(kin), self.compute_jacobian(kin)
+        frame = self._frame(kin)
+        e, J = np.empty(self.dim), np.empty((self.dim, kin.robot.nv))
+        end_effector_rows(
+            np.ascontiguousarray(kin.placement(frame).homogeneous),
+            np.ascontiguousarray(kin.jacobian(frame)), self._target_flat.reshape(4, 4),
+            self._index, e, J,
+        )  # fmt: skip
+        return e, J
+
     def compute_error(self, kin: Kinematics) -> np.ndarray:
+        if self.orientation == "luh":
+            return self.compute(kin)[0]
         T = kin.placement(self._frame(kin))
         e = np.empty(6)
         e[:3] = self._target.translation - T.translation

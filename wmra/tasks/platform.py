@@ -7,17 +7,65 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .._jit import njit
 from ..errors import DimensionError, InvalidValueError
 from ..robot import Kinematics
 from .task import Task
 
-__all__ = ["PlatformTask", "wrap_angle"]
+__all__ = ["PlatformTask", "platform_rows", "wrap_angle"]
+
+#: values per platform target in :func:`platform_rows`: x, y [m], heading [rad] (nan:
+#: none), heading radius [m], lookahead [m] (nan: none)
+PLATFORM_TARGET = 5
 
 
-def wrap_angle(angle: float) -> float:
-    """Angle wrapped to (−π, π] [rad]."""
-    wrapped = math.remainder(angle, 2.0 * math.pi)
-    return math.pi if wrapped == -math.pi else wrapped
+@njit(cache=True)
+def wrap_angle(angle):
+    """Angle wrapped to (−π, π] [rad] (compiled; both paths use it)."""
+    two_pi = 2.0 * math.pi
+    a = angle - two_pi * math.floor((angle + math.pi) / two_pi)  # in [−π, π)
+    if a <= -math.pi:
+        a = math.pi
+    return a
+
+
+@njit(cache=True)
+def platform_rows(g, base, e, J):
+    """The task's rows, compiled once for both paths.
+
+    e = (signed distance, bearing − φ) toward the waypoint (reversing when it is behind),
+    or (along-track distance, φ_d + atan(lateral / L) − φ) with a lookahead L, or
+    (0, φ_d − φ) within the heading radius; J = [0 … 0 | I₂].
+
+    Args:
+        g: (x_d, y_d [m], φ_d [rad] or nan, heading radius [m], lookahead [m] or nan).
+        base: Platform pose (x, y [m], φ [rad]).
+        e: Output error (2) [m, rad].
+        J: Output Jacobian (2 × nv).
+    """
+    nv = J.shape[1]
+    for r in range(2):
+        for j in range(nv):
+            J[r, j] = 0.0
+    J[0, nv - 2] = 1.0
+    J[1, nv - 1] = 1.0
+    x, y, phi = base[0], base[1], base[2]
+    dx, dy = g[0] - x, g[1] - y
+    heading, lookahead = g[2], g[4]
+    if math.isfinite(lookahead) and math.isfinite(heading):
+        c, s_ = math.cos(heading), math.sin(heading)
+        along, lateral = c * dx + s_ * dy, -s_ * dx + c * dy
+        e[0], e[1] = along, wrap_angle(heading + math.atan2(lateral, lookahead) - phi)
+        return
+    dist = math.hypot(dx, dy)
+    if dist <= g[3]:
+        e[0], e[1] = 0.0, (0.0 if not math.isfinite(heading) else wrap_angle(heading - phi))
+        return
+    ang = wrap_angle(math.atan2(dy, dx) - phi)
+    if abs(ang) > 0.5 * math.pi:  # behind: reverse
+        e[0], e[1] = -dist, wrap_angle(ang + math.pi)
+    else:
+        e[0], e[1] = dist, ang
 
 
 class PlatformTask(Task):
@@ -86,31 +134,23 @@ class PlatformTask(Task):
         self._target = arr[:2].copy()
         self._target_heading = float(arr[2]) if arr.size == 3 else None
 
+    def compiled_target(self) -> np.ndarray:
+        """The target as :func:`platform_rows` reads it (``PLATFORM_TARGET`` values)."""
+        nan = math.nan
+        heading = nan if self._target_heading is None else self._target_heading
+        lookahead = nan if self.lookahead is None else self.lookahead
+        return np.array([*self._target, heading, self.heading_radius, lookahead])
+
+    def compute(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+        e, J = np.empty(2), np.empty((2, kin.robot.nv))
+        platform_rows(self.compiled_target(), np.ascontiguousarray(kin.state.base), e, J)
+        return e, J
+
     def compute_error(self, kin: Kinematics) -> np.ndarray:
-        x, y, phi = kin.state.base
-        dx, dy = self._target[0] - x, self._target[1] - y
-        if self.lookahead is not None and self._target_heading is not None:
-            # path following: along-track distance, and the heading toward the path point
-            # `lookahead` ahead of the waypoint's projection (pure pursuit)
-            c, s_ = math.cos(self._target_heading), math.sin(self._target_heading)
-            along, lateral = c * dx + s_ * dy, -s_ * dx + c * dy
-            ang = wrap_angle(self._target_heading + math.atan2(lateral, self.lookahead) - phi)
-            return np.array([along, ang])
-        dist = math.hypot(dx, dy)
-        if dist <= self.heading_radius:
-            ang = 0.0 if self._target_heading is None else wrap_angle(self._target_heading - phi)
-            return np.array([0.0, ang])
-        ang = wrap_angle(math.atan2(dy, dx) - phi)
-        if abs(ang) > 0.5 * math.pi:  # behind: reverse
-            return np.array([-dist, wrap_angle(ang + math.pi)])
-        return np.array([dist, ang])
+        return self.compute(kin)[0]
 
     def compute_jacobian(self, kin: Kinematics) -> np.ndarray:
-        nv = kin.robot.nv
-        J = np.zeros((2, nv))
-        J[0, nv - 2] = 1.0
-        J[1, nv - 1] = 1.0
-        return J
+        return self.compute(kin)[1]
 
     def compute_jacobian_derivative(self, kin: Kinematics) -> np.ndarray:
         nv = kin.robot.nv

@@ -7,15 +7,73 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from .._jit import njit
 from ..errors import InvalidValueError, choices
 from ..robot import Kinematics
 from .platform import wrap_angle
 from .task import Task
 
-__all__ = ["COMPONENTS", "SphericalTask", "reach_limit"]
+__all__ = ["COMPONENTS", "SphericalTask", "reach_limit", "spherical_rows"]
 
 COMPONENTS = ("D", "alpha", "beta")
 _UNITS = {"D": "m", "alpha": "rad", "beta": "rad"}
+
+
+@njit(cache=True)
+def spherical_rows(T_ee, T_p, J_ee, J_p, phi, comps, target, planar, eps, e, J):
+    """The task's rows, compiled once for both paths (Eq. 5.6-5.8, Errata 2).
+
+    Δ = p_E − p_P and J_Δ = J_pos(E) − J_pos(P) (z rows zeroed when ``planar``); per
+    component (0: D, 1: α, 2: β) its error target − value (α wrapped) and its chain-rule
+    row (class docstring); a row whose direction is undefined (D < eps for D, ρ < eps
+    for α and β) is zero, with zero error.
+
+    Args:
+        T_ee: T_world_ee (4 × 4) [m].
+        T_p: T_world_platform (4 × 4) [m].
+        J_ee: World-aligned Jacobian of E (6 × nv).
+        J_p: World-aligned Jacobian of P (6 × nv).
+        phi: Platform heading [rad].
+        comps: Component codes (m).
+        target: Desired values (m) [m, rad].
+        planar: Measure in the horizontal plane.
+        eps: Guard distance [m].
+        e: Output error (m) [m, rad].
+        J: Output Jacobian (m × nv).
+    """
+    nv = J_ee.shape[1]
+    dx = T_ee[0, 3] - T_p[0, 3]
+    dy = T_ee[1, 3] - T_p[1, 3]
+    dz = 0.0 if planar else T_ee[2, 3] - T_p[2, 3]
+    Jd = np.empty((3, nv))
+    for a in range(3):
+        for j in range(nv):
+            Jd[a, j] = 0.0 if (planar and a == 2) else J_ee[a, j] - J_p[a, j]
+    D = math.sqrt(dx * dx + dy * dy + dz * dz)
+    rho = math.hypot(dx, dy)
+    for i in range(comps.size):
+        c = comps[i]
+        for j in range(nv):
+            J[i, j] = 0.0
+        if c == 0:  # D
+            e[i] = target[i] - D
+            if D < eps:
+                e[i] = 0.0
+            else:
+                for j in range(nv):
+                    J[i, j] = (dx * Jd[0, j] + dy * Jd[1, j] + dz * Jd[2, j]) / D
+        elif rho < eps:  # α, β undefined
+            e[i] = 0.0
+        elif c == 1:  # α
+            e[i] = wrap_angle(target[i] - wrap_angle(math.atan2(dy, dx) - phi))
+            for j in range(nv):
+                J[i, j] = (dx * Jd[1, j] - dy * Jd[0, j]) / (rho * rho)
+            J[i, nv - 1] -= 1.0  # − ∇φ
+        else:  # β
+            e[i] = target[i] - math.atan2(dz, rho)
+            for j in range(nv):
+                grad_rho = (dx * Jd[0, j] + dy * Jd[1, j]) / rho
+                J[i, j] = (rho * Jd[2, j] - dz * grad_rho) / (D * D)
 
 
 def reach_limit(l_max: float, l_a: float) -> Callable[[float], float]:
@@ -81,6 +139,7 @@ class SphericalTask(Task):
         if planar and "beta" in components:
             raise InvalidValueError("SphericalTask: 'beta' is undefined with planar=True")
         self.components = components
+        self._comps = np.array([COMPONENTS.index(c) for c in components], dtype=np.int64)
         self.units = tuple(_UNITS[c] for c in components)
         self.planar = bool(planar)
         self.eps = float(eps)
@@ -139,37 +198,27 @@ class SphericalTask(Task):
         """Current (D, α, β) for the task's components [m, rad, rad]."""
         return self._values(self._delta(kin)[0], kin.state.phi)
 
+    def compiled_target(self) -> np.ndarray:
+        """The target as :func:`spherical_rows` reads it (after the D cap) [m, rad]."""
+        return self._target
+
+    def compute(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+        robot = kin.robot
+        e, J = np.empty(self.dim), np.empty((self.dim, robot.nv))
+        spherical_rows(
+            np.ascontiguousarray(kin.placement(robot._ee_id).homogeneous),
+            np.ascontiguousarray(kin.placement(robot._platform_id).homogeneous),
+            np.ascontiguousarray(kin.jacobian(robot._ee_id)),
+            np.ascontiguousarray(kin.jacobian(robot._platform_id)),
+            kin.state.phi, self._comps, self._target, self.planar, self.eps, e, J,
+        )  # fmt: skip
+        return e, J
+
     def compute_error(self, kin: Kinematics) -> np.ndarray:
-        delta, _ = self._delta(kin)
-        D = float(np.linalg.norm(delta))
-        rho = math.hypot(delta[0], delta[1])
-        e = self._target - self._values(delta, kin.state.phi)
-        for i, c in enumerate(self.components):
-            if c == "alpha":
-                e[i] = wrap_angle(e[i])
-            if (c == "D" and D < self.eps) or (c != "D" and rho < self.eps):
-                e[i] = 0.0
-        return e
+        return self.compute(kin)[0]
 
     def compute_jacobian(self, kin: Kinematics) -> np.ndarray:
-        delta, J_delta = self._delta(kin)
-        nv = kin.robot.nv
-        D = float(np.linalg.norm(delta))
-        rho = math.hypot(delta[0], delta[1])
-        dx, dy, dz = delta
-        J = np.zeros((self.dim, nv))
-        for i, c in enumerate(self.components):
-            if c == "D":
-                if D >= self.eps:
-                    J[i] = delta @ J_delta / D
-            elif rho >= self.eps:
-                if c == "alpha":
-                    J[i] = (dx * J_delta[1] - dy * J_delta[0]) / (rho * rho)
-                    J[i, nv - 1] -= 1.0  # − ∇φ
-                else:
-                    grad_rho = (dx * J_delta[0] + dy * J_delta[1]) / rho
-                    J[i] = (rho * J_delta[2] - dz * grad_rho) / (D * D)
-        return J
+        return self.compute(kin)[1]
 
     def compute_jacobian_derivative(self, kin: Kinematics) -> np.ndarray:
         """∂J/∂q_k from the position Hessians of E and P (see class docstring)."""

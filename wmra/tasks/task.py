@@ -89,6 +89,12 @@ class Task(ABC):
     def compute_jacobian(self, kin: Kinematics) -> np.ndarray:
         """Task Jacobian J = ∂value/∂q over ``[θ̇.., Ṡ, φ̇]``, shape (dim, n+2)."""
 
+    def compute(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+        """(error, Jacobian) at once. Built-in tasks compute both in one compiled call
+        (the function the fast path's kernel calls); by default the two methods above.
+        """
+        return self.compute_error(kin), self.compute_jacobian(kin)
+
     def compute_jacobian_derivative(self, kin: Kinematics) -> np.ndarray | None:
         """∂J/∂q_k along each velocity direction k, shape (dim, n+2, n+2), or ``None``
         when the task has no analytic derivative (then gradients fall back to finite

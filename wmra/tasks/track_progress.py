@@ -4,11 +4,29 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._jit import njit
 from ..bases.track import TrackConstraint
 from ..robot import Kinematics
 from .task import Task
 
-__all__ = ["TrackProgressTask"]
+__all__ = ["TrackProgressTask", "progress_rows"]
+
+
+@njit(cache=True)
+def progress_rows(s_target, s, n, e, J):
+    """The task's row, compiled once for both paths: e = s_d − s [m], J = e_Ṡ.
+
+    Args:
+        s_target: Desired arc length s_d [m].
+        s: Current arc length along the track [m].
+        n: Number of arm joints (Ṡ is column n).
+        e: Output error (1) [m].
+        J: Output Jacobian (1 × nv).
+    """
+    e[0] = s_target - s
+    for j in range(J.shape[1]):
+        J[0, j] = 0.0
+    J[0, n] = 1.0
 
 
 class TrackProgressTask(Task):
@@ -53,13 +71,20 @@ class TrackProgressTask(Task):
         """Set the desired arc length s_d [m]."""
         self._target = float(self._finite("TrackProgressTask target", target, ()))
 
+    def compiled_target(self) -> np.ndarray:
+        """The target as :func:`progress_rows` reads it: (s_d,) [m]."""
+        return np.array([self._target])
+
+    def compute(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+        e, J = np.empty(1), np.empty((1, kin.robot.nv))
+        progress_rows(self._target, self.constraint.arclength(kin.state), kin.robot.n, e, J)
+        return e, J
+
     def compute_error(self, kin: Kinematics) -> np.ndarray:
-        return np.array([self._target - self.constraint.arclength(kin.state)])
+        return self.compute(kin)[0]
 
     def compute_jacobian(self, kin: Kinematics) -> np.ndarray:
-        J = np.zeros((1, kin.robot.nv))
-        J[0, kin.robot.n] = 1.0
-        return J
+        return self.compute(kin)[1]
 
     def compute_jacobian_derivative(self, kin: Kinematics) -> np.ndarray:
         nv = kin.robot.nv
