@@ -161,6 +161,56 @@ def test_unsupported_stacks_say_what(wmra_robot):
         fast.step(wmra.State(np.zeros(3), [0, 0, 0]), DT)
 
 
+def test_each_spherical_task_carries_its_own_parameters(wmra_robot):
+    """Two spherical tasks (one planar, one not; other guard distances) on the fast path:
+    each task's floats travel in its own target segment."""
+    robot = wmra_robot
+    state = robot.random_state(np.random.default_rng(4))
+    kin = robot.forward(state)
+    ee = EndEffectorTask(kin.T_world_ee, rows=("x", "y", "z"), gain=1 / DT)
+    flat = SphericalTask(("D", "alpha"), [0.9, 0.3], planar=True, eps=1e-6, gain=1 / DT)
+    tall = SphericalTask(("beta",), [0.2], eps=1e-9, gain=1 / DT)
+    stack = Stack([Level(ee, SRDamping()), Level([flat, tall], SRDamping())])
+    qdot = FastSolver(robot, stack).step(state, DT)
+    ref, _ = solve(robot, robot.forward(state), stack, dt=DT)
+    np.testing.assert_allclose(qdot, ref, rtol=1e-9, atol=1e-12)
+    # and the parameters matter: the same task measured in 3-D has another D error
+    spatial = SphericalTask(("D", "alpha"), [0.9, 0.3], gain=1 / DT)
+    kin = robot.forward(state)
+    assert abs(flat.compute_error(kin)[0] - spatial.compute_error(kin)[0]) > 1e-3
+
+
+def test_a_users_task_runs_on_the_general_path_and_the_fast_path_says_why(wmra_robot):
+    from wmra.tasks import Task
+
+    class Height(Task):  # e = z_d − z of the end effector, no compiled rows
+        units = ("m",)
+
+        def __init__(self, z):
+            super().__init__(gain=1 / DT, name="height")
+            self.z = z
+
+        @property
+        def dim(self):
+            return 1
+
+        def compute_error(self, kin):
+            return np.array([self.z - kin.T_world_ee.translation[2]])
+
+        def compute_jacobian(self, kin):
+            return kin.J_world_ee[2:3]
+
+    robot = wmra_robot
+    state = robot.state()
+    stack = Stack([Level(Height(1.0))])
+    kin = robot.forward(state)
+    qdot, report = solve(robot, kin, stack, dt=DT)
+    e = report.levels[0].error[0]
+    assert abs(e) > 0.01 and (kin.J_world_ee[2] @ qdot) * e > 0  # it moves the tool to z_d
+    with pytest.raises(UnsupportedStackError, match=r"'height' \(Height\) has no compiled rows"):
+        FastSolver(robot, stack)
+
+
 def test_report_matches_solve(wmra_robot):
     robot = wmra_robot
     state = robot.random_state(np.random.default_rng(9))

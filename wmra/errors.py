@@ -16,6 +16,7 @@ __all__ = [
     "ModelError",
     "StaleKinematicsError",
     "UnknownRobotError",
+    "UnsupportedStackError",
     "ViewerError",
     "WmraError",
     "choices",
@@ -70,3 +71,7 @@ class StaleKinematicsError(WmraError):
 
 class ViewerError(WmraError):
     """The 3-D viewer cannot show something: no visuals, missing meshes, no meshcat."""
+
+
+class UnsupportedStackError(WmraError):
+    """A stack the fast path does not cover (the message says what); use ``solve``."""

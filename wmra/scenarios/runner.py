@@ -277,8 +277,9 @@ def _precomputed_targets(setup: Setup, fast: FastSolver) -> np.ndarray:
             ee[:, :3, 3] = traj.ee_position
             ee[:, 3, 3] = 1.0
             values.append(ee.reshape(N, 16))
-        elif task is setup.spherical_task:
-            values.append(_capped_spherical(setup))
+        elif task is setup.spherical_task:  # the rows' targets, then planar and eps
+            fixed = task_target(task)[task.dim :]
+            values.append(np.column_stack([_capped_spherical(setup), np.tile(fixed, (N, 1))]))
         elif task is setup.platform_task:
             fixed = task_target(task)[3:]  # heading radius, lookahead
             values.append(np.column_stack([traj.platform_pose, np.tile(fixed, (N, 1))]))

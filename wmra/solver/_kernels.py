@@ -46,6 +46,7 @@ __all__ = [
     "FP_HEADER",
     "HAVE_NUMBA",
     "IP_HEADER",
+    "KINDS",
     "PLATFORM_TARGET",
     "fk_kernel",
     "fk_step_kernel",
@@ -59,7 +60,11 @@ __all__ = [
 ]
 
 # task kinds, and the number of target values each reads from ``tgt``
-EE, SPHERICAL, PLATFORM, PROGRESS = 0, 1, 2, 3
+#: task kinds, each the branch of the task loop that calls that kind's row function (the
+#: codes are the task modules' own ``KIND``)
+EE, SPHERICAL, PLATFORM, PROGRESS = end_effector.KIND, spherical.KIND, platform.KIND, \
+    track_progress.KIND  # fmt: skip
+KINDS = frozenset((EE, SPHERICAL, PLATFORM, PROGRESS))
 EE_TARGET = 16  # T_world_target, row-major [m]
 # manipulability measures of the objective
 ARM, EE_MEASURE, STACK = 0, 1, 2
@@ -218,20 +223,20 @@ def _measure_gradient(Jm, src, J_ee, rotcol, anc, use_basis, kappa, dkappa):
     return w, g
 
 
-#: ``ip`` header: nv, n, K (levels), M (rows), planar, use_jla, use_obj,
-#: position_limits, m_obj, T (tasks), the offset of ``v_cols``, track basis (0/1),
-#: objective measure (ARM, EE_MEASURE, STACK)
-IP_HEADER = 13
-IP_VCOLS = 10
-#: ``fp`` header: eps, jla_max, obj_gain, wheel_cap, W (2 × 2, row-major)
-FP_HEADER = 8
+#: ``ip`` header: nv, n, K (levels), M (rows), use_jla, use_obj, position_limits, m_obj,
+#: T (tasks), the offset of ``v_cols``, track basis (0/1), objective measure (ARM,
+#: EE_MEASURE, STACK)
+IP_HEADER = 12
+IP_VCOLS = 9
+#: ``fp`` header: jla_max, obj_gain, wheel_cap, W (2 × 2, row-major)
+FP_HEADER = 7
 
 
 def ip_size(nv: int, K: int, M: int, T: int, m_obj: int) -> int:
-    """Length of ``ip``: the header, task kinds, task and level row starts, rows, spherical
-    components, damping kinds, objective rows, target offsets, v_cols, rotational columns.
+    """Length of ``ip``: the header, task kinds, task and level row starts, each row's
+    parameter, damping kinds, objective rows, target offsets, v_cols, rotational columns.
     """
-    return IP_HEADER + T + (T + 1) + (K + 1) + 2 * M + K + m_obj + (T + 1) + 2 * nv
+    return IP_HEADER + T + (T + 1) + (K + 1) + M + K + m_obj + (T + 1) + 2 * nv
 
 
 def out_size(nv: int, K: int, M: int) -> int:
@@ -284,33 +289,31 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
     [0, κ]] (``TrackConstraint``), and q̇ = B q̇_AS.
     """
     nv, n, K, M = ip[0], ip[1], ip[2], ip[3]
-    planar, use_jla, use_obj = ip[4] != 0, ip[5] != 0, ip[6] != 0
-    pos_limits, m_obj, T = ip[7] != 0, ip[8], ip[9]
+    use_jla, use_obj, pos_limits = ip[4] != 0, ip[5] != 0, ip[6] != 0
+    m_obj, T = ip[7], ip[8]
     o_kinds = IP_HEADER
     o_tstart = o_kinds + T
     o_lstart = o_tstart + T + 1
     o_rows = o_lstart + K + 1
-    o_comps = o_rows + M
-    o_dkind = o_comps + M
+    o_dkind = o_rows + M
     o_obj = o_dkind + K
     o_tgt = o_obj + m_obj
     kinds = ip[o_kinds:o_tstart]
     tstart = ip[o_tstart:o_lstart]
     lstart = ip[o_lstart:o_rows]
-    trow = ip[o_rows:o_comps]
-    comps = ip[o_comps:o_dkind]
+    rowp = ip[o_rows:o_dkind]
     dkind = ip[o_dkind:o_obj]
     obj_rows = ip[o_obj:o_tgt]
     tgt_start = ip[o_tgt : o_tgt + T + 1]
     o_rot = ip[IP_VCOLS] + nv
     rotcol = ip[o_rot : o_rot + nv]
-    use_basis, measure = ip[11] != 0, ip[12]
+    use_basis, measure = ip[10] != 0, ip[11]
     phi = base[2]
     dim = nv - 1 if use_basis else nv
     s_now = base[3] if use_basis else 0.0
     kappa = base[4] if use_basis else 0.0
     dkappa = base[5] if use_basis else 0.0
-    eps, jla_max, obj_gain, wheel_cap = fp[0], fp[1], fp[2], fp[3]
+    jla_max, obj_gain, wheel_cap = fp[0], fp[1], fp[2]
     da = fp[FP_HEADER : FP_HEADER + K]
     db = fp[FP_HEADER + K : FP_HEADER + 2 * K]
     o = FP_HEADER + 2 * K
@@ -326,17 +329,17 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
     # -- task rows: each task kind's compiled row function (its own file) -------------
     for t in range(T):
         r0, r1, g0 = tstart[t], tstart[t + 1], tgt_start[t]
-        e_t, J_t = e[r0:r1], J[r0:r1]
+        e_t, J_t, p_t = e[r0:r1], J[r0:r1], rowp[r0:r1]
         if kinds[t] == EE:
-            T_target = tgt[g0 : g0 + EE_TARGET].reshape((4, 4))
-            end_effector_rows(T_ee, J_ee, T_target, trow[r0:r1], e_t, J_t)
+            end_effector_rows(T_ee, J_ee, tgt[g0 : g0 + 16].reshape((4, 4)), p_t, e_t, J_t)
         elif kinds[t] == PLATFORM:
             platform_rows(tgt[g0 : g0 + PLATFORM_TARGET], base, e_t, J_t)
         elif kinds[t] == PROGRESS:
             progress_rows(tgt[g0], s_now, n, e_t, J_t)
-        else:
-            spherical_rows(T_ee, T_p, J_ee, J_p, phi, comps[r0:r1], tgt[g0 : g0 + r1 - r0],
-                           planar, eps, e_t, J_t)  # fmt: skip
+        elif kinds[t] == SPHERICAL:  # targets, then planar and eps
+            m = r1 - r0
+            spherical_rows(T_ee, T_p, J_ee, J_p, phi, p_t, tgt[g0 : g0 + m], tgt[g0 + m] != 0.0,
+                           tgt[g0 + m + 1], e_t, J_t)  # fmt: skip
     rdot = np.empty(M)
     for i in range(M):
         rdot[i] = gff[1, i] + gff[0, i] * e[i]
@@ -410,10 +413,10 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
     if has_wheels:
         for w_i in range(2):
             if use_basis:  # the wheels of Ṡ and φ̇ = κ Ṡ
-                A[r + w_i, n] = (fp[4 + 2 * w_i] + fp[5 + 2 * w_i] * kappa) * isw[n]
+                A[r + w_i, n] = (fp[3 + 2 * w_i] + fp[4 + 2 * w_i] * kappa) * isw[n]
             else:
-                A[r + w_i, n] = fp[4 + 2 * w_i] * isw[n]
-                A[r + w_i, n + 1] = fp[5 + 2 * w_i] * isw[n + 1]
+                A[r + w_i, n] = fp[3 + 2 * w_i] * isw[n]
+                A[r + w_i, n + 1] = fp[4 + 2 * w_i] * isw[n + 1]
             lo[r + w_i], hi[r + w_i] = -wheel_cap, wheel_cap
     term_scale = np.ones(K + 1)
     u, scale = _give_way(A, lo, hi, u, partial, n_terms, term_scale)
@@ -657,8 +660,8 @@ def run_kernel(k0, k1, arm, base, targets, gff, dt, tol, log_rows, ip, fp, anc, 
         k1, or the first step whose velocity is not finite (its row is not written, the
         row before it is complete).
     """
-    n, nv, K, M, T = ip[1], ip[0], ip[2], ip[3], ip[9]
-    use_basis = ip[11] != 0
+    n, nv, K, M, T = ip[1], ip[0], ip[2], ip[3], ip[8]
+    use_basis = ip[10] != 0
     dim = nv - 1 if use_basis else nv
     o_lstart = IP_HEADER + 2 * T + 1
     lstart = ip[o_lstart : o_lstart + K + 1]

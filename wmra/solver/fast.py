@@ -5,7 +5,7 @@ calls per step, and on this project's machines that costs 0.4–1 ms
 (docs/performance.md). :class:`FastSolver` covers the common case:
 
 - levels of :class:`EndEffectorTask` (the robot's end-effector, Luh orientation error,
-  any rows), :class:`SphericalTask` (at most one), :class:`PlatformTask` and
+  any rows), :class:`SphericalTask`, :class:`PlatformTask` and
   :class:`TrackProgressTask`, several per level, with their gains and feed-forwards;
 - a track basis (:class:`TrackConstraint`) on a :class:`SineTrack` or a
   :class:`SegmentTrack`;
@@ -45,13 +45,10 @@ import numpy as np
 import pinocchio as pin
 
 from ..bases.track import TrackConstraint
-from ..errors import InvalidValueError, WmraError, choices
+from ..errors import InvalidValueError, UnsupportedStackError, choices
 from ..limits import JointPositionLimit, JointSpeedLimit, WheelSpeedLimit
 from ..robot import MobileManipulator, State
-from ..tasks.end_effector import ROWS, EndEffectorTask
-from ..tasks.platform import PLATFORM_TARGET, PlatformTask
-from ..tasks.spherical import SphericalTask
-from ..tasks.track_progress import TrackProgressTask
+from ..tasks.task import Task
 from . import _kernels as K  # noqa: N812 - the kernels' namespace
 from . import core
 from .chain import compile_chain
@@ -75,10 +72,6 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _COMPONENTS = ("D", "alpha", "beta")
 #: Values of :class:`FastSolver`'s ``kinematics``.
 KINEMATICS = ("compiled", "pinocchio")
-
-
-class UnsupportedStackError(WmraError):
-    """A stack the fast path does not cover (the message says what); use ``solve``."""
 
 
 #: About how long numba takes to compile a run's kernels on their first use ever [s]: 15 s
@@ -196,14 +189,12 @@ def _compiled_limits(
             np.asarray(q_hi, dtype=float), positions)  # fmt: skip
 
 
-def task_target(
-    task: EndEffectorTask | SphericalTask | PlatformTask | TrackProgressTask,
-) -> np.ndarray:
-    """A task's current target as the kernel reads it.
+def task_target(task: Task) -> np.ndarray:
+    """A task's current target as the kernel reads it: its ``compiled_target()``, flat.
 
     End-effector: T_world_target row-major (16) [m]; spherical: its rows' targets (capped)
-    [m, rad]; platform: x, y [m], heading [rad] (nan: none), heading radius [m] and
-    lookahead [m] (nan: none); progress: the arc length [m].
+    [m, rad], then planar (0/1) and eps [m]; platform: x, y [m], heading [rad] (nan: none),
+    heading radius [m] and lookahead [m] (nan: none); progress: the arc length [m].
     """
     return task.compiled_target().reshape(-1)
 
@@ -290,55 +281,23 @@ class FastSolver:
                     f"covered tracks: {', '.join(COMPILED_TRACKS)}"
                 )
         use_basis = self.track is not None
-        kinds, rows, comps, tstart, lstart, tgt_start = [], [], [], [0], [0], [0]
+        kinds, rowp, grad, tstart, lstart, tgt_start = [], [], [], [0], [0], [0]
         self._tasks: list = []
-        planar, eps = False, 1e-9
-        n_sph = 0
         for lv in levels:
             for task in lv.tasks:
-                if isinstance(task, EndEffectorTask):
-                    if task.frame not in (None, robot.ee_frame) or task.orientation != "luh":
-                        raise UnsupportedStackError(
-                            f"{task.name!r}: only the robot's end-effector with the 'luh' "
-                            "orientation error is covered"
-                        )
-                    kinds.append(K.EE)
-                    rows += [ROWS.index(r) for r in task.rows]
-                    comps += [0] * task.dim
-                    width = K.EE_TARGET
-                elif isinstance(task, SphericalTask):
-                    n_sph += 1
-                    kinds.append(K.SPHERICAL)
-                    rows += [-2] * task.dim  # -2: no end-effector row (see obj_rows)
-                    comps += [_COMPONENTS.index(c) for c in task.components]
-                    planar, eps = task.planar, task.eps
-                    width = task.dim
-                elif isinstance(task, PlatformTask):
-                    kinds.append(K.PLATFORM)
-                    rows += [-1, -1]
-                    comps += [0, 0]
-                    width = PLATFORM_TARGET
-                elif isinstance(task, TrackProgressTask):
-                    if task.constraint is not stack.basis:
-                        raise UnsupportedStackError(
-                            f"{task.name!r}: a TrackProgressTask is covered on its own "
-                            "constraint as the stack's basis"
-                        )
-                    kinds.append(K.PROGRESS)
-                    rows += [-1]
-                    comps += [0]
-                    width = 1
-                else:
+                plan = task.kernel_rows(robot, stack)  # UnsupportedStackError if none
+                if plan.kind not in K.KINDS or len(plan.row_param) != task.dim:
                     raise UnsupportedStackError(
-                        f"task {task.name!r} ({type(task).__name__}) is not covered; covered: "
-                        "EndEffectorTask, SphericalTask, PlatformTask, TrackProgressTask"
+                        f"task {task.name!r}: kernel kind {plan.kind} with "
+                        f"{len(plan.row_param)} rows; the kernel has kinds {sorted(K.KINDS)}"
                     )
+                kinds.append(plan.kind)
+                rowp += plan.row_param
+                grad += plan.gradient_rows
                 self._tasks.append(task)
-                tstart.append(len(rows))
-                tgt_start.append(tgt_start[-1] + width)
-            lstart.append(len(rows))
-        if n_sph > 1:
-            raise UnsupportedStackError("at most one SphericalTask is covered")
+                tstart.append(len(rowp))
+                tgt_start.append(tgt_start[-1] + plan.target_size)
+            lstart.append(len(rowp))
         dkind, da, db = [], [], []
         for lv in levels:
             if lv.damping is None:
@@ -357,30 +316,30 @@ class FastSolver:
             measure = {"arm": K.ARM, "ee": K.EE_MEASURE, "stack": K.STACK}[obj.measure]
             if measure == K.ARM and any(k == "prismatic" for k in robot._kinds):
                 raise UnsupportedStackError("the analytic arm gradient needs revolute arm joints")
-            if measure == K.STACK and -2 in rows:
+            if measure == K.STACK and -2 in grad:
                 raise UnsupportedStackError(
-                    "the 'stack' manipulability over spherical rows is not covered"
+                    "the 'stack' manipulability over rows without an end-effector Hessian "
+                    "(e.g. spherical rows) is not covered"
                 )
         model = robot.model
         self._data = model.createData()
         self._q = pin.neutral(model)
         self._ee, self._platform = robot._ee_id, robot._platform_id
-        n, nv, M, K_, T = robot.n, robot.nv, len(rows), len(levels), len(self._tasks)
+        n, nv, M, K_, T = robot.n, robot.nv, len(rowp), len(levels), len(self._tasks)
         jla = stack.weighting
         lo, hi = jla._limits(robot) if jla is not None else (robot.lower, robot.upper)
         caps, wheel_cap, q_lo, q_hi, pos_limits = _compiled_limits(robot, stack)
         if obj is None:
             obj_rows = []
         elif measure == K.STACK:  # per stack row its end-effector row, or -1 (constant)
-            obj_rows = [max(r, -1) for r in rows]
+            obj_rows = list(grad)
         else:
             obj_rows = list(obj.row_index)
-        rows = [max(r, 0) for r in rows]
         d = robot.drive
         W = np.array([d.wheel_rates(1.0, 0.0), d.wheel_rates(0.0, 1.0)]).T
-        head = [nv, n, K_, M, int(planar), int(jla is not None), int(obj is not None),
-                int(pos_limits), len(obj_rows), T]  # fmt: skip
-        body = kinds + tstart + lstart + rows + comps + dkind + obj_rows + tgt_start
+        head = [nv, n, K_, M, int(jla is not None), int(obj is not None), int(pos_limits),
+                len(obj_rows), T]  # fmt: skip
+        body = kinds + tstart + lstart + rowp + dkind + obj_rows + tgt_start
         v_at = K.IP_HEADER + len(body)
         rotcol = [int(k != "prismatic") for k in robot._kinds] + [0, 1]
         self._ip = np.array(
@@ -389,7 +348,7 @@ class FastSolver:
         )
         self._fp = np.concatenate(
             [
-                [eps, float(jla.max_weight) if jla is not None else 1e8,
+                [float(jla.max_weight) if jla is not None else 1e8,
                  float(obj.gain) if obj is not None else 0.0, wheel_cap],
                 W.reshape(-1), da, db, caps, q_lo, q_hi, np.asarray(lo, float),
                 np.asarray(hi, float),
@@ -531,8 +490,8 @@ class FastSolver:
                 ff_set[i] = False
             if targets:
                 # a task's set_target stores a new array: copy only what changed
-                src = task._target_flat if type(task) is EndEffectorTask else task._target
-                if src is not seen[i] or type(task) is PlatformTask:
+                src = task.target_key()
+                if src is None or src is not seen[i]:
                     a, b = self._task_tgt[i]
                     self._tgt[a:b] = task_target(task)
                     seen[i] = src

@@ -8,12 +8,14 @@ import numpy as np
 import pinocchio as pin
 
 from .._jit import njit
-from ..errors import InvalidValueError, choices
-from ..robot import Kinematics
-from .task import Task
+from ..errors import InvalidValueError, UnsupportedStackError, choices
+from ..robot import Kinematics, MobileManipulator
+from .task import KernelRows, Task
 
 __all__ = ["EndEffectorTask", "end_effector_rows", "orientation_error"]
 
+#: the kernel's code for this task kind (its branch in the kernel's task loop)
+KIND = 0
 ROWS = ("x", "y", "z", "wx", "wy", "wz")
 _EYE3 = np.eye(3)
 _UNITS = ("m", "m", "m", "rad", "rad", "rad")
@@ -153,6 +155,18 @@ class EndEffectorTask(Task):
     def compiled_target(self) -> np.ndarray:
         """The target as :func:`end_effector_rows` reads it: T_world_target (4 × 4) [m]."""
         return self._target_flat.reshape(4, 4)
+
+    def target_key(self) -> object:
+        return self._target_flat
+
+    def kernel_rows(self, robot: MobileManipulator, stack: object) -> KernelRows:
+        if self.frame not in (None, robot.ee_frame) or self.orientation != "luh":
+            raise UnsupportedStackError(
+                f"{self.name!r}: only the robot's end-effector with the 'luh' orientation "
+                "error is covered"
+            )
+        rows = tuple(int(i) for i in self._index)
+        return KernelRows(KIND, rows, rows, 16)
 
     def compute(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
         if self.orientation != "luh":

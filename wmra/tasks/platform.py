@@ -9,11 +9,13 @@ import numpy as np
 
 from .._jit import njit
 from ..errors import DimensionError, InvalidValueError
-from ..robot import Kinematics
-from .task import Task
+from ..robot import Kinematics, MobileManipulator
+from .task import KernelRows, Task
 
 __all__ = ["PlatformTask", "platform_rows", "wrap_angle"]
 
+#: the kernel's code for this task kind (its branch in the kernel's task loop)
+KIND = 2
 #: values per platform target in :func:`platform_rows`: x, y [m], heading [rad] (nan:
 #: none), heading radius [m], lookahead [m] (nan: none)
 PLATFORM_TARGET = 5
@@ -140,6 +142,9 @@ class PlatformTask(Task):
         heading = nan if self._target_heading is None else self._target_heading
         lookahead = nan if self.lookahead is None else self.lookahead
         return np.array([*self._target, heading, self.heading_radius, lookahead])
+
+    def kernel_rows(self, robot: MobileManipulator, stack: object) -> KernelRows:
+        return KernelRows(KIND, (0, 0), (-1, -1), PLATFORM_TARGET)
 
     def compute(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
         e, J = np.empty(2), np.empty((2, kin.robot.nv))

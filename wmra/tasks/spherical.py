@@ -9,12 +9,14 @@ import numpy as np
 
 from .._jit import njit
 from ..errors import InvalidValueError, choices
-from ..robot import Kinematics
+from ..robot import Kinematics, MobileManipulator
 from .platform import wrap_angle
-from .task import Task
+from .task import KernelRows, Task
 
 __all__ = ["COMPONENTS", "SphericalTask", "reach_limit", "spherical_rows"]
 
+#: the kernel's code for this task kind (its branch in the kernel's task loop)
+KIND = 1
 COMPONENTS = ("D", "alpha", "beta")
 _UNITS = {"D": "m", "alpha": "rad", "beta": "rad"}
 
@@ -199,8 +201,17 @@ class SphericalTask(Task):
         return self._values(self._delta(kin)[0], kin.state.phi)
 
     def compiled_target(self) -> np.ndarray:
-        """The target as :func:`spherical_rows` reads it (after the D cap) [m, rad]."""
+        """What :func:`spherical_rows` reads: the targets (after the D cap) [m, rad], then
+        ``planar`` (0 or 1) and ``eps`` [m] — each spherical task carries its own.
+        """
+        return np.concatenate([self._target, [float(self.planar), self.eps]])
+
+    def target_key(self) -> object:
         return self._target
+
+    def kernel_rows(self, robot: MobileManipulator, stack: object) -> KernelRows:
+        m = self.dim
+        return KernelRows(KIND, tuple(int(c) for c in self._comps), (-2,) * m, m + 2)
 
     def compute(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
         robot = kin.robot

@@ -17,13 +17,38 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from ..errors import DimensionError, InvalidValueError
-from ..robot import Kinematics
+from ..errors import DimensionError, InvalidValueError, UnsupportedStackError
+from ..robot import Kinematics, MobileManipulator
 
-__all__ = ["Task"]
+if TYPE_CHECKING:
+    from ..solver.stack import Stack
+
+__all__ = ["KernelRows", "Task"]
+
+
+class KernelRows(NamedTuple):
+    """How a task's rows enter the fast path's kernel (:class:`wmra.solver.fast.FastSolver`).
+
+    Attributes:
+        kind: The task kind's code: the branch of the kernel's task loop that calls its
+            compiled row function.
+        row_param: One integer per row, handed to the row function (e.g. the end-effector
+            row index, the spherical component).
+        gradient_rows: Per row, for the "stack" manipulability gradient: the end-effector
+            row whose Hessian differentiates it, -1 for a constant row, -2 when not
+            covered.
+        target_size: Floats per task in the kernel's target array
+            (``compiled_target().size``).
+    """
+
+    kind: int
+    row_param: tuple[int, ...]
+    gradient_rows: tuple[int, ...]
+    target_size: int
 
 
 class Task(ABC):
@@ -94,6 +119,30 @@ class Task(ABC):
         (the function the fast path's kernel calls); by default the two methods above.
         """
         return self.compute_error(kin), self.compute_jacobian(kin)
+
+    # -- the fast path ------------------------------------------------------------------
+    def kernel_rows(self, robot: MobileManipulator, stack: Stack) -> KernelRows:
+        """How this task enters the kernel; a task without compiled rows raises.
+
+        Raises:
+            UnsupportedStackError: The task (or this configuration of it) has no compiled
+                row function; the general :func:`wmra.solver.solve` still runs it.
+        """
+        raise UnsupportedStackError(
+            f"task {self.name!r} ({type(self).__name__}) has no compiled rows; use solve()"
+        )
+
+    def compiled_target(self) -> np.ndarray:
+        """The task's floats as its compiled row function reads them (target, then any
+        constant parameters), ``kernel_rows(...).target_size`` values.
+        """
+        raise UnsupportedStackError(f"task {self.name!r} has no compiled rows")
+
+    def target_key(self) -> object | None:
+        """An object whose identity changes whenever :meth:`compiled_target` does (the
+        stored target array), so the fast path copies it only then; None: every step.
+        """
+        return None
 
     def compute_jacobian_derivative(self, kin: Kinematics) -> np.ndarray | None:
         """∂J/∂q_k along each velocity direction k, shape (dim, n+2, n+2), or ``None``

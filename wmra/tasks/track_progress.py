@@ -6,10 +6,14 @@ import numpy as np
 
 from .._jit import njit
 from ..bases.track import TrackConstraint
-from ..robot import Kinematics
-from .task import Task
+from ..errors import UnsupportedStackError
+from ..robot import Kinematics, MobileManipulator
+from .task import KernelRows, Task
 
 __all__ = ["TrackProgressTask", "progress_rows"]
+
+#: the kernel's code for this task kind (its branch in the kernel's task loop)
+KIND = 3
 
 
 @njit(cache=True)
@@ -74,6 +78,17 @@ class TrackProgressTask(Task):
     def compiled_target(self) -> np.ndarray:
         """The target as :func:`progress_rows` reads it: (s_d,) [m]."""
         return np.array([self._target])
+
+    def target_key(self) -> object:
+        return self._target
+
+    def kernel_rows(self, robot: MobileManipulator, stack: object) -> KernelRows:
+        if self.constraint is not getattr(stack, "basis", None):
+            raise UnsupportedStackError(
+                f"{self.name!r}: a TrackProgressTask is covered on its own constraint as the "
+                "stack's basis"
+            )
+        return KernelRows(KIND, (0,), (-1,), 1)
 
     def compute(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
         e, J = np.empty(1), np.empty((1, kin.robot.nv))
