@@ -127,6 +127,7 @@ from wmra.objectives import ManipulabilityObjective  # noqa: E402
 from wmra.tasks import (  # noqa: E402
     EndEffectorTask,
     PlatformTask,
+    PointingTask,
     SphericalTask,
     TrackProgressTask,
 )
@@ -180,6 +181,22 @@ def test_spherical_task_jacobian(robots, name):
     for _ in range(5):
         state = robot.random_state(rng)
         kin = robot.forward(state)
+        np.testing.assert_allclose(
+            task.compute_jacobian(kin), fd_task_jacobian(robot, state, task), atol=1e-6
+        )
+
+
+@pytest.mark.parametrize("axis", ["x", "y", "z"])
+@pytest.mark.parametrize("name", ROBOTS)
+def test_pointing_task_jacobian(robots, name, axis):
+    robot = robots[name]
+    rng = np.random.default_rng(25)
+    for _ in range(4):
+        state = robot.random_state(rng)
+        kin = robot.forward(state)
+        # a point 0.3-1 m away, anywhere (not only where the axis points)
+        point = kin.T_world_ee.translation + rng.uniform(-1.0, 1.0, 3)
+        task = PointingTask(point, axis=axis)
         np.testing.assert_allclose(
             task.compute_jacobian(kin), fd_task_jacobian(robot, state, task), atol=1e-6
         )

@@ -16,9 +16,10 @@ import math
 import numpy as np
 
 from .._jit import HAVE_NUMBA, drop_stale_cache, njit
-from ..tasks import end_effector, platform, spherical, track_progress
+from ..tasks import end_effector, platform, pointing, spherical, track_progress
 from ..tasks.end_effector import end_effector_rows
 from ..tasks.platform import PLATFORM_TARGET, platform_rows
+from ..tasks.pointing import pointing_rows
 from ..tasks.spherical import spherical_rows
 from ..tasks.track_progress import progress_rows
 from . import core
@@ -36,7 +37,7 @@ from .core import tri_inverse as _tri_inverse
 drop_stale_cache(
     __file__,
     [core.__file__, __file__, end_effector.__file__, platform.__file__, spherical.__file__,
-     track_progress.__file__],
+     track_progress.__file__, pointing.__file__],
 )  # fmt: skip
 
 __all__ = [
@@ -64,7 +65,8 @@ __all__ = [
 #: codes are the task modules' own ``KIND``)
 EE, SPHERICAL, PLATFORM, PROGRESS = end_effector.KIND, spherical.KIND, platform.KIND, \
     track_progress.KIND  # fmt: skip
-KINDS = frozenset((EE, SPHERICAL, PLATFORM, PROGRESS))
+POINTING = pointing.KIND
+KINDS = frozenset((EE, SPHERICAL, PLATFORM, PROGRESS, POINTING))
 EE_TARGET = 16  # T_world_target, row-major [m]
 # manipulability measures of the objective
 ARM, EE_MEASURE, STACK = 0, 1, 2
@@ -336,6 +338,8 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
             platform_rows(tgt[g0 : g0 + PLATFORM_TARGET], base, e_t, J_t)
         elif kinds[t] == PROGRESS:
             progress_rows(tgt[g0], s_now, n, e_t, J_t)
+        elif kinds[t] == POINTING:
+            pointing_rows(T_ee, J_ee, tgt[g0 : g0 + 4], p_t, e_t, J_t)
         elif kinds[t] == SPHERICAL:  # targets, then planar and eps
             m = r1 - r0
             spherical_rows(T_ee, T_p, J_ee, J_p, phi, p_t, tgt[g0 : g0 + m], tgt[g0 + m] != 0.0,

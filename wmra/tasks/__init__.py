@@ -11,6 +11,7 @@ import warnings
 
 from .end_effector import EndEffectorTask, orientation_error
 from .platform import PlatformTask, wrap_angle
+from .pointing import PointingTask
 from .spherical import SphericalTask, reach_limit
 from .task import Task
 from .track_progress import TrackProgressTask
@@ -18,6 +19,7 @@ from .track_progress import TrackProgressTask
 __all__ = [
     "EndEffectorTask",
     "PlatformTask",
+    "PointingTask",
     "SphericalTask",
     "Task",
     "TrackProgressTask",
