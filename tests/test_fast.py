@@ -303,9 +303,10 @@ def test_log_values_match_the_report(wmra_robot):
 
 
 def test_interrupted_fast_run_leaves_a_loadable_log(tiago, tmp_path, monkeypatch):
-    from wmra.scenarios import RunLog, run, runner
+    from wmra.scenarios import RunLog, compiled_stepper, run, runner
 
     chunk = runner.ROLLOUT_CHUNK
+    # (solver="fast": the compiled loop even without numba, as plain Python)
     # Ctrl-C during the third chunk: the two chunks before it are logged, each to the
     # row whose kinematics its last step computed
     path = tmp_path / "run.csv"
@@ -320,29 +321,29 @@ def test_interrupted_fast_run_leaves_a_loadable_log(tiago, tmp_path, monkeypatch
 
     monkeypatch.setattr(FastSolver, "rollout", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        run("tiago-spherical", "ee-first-all", robot=tiago, log_path=path)
+        run("tiago-spherical", "ee-first-all", robot=tiago, log_path=path, solver="fast")
     log = RunLog.load(path)
     assert not log.complete and log.rows == 2 * chunk
     assert log.meta["solver"] == "fast" and "KeyboardInterrupt" in log.meta["error"]
     assert np.all(np.isfinite(log["ee_pos"])) and np.all(log["manip_arm"] > 0)
     monkeypatch.setattr(FastSolver, "rollout", real)
-    full = run("tiago-spherical", "ee-first-all", robot=tiago)
+    full = run("tiago-spherical", "ee-first-all", robot=tiago, solver="fast")
     for field in ("arm", "ee_pos", "manip_stack", "track_s"):
         np.testing.assert_array_equal(log[field], full.log[field][: log.rows], err_msg=field)
 
     # a non-finite target stops the compiled loop at its step; every row before it is kept
     bad = chunk + 37
-    real_targets = runner._precomputed_targets
+    real_targets = compiled_stepper.precomputed_targets
 
     def poisoned(setup, fast):
         table = real_targets(setup, fast).copy()
         table[bad, 3] = np.nan  # the end-effector target's x
         return table
 
-    monkeypatch.setattr(runner, "_precomputed_targets", poisoned)
+    monkeypatch.setattr(compiled_stepper, "precomputed_targets", poisoned)
     path = tmp_path / "run.npz"
     with pytest.raises(wmra.InvalidValueError, match=f"non-finite velocity at step {bad}"):
-        run("tiago-spherical", "ee-first-all", robot=tiago, log_path=path)
+        run("tiago-spherical", "ee-first-all", robot=tiago, log_path=path, solver="fast")
     log = RunLog.load(path)
     assert not log.complete and log.rows == bad
     np.testing.assert_array_equal(log["arm"], full.log["arm"][:bad])
@@ -549,11 +550,11 @@ def test_fast_on_a_track_equals_solve(robots, name, track):
 def test_rollout_and_step_check_their_arrays(wmra_robot):
     """The kernels do not check bounds, so the Python side checks every shape."""
     from wmra.scenarios import build, get_scenario
-    from wmra.scenarios.runner import _precomputed_targets
+    from wmra.scenarios.compiled_stepper import precomputed_targets
 
     setup = build(get_scenario("wmra-spherical").with_variant("ee-first-all"), wmra_robot)
     fast = FastSolver(setup.robot, setup.stack)
-    targets = _precomputed_targets(setup, fast)
+    targets = precomputed_targets(setup, fast)
     N, width = len(targets), fast.rollout_layout()["manip_stack"].stop
     arm, base = setup.state0.arm.copy(), fast.track_base(setup.state0)
     rows = np.zeros((N, width))

@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-import wmra.scenarios.runner as runner_module
+import wmra.scenarios.general_stepper as runner_module  # where the general loop calls solve
 from wmra.errors import InvalidValueError
 from wmra.scenarios import (
     LogError,

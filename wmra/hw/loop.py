@@ -40,8 +40,8 @@ from ..robot import State
 from ..scenarios.build import Setup
 from ..scenarios.log import LogWriter, RunLog
 from ..scenarios.metrics import compute_metrics
-from ..scenarios.runner import fast_solver, log_fields, log_row, run_meta
-from ..solver.solve import solve
+from ..scenarios.rows import log_fields, log_row, run_meta
+from ..scenarios.runner import stepper_for
 from .clock import Clock, VirtualClock, WallClock
 from .emulator import GalilEmulator
 from .galil import GalilClient
@@ -222,11 +222,11 @@ def run_hardware(
     kin = robot.forward(state)
     writer.append(log_row(setup, 0, state, kin, np.zeros(robot.nv), None))
     wheels_prev = (0.0, 0.0)
-    fast = fast_solver(setup, "auto")
-    if fast is not None:
-        # load (or, the first time ever, compile) the kernel now, not inside the real-time
-        # loop, where the supervisor's watchdog would trip over the pause
-        fast.step(setup.state0, dt)
+    # the run loop's stepper (the fast path when it covers the stack); its kernel loaded
+    # (or, the first time ever, compiled) now, not inside the real-time loop, where the
+    # supervisor's watchdog would trip over the pause
+    stepper = stepper_for(setup, "auto")
+    stepper.prepare(single=True)
     next_tick = clock.now()
     completed = False
     overruns = 0
@@ -237,12 +237,7 @@ def run_hardware(
         ):
             for k in range(1, len(traj)):
                 setup.set_targets(k)
-                values = None
-                if fast is not None:  # the fast path leaves more of each period to spare
-                    qdot, report = fast.step(state, dt), None
-                    values = fast.log_values()
-                else:
-                    qdot, report = solve(robot, kin, setup.stack, dt=dt)
+                qdot, report, values = stepper.solve(state, kin, dt)
                 arm_rates, wheel_rates = supervisor.command(qdot, state, dt)
                 rig.arm.jog(m.arm_jog(arm_rates * time_scale))
                 rig.wheels.jog(m.wheel_jog(*(wheel_rates * time_scale)))
