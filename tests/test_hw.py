@@ -554,10 +554,11 @@ def test_rejected_command_mid_run_stops_and_raises():
 
 
 def test_real_time_emulated_loop_over_tcp_runs_and_stops():
-    """The wall-clock loop over sockets (a short stretch): it runs, logs and stops.
+    """The wall-clock loop over sockets: it runs, logs and stops.
 
     Its tracking and its overruns depend on the machine's load, so they are reported by
-    ``python -m bench.hw``, not asserted here.
+    ``python -m bench.hw``, not asserted here; the watchdog deadline and the exchange
+    timeouts are generous (5 s), so a busy machine cannot fault the run either.
     """
     from wmra.hw import Wmra2Mapping
     from wmra.hw.loop import HardwareRig, run_hardware
@@ -566,9 +567,11 @@ def test_real_time_emulated_loop_over_tcp_runs_and_stops():
     sc = get_scenario("wmra-spherical").with_variant("ee-first-all")
     with GalilEmulator(axes=8, lag=5e-4) as arm, GalilEmulator(axes=2, lag=5e-4) as wheels:
         rig = HardwareRig(
-            GalilClient(arm.host, arm.port), GalilClient(wheels.host, wheels.port), Wmra2Mapping()
+            GalilClient(arm.host, arm.port, timeout=5.0),
+            GalilClient(wheels.host, wheels.port, timeout=5.0),
+            Wmra2Mapping(),
         )
-        hw = run_hardware(build(sc), rig, time_scale=20.0)  # 3 s of wall time
+        hw = run_hardware(build(sc), rig, time_scale=20.0, deadline=5.0)  # 3 s of wall time
         assert hw.faults == [] and hw.log.complete
         assert 0 <= hw.overruns <= hw.log.rows - 1 and hw.log.meta["overruns"] == hw.overruns
         assert arm.log[-1] == "ST" and wheels.log[-1] == "ST"

@@ -168,6 +168,7 @@ def run_hardware(
     max_wheel_accel: float = 400.0,
     log_path: str | Path | None = None,
     progress: bool = False,
+    deadline: float | None = None,
 ) -> HardwareResult:
     """Run a built scenario on the controllers.
 
@@ -180,6 +181,8 @@ def run_hardware(
         max_wheel_accel: The supervisor's slew limit on wheel rates [rad/s²].
         log_path: Log file (.npz or .csv), kept loadable throughout.
         progress: Show a tqdm bar.
+        deadline: The supervisor's watchdog deadline [s of the rig's clock] (default four
+            periods, at least 50 ms).
     """
     if not 0.0 < time_scale < float("inf"):
         raise InvalidValueError(f"time_scale must be a finite number > 0, got {time_scale}")
@@ -197,7 +200,7 @@ def run_hardware(
         robot,
         stop,
         limits=setup.stack.limits,  # the solver's caps and position limits, enforced again
-        deadline=max(4 * period, 0.05),
+        deadline=max(4 * period, 0.05) if deadline is None else float(deadline),
         max_joint_accel=max_joint_accel,
         max_wheel_accel=max_wheel_accel,
         clock=clock,

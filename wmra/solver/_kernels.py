@@ -324,10 +324,7 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
     q_hi = fp[o + 2 * n : o + 3 * n]
     jla_lo = fp[o + 3 * n : o + 4 * n]
     jla_hi = fp[o + 4 * n : o + 5 * n]
-    e = np.zeros(M)
-    for i in range(M):
-        for j in range(nv):
-            J[i, j] = 0.0
+    e = np.empty(M)  # every row function writes all of its rows of e and J
     # -- task rows: each task kind's compiled row function (its own file) -------------
     for t in range(T):
         r0, r1, g0 = tstart[t], tstart[t + 1], tgt_start[t]

@@ -74,11 +74,11 @@ _COMPONENTS = ("D", "alpha", "beta")
 KINEMATICS = ("compiled", "pinocchio")
 
 
-#: About how long numba takes to compile a run's kernels on their first use ever [s]: 15 s
-#: of the 18 s (wall and CPU) of the first ``wmra demo`` on a shared 2-core Xeon, with
+#: About how long numba takes to compile a run's kernels on their first use ever [s]: 17-19 s
+#: of the 22 s (wall and CPU) of the first ``wmra demo`` on a shared 2-core Xeon, with
 #: some room for a loaded machine; ``step``'s kernel takes 2 s more. Later processes load
 #: them from numba's cache in about 0.2 s.
-COMPILE_SECONDS = 20
+COMPILE_SECONDS = 25
 
 #: Kernels loaded (or compiled) in this process, by :meth:`FastSolver.warm_up`.
 _LOADED: set[str] = set()

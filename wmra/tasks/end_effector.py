@@ -43,7 +43,7 @@ def orientation_error(R_world_ee: np.ndarray, R_world_target: np.ndarray, kind: 
     )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def end_effector_rows(T, J_frame, T_target, rows, e, J):
     """The task's rows, compiled once for both paths (Luh orientation error).
 

@@ -21,7 +21,7 @@ KIND = 2
 PLATFORM_TARGET = 5
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def wrap_angle(angle):
     """Angle wrapped to (−π, π] [rad] (compiled; both paths use it)."""
     two_pi = 2.0 * math.pi
@@ -31,7 +31,7 @@ def wrap_angle(angle):
     return a
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def platform_rows(g, base, e, J):
     """The task's rows, compiled once for both paths.
 

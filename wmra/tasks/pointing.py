@@ -37,7 +37,7 @@ KIND = 4
 AXES = ("x", "y", "z")
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pointing_rows(T, J_frame, target, cols, e, J):
     """The task's rows, compiled once for both paths (module docstring).
 

@@ -21,7 +21,7 @@ COMPONENTS = ("D", "alpha", "beta")
 _UNITS = {"D": "m", "alpha": "rad", "beta": "rad"}
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def spherical_rows(T_ee, T_p, J_ee, J_p, phi, comps, target, planar, eps, e, J):
     """The task's rows, compiled once for both paths (Eq. 5.6-5.8, Errata 2).
 

@@ -16,7 +16,7 @@ __all__ = ["TrackProgressTask", "progress_rows"]
 KIND = 3
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def progress_rows(s_target, s, n, e, J):
     """The task's row, compiled once for both paths: e = s_d − s [m], J = e_Ṡ.
 
