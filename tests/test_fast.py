@@ -580,3 +580,25 @@ def test_rollout_and_step_check_their_arrays(wmra_robot):
     # step 1 of the rollout solved at the start toward waypoint 1: step() with that row
     qdot = fast.step(setup.state0, DT, targets=targets[1])
     np.testing.assert_allclose(rows[1, fast.rollout_layout()["qdot"]], qdot, rtol=0, atol=1e-15)
+
+
+def test_the_plan_crosses_into_the_kernel_by_name(wmra_robot):
+    """unpack(*pack(plan)) gives every field back: the layout lives in those two only."""
+    from wmra.solver.plan import Plan, pack, unpack
+
+    robot = wmra_robot
+    kin = robot.forward(robot.state())
+    sph = SphericalTask(("D", "alpha"), [0.9, 0.3])
+    stack = Stack(
+        [Level(EndEffectorTask(kin.T_world_ee), SRDamping()), Level(sph, 0.01)],
+        objective=ManipulabilityObjective("arm", gain=2.0),
+        weighting=JointLimitAvoidance(max_weight=1e6),
+    )
+    plan = FastSolver(robot, stack).plan
+    assert plan.levels == 2 and plan.rows == 8 and plan.use_weighting and plan.use_objective
+    assert plan.weight_max == 1e6 and plan.objective_gain == 2.0
+    back = unpack(*pack(plan))
+    assert type(back).__name__ == "Plan" and back._fields == Plan._fields
+    for name in Plan._fields:
+        a, b = getattr(plan, name), getattr(back, name)
+        np.testing.assert_array_equal(np.asarray(b), np.asarray(a), err_msg=name)

@@ -22,7 +22,7 @@ from ..tasks.platform import PLATFORM_TARGET, platform_rows
 from ..tasks.pointing import pointing_rows
 from ..tasks.spherical import spherical_rows
 from ..tasks.track_progress import progress_rows
-from . import core
+from . import core, plan
 from .core import aat as _aat
 from .core import cholesky as _cholesky
 from .core import give_way as _give_way
@@ -31,27 +31,25 @@ from .core import lower_times as _lower_times
 from .core import mv as _mv
 from .core import prioritised as _prioritised
 from .core import tri_inverse as _tri_inverse
+from .plan import unpack
 
 # this file's kernels compile core's functions into themselves: a change there must
 # recompile them (numba checks only this file's stamp)
 drop_stale_cache(
     __file__,
     [core.__file__, __file__, end_effector.__file__, platform.__file__, spherical.__file__,
-     track_progress.__file__, pointing.__file__],
+     track_progress.__file__, pointing.__file__, plan.__file__],
 )  # fmt: skip
 
 __all__ = [
     "CF_JOINT",
     "CI_HEADER",
     "EE_TARGET",
-    "FP_HEADER",
     "HAVE_NUMBA",
-    "IP_HEADER",
     "KINDS",
     "PLATFORM_TARGET",
     "fk_kernel",
     "fk_step_kernel",
-    "ip_size",
     "kin_size",
     "out_size",
     "row_size",
@@ -225,22 +223,6 @@ def _measure_gradient(Jm, src, J_ee, rotcol, anc, use_basis, kappa, dkappa):
     return w, g
 
 
-#: ``ip`` header: nv, n, K (levels), M (rows), use_jla, use_obj, position_limits, m_obj,
-#: T (tasks), the offset of ``v_cols``, track basis (0/1), objective measure (ARM,
-#: EE_MEASURE, STACK)
-IP_HEADER = 12
-IP_VCOLS = 9
-#: ``fp`` header: jla_max, obj_gain, wheel_cap, W (2 × 2, row-major)
-FP_HEADER = 7
-
-
-def ip_size(nv: int, K: int, M: int, T: int, m_obj: int) -> int:
-    """Length of ``ip``: the header, task kinds, task and level row starts, each row's
-    parameter, damping kinds, objective rows, target offsets, v_cols, rotational columns.
-    """
-    return IP_HEADER + T + (T + 1) + (K + 1) + M + K + m_obj + (T + 1) + 2 * nv
-
-
 def out_size(nv: int, K: int, M: int) -> int:
     """Length of the ``out`` array of :func:`step_kernel`."""
     return nv + 3 * M + 3 * K + (K + 1) + 2 + nv
@@ -251,14 +233,14 @@ def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, a
     """One solve from Pinocchio's kinematics: :func:`_solve` on the Jacobians' columns
     ``v_cols`` (``J_ee_pin``, ``J_p_pin``: world-aligned, over Pinocchio's velocity).
     """
-    nv = ip[0]
-    o_vcols = ip[IP_VCOLS]
+    v_cols = unpack(ip, fp).v_cols
+    nv = v_cols.size
     J_ee = np.empty((6, nv))
     J_p = np.empty((6, nv))
     for r in range(6):
         for j in range(nv):
-            J_ee[r, j] = J_ee_pin[r, ip[o_vcols + j]]
-            J_p[r, j] = J_p_pin[r, ip[o_vcols + j]]
+            J_ee[r, j] = J_ee_pin[r, v_cols[j]]
+            J_p[r, j] = J_p_pin[r, v_cols[j]]
     return _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out)
 
 
@@ -280,8 +262,8 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
             task).
         gff: (2, M): gain [1/s] and feed-forward [row units / s] per task row.
         dt: Control period [s] (≤ 0: none).
-        ip: Packed integers (``IP_HEADER``, then the segments FastSolver writes).
-        fp: Packed floats (``FP_HEADER``, then the segments FastSolver writes).
+        ip: The plan's integers (:func:`wmra.solver.plan.pack`).
+        fp: The plan's floats.
         anc: (nv, nv): velocity column k moves with (is, or is an ancestor of) column c.
         J: (M, nv) output: the task rows' Jacobian (full velocity space).
         out: Output (``out_size``): qdot, e, rdot, achieved, info (k, w, rank per
@@ -290,40 +272,23 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
     With a track basis the solve runs in ``[θ̇.., Ṡ]`` on J B, B = [[I, 0], [0, 1],
     [0, κ]] (``TrackConstraint``), and q̇ = B q̇_AS.
     """
-    nv, n, K, M = ip[0], ip[1], ip[2], ip[3]
-    use_jla, use_obj, pos_limits = ip[4] != 0, ip[5] != 0, ip[6] != 0
-    m_obj, T = ip[7], ip[8]
-    o_kinds = IP_HEADER
-    o_tstart = o_kinds + T
-    o_lstart = o_tstart + T + 1
-    o_rows = o_lstart + K + 1
-    o_dkind = o_rows + M
-    o_obj = o_dkind + K
-    o_tgt = o_obj + m_obj
-    kinds = ip[o_kinds:o_tstart]
-    tstart = ip[o_tstart:o_lstart]
-    lstart = ip[o_lstart:o_rows]
-    rowp = ip[o_rows:o_dkind]
-    dkind = ip[o_dkind:o_obj]
-    obj_rows = ip[o_obj:o_tgt]
-    tgt_start = ip[o_tgt : o_tgt + T + 1]
-    o_rot = ip[IP_VCOLS] + nv
-    rotcol = ip[o_rot : o_rot + nv]
-    use_basis, measure = ip[10] != 0, ip[11]
+    p = unpack(ip, fp)  # the plan, by name
+    nv, n, K, M, T, m_obj = p.nv, p.n, p.levels, p.rows, p.tasks, p.objective_size
+    use_jla, use_obj, pos_limits, use_basis = p.use_weighting, p.use_objective, \
+        p.use_positions, p.use_basis  # fmt: skip
+    kinds, tstart, lstart, rowp, tgt_start = p.kinds, p.task_rows, p.level_rows, \
+        p.row_param, p.target_start  # fmt: skip
+    dkind, da, db, obj_rows, rotcol = p.damping_kind, p.damping_a, p.damping_b, \
+        p.objective_rows, p.rot_cols  # fmt: skip
+    jla_max, obj_gain, wheel_cap, W = p.weight_max, p.objective_gain, p.wheel_cap, \
+        p.wheel_matrix  # fmt: skip
+    caps, q_lo, q_hi, jla_lo, jla_hi = p.caps, p.q_lo, p.q_hi, p.weight_lo, p.weight_hi
+    measure = p.measure
     phi = base[2]
     dim = nv - 1 if use_basis else nv
     s_now = base[3] if use_basis else 0.0
     kappa = base[4] if use_basis else 0.0
     dkappa = base[5] if use_basis else 0.0
-    jla_max, obj_gain, wheel_cap = fp[0], fp[1], fp[2]
-    da = fp[FP_HEADER : FP_HEADER + K]
-    db = fp[FP_HEADER + K : FP_HEADER + 2 * K]
-    o = FP_HEADER + 2 * K
-    caps = fp[o : o + n]
-    q_lo = fp[o + n : o + 2 * n]
-    q_hi = fp[o + 2 * n : o + 3 * n]
-    jla_lo = fp[o + 3 * n : o + 4 * n]
-    jla_hi = fp[o + 4 * n : o + 5 * n]
     e = np.empty(M)  # every row function writes all of its rows of e and J
     # -- task rows: each task kind's compiled row function (its own file) -------------
     for t in range(T):
@@ -414,10 +379,10 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
     if has_wheels:
         for w_i in range(2):
             if use_basis:  # the wheels of Ṡ and φ̇ = κ Ṡ
-                A[r + w_i, n] = (fp[3 + 2 * w_i] + fp[4 + 2 * w_i] * kappa) * isw[n]
+                A[r + w_i, n] = (W[w_i, 0] + W[w_i, 1] * kappa) * isw[n]
             else:
-                A[r + w_i, n] = fp[3 + 2 * w_i] * isw[n]
-                A[r + w_i, n + 1] = fp[4 + 2 * w_i] * isw[n + 1]
+                A[r + w_i, n] = W[w_i, 0] * isw[n]
+                A[r + w_i, n + 1] = W[w_i, 1] * isw[n + 1]
             lo[r + w_i], hi[r + w_i] = -wheel_cap, wheel_cap
     term_scale = np.ones(K + 1)
     u, scale = _give_way(A, lo, hi, u, partial, n_terms, term_scale)
@@ -661,11 +626,11 @@ def run_kernel(k0, k1, arm, base, targets, gff, dt, tol, log_rows, ip, fp, anc, 
         k1, or the first step whose velocity is not finite (its row is not written, the
         row before it is complete).
     """
-    n, nv, K, M, T = ip[1], ip[0], ip[2], ip[3], ip[8]
-    use_basis = ip[10] != 0
+    plan = unpack(ip, fp)
+    n, nv, K, M = plan.n, plan.nv, plan.levels, plan.rows
+    use_basis = plan.use_basis
     dim = nv - 1 if use_basis else nv
-    o_lstart = IP_HEADER + 2 * T + 1
-    lstart = ip[o_lstart : o_lstart + K + 1]
+    lstart = plan.level_rows
     n_way = targets.shape[0]
     o_val = n + 3 + nv
     o_kin = o_val + 3 * K + 2

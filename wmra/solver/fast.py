@@ -50,11 +50,12 @@ from ..limits import JointPositionLimit, JointSpeedLimit, WheelSpeedLimit
 from ..robot import MobileManipulator, State
 from ..tasks.task import Task
 from . import _kernels as K  # noqa: N812 - the kernels' namespace
-from . import core
 from .chain import compile_chain
 from .compiled_track import COMPILED_TRACKS, compile_track
+from .plan import Plan, pack
 from .report import LevelReport, SolveReport
-from .stack import SRDamping, Stack
+from .solve import damping_kinds
+from .stack import Stack
 
 __all__ = [
     "COMPILE_SECONDS",
@@ -298,14 +299,7 @@ class FastSolver:
                 tstart.append(len(rowp))
                 tgt_start.append(tgt_start[-1] + plan.target_size)
             lstart.append(len(rowp))
-        dkind, da, db = [], [], []
-        for lv in levels:
-            if lv.damping is None:
-                dkind.append(core.NONE), da.append(0.0), db.append(0.0)
-            elif isinstance(lv.damping, SRDamping):
-                dkind.append(core.SR), da.append(lv.damping.k0), db.append(lv.damping.w0)
-            else:
-                dkind.append(core.CONST), da.append(float(lv.damping)), db.append(0.0)
+        dkind, da, db = damping_kinds(levels)  # the same rule as solve()
         obj = stack.objective if stack.uses_objective else None
         measure = K.ARM
         if obj is not None:
@@ -337,25 +331,23 @@ class FastSolver:
             obj_rows = list(obj.row_index)
         d = robot.drive
         W = np.array([d.wheel_rates(1.0, 0.0), d.wheel_rates(0.0, 1.0)]).T
-        head = [nv, n, K_, M, int(jla is not None), int(obj is not None), int(pos_limits),
-                len(obj_rows), T]  # fmt: skip
-        body = kinds + tstart + lstart + rowp + dkind + obj_rows + tgt_start
-        v_at = K.IP_HEADER + len(body)
-        rotcol = [int(k != "prismatic") for k in robot._kinds] + [0, 1]
-        self._ip = np.array(
-            [*head, v_at, int(use_basis), measure, *body, *robot._v_cols, *rotcol],
-            dtype=np.int64,
-        )
-        self._fp = np.concatenate(
-            [
-                [float(jla.max_weight) if jla is not None else 1e8,
-                 float(obj.gain) if obj is not None else 0.0, wheel_cap],
-                W.reshape(-1), da, db, caps, q_lo, q_hi, np.asarray(lo, float),
-                np.asarray(hi, float),
-            ]
-        ).astype(float)  # fmt: skip
-        assert self._ip.size == K.ip_size(nv, K_, M, T, len(obj_rows))
-        assert self._fp.size == K.FP_HEADER + 2 * K_ + 5 * n
+        ints = lambda values: np.asarray(values, dtype=np.int64)  # noqa: E731
+        #: the stack as the kernel reads it (see wmra.solver.plan)
+        self.plan = Plan(
+            nv=nv, n=n, levels=K_, rows=M, tasks=T, objective_size=len(obj_rows),
+            use_weighting=jla is not None, use_objective=obj is not None,
+            use_positions=pos_limits, use_basis=use_basis, measure=measure,
+            kinds=ints(kinds), task_rows=ints(tstart), level_rows=ints(lstart),
+            row_param=ints(rowp), damping_kind=ints(dkind), objective_rows=ints(obj_rows),
+            target_start=ints(tgt_start), v_cols=ints(robot._v_cols),
+            rot_cols=ints([int(k != "prismatic") for k in robot._kinds] + [0, 1]),
+            weight_max=float(jla.max_weight) if jla is not None else 1e8,
+            objective_gain=float(obj.gain) if obj is not None else 0.0,
+            wheel_cap=wheel_cap, wheel_matrix=W, damping_a=np.asarray(da, float),
+            damping_b=np.asarray(db, float), caps=caps, q_lo=q_lo, q_hi=q_hi,
+            weight_lo=np.asarray(lo, float), weight_hi=np.asarray(hi, float),
+        )  # fmt: skip
+        self._ip, self._fp = pack(self.plan)
         # anc[k, c]: velocity column k moves with column c (arm joint k is joint c or one
         # of its ancestors; the platform's Ṡ and φ̇ move with every column)
         ids = robot._joint_ids

@@ -44,6 +44,12 @@ def orientation_error(R_world_ee: np.ndarray, R_world_target: np.ndarray, kind: 
 
 
 @njit(cache=True, inline="always")
+def _rrt(A, B, a, b):
+    """(R_A R_Bᵀ)[a, b] of two placements' rotations."""
+    return A[a, 0] * B[b, 0] + A[a, 1] * B[b, 1] + A[a, 2] * B[b, 2]
+
+
+@njit(cache=True, inline="always")
 def end_effector_rows(T, J_frame, T_target, rows, e, J):
     """The task's rows, compiled once for both paths (Luh orientation error).
 
@@ -58,12 +64,12 @@ def end_effector_rows(T, J_frame, T_target, rows, e, J):
         e: Output error (m) [m, rad].
         J: Output Jacobian (m × nv).
     """
-    M = np.zeros((3, 3))  # R_d Rᵀ
-    for a in range(3):
-        for b in range(3):
-            for c in range(3):
-                M[a, b] += T_target[a, c] * T[b, c]
-    eo = (0.5 * (M[2, 1] - M[1, 2]), 0.5 * (M[0, 2] - M[2, 0]), 0.5 * (M[1, 0] - M[0, 1]))
+    # the antisymmetric part of M = R_d Rᵀ, M[a, b] = Σ_c R_d[a, c] R[b, c]
+    eo = (
+        0.5 * (_rrt(T_target, T, 2, 1) - _rrt(T_target, T, 1, 2)),
+        0.5 * (_rrt(T_target, T, 0, 2) - _rrt(T_target, T, 2, 0)),
+        0.5 * (_rrt(T_target, T, 1, 0) - _rrt(T_target, T, 0, 1)),
+    )
     nv = J_frame.shape[1]
     for r in range(rows.size):
         row = rows[r]

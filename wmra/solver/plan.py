@@ -1,0 +1,152 @@
+"""The plan: a stack as the compiled kernel reads it, by name.
+
+:class:`wmra.solver.fast.FastSolver` builds a :class:`Plan` once per stack (its
+``plan`` attribute, for inspection). It crosses into the kernel as two flat arrays, ints
+and floats — two arguments unbox in a fraction of the time a named tuple of twenty
+fields would take per call — packed by :func:`pack` and turned back into the same
+:class:`Plan` inside the kernel by :func:`unpack` (compiled; free there). These two
+functions are the only places that know the layout; ``tests/test_fast.py`` checks that
+``unpack(*pack(plan))`` gives the plan back, field by field.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .._jit import njit
+
+__all__ = ["Plan", "pack", "unpack"]
+
+
+class Plan(NamedTuple):
+    """A compiled stack.
+
+    Attributes:
+        nv: Velocity dimension n + 2.
+        n: Arm joints.
+        levels: Priority levels K.
+        rows: Task rows M, all levels stacked.
+        tasks: Tasks T.
+        objective_size: Rows of the objective's measure (0 without an objective).
+        use_weighting: Joint-limit weights on (Eq. 4.21-4.24).
+        use_objective: Gradient projection on.
+        use_positions: The joint position limits bound the rates over the period.
+        use_basis: A track basis (the solve runs in [θ̇.., Ṡ]).
+        measure: The objective's measure (``_kernels.ARM``, ``EE_MEASURE``, ``STACK``).
+        kinds: Each task's kind (its branch in the kernel's task loop), (T,).
+        task_rows: Task row bounds, (T + 1,).
+        level_rows: Level row bounds, (K + 1,).
+        row_param: Each row's integer parameter for its row function, (M,).
+        damping_kind: Each level's damping kind (``core.NONE``, ``CONST``, ``SR``), (K,).
+        objective_rows: The measure's end-effector rows (or, for "stack", each stack row's
+            gradient source), (objective_size,).
+        target_start: Each task's segment in the target array, (T + 1,).
+        v_cols: Pinocchio velocity columns of [θ̇.., Ṡ, φ̇], (nv,).
+        rot_cols: 1 for a column whose joint rotates, (nv,).
+        weight_max: The joint-limit weight cap.
+        objective_gain: The gradient gain.
+        wheel_cap: Wheel speed cap [rad/s] (inf: none).
+        wheel_matrix: Wheel rates (left, right) from (Ṡ, φ̇), (2, 2).
+        damping_a: Per level k0 (SR) or the constant factor, (K,).
+        damping_b: Per level w0 (SR), (K,).
+        caps: Arm speed caps [rad/s], (n,).
+        q_lo: Position limits' lower bounds [rad], (n,).
+        q_hi: Position limits' upper bounds [rad], (n,).
+        weight_lo: The weighting's lower limits [rad], (n,).
+        weight_hi: The weighting's upper limits [rad], (n,).
+    """
+
+    nv: int
+    n: int
+    levels: int
+    rows: int
+    tasks: int
+    objective_size: int
+    use_weighting: bool
+    use_objective: bool
+    use_positions: bool
+    use_basis: bool
+    measure: int
+    kinds: np.ndarray
+    task_rows: np.ndarray
+    level_rows: np.ndarray
+    row_param: np.ndarray
+    damping_kind: np.ndarray
+    objective_rows: np.ndarray
+    target_start: np.ndarray
+    v_cols: np.ndarray
+    rot_cols: np.ndarray
+    weight_max: float
+    objective_gain: float
+    wheel_cap: float
+    wheel_matrix: np.ndarray
+    damping_a: np.ndarray
+    damping_b: np.ndarray
+    caps: np.ndarray
+    q_lo: np.ndarray
+    q_hi: np.ndarray
+    weight_lo: np.ndarray
+    weight_hi: np.ndarray
+
+
+#: the integer header: the six sizes, then the four flags and the measure
+_IP_HEADER = 11
+#: the float header: weight_max, objective_gain, wheel_cap, wheel_matrix (4)
+_FP_HEADER = 7
+
+_INT_SEGMENTS = ("kinds", "task_rows", "level_rows", "row_param", "damping_kind",
+                 "objective_rows", "target_start", "v_cols", "rot_cols")  # fmt: skip
+_FLOAT_SEGMENTS = ("damping_a", "damping_b", "caps", "q_lo", "q_hi", "weight_lo", "weight_hi")
+
+
+def pack(plan: Plan) -> tuple[np.ndarray, np.ndarray]:
+    """The plan as the kernel's two flat arrays (int64, float64)."""
+    head = [plan.nv, plan.n, plan.levels, plan.rows, plan.tasks, plan.objective_size,
+            int(plan.use_weighting), int(plan.use_objective), int(plan.use_positions),
+            int(plan.use_basis), plan.measure]  # fmt: skip
+    ints = [np.asarray(head, dtype=np.int64)]
+    ints += [np.asarray(getattr(plan, f), dtype=np.int64).reshape(-1) for f in _INT_SEGMENTS]
+    floats = [np.array([plan.weight_max, plan.objective_gain, plan.wheel_cap], dtype=float)]
+    floats.append(np.asarray(plan.wheel_matrix, dtype=float).reshape(4))
+    floats += [np.asarray(getattr(plan, f), dtype=float).reshape(-1) for f in _FLOAT_SEGMENTS]
+    ip, fp = np.concatenate(ints), np.concatenate(floats)
+    nv, n, K, M, T, m = head[:6]
+    if ip.size != _IP_HEADER + 3 * T + 2 * K + M + m + 3 + 2 * nv or fp.size != (
+        _FP_HEADER + 2 * K + 5 * n
+    ):
+        raise ValueError("plan arrays do not match the plan's sizes")  # a bug, not input
+    return ip, fp
+
+
+@njit(cache=True, inline="always")
+def unpack(ip, fp):
+    """The :class:`Plan` back from :func:`pack`'s arrays (views into them), compiled."""
+    nv, n, K, M, T, m = ip[0], ip[1], ip[2], ip[3], ip[4], ip[5]
+    o = _IP_HEADER
+    kinds = ip[o : o + T]
+    o += T
+    task_rows = ip[o : o + T + 1]
+    o += T + 1
+    level_rows = ip[o : o + K + 1]
+    o += K + 1
+    row_param = ip[o : o + M]
+    o += M
+    damping_kind = ip[o : o + K]
+    o += K
+    objective_rows = ip[o : o + m]
+    o += m
+    target_start = ip[o : o + T + 1]
+    o += T + 1
+    v_cols = ip[o : o + nv]
+    rot_cols = ip[o + nv : o + 2 * nv]
+    f = _FP_HEADER
+    return Plan(
+        nv, n, K, M, T, m, ip[6] != 0, ip[7] != 0, ip[8] != 0, ip[9] != 0, ip[10],
+        kinds, task_rows, level_rows, row_param, damping_kind, objective_rows, target_start,
+        v_cols, rot_cols, fp[0], fp[1], fp[2], fp[3:7].reshape((2, 2)),
+        fp[f : f + K], fp[f + K : f + 2 * K], fp[f + 2 * K : f + 2 * K + n],
+        fp[f + 2 * K + n : f + 2 * K + 2 * n], fp[f + 2 * K + 2 * n : f + 2 * K + 3 * n],
+        fp[f + 2 * K + 3 * n : f + 2 * K + 4 * n], fp[f + 2 * K + 4 * n : f + 2 * K + 5 * n],
+    )  # fmt: skip
