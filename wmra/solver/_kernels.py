@@ -51,6 +51,7 @@ __all__ = [
     "fk_kernel",
     "fk_step_kernel",
     "kin_size",
+    "out_layout",
     "out_size",
     "row_size",
     "run_kernel",
@@ -223,9 +224,25 @@ def _measure_gradient(Jm, src, J_ee, rotcol, anc, use_basis, kappa, dkappa):
     return w, g
 
 
+def out_layout(nv: int, K: int, M: int) -> dict[str, slice]:
+    """The fields of :func:`step_kernel`'s ``out`` array, in the order ``_solve`` writes
+    them: q̇ (nv), per row e, ṙ and J q̇ (M each), per level (k, w, rank) (3 K), each
+    term's scale (K + 1), level 1's uniform scale, the objective's value, the weights
+    (the solver's dim, padded to nv). The one decoder of ``out``
+    (:meth:`wmra.solver.fast.FastSolver.result`, ``log_values``).
+    """
+    sizes = {"qdot": nv, "error": M, "desired": M, "achieved": M, "info": 3 * K,
+             "term_scale": K + 1, "scale": 1, "objective": 1, "weights": nv}  # fmt: skip
+    layout, p = {}, 0
+    for name, size in sizes.items():
+        layout[name] = slice(p, p + size)
+        p += size
+    return layout
+
+
 def out_size(nv: int, K: int, M: int) -> int:
     """Length of the ``out`` array of :func:`step_kernel`."""
-    return nv + 3 * M + 3 * K + (K + 1) + 2 + nv
+    return out_layout(nv, K, M)["weights"].stop
 
 
 @njit(cache=True)

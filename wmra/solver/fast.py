@@ -373,7 +373,9 @@ class FastSolver:
         self._kin = np.zeros(K.kin_size(nv))
         self._kin[[15, 31]] = 1.0
         self._out = np.zeros(K.out_size(nv, K_, M))
-        self._qdot = self._out[:nv]
+        #: views of ``_out`` by field name (the kernel writes into them)
+        self._o = {name: self._out[s] for name, s in K.out_layout(nv, K_, M).items()}
+        self._qdot = self._o["qdot"]
         self._M, self._K = M, K_
         self._warm_step = self._warm_rollout = False
 
@@ -727,38 +729,30 @@ class FastSolver:
 
     def result(self) -> FastResult:
         """Everything the last :meth:`step` computed (copies)."""
-        nv, M, K_ = self.robot.nv, self._M, self._K
-        out = self._out
-        p = nv
-        e, rdot, achieved = out[p : p + M], out[p + M : p + 2 * M], out[p + 2 * M : p + 3 * M]
-        p += 3 * M
-        info = out[p : p + 3 * K_].reshape(K_, 3)
-        p += 3 * K_
-        term_scale = out[p : p + K_ + 1]
-        p += K_ + 1
+        o = self._o
+        info = o["info"].reshape(self._K, 3)
         return FastResult(
-            qdot=out[:nv].copy(),
-            errors=e.copy(),
-            desired=rdot.copy(),
-            achieved=achieved.copy(),
+            qdot=o["qdot"].copy(),
+            errors=o["error"].copy(),
+            desired=o["desired"].copy(),
+            achieved=o["achieved"].copy(),
             damping=info[:, 0].copy(),
             manipulability=info[:, 1].copy(),
             rank=info[:, 2].astype(int),
             level_rows=self._starts.copy(),
-            term_scale=term_scale.copy(),
-            scale=float(out[p]),
-            objective=float(out[p + 1]),
-            weights=out[p + 2 : p + 2 + self._dim].copy(),
+            term_scale=o["term_scale"].copy(),
+            scale=float(o["scale"][0]),
+            objective=float(o["objective"][0]),
+            weights=o["weights"][: self._dim].copy(),
         )
 
     def log_values(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
         """What a run log keeps of the last step, cheaply: per level met (1/0), residual
         ‖ṙ − J q̇‖ and damping, then singular (1/0) and the uniform scale.
         """
-        nv, M, K_ = self.robot.nv, self._M, self._K
-        out, r = self._out, self._starts
-        d = out[nv + M : nv + 2 * M] - out[nv + 2 * M : nv + 3 * M]
-        rdot = out[nv + M : nv + 2 * M]
+        o, r, K_ = self._o, self._starts, self._K
+        rdot = o["desired"]
+        d = rdot - o["achieved"]
         tol = self.stack.tolerance
         residual = np.empty(K_)
         met = np.empty(K_)
@@ -766,10 +760,8 @@ class FastSolver:
             residual[i] = math.sqrt(float(d[r[i] : r[i + 1]] @ d[r[i] : r[i + 1]]))
             norm = math.sqrt(float(rdot[r[i] : r[i + 1]] @ rdot[r[i] : r[i + 1]]))
             met[i] = 1.0 if residual[i] <= tol * (1.0 + norm) else 0.0
-        p = nv + 3 * M
-        damping = out[p : p + 3 * K_ : 3].copy()
-        scale = float(out[p + 3 * K_ + K_ + 1])
-        return met, residual, damping, float(np.any(damping > 0.0)), scale
+        damping = o["info"][::3].copy()
+        return met, residual, damping, float(np.any(damping > 0.0)), float(o["scale"][0])
 
     def report(self, dt: float | None = None) -> SolveReport:
         """The last :meth:`step` as the :class:`SolveReport` ``solve`` returns (without
