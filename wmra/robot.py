@@ -532,6 +532,31 @@ class MobileManipulator:
         raise ModelError(f"no joint frame for arm joint {jname!r}")
 
     @property
+    def joint_kinds(self) -> tuple[str, ...]:
+        """Each arm joint's type: ``"revolute"``, ``"continuous"`` or ``"prismatic"``."""
+        return tuple(self._kinds)
+
+    @property
+    def joint_ids(self) -> tuple[int, ...]:
+        """Each arm joint's Pinocchio joint index."""
+        return tuple(self._joint_ids)
+
+    @property
+    def velocity_columns(self) -> np.ndarray:
+        """Pinocchio's velocity index of each entry of [θ̇_1..θ̇_n, Ṡ, φ̇] (a copy)."""
+        return self._v_cols.copy()
+
+    @property
+    def ee_frame_id(self) -> int:
+        """Pinocchio frame index of the end-effector frame E."""
+        return self._ee_id
+
+    @property
+    def platform_frame_id(self) -> int:
+        """Pinocchio frame index of the platform frame P."""
+        return self._platform_id
+
+    @property
     def frame_names(self) -> list[str]:
         """Names of all frames of the model."""
         return [f.name for f in self.model.frames]

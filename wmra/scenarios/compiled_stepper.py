@@ -69,7 +69,7 @@ class CompiledStepper(Stepper):
         end = k1 + 1 if k1 == N else k1  # the last chunk: the kinematics of row N - 1
         reached = self.fast.rollout(
             k0, end, self.arm, self.base, self._targets, setup.scenario.dt,
-            setup.ee_task._index, self._rows,
+            setup.ee_task.row_index, self._rows,
         )  # fmt: skip
         if reached < end:  # step `reached` gave a non-finite velocity
             self._flush(reached, writer)

@@ -70,7 +70,7 @@ def log_row(
     """
     T = kin.T_world_ee
     B = None if setup.constraint is None else setup.constraint.basis(kin)
-    J_ee = kin.J_world_ee[setup.ee_task._index]
+    J_ee = kin.J_world_ee[setup.ee_task.row_index]
     levels = len(setup.stack.active_levels)
     if values is None and report is None:
         values = (np.ones(levels), np.zeros(levels), np.zeros(levels), 0.0, 1.0)

@@ -62,7 +62,7 @@ def compile_chain(robot: MobileManipulator) -> CompiledChain:
     """
     model = robot.model
     nj = model.njoints
-    arm_index = {jid: i for i, jid in enumerate(robot._joint_ids)}
+    arm_index = {jid: i for i, jid in enumerate(robot.joint_ids)}
     ci = [nj, 0, 0, robot.nv, 0, K.J_NONE, -1]
     cf = [0.0] * K.CF_JOINT
     axes: dict[int, tuple[float, float, float]] = {}
@@ -90,13 +90,13 @@ def compile_chain(robot: MobileManipulator) -> CompiledChain:
         ci += [int(model.parents[j]), typ, ai]
         cf += [*M.rotation.reshape(-1), *M.translation, *axis]
     supports = {}
-    for f, fid in enumerate((robot._ee_id, robot._platform_id)):
+    for f, fid in enumerate((robot.ee_frame_id, robot.platform_frame_id)):
         frame = model.frames[fid]
         ci[1 + f] = int(frame.parentJoint)
         supports[f] = set(model.supports[frame.parentJoint])
         cf += [*frame.placement.rotation.reshape(-1), *frame.placement.translation]
     # velocity columns [θ̇_1..θ̇_n, Ṡ, φ̇]: Ṡ is the planar joint's local v_x, φ̇ its ω_z
-    cols = [(jid, axes[jid], model.joints[jid].shortname()) for jid in robot._joint_ids]
+    cols = [(jid, axes[jid], model.joints[jid].shortname()) for jid in robot.joint_ids]
     columns = [(jid, int(not _is_prismatic(name)), axis) for jid, axis, name in cols]
     columns += [(1, 0, (1.0, 0.0, 0.0)), (1, 1, (0.0, 0.0, 1.0))]
     for jid, rot, axis in columns:

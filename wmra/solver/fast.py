@@ -308,7 +308,7 @@ class FastSolver:
                     f"objective {obj!r}: only the analytic gradient is covered"
                 )
             measure = {"arm": K.ARM, "ee": K.EE_MEASURE, "stack": K.STACK}[obj.measure]
-            if measure == K.ARM and any(k == "prismatic" for k in robot._kinds):
+            if measure == K.ARM and any(k == "prismatic" for k in robot.joint_kinds):
                 raise UnsupportedStackError("the analytic arm gradient needs revolute arm joints")
             if measure == K.STACK and -2 in grad:
                 raise UnsupportedStackError(
@@ -318,10 +318,10 @@ class FastSolver:
         model = robot.model
         self._data = model.createData()
         self._q = pin.neutral(model)
-        self._ee, self._platform = robot._ee_id, robot._platform_id
+        self._ee, self._platform = robot.ee_frame_id, robot.platform_frame_id
         n, nv, M, K_, T = robot.n, robot.nv, len(rowp), len(levels), len(self._tasks)
         jla = stack.weighting
-        lo, hi = jla._limits(robot) if jla is not None else (robot.lower, robot.upper)
+        lo, hi = jla.limits(robot) if jla is not None else (robot.lower, robot.upper)
         caps, wheel_cap, q_lo, q_hi, pos_limits = _compiled_limits(robot, stack)
         if obj is None:
             obj_rows = []
@@ -339,8 +339,8 @@ class FastSolver:
             use_positions=pos_limits, use_basis=use_basis, measure=measure,
             kinds=ints(kinds), task_rows=ints(tstart), level_rows=ints(lstart),
             row_param=ints(rowp), damping_kind=ints(dkind), objective_rows=ints(obj_rows),
-            target_start=ints(tgt_start), v_cols=ints(robot._v_cols),
-            rot_cols=ints([int(k != "prismatic") for k in robot._kinds] + [0, 1]),
+            target_start=ints(tgt_start), v_cols=ints(robot.velocity_columns),
+            rot_cols=ints([int(k != "prismatic") for k in robot.joint_kinds] + [0, 1]),
             weight_max=float(jla.max_weight) if jla is not None else 1e8,
             objective_gain=float(obj.gain) if obj is not None else 0.0,
             wheel_cap=wheel_cap, wheel_matrix=W, damping_a=np.asarray(da, float),
@@ -350,7 +350,7 @@ class FastSolver:
         self._ip, self._fp = pack(self.plan)
         # anc[k, c]: velocity column k moves with column c (arm joint k is joint c or one
         # of its ancestors; the platform's Ṡ and φ̇ move with every column)
-        ids = robot._joint_ids
+        ids = robot.joint_ids
         anc = np.zeros((nv, nv), dtype=np.bool_)
         for i, ji in enumerate(ids):
             support = set(model.supports[ji])
@@ -586,7 +586,7 @@ class FastSolver:
         T_p = pin.updateFramePlacement(model, data, self._platform).homogeneous
         J_ee = pin.getFrameJacobian(model, data, self._ee, _LWA)
         J_p = pin.getFrameJacobian(model, data, self._platform, _LWA)
-        nv, kin, cols = robot.nv, self._kin, robot._v_cols
+        nv, kin, cols = robot.nv, self._kin, self.plan.v_cols
         kin[0:16], kin[16:32] = T_ee.reshape(-1), T_p.reshape(-1)
         kin[32 : 32 + 6 * nv] = J_ee[:, cols].reshape(-1)
         kin[32 + 6 * nv :] = J_p[:, cols].reshape(-1)

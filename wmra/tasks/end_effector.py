@@ -131,6 +131,11 @@ class EndEffectorTask(Task):
         return len(self.rows)
 
     @property
+    def row_index(self) -> np.ndarray:
+        """Indices of the task's rows in (x, y, z, wx, wy, wz) (a copy)."""
+        return self._index.copy()
+
+    @property
     def target(self) -> pin.SE3:
         """Desired placement T_world_target (a copy)."""
         return pin.SE3(self._target)

@@ -40,14 +40,15 @@ class JointLimitAvoidance:
         self.upper = None if upper is None else np.asarray(upper, dtype=float).copy()
         self.max_weight = float(max_weight)
 
-    def _limits(self, robot: MobileManipulator) -> tuple[np.ndarray, np.ndarray]:
+    def limits(self, robot: MobileManipulator) -> tuple[np.ndarray, np.ndarray]:
+        """The (lower, upper) limits [rad or m] the weights use: its own or the robot's."""
         lo = robot.lower if self.lower is None else self.lower
         hi = robot.upper if self.upper is None else self.upper
         return lo, hi
 
     def criterion(self, robot: MobileManipulator, state: State) -> float:
         """H(q) of Eq. 4.21 over the joints with finite limits."""
-        lo, hi = self._limits(robot)
+        lo, hi = self.limits(robot)
         q = state.arm
         ok = np.isfinite(lo) & np.isfinite(hi)
         r = hi[ok] - lo[ok]
@@ -55,7 +56,7 @@ class JointLimitAvoidance:
 
     def gradient(self, robot: MobileManipulator, state: State) -> np.ndarray:
         """∂H/∂q_i (Eq. 4.23), 0 for joints without finite limits, shape (n,)."""
-        lo, hi = self._limits(robot)
+        lo, hi = self.limits(robot)
         q = state.arm
         g = np.zeros(robot.n)
         ok = np.isfinite(lo) & np.isfinite(hi)
@@ -72,7 +73,7 @@ class JointLimitAvoidance:
         """
         from ..solver import core
 
-        lo, hi = self._limits(robot)
+        lo, hi = self.limits(robot)
         w = np.ones(robot.nv)
         core.joint_limit_weights(
             np.ascontiguousarray(state.arm, dtype=float),
