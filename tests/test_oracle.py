@@ -260,21 +260,30 @@ def test_scenario_stacks_match_the_oracle(scenario):
             state = stack.integrate(robot, state, qdot, setup.scenario.dt)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="'arm' measure on rows not closed under yaw (e.g. x, z): w depends on the "
-    "heading φ, but the analytic gradient sets ∂w/∂φ to 0 (solve.py assumes a world-"
-    "aligned w invariant to the platform pose); the library's own method='fd' agrees "
-    "with the oracle",
-)
 def test_arm_measure_on_rows_that_turn_with_the_platform(wmra_robot):
     robot = wmra_robot
     rng = np.random.default_rng(3)
     state = robot.random_state(rng)
     kin = robot.forward(state)
     ee = EndEffectorTask(offset_target(kin, rng), rows=("x", "y", "z"), gain=5.0)
+    # w of rows not closed under a turn about z (x without y) depends on the heading φ
+    for rows in (("x", "z"), ("y", "wx", "wz")):
+        obj = ManipulabilityObjective("arm", gain=1.0, rows=rows)
+        compare(robot, state, make_stack([Level(ee)], objective=obj), f"arm {rows}")
+    # on a curved track the Ṡ direction turns the heading by κ
+    constraint = TrackConstraint(SineTrack(0.0, 0.3, 2.0, -1.0, 6.0))
+    state = constraint.state_at(robot, state.arm, 2.5)
+    ee = EndEffectorTask(offset_target(robot.forward(state), rng), rows=("x", "y", "z"), gain=5.0)
     obj = ManipulabilityObjective("arm", gain=1.0, rows=("x", "z"))
-    compare(robot, state, make_stack([Level(ee)], objective=obj), "arm x, z")
+    stack = make_stack([Level(ee)], objective=obj, basis=constraint)
+    ref, _ = oracle.solve(robot, robot.forward(state), stack, DT)
+    qdot, _ = solve(robot, robot.forward(state), stack, dt=DT)
+    # the oracle's 5-point gradient (h = 1e-3) is good to about 1.5e-9 here, the library's
+    # own finite differences agree with the analytic gradient to 2.7e-10
+    np.testing.assert_allclose(qdot, ref, rtol=0, atol=1e-8 * np.linalg.norm(ref))
+    fast = FastSolver(robot, stack).step(state, DT)
+    np.testing.assert_allclose(fast, qdot, rtol=0, atol=1e-12)
+    assert abs(qdot[robot.n]) > 1e-3  # the gradient moves the platform along the track
 
 
 def test_gradient_and_objective_match_the_oracle(robots):

@@ -102,22 +102,42 @@ def _manip_dual(G, X):
 
 
 @njit(cache=True)
-def _arm_gradient(J_ee, rows, n, anc):
-    """w and ∇w of the arm manipulability √det(J Jᵀ), J = J_ee[rows, :n], revolute joints.
+def _arm_gradient(J_ee, rows, n, anc, dim, use_basis, kappa):
+    """w and ∇w (over the solver's dim directions) of the arm manipulability √det(J Jᵀ),
+    J = J_ee[rows, :n], revolute joints.
 
     ∂J_i/∂q_k = [ω_k × v_i ; ω_k × ω_i] when joint k is joint i or one of its ancestors,
-    else [ω_i × v_k ; 0] (v, ω the columns' linear and angular parts).
+    else [ω_i × v_k ; 0] (v, ω the columns' linear and angular parts). The platform's
+    translation leaves the world-aligned J unchanged; its heading turns it about z,
+    ∂J/∂φ = diag(E_z, E_z) J with E_z = [e_z]×, which moves w unless the rows are closed
+    under that turn (x with y, wx with wy); on a track the Ṡ direction turns it by κ.
     """
     m = rows.size
     J = np.empty((m, n))
     for r in range(m):
         for j in range(n):
             J[r, j] = J_ee[rows[r], j]
-    g = np.zeros(n)
+    g = np.zeros(dim)
     X = np.zeros((m, n))
     w = _manip_dual(J, X)
     if w == 0.0:
         return 0.0, g
+    turns = 0  # +1 per x or wx row, −1 per y or wy row (each row at most once)
+    for r in range(m):
+        if rows[r] % 3 == 0:
+            turns += 1 << rows[r]
+        elif rows[r] % 3 == 1:
+            turns -= 1 << (rows[r] - 1)
+    if turns != 0:  # x without y (or wx without wy): w depends on the heading
+        t = 0.0
+        for r in range(m):
+            row = rows[r]
+            if row % 3 == 2:
+                continue  # z rows do not turn
+            other, sign = (row + 1, -1.0) if row % 3 == 0 else (row - 1, 1.0)
+            for c in range(n):
+                t += X[r, c] * sign * J_ee[other, c]
+        g[n if use_basis else n + 1] = w * t * (kappa if use_basis else 1.0)
     dcol = np.empty(6)
     for k in range(n):
         wk = J_ee[3:6, k]
@@ -352,7 +372,7 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
     objective = math.nan
     if use_obj:
         if measure == ARM:
-            objective, g = _arm_gradient(J_ee, obj_rows, n, anc)
+            objective, g = _arm_gradient(J_ee, obj_rows, n, anc, dim, use_basis, kappa)
         else:
             if measure == STACK:
                 Jm = J

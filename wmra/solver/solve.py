@@ -98,9 +98,19 @@ def _measure_derivative(
         J = kin.J_world_ee[obj.row_index]
         if obj.measure == "arm":
             out = np.zeros((dJ.shape[0], n, dJ.shape[2] - (0 if basis is None else 1)))
-            # the arm Jacobian changes with the arm joints only (world-aligned w is
-            # invariant to the platform pose); on a track the last direction is Ṡ
+            # the arm Jacobian changes with the arm joints and, about z, with the heading
+            # (the platform's translation leaves it alone); on a track the last direction
+            # is Ṡ, which turns the heading by κ
             out[:, :, :n] = dJ[:, :n, :n]
+            rows = set(obj.row_index.tolist())
+            if (0 in rows) != (1 in rows) or (3 in rows) != (4 in rows):
+                # the heading turns the world-aligned J about z: ∂J/∂φ = diag(E_z, E_z) J
+                J6 = kin.J_world_ee[:, :n]
+                turned = np.zeros_like(J6)
+                for a in (0, 3):
+                    turned[a], turned[a + 1] = -J6[a + 1], J6[a]
+                dphi = turned[obj.row_index]
+                out[:, :, -1] = dphi if basis is None else basis[-1, -1] * dphi
             return out
     if basis is None:
         return dJ
