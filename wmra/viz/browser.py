@@ -24,6 +24,7 @@ import json
 import logging
 import os
 import shutil
+import signal
 import subprocess
 import tempfile
 import threading
@@ -35,7 +36,7 @@ import numpy as np
 
 from ..errors import InvalidValueError, ViewerError
 
-__all__ = ["CHROMIUM_FLAGS", "HeadlessChromium", "find_chromium"]
+__all__ = ["CHROMIUM_FLAGS", "HeadlessChromium", "find_chromium", "remove_profile"]
 
 logger = logging.getLogger(__name__)
 
@@ -67,6 +68,25 @@ def find_chromium() -> str | None:
     return None
 
 
+def remove_profile(path: str, attempts: int = 40, wait: float = 0.05) -> bool:
+    """Remove a browser profile directory; True once it is gone.
+
+    A process that is still ending can add files while the tree is removed ("Directory
+    not empty"), so the removal is retried for ``attempts × wait`` [s]; what is then left
+    is logged and left (a stray temporary directory, never an error for the caller).
+    """
+    for _ in range(attempts):
+        try:
+            shutil.rmtree(path)
+            return True
+        except FileNotFoundError:
+            return True
+        except OSError:
+            time.sleep(wait)
+    logger.warning("could not remove the browser profile %s; left behind", path)
+    return False
+
+
 class HeadlessChromium:
     """One headless Chromium with one page, controlled over the DevTools protocol.
 
@@ -94,18 +114,21 @@ class HeadlessChromium:
                 "on Debian: apt-get install chromium"
             )
         self.width, self.height, self.timeout = int(width), int(height), float(timeout)
-        self._profile = tempfile.TemporaryDirectory(prefix="wmra-chromium-")
+        self._profile = tempfile.mkdtemp(prefix="wmra-chromium-")
         cmd = [
             binary,
             *CHROMIUM_FLAGS,
             f"--window-size={self.width},{self.height}",
             "--remote-debugging-port=0",
-            f"--user-data-dir={self._profile.name}",
+            f"--user-data-dir={self._profile}",
             "about:blank",
         ]
+        # its own process group: close() ends Chromium's helper processes too, which
+        # otherwise go on writing into the profile while it is being removed
         self._proc = subprocess.Popen(
-            cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
-        )
+            cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+            start_new_session=True,
+        )  # fmt: skip
         self._stderr: collections.deque[str] = collections.deque(maxlen=200)
         self._devtools: str | None = None
         self._ready = threading.Event()
@@ -264,9 +287,13 @@ class HeadlessChromium:
             except subprocess.TimeoutExpired:
                 self._proc.kill()
                 self._proc.wait()
+        try:  # the helper processes (renderer, GPU, crash handler) of its group
+            os.killpg(self._proc.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
         if not self._loop.is_closed():
             self._loop.close()
-        self._profile.cleanup()
+        remove_profile(self._profile)
 
     def __enter__(self) -> HeadlessChromium:
         return self
