@@ -30,7 +30,9 @@ from collections.abc import Callable, Iterator, Sequence
 
 import numpy as np
 
-from ..limits import JointPositionLimit, JointSpeedLimit, Limit, WheelSpeedLimit
+from ..limits import Limit, position_range
+from ..limits import joint_caps as limit_joint_caps
+from ..limits import wheel_cap as limit_wheel_cap
 from ..robot import MobileManipulator, State
 from .clock import Clock, Timer, WallClock
 from .errors import HardwareError
@@ -88,21 +90,20 @@ class Supervisor:
         self.robot = robot
         self.clock: Clock = WallClock() if clock is None else clock
         self._stop = stop
-        # the robot's own caps always hold; the limits can only tighten them
-        caps = np.asarray(robot.velocity_limit, dtype=float).copy()
+        # the robot's own caps and limits always hold; the limits can only tighten them
+        limits = () if limits is None else tuple(limits)
+        caps = np.minimum(robot.velocity_limit, limit_joint_caps(limits, robot))
         drive_cap = robot.drive.max_wheel_speed
-        wheel = np.inf if drive_cap is None else float(drive_cap)
+        wheel = min(
+            math.inf if drive_cap is None else float(drive_cap), limit_wheel_cap(limits, robot)
+        )
         self.lower, self.upper = robot.lower.copy(), robot.upper.copy()
-        for lim in () if limits is None else limits:
-            if isinstance(lim, JointSpeedLimit):
-                caps = np.minimum(caps, lim.caps(robot))
-            elif isinstance(lim, WheelSpeedLimit):
-                wheel = min(wheel, lim.cap(robot))
-            elif isinstance(lim, JointPositionLimit):
-                if lim.lower is not None:
-                    self.lower = np.maximum(self.lower, lim.lower)
-                if lim.upper is not None:
-                    self.upper = np.minimum(self.upper, lim.upper)
+        inner = position_range(limits, robot)
+        if inner is not None:
+            self.lower, self.upper = (
+                np.maximum(self.lower, inner[0]),
+                np.minimum(self.upper, inner[1]),
+            )
         self.joint_caps = caps if joint_caps is None else np.asarray(joint_caps, float)
         self.wheel_cap = float(wheel) if wheel_cap is None else float(wheel_cap)
         self.max_joint_accel, self.max_wheel_accel = float(max_joint_accel), float(max_wheel_accel)

@@ -40,14 +40,19 @@ class JointPositionLimit(Limit):
         if self.lower is not None and self.upper is not None and np.any(self.lower > self.upper):
             raise InvalidValueError("joint position limits: lower > upper")
 
-    def bounds(
-        self, robot: MobileManipulator, q: np.ndarray, dt: float
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Per-joint rate bounds (lo, hi) [rad/s] for the arm at ``q`` over ``dt`` [s]."""
+    def range(self, robot: MobileManipulator) -> tuple[np.ndarray, np.ndarray]:
+        """The (lower, upper) position limits [rad or m]: its own, or the robot's."""
         lower = robot.lower if self.lower is None else self.lower
         upper = robot.upper if self.upper is None else self.upper
         if lower.shape != (robot.n,) or upper.shape != (robot.n,):
             raise InvalidValueError(f"joint position limits need {robot.n} values per side")
+        return lower, upper
+
+    def bounds(
+        self, robot: MobileManipulator, q: np.ndarray, dt: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Per-joint rate bounds (lo, hi) [rad/s] for the arm at ``q`` over ``dt`` [s]."""
+        lower, upper = self.range(robot)
         return np.minimum(0.0, (lower - q) / dt), np.maximum(0.0, (upper - q) / dt)
 
     def rows(self, robot: MobileManipulator, state: State, dt: float | None) -> LimitRows:

@@ -46,7 +46,7 @@ import pinocchio as pin
 
 from ..bases.track import TrackConstraint
 from ..errors import InvalidValueError, UnsupportedStackError, choices
-from ..limits import JointPositionLimit, JointSpeedLimit, WheelSpeedLimit
+from ..limits import JointPositionLimit, JointSpeedLimit, WheelSpeedLimit, position_range
 from ..robot import MobileManipulator, State
 from ..tasks.task import Task
 from . import _kernels as K  # noqa: N812 - the kernels' namespace
@@ -170,22 +170,16 @@ def _compiled_limits(
     innermost position limits), which bounds the velocity exactly as their rows together
     do in :func:`~wmra.solver.solve`.
     """
-    caps, wheel_cap = stack.joint_caps(robot), stack.wheel_cap(robot)
-    q_lo, q_hi = np.full(robot.n, -np.inf), np.full(robot.n, np.inf)
-    positions = False
     for lim in stack.limits:
-        if isinstance(lim, JointPositionLimit):
-            lower = robot.lower if lim.lower is None else lim.lower
-            upper = robot.upper if lim.upper is None else lim.upper
-            q_lo, q_hi = np.maximum(q_lo, lower), np.minimum(q_hi, upper)
-            positions = True
-        elif not isinstance(lim, (JointSpeedLimit, WheelSpeedLimit)):
+        if not isinstance(lim, (JointSpeedLimit, JointPositionLimit, WheelSpeedLimit)):
             raise UnsupportedStackError(
                 f"limit {lim!r}: the fast path covers JointSpeedLimit, JointPositionLimit "
                 "and WheelSpeedLimit"
             )
-    if not positions:
-        q_lo, q_hi = robot.lower, robot.upper  # unused by the kernel
+    caps, wheel_cap = stack.joint_caps(robot), stack.wheel_cap(robot)
+    inner = position_range(stack.limits, robot)
+    positions = inner is not None
+    q_lo, q_hi = (robot.lower, robot.upper) if inner is None else inner  # unused if none
     return (np.asarray(caps, dtype=float), float(wheel_cap), np.asarray(q_lo, dtype=float),
             np.asarray(q_hi, dtype=float), positions)  # fmt: skip
 

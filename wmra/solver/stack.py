@@ -11,7 +11,14 @@ import numpy as np
 
 from ..bases.track import TrackConstraint
 from ..errors import InvalidValueError
-from ..limits import JointPositionLimit, JointSpeedLimit, Limit, WheelSpeedLimit
+from ..limits import (
+    JointPositionLimit,
+    JointSpeedLimit,
+    Limit,
+    WheelSpeedLimit,
+    joint_caps,
+    wheel_cap,
+)
 from ..objectives.manipulability import ManipulabilityObjective
 from ..robot import MobileManipulator, State
 from ..tasks.task import Task
@@ -220,16 +227,11 @@ class Stack:
 
     def joint_caps(self, robot: MobileManipulator) -> np.ndarray:
         """Arm speed caps [rad/s] of all :class:`JointSpeedLimit` limits (inf where none)."""
-        caps = np.full(robot.n, np.inf)
-        for lim in self.limits:
-            if isinstance(lim, JointSpeedLimit):
-                caps = np.minimum(caps, lim.caps(robot))
-        return caps
+        return joint_caps(self.limits, robot)
 
     def wheel_cap(self, robot: MobileManipulator) -> float:
         """Wheel speed cap [rad/s] of all :class:`WheelSpeedLimit` limits (inf if none)."""
-        caps = [lim.cap(robot) for lim in self.limits if isinstance(lim, WheelSpeedLimit)]
-        return min(caps, default=math.inf)
+        return wheel_cap(self.limits, robot)
 
     def integrate(
         self, robot: MobileManipulator, state: State, qdot: np.ndarray, dt: float

@@ -1,0 +1,56 @@
+"""Several limits of one kind as one: the tightest speed caps, the innermost position range.
+
+The fast path's kernel and the hardware supervisor bound each joint once, so they take
+the intersection of a stack's limits; it bounds the velocity exactly as all their rows
+together do in :func:`wmra.solver.solve`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+
+import numpy as np
+
+from ..robot import MobileManipulator
+from .joint_position import JointPositionLimit
+from .joint_speed import JointSpeedLimit
+from .limit import Limit
+from .wheel_speed import WheelSpeedLimit
+
+__all__ = ["joint_caps", "position_range", "wheel_cap"]
+
+
+def joint_caps(limits: Iterable[Limit], robot: MobileManipulator) -> np.ndarray:
+    """The tightest arm speed cap per joint [rad/s] of the :class:`JointSpeedLimit`
+    limits (inf where none).
+    """
+    caps = np.full(robot.n, np.inf)
+    for lim in limits:
+        if isinstance(lim, JointSpeedLimit):
+            caps = np.minimum(caps, lim.caps(robot))
+    return caps
+
+
+def wheel_cap(limits: Iterable[Limit], robot: MobileManipulator) -> float:
+    """The tightest wheel speed cap [rad/s] of the :class:`WheelSpeedLimit` limits (inf
+    if none).
+    """
+    caps = [lim.cap(robot) for lim in limits if isinstance(lim, WheelSpeedLimit)]
+    return min(caps, default=math.inf)
+
+
+def position_range(
+    limits: Iterable[Limit], robot: MobileManipulator
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The innermost (lower, upper) arm position range [rad or m] of the
+    :class:`JointPositionLimit` limits, or None if there is none.
+    """
+    out: tuple[np.ndarray, np.ndarray] | None = None
+    for lim in limits:
+        if isinstance(lim, JointPositionLimit):
+            lower, upper = lim.range(robot)
+            out = (lower, upper) if out is None else (
+                np.maximum(out[0], lower), np.minimum(out[1], upper)
+            )  # fmt: skip
+    return out
