@@ -1,263 +1,43 @@
-"""Mobile manipulator model: an n-joint arm on a differential-drive platform, on Pinocchio.
+"""The mobile manipulator: an n-joint arm on a differential-drive platform, on Pinocchio.
 
-The platform is a Pinocchio ``JointModelPlanar`` root joint. Its velocity is expressed in
-the joint's own frame as (v_x, v_y, ω); a differential drive cannot move sideways
-(v_y = 0), so the velocity vector of the whole robot is (SPEC section 2, Eq. 3.2-3.3)
-
-    q̇ = [θ̇_1 … θ̇_n, Ṡ, φ̇]    (n + 2 entries)
-
-with Ṡ = v_x the forward speed [m/s] and φ̇ = ω the yaw rate [rad/s]. The world-aligned
-end-effector Jacobian J_GE = [J_GE_A  J_GE_P] of Eq. 3.38 is therefore Pinocchio's
-LOCAL_WORLD_ALIGNED frame Jacobian restricted to the arm columns and the planar joint's
-v_x and ω columns.
-
-Frames (SPEC section 2): G the world (ground, z = 0 on the floor), P the platform frame
-(the middle of the driving axle), A the arm base, E the end-effector.
+:class:`MobileManipulator` holds the reduced Pinocchio model (the planar root joint and
+the n arm joints), the drive geometry, the arm's position [rad or m] and speed
+[rad/s or m/s] limits, and the map between the velocity vector
+q̇ = [θ̇_1 … θ̇_n, Ṡ, φ̇] and Pinocchio's configuration and velocity. ``forward`` returns
+the :class:`~wmra.robot.Kinematics` of one state.
 """
 
 from __future__ import annotations
 
 import copy
-import logging
 import math
-import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg.lapack import dpotrf as _dpotrf
 
-from .base import DiffDrive, arc_increment
-from .errors import (
+from ..base import DiffDrive, arc_increment
+from ..errors import (
     DimensionError,
     FrameError,
     InvalidValueError,
     JointError,
     ModelError,
-    StaleKinematicsError,
     choices,
 )
+from .description import (
+    ROOT_JOINT_NAME,
+    _checked_joints,
+    _drive_from_urdf,
+    _joint_kind,
+    _lock_joints,
+    load_description,
+)
+from .kinematics import Kinematics
+from .state import State
 
-__all__ = [
-    "Kinematics",
-    "MobileManipulator",
-    "State",
-    "load_description",
-    "manipulability",
-]
-
-logger = logging.getLogger(__name__)
-
-ROOT_JOINT_NAME = "platform_planar"
-
-# Pinocchio joint models an arm joint may be: one velocity DoF each.
-_REVOLUTE = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned"}
-_CONTINUOUS = {
-    "JointModelRUBX",
-    "JointModelRUBY",
-    "JointModelRUBZ",
-    "JointModelRevoluteUnboundedUnaligned",
-}
-_PRISMATIC = {"JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned"}
-
-
-def manipulability(J: np.ndarray) -> float:
-    """Manipulability measure w = √det(J Jᵀ) (Eq. 4.7, 4.30).
-
-    Args:
-        J: Jacobian, m × k with m ≤ k.
-
-    Returns:
-        w ≥ 0; 0 when J has more rows than columns (J Jᵀ is singular) or a round-off
-        negative determinant.
-    """
-    J = np.asarray(J, dtype=float)
-    if J.ndim != 2:
-        raise DimensionError(f"manipulability needs a 2-D Jacobian, got shape {J.shape}")
-    if J.shape[0] > J.shape[1]:
-        return 0.0
-    A = J @ J.T
-    L, info = _dpotrf(A, lower=1, clean=0)
-    if info == 0:  # positive definite: √det A = Π diag(L)
-        return float(np.prod(L.diagonal()))
-    det = float(np.linalg.det(A))
-    return math.sqrt(det) if det > 0.0 else 0.0
-
-
-class State:
-    """Configuration of a mobile manipulator.
-
-    Args:
-        arm: Arm joint positions θ_1 … θ_n [rad] (or [m] for a prismatic joint).
-        base: Platform pose ``(x, y, phi)`` [m, m, rad] of frame P's ground projection in
-            the world; φ is not wrapped, so a heading history stays continuous.
-    """
-
-    __slots__ = ("arm", "base")
-
-    def __init__(self, arm: Sequence[float] | np.ndarray, base: Sequence[float] | np.ndarray):
-        self.arm = np.array(arm, dtype=float).reshape(-1)
-        self.base = np.array(base, dtype=float).reshape(-1)
-        if self.base.shape != (3,):
-            raise DimensionError(
-                f"State.base is (x, y, phi) [m, m, rad]: 3 values, got {self.base.size}"
-            )
-
-    @property
-    def x(self) -> float:
-        """Platform x [m]."""
-        return float(self.base[0])
-
-    @property
-    def y(self) -> float:
-        """Platform y [m]."""
-        return float(self.base[1])
-
-    @property
-    def phi(self) -> float:
-        """Platform heading φ [rad]."""
-        return float(self.base[2])
-
-    def copy(self) -> State:
-        """Return an independent copy."""
-        return State(self.arm, self.base)
-
-    def as_vector(self) -> np.ndarray:
-        """``[θ_1 … θ_n, x, y, φ]`` (n + 3 values)."""
-        return np.concatenate([self.arm, self.base])
-
-    @classmethod
-    def from_vector(cls, vector: Sequence[float] | np.ndarray) -> State:
-        """Inverse of :meth:`as_vector`."""
-        v = np.asarray(vector, dtype=float).reshape(-1)
-        if v.size < 3:
-            raise DimensionError(f"a state vector has n + 3 values, got {v.size}")
-        return cls(v[:-3], v[-3:])
-
-    def __eq__(self, other: object) -> bool:
-        if not isinstance(other, State):
-            return NotImplemented
-        return np.array_equal(self.arm, other.arm) and np.array_equal(self.base, other.base)
-
-    def __repr__(self) -> str:
-        arm = np.array2string(self.arm, precision=4, separator=", ")
-        return f"State(arm={arm}, base=[{self.x:.4f}, {self.y:.4f}, {self.phi:.4f}])"
-
-
-def load_description(path: str | Path, xacro_args: Mapping[str, str] | None = None) -> str:
-    """Read a URDF file, or expand a xacro file, and return the URDF XML text.
-
-    Args:
-        path: ``.urdf`` or ``.xacro`` file.
-        xacro_args: ``name: value`` arguments passed to xacro (``name:=value``).
-
-    Raises:
-        ModelError: The file is missing, or xacro / XML parsing fails.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise ModelError(f"robot description not found: {path}")
-    if path.suffix == ".xacro":
-        import xacro  # imported lazily: only xacro files need it
-
-        try:
-            doc = xacro.process_file(str(path), mappings=dict(xacro_args or {}))
-        except Exception as exc:  # xacro raises many types; report them as one
-            raise ModelError(f"cannot expand xacro file {path}: {exc}") from exc
-        xml = doc.toprettyxml(indent="  ")
-    else:
-        if xacro_args:
-            raise ModelError(f"xacro_args given but {path} is not a .xacro file")
-        xml = path.read_text()
-    try:
-        root = ET.fromstring(xml)
-    except ET.ParseError as exc:
-        raise ModelError(f"malformed XML in {path}: {exc}") from exc
-    if root.tag != "robot":
-        raise ModelError(f"{path} is not a URDF: root element is <{root.tag}>, not <robot>")
-    return xml
-
-
-def _joint_kind(joint: pin.JointModel) -> str:
-    name = joint.shortname()
-    if name in _REVOLUTE:
-        return "revolute"
-    if name in _CONTINUOUS:
-        return "continuous"
-    if name in _PRISMATIC:
-        return "prismatic"
-    return name
-
-
-def _set_joint_value(model: pin.Model, q: np.ndarray, jid: int, value: float) -> None:
-    """Write a 1-DoF joint position (angle [rad] or length [m]) into a configuration."""
-    joint = model.joints[jid]
-    if _joint_kind(joint) == "continuous":
-        q[joint.idx_q] = math.cos(value)
-        q[joint.idx_q + 1] = math.sin(value)
-    else:
-        q[joint.idx_q] = value
-
-
-def _wheel_geometry_from_urdf(
-    model: pin.Model, xml: str, wheel_joints: Sequence[str]
-) -> tuple[float, float, float | None]:
-    """Wheel radius, separation and speed limit read from the wheel joints of a URDF.
-
-    The separation is the distance between the two wheel joint origins; the radius is the
-    wheel link's collision (else visual) cylinder radius, else the axle height above the
-    ground frame.
-    """
-    if len(wheel_joints) != 2:
-        raise JointError(f"wheel_joints must name (left, right), got {list(wheel_joints)}")
-    names = list(model.names)
-    for name in wheel_joints:
-        if name not in names:
-            raise JointError(
-                f"unknown wheel joint {name!r}; joints of the model: {choices(names[2:])}"
-            )
-    data = model.createData()
-    pin.forwardKinematics(model, data, pin.neutral(model))
-    ids = [model.getJointId(n) for n in wheel_joints]
-    p_left, p_right = (data.oMi[i].translation for i in ids)
-    if p_left[1] <= p_right[1]:
-        logger.warning(
-            "wheel joint %r is not to the left (+y) of %r; check the wheel_joints order",
-            wheel_joints[0],
-            wheel_joints[1],
-        )
-    separation = float(np.linalg.norm((p_left - p_right)[:2]))
-    axle_height = float(0.5 * (p_left[2] + p_right[2]))
-
-    root = ET.fromstring(xml)
-    child_of = {
-        j.get("name"): j.find("child").get("link")  # type: ignore[union-attr]
-        for j in root.iter("joint")
-        if j.find("child") is not None
-    }
-    radius = None
-    link_name = child_of.get(wheel_joints[0])
-    for link in root.iter("link"):
-        if link.get("name") != link_name:
-            continue
-        for tag in ("collision", "visual"):
-            cyl = link.find(f"{tag}/geometry/cylinder")
-            if cyl is not None and cyl.get("radius"):
-                radius = float(cyl.get("radius"))  # type: ignore[arg-type]
-                break
-        break
-    if radius is None:
-        radius = axle_height
-    elif axle_height > 0 and abs(radius - axle_height) > 0.05 * radius:
-        logger.warning(
-            "wheel radius %.4f m differs from the axle height %.4f m above the ground frame",
-            radius,
-            axle_height,
-        )
-    vmax = float(model.velocityLimit[model.joints[ids[0]].idx_v])
-    speed = vmax if math.isfinite(vmax) and 0 < vmax < 1e10 else None
-    return radius, separation, speed
+__all__ = ["MobileManipulator"]
 
 
 class MobileManipulator:
@@ -424,59 +204,16 @@ class MobileManipulator:
             full = pin.buildModelFromXML(xml, pin.JointModelPlanar(), ROOT_JOINT_NAME)
         except Exception as exc:  # Pinocchio raises RuntimeError / ValueError
             raise ModelError(f"Pinocchio cannot build a model from {path}: {exc}") from exc
-        names = list(full.names)
-        movable = names[2:]
-        for jname in arm_joints:
-            if jname not in movable:
-                raise JointError(
-                    f"unknown arm joint {jname!r}; movable joints of {path.name}: "
-                    f"{choices(movable)}"
-                )
-        locked = dict(locked_joints or {})
-        for jname in locked:
-            if jname not in movable:
-                raise JointError(
-                    f"unknown locked joint {jname!r}; movable joints of {path.name}: "
-                    f"{choices(movable)}"
-                )
-            if jname in arm_joints:
-                raise JointError(f"joint {jname!r} is listed both as arm joint and locked")
-
-        radius, separation, wheel_speed = wheel_radius, wheel_separation, None
-        if wheel_joints is not None:
-            r_urdf, s_urdf, wheel_speed = _wheel_geometry_from_urdf(full, xml, wheel_joints)
-            radius = r_urdf if radius is None else radius
-            separation = s_urdf if separation is None else separation
-        if radius is None or separation is None:
-            raise ModelError(
-                "the wheel geometry is unknown: give wheel_radius and wheel_separation [m], "
-                "or wheel_joints=(left, right) to read them from the URDF"
-            )
-        drive = DiffDrive(
-            wheel_radius=radius,
-            wheel_separation=separation,
-            max_wheel_speed=wheel_speed,
-            **({"counts_per_rev": counts_per_rev} if counts_per_rev is not None else {}),
+        locked = _checked_joints(full, arm_joints, locked_joints, path.name)
+        drive = _drive_from_urdf(
+            full,
+            xml,
+            wheel_radius=wheel_radius,
+            wheel_separation=wheel_separation,
+            wheel_joints=wheel_joints,
+            counts_per_rev=counts_per_rev,
         )
-
-        q_ref = pin.neutral(full)
-        for jname, value in locked.items():
-            jid = full.getJointId(jname)
-            joint = full.joints[jid]
-            if joint.nv != 1:
-                raise JointError(f"locked joint {jname!r} has {joint.nv} DoF; only 1-DoF joints")
-            value = float(value)
-            if _joint_kind(joint) != "continuous":
-                lo = full.lowerPositionLimit[joint.idx_q]
-                hi = full.upperPositionLimit[joint.idx_q]
-                if not lo <= value <= hi:
-                    raise InvalidValueError(
-                        f"locked joint {jname!r} at {value} is outside its limits [{lo}, {hi}]"
-                    )
-            _set_joint_value(full, q_ref, jid, value)
-        lock_ids = [full.getJointId(n) for n in movable if n not in arm_joints]
-        model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
-        model.name = full.name
+        model = _lock_joints(full, arm_joints, locked)
         return cls(
             model,
             ee_frame=ee_frame,
@@ -768,105 +505,3 @@ class MobileManipulator:
             f"platform_frame={self.platform_frame!r}, wheel_radius={self.drive.wheel_radius}, "
             f"wheel_separation={self.drive.wheel_separation})"
         )
-
-
-class Kinematics:
-    """Frame placements and Jacobians of one state, computed once by
-    :meth:`MobileManipulator.forward`.
-
-    Jacobians are over the velocity vector ``[θ̇_1..θ̇_n, Ṡ, φ̇]`` and world-aligned
-    (Pinocchio LOCAL_WORLD_ALIGNED): rows ``[v_x, v_y, v_z, ω_x, ω_y, ω_z]`` of the
-    frame's origin in world coordinates.
-    """
-
-    def __init__(self, robot: MobileManipulator, state: State, q: np.ndarray, stamp: int):
-        self.robot = robot
-        self.state = state
-        self.q = q
-        self._stamp = stamp
-        self._jacobians: dict[int, np.ndarray] = {}
-        self._hessians: dict[int, np.ndarray] = {}
-        self._hessians_ready = False
-
-    def _fresh(self) -> None:
-        if self._stamp != self.robot._stamp:
-            raise StaleKinematicsError(
-                "these kinematics belong to an earlier state: the robot's forward() ran "
-                "since; call forward(state) again"
-            )
-
-    def placement(self, frame: str | int) -> pin.SE3:
-        """World placement T_world_frame of a frame (a copy)."""
-        self._fresh()
-        fid = frame if isinstance(frame, int) else self.robot.frame_id(frame)
-        return pin.SE3(self.robot.data.oMf[fid])
-
-    def jacobian(self, frame: str | int) -> np.ndarray:
-        """World-aligned 6 × (n+2) Jacobian of a frame (cached, read-only)."""
-        self._fresh()
-        fid = frame if isinstance(frame, int) else self.robot.frame_id(frame)
-        J = self._jacobians.get(fid)
-        if J is None:
-            J_pin = pin.getFrameJacobian(
-                self.robot.model, self.robot.data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-            )
-            J = self.robot.select_columns(J_pin)
-            J.flags.writeable = False
-            self._jacobians[fid] = J
-        return J
-
-    def jacobian_derivative(self, frame: str | int) -> np.ndarray:
-        """Derivative of a frame's world-aligned Jacobian along each velocity direction.
-
-        Returns:
-            H, shape (6, n+2, n+2), with ``H[:, j, k]`` = ∂J[:, j]/∂q_k, the change of
-            column j when the robot moves along velocity direction k (Pinocchio's frame
-            kinematic Hessian, LOCAL_WORLD_ALIGNED; cached, read-only).
-        """
-        self._fresh()
-        fid = frame if isinstance(frame, int) else self.robot.frame_id(frame)
-        H = self._hessians.get(fid)
-        if H is None:
-            model, data = self.robot.model, self.robot.data
-            if not self._hessians_ready:
-                pin.computeJointKinematicHessians(model, data, self.q)
-                self._hessians_ready = True
-            raw = pin.getFrameKinematicHessian(
-                model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-            )
-            # pin 4.1 hands the (6, nv, nv) tensor over with a column-major buffer
-            full = raw.ravel().reshape((6, model.nv, model.nv), order="F")
-            cols = self.robot._v_cols
-            H = full[:, cols][:, :, cols]
-            H.flags.writeable = False
-            self._hessians[fid] = H
-        return H
-
-    @property
-    def T_world_ee(self) -> pin.SE3:
-        """End-effector placement in the world."""
-        return self.placement(self.robot._ee_id)
-
-    @property
-    def T_world_platform(self) -> pin.SE3:
-        """Platform frame P placement in the world."""
-        return self.placement(self.robot._platform_id)
-
-    @property
-    def T_world_arm_base(self) -> pin.SE3:
-        """Arm base frame A placement in the world."""
-        return self.placement(self.robot._arm_base_id)
-
-    @property
-    def J_world_ee(self) -> np.ndarray:
-        """J_GE (Eq. 3.38): 6 × (n+2) world-aligned end-effector Jacobian."""
-        return self.jacobian(self.robot._ee_id)
-
-    @property
-    def J_world_platform_pos(self) -> np.ndarray:
-        """3 × (n+2) Jacobian of the platform frame origin's world position."""
-        return self.jacobian(self.robot._platform_id)[:3]
-
-    def manipulability(self) -> float:
-        """w = √det(J_GE J_GEᵀ) of the full end-effector Jacobian (Eq. 4.7)."""
-        return manipulability(self.J_world_ee)
