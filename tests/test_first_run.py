@@ -88,7 +88,10 @@ def test_compile_notice_speaks_only_when_numba_compiles(caplog):
         twice(2)  # compiled already
     assert watch.seconds == 0.0 and lines == []
     # without ``announce`` the two lines go to the logger
-    with caplog.at_level(logging.INFO, logger="wmra.solver.fast"), compile_notice() as watch:
+    with (
+        caplog.at_level(logging.INFO, logger="wmra.solver.compile_watch"),
+        compile_notice() as watch,
+    ):
         twice(2.5)  # a new signature
     assert watch.seconds > 0.0
     assert COMPILING in caplog.text and COMPILED in caplog.text

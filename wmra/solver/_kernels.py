@@ -22,22 +22,26 @@ from ..tasks.platform import PLATFORM_TARGET, platform_rows
 from ..tasks.pointing import pointing_rows
 from ..tasks.spherical import spherical_rows
 from ..tasks.track_progress import progress_rows
-from . import core, plan
-from .core import aat as _aat
-from .core import cholesky as _cholesky
+from . import _fk as _fk_mod
+from . import _gradients, _track_eval, core, plan
+from ._fk import CF_JOINT, CI_HEADER, fk_kernel, kin_size
+from ._fk import fk as _fk
+from ._gradients import arm_gradient as _arm_gradient
+from ._gradients import manipulability as _manip
+from ._gradients import measure_gradient as _measure_gradient
+from ._track_eval import track_eval
 from .core import give_way as _give_way
 from .core import joint_limit_weights as _joint_limit_weights
-from .core import lower_times as _lower_times
 from .core import mv as _mv
 from .core import prioritised as _prioritised
-from .core import tri_inverse as _tri_inverse
 from .plan import unpack
 
 # this file's kernels compile core's functions into themselves: a change there must
 # recompile them (numba checks only this file's stamp)
 drop_stale_cache(
     __file__,
-    [core.__file__, __file__, end_effector.__file__, platform.__file__, spherical.__file__,
+    [core.__file__, __file__, _fk_mod.__file__, _gradients.__file__, _track_eval.__file__,
+     end_effector.__file__, platform.__file__, spherical.__file__,
      track_progress.__file__, pointing.__file__, plan.__file__],
 )  # fmt: skip
 
@@ -69,179 +73,6 @@ KINDS = frozenset((EE, SPHERICAL, PLATFORM, PROGRESS, POINTING))
 EE_TARGET = 16  # T_world_target, row-major [m]
 # manipulability measures of the objective
 ARM, EE_MEASURE, STACK = 0, 1, 2
-
-
-@njit(cache=True)
-def _manip_dual(G, X):
-    """w = √det(G Gᵀ) and X = (G Gᵀ)⁻¹ G (into ``X``) by Cholesky, for the manipulability
-    gradients ∂w/∂q_k = w Σ X ∘ ∂G/∂q_k; 0 (X untouched) when G has more rows than
-    columns or G Gᵀ is not positive definite.
-    """
-    m, cols = G.shape
-    if m > cols:
-        return 0.0
-    A = _aat(G)
-    L = np.zeros((m, m))
-    if not _cholesky(A, m, L):
-        return 0.0
-    w = 1.0
-    for i in range(m):
-        w *= L[i, i]
-    Li = np.empty((m, m))
-    _tri_inverse(L, m, Li)
-    Y = np.empty((m, cols))
-    _lower_times(Li, m, G, Y)  # L⁻¹ G
-    for q in range(m):  # X = L⁻ᵀ Y
-        for j in range(cols):
-            X[q, j] = 0.0
-        for i in range(q, m):
-            a = Li[i, q]
-            for j in range(cols):
-                X[q, j] += a * Y[i, j]
-    return w
-
-
-@njit(cache=True)
-def _arm_gradient(J_ee, rows, n, anc, dim, use_basis, kappa):
-    """w and ∇w (over the solver's dim directions) of the arm manipulability √det(J Jᵀ),
-    J = J_ee[rows, :n], revolute joints.
-
-    ∂J_i/∂q_k = [ω_k × v_i ; ω_k × ω_i] when joint k is joint i or one of its ancestors,
-    else [ω_i × v_k ; 0] (v, ω the columns' linear and angular parts). The platform's
-    translation leaves the world-aligned J unchanged; its heading turns it about z,
-    ∂J/∂φ = diag(E_z, E_z) J with E_z = [e_z]×, which moves w unless the rows are closed
-    under that turn (x with y, wx with wy); on a track the Ṡ direction turns it by κ.
-    """
-    m = rows.size
-    J = np.empty((m, n))
-    for r in range(m):
-        for j in range(n):
-            J[r, j] = J_ee[rows[r], j]
-    g = np.zeros(dim)
-    X = np.zeros((m, n))
-    w = _manip_dual(J, X)
-    if w == 0.0:
-        return 0.0, g
-    turns = 0  # +1 per x or wx row, −1 per y or wy row (each row at most once)
-    for r in range(m):
-        if rows[r] % 3 == 0:
-            turns += 1 << rows[r]
-        elif rows[r] % 3 == 1:
-            turns -= 1 << (rows[r] - 1)
-    if turns != 0:  # x without y (or wx without wy): w depends on the heading
-        t = 0.0
-        for r in range(m):
-            row = rows[r]
-            if row % 3 == 2:
-                continue  # z rows do not turn
-            other, sign = (row + 1, -1.0) if row % 3 == 0 else (row - 1, 1.0)
-            for c in range(n):
-                t += X[r, c] * sign * J_ee[other, c]
-        g[n if use_basis else n + 1] = w * t * (kappa if use_basis else 1.0)
-    dcol = np.empty(6)
-    for k in range(n):
-        wk = J_ee[3:6, k]
-        total = 0.0
-        for i in range(n):
-            if anc[k, i]:
-                a, v = wk, J_ee[0:3, i]
-                b = J_ee[3:6, i]
-                dcol[0] = a[1] * v[2] - a[2] * v[1]
-                dcol[1] = a[2] * v[0] - a[0] * v[2]
-                dcol[2] = a[0] * v[1] - a[1] * v[0]
-                dcol[3] = a[1] * b[2] - a[2] * b[1]
-                dcol[4] = a[2] * b[0] - a[0] * b[2]
-                dcol[5] = a[0] * b[1] - a[1] * b[0]
-            else:
-                a, v = J_ee[3:6, i], J_ee[0:3, k]
-                dcol[0] = a[1] * v[2] - a[2] * v[1]
-                dcol[1] = a[2] * v[0] - a[0] * v[2]
-                dcol[2] = a[0] * v[1] - a[1] * v[0]
-                dcol[3] = 0.0
-                dcol[4] = 0.0
-                dcol[5] = 0.0
-            for r in range(m):
-                total += X[r, i] * dcol[rows[r]]
-        g[k] = w * total
-    return w, g
-
-
-@njit(cache=True)
-def _measure_gradient(Jm, src, J_ee, rotcol, anc, use_basis, kappa, dkappa):
-    """w and ∇w of the manipulability √det(G Gᵀ), G = Jm B (or Jm without a basis), over
-    the solver's velocity space (``ManipulabilityObjective.analytic_gradient`` on the
-    general path's ∂(J B)/∂q).
-
-    Jm (m, nv) is the measure's full-space Jacobian; ``src[r]`` names the end-effector row
-    (0..5) that row r is, or −1 for a constant row (a platform or progress task). The
-    derivative of column c along velocity column k, world-aligned at E:
-    [ω_k × v_c ; ω_k × ω_c] when k moves with c (``anc``) and is rotational, else
-    [ω_c × v_k ; 0] when c is rotational, else 0 (v, ω: the columns' linear and angular
-    parts; Ṡ and φ̇ both move with every column). On a track the Ṡ direction is
-    Ṡ + κ φ̇ and B itself changes with s: ∂B/∂s has dκ/ds at (φ̇, Ṡ).
-    """
-    m, nv = Jm.shape
-    dim = nv - 1 if use_basis else nv
-    n = nv - 2
-    g = np.zeros(dim)
-    G = np.empty((m, dim))
-    for r in range(m):
-        for j in range(dim):
-            G[r, j] = Jm[r, j]
-        if use_basis:
-            G[r, n] = Jm[r, n] + kappa * Jm[r, n + 1]
-    X = np.zeros((m, dim))
-    w = _manip_dual(G, X)
-    if w == 0.0:
-        return 0.0, g
-    # Σ_c' X[:, c'] (D B)[:, c'] = Σ_c (X Bᵀ)[:, c] D[:, c]
-    Xb = np.empty((m, nv))
-    for r in range(m):
-        for j in range(dim):
-            Xb[r, j] = X[r, j]
-        if use_basis:
-            Xb[r, n + 1] = kappa * X[r, n]
-    gfull = np.zeros(nv)
-    dcol = np.empty(6)
-    for k in range(nv):
-        wk0, wk1, wk2 = J_ee[3, k], J_ee[4, k], J_ee[5, k]
-        total = 0.0
-        for c in range(nv):
-            if anc[k, c]:
-                if rotcol[k] == 0:
-                    continue
-                a0, a1, a2 = wk0, wk1, wk2
-                v0, v1, v2 = J_ee[0, c], J_ee[1, c], J_ee[2, c]
-                b0, b1, b2 = J_ee[3, c], J_ee[4, c], J_ee[5, c]
-                dcol[3] = a1 * b2 - a2 * b1
-                dcol[4] = a2 * b0 - a0 * b2
-                dcol[5] = a0 * b1 - a1 * b0
-            else:
-                if rotcol[c] == 0:
-                    continue
-                a0, a1, a2 = J_ee[3, c], J_ee[4, c], J_ee[5, c]
-                v0, v1, v2 = J_ee[0, k], J_ee[1, k], J_ee[2, k]
-                dcol[3] = 0.0
-                dcol[4] = 0.0
-                dcol[5] = 0.0
-            dcol[0] = a1 * v2 - a2 * v1
-            dcol[1] = a2 * v0 - a0 * v2
-            dcol[2] = a0 * v1 - a1 * v0
-            for r in range(m):
-                if src[r] >= 0:
-                    total += Xb[r, c] * dcol[src[r]]
-        gfull[k] = w * total
-    if use_basis:
-        for k in range(n):
-            g[k] = gfull[k]
-        t = 0.0
-        for r in range(m):
-            t += X[r, n] * Jm[r, n + 1]
-        g[n] = gfull[n] + kappa * gfull[n + 1] + w * dkappa * t
-    else:
-        for k in range(nv):
-            g[k] = gfull[k]
-    return w, g
 
 
 def out_layout(nv: int, K: int, M: int) -> dict[str, slice]:
@@ -455,146 +286,6 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
     return finite
 
 
-# -- compiled kinematics ---------------------------------------------------------------
-# joint types of a compiled chain
-J_NONE, J_REVOLUTE, J_PRISMATIC, J_PLANAR = 0, 1, 2, 3
-#: ``ci`` header: joints (universe included), E's parent joint, P's parent joint, nv
-CI_HEADER = 4
-#: floats per joint in ``cf``: placement R (row-major), p, axis
-CF_JOINT = 15
-
-
-def kin_size(nv: int) -> int:
-    """Length of the ``kin`` buffer: T_ee, T_p (4 × 4 each), J_ee, J_p (6 × nv each)."""
-    return 32 + 12 * nv
-
-
-@njit(cache=True)
-def _fk(ci, cf, arm, base, kin):
-    """Forward kinematics of a compiled chain into ``kin``: T_ee, T_p, J_ee, J_p.
-
-    The same quantities as ``pin.computeJointJacobians`` + ``updateFramePlacement`` +
-    ``getFrameJacobian(LOCAL_WORLD_ALIGNED)`` on the chain's Pinocchio model, with the
-    Jacobians over ``[θ̇.., Ṡ, φ̇]`` (``tests/test_fast.py`` compares them).
-
-    ``oMi = oMparent · placement · M(q)``: M is a rotation by θ about the joint's axis
-    (revolute), a translation by its length along the axis (prismatic), or
-    ``[R_z(φ), (x, y, 0)]`` (the planar base). A column of the world-aligned Jacobian at a
-    frame's origin p_f for a joint frame (R_i, p_i) and local axis a: rotational
-    ``[ω × (p_f − p_i); ω]`` with ω = R_i a; translational ``[R_i a; 0]``.
-    """
-    nj, f_ee, f_p, nv = ci[0], ci[1], ci[2], ci[3]
-    R = np.empty((nj, 3, 3))
-    p = np.empty((nj, 3))
-    for a in range(3):
-        p[0, a] = 0.0
-        for b in range(3):
-            R[0, a, b] = 1.0 if a == b else 0.0
-    Rl = np.empty((3, 3))
-    for j in range(1, nj):
-        parent, typ, ai = (
-            ci[CI_HEADER + 3 * j],
-            ci[CI_HEADER + 3 * j + 1],
-            ci[CI_HEADER + 3 * j + 2],
-        )
-        o = CF_JOINT * j
-        # parent · placement
-        for a in range(3):
-            t = p[parent, a]
-            for c in range(3):
-                t += R[parent, a, c] * cf[o + 9 + c]
-            p[j, a] = t
-            for b in range(3):
-                t = 0.0
-                for c in range(3):
-                    t += R[parent, a, c] * cf[o + 3 * c + b]
-                R[j, a, b] = t
-        if typ == J_REVOLUTE or typ == J_PLANAR:
-            if typ == J_REVOLUTE:
-                th = arm[ai]
-                ux, uy, uz = cf[o + 12], cf[o + 13], cf[o + 14]
-            else:
-                th = base[2]
-                ux, uy, uz = 0.0, 0.0, 1.0
-                for a in range(3):  # the translation (x, y, 0) in the joint's parent frame
-                    p[j, a] += R[j, a, 0] * base[0] + R[j, a, 1] * base[1]
-            c_, s_ = math.cos(th), math.sin(th)
-            v = 1.0 - c_
-            # Rodrigues: R(u, θ) = c I + s [u]× + (1 − c) u uᵀ
-            Rl[0, 0] = c_ + ux * ux * v
-            Rl[0, 1] = ux * uy * v - uz * s_
-            Rl[0, 2] = ux * uz * v + uy * s_
-            Rl[1, 0] = uy * ux * v + uz * s_
-            Rl[1, 1] = c_ + uy * uy * v
-            Rl[1, 2] = uy * uz * v - ux * s_
-            Rl[2, 0] = uz * ux * v - uy * s_
-            Rl[2, 1] = uz * uy * v + ux * s_
-            Rl[2, 2] = c_ + uz * uz * v
-            for a in range(3):
-                r0, r1, r2 = R[j, a, 0], R[j, a, 1], R[j, a, 2]
-                for b in range(3):
-                    R[j, a, b] = r0 * Rl[0, b] + r1 * Rl[1, b] + r2 * Rl[2, b]
-        elif typ == J_PRISMATIC:
-            d = arm[ai]
-            for a in range(3):
-                p[j, a] += d * (R[j, a, 0] * cf[o + 12] + R[j, a, 1] * cf[o + 13]
-                                + R[j, a, 2] * cf[o + 14])  # fmt: skip
-    # frames E and P
-    o_f = CF_JOINT * nj
-    for f in range(2):
-        jf = f_ee if f == 0 else f_p
-        of = o_f + 12 * f
-        ok = 16 * f
-        for a in range(3):
-            t = p[jf, a]
-            for c in range(3):
-                t += R[jf, a, c] * cf[of + 9 + c]
-            kin[ok + 4 * a + 3] = t
-            for b in range(3):
-                t = 0.0
-                for c in range(3):
-                    t += R[jf, a, c] * cf[of + 3 * c + b]
-                kin[ok + 4 * a + b] = t
-        kin[ok + 12], kin[ok + 13], kin[ok + 14], kin[ok + 15] = 0.0, 0.0, 0.0, 1.0
-    # Jacobian columns
-    o_c = CI_HEADER + 3 * nj
-    o_ax = o_f + 24
-    for f in range(2):
-        ok = 32 + 6 * nv * f
-        pfx, pfy, pfz = kin[16 * f + 3], kin[16 * f + 7], kin[16 * f + 11]
-        for c in range(nv):
-            jc, rot, sup = ci[o_c + 4 * c], ci[o_c + 4 * c + 1], ci[o_c + 4 * c + 2 + f]
-            if sup == 0:
-                for r in range(6):
-                    kin[ok + r * nv + c] = 0.0
-                continue
-            ax, ay, az = cf[o_ax + 3 * c], cf[o_ax + 3 * c + 1], cf[o_ax + 3 * c + 2]
-            wx = R[jc, 0, 0] * ax + R[jc, 0, 1] * ay + R[jc, 0, 2] * az
-            wy = R[jc, 1, 0] * ax + R[jc, 1, 1] * ay + R[jc, 1, 2] * az
-            wz = R[jc, 2, 0] * ax + R[jc, 2, 1] * ay + R[jc, 2, 2] * az
-            if rot != 0:
-                rx, ry, rz = pfx - p[jc, 0], pfy - p[jc, 1], pfz - p[jc, 2]
-                kin[ok + c] = wy * rz - wz * ry
-                kin[ok + nv + c] = wz * rx - wx * rz
-                kin[ok + 2 * nv + c] = wx * ry - wy * rx
-                kin[ok + 3 * nv + c] = wx
-                kin[ok + 4 * nv + c] = wy
-                kin[ok + 5 * nv + c] = wz
-            else:
-                kin[ok + c] = wx
-                kin[ok + nv + c] = wy
-                kin[ok + 2 * nv + c] = wz
-                kin[ok + 3 * nv + c] = 0.0
-                kin[ok + 4 * nv + c] = 0.0
-                kin[ok + 5 * nv + c] = 0.0
-
-
-@njit(cache=True)
-def fk_kernel(ci, cf, arm, base, kin):
-    """:func:`_fk` alone (for tests and for a log's last row)."""
-    _fk(ci, cf, arm, base, kin)
-
-
 @njit(cache=True)
 def fk_step_kernel(arm, base, tgt, gff, dt, ip, fp, anc, ci, cf, J, out, kin):
     """One step on a compiled chain: :func:`_fk` at (arm, base), then :func:`_solve`;
@@ -607,32 +298,6 @@ def fk_step_kernel(arm, base, tgt, gff, dt, ip, fp, anc, ci, cf, J, out, kin):
     J_ee = kin[32 : 32 + 6 * nv].reshape((6, nv))
     J_p = kin[32 + 6 * nv : 32 + 12 * nv].reshape((6, nv))
     return _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out)
-
-
-@njit(cache=True)
-def _manip(J, rows, cols, use_basis, kappa):
-    """√det(G Gᵀ) of G = J[rows, :cols], or on a track (``use_basis``, cols = nv − 1) of
-    J[rows] B; 0 with more rows than columns (as ``wmra.robot.manipulability``).
-    """
-    m = rows.size
-    if m > cols:
-        return 0.0
-    n = J.shape[1] - 2
-    G = np.empty((m, cols))
-    for i in range(m):
-        for c in range(cols):
-            G[i, c] = J[rows[i], c]
-        if use_basis:
-            G[i, n] = J[rows[i], n] + kappa * J[rows[i], n + 1]
-    A = _aat(G)
-    L = np.zeros((m, m))
-    if _cholesky(A, m, L):
-        w = 1.0
-        for i in range(m):
-            w *= L[i, i]
-        return w
-    det = np.linalg.det(A)
-    return math.sqrt(det) if det > 0.0 else 0.0
 
 
 def row_size(n: int, nv: int, K: int) -> int:
@@ -740,118 +405,3 @@ def run_kernel(k0, k1, arm, base, targets, gff, dt, tol, log_rows, ip, fp, anc, 
         r[o_val + 3 * K] = singular
         r[o_val + 3 * K + 1] = out[p_info + 3 * K + K + 1]
     return k1
-
-
-# -- compiled tracks ---------------------------------------------------------------------
-# track kinds
-TRACK_SINE, TRACK_SEGMENTS = 0, 1
-#: floats of a segment track's piece: s0, x0, y0, heading0, length, radius (0: line),
-#: sign, centre x, centre y
-SEGMENT_FLOATS = 9
-
-
-@njit(cache=True)
-def _sine_speed(tf, x):
-    d1 = tf[4] * tf[5] * math.cos(tf[5] * x)
-    return math.sqrt(1.0 + d1 * d1)
-
-
-@njit(cache=True)
-def _sine_s_of_x(tf, nk, x):
-    """``GraphTrack.s_of_x`` of a sine track: the knot table plus an 8-point
-    Gauss-Legendre integral over the last piece.
-    """
-    x = min(max(x, tf[1]), tf[2])
-    o_k = 22
-    o_s = o_k + nk
-    # searchsorted(knots, x, "right") - 1, at most nk - 2
-    lo, hi = 0, nk
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if tf[o_k + mid] <= x:
-            lo = mid + 1
-        else:
-            hi = mid
-    i = min(lo - 1, nk - 2)
-    a = tf[o_k + i]
-    half, mid_x = 0.5 * (x - a), 0.5 * (x + a)
-    t = 0.0
-    for j in range(8):
-        t += tf[14 + j] * _sine_speed(tf, mid_x + half * tf[6 + j])
-    return tf[o_s + i] + half * t
-
-
-@njit(cache=True)
-def _interp(x, xp, fp):
-    """Piecewise-linear interpolation of (xp, fp) at a scalar x, clamped at both ends.
-
-    xp non-decreasing and finite (the track's arc-length table); at a repeated xp the
-    last of its values counts, as in ``np.interp``. It evaluates the segment's
-    line as ``slope (x − xp[j]) + fp[j]``, the formula ``np.interp`` uses, so the result
-    is the same to the last bit, without the array machinery numba compiles for it.
-    """
-    n = xp.size
-    if math.isnan(x):
-        return x
-    if x < xp[0]:
-        return fp[0]
-    if x >= xp[n - 1]:
-        return fp[n - 1]
-    lo, hi = 0, n - 1  # invariant: xp[lo] <= x < xp[hi]; lo ends at the last such index
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if xp[mid] <= x:
-            lo = mid
-        else:
-            hi = mid
-    if xp[lo] == x:
-        return fp[lo]
-    slope = (fp[hi] - fp[lo]) / (xp[hi] - xp[lo])
-    return slope * (x - xp[lo]) + fp[lo]
-
-
-@njit(cache=True)
-def _sine_x_of_s(tf, nk, s):
-    """``GraphTrack.x_of_s``: Newton on s_of_x from the table's linear interpolation."""
-    s = min(max(s, 0.0), tf[0])
-    o_k = 22
-    o_s = o_k + nk
-    x = _interp(s, tf[o_s : o_s + nk], tf[o_k : o_k + nk])
-    for _ in range(8):
-        step = (_sine_s_of_x(tf, nk, x) - s) / _sine_speed(tf, x)
-        x = min(max(x - step, tf[1]), tf[2])
-        if abs(step) < 1e-14:
-            break
-    return x
-
-
-@njit(cache=True)
-def track_eval(tk, tf, s):
-    """(x, y, heading, κ, dκ/ds) of a compiled track at arc length s (clipped)
-    [m, m, rad, 1/m, 1/m²], as the track's ``pose``, ``curvature`` and
-    ``curvature_rate``.
-    """
-    if tk[0] == TRACK_SINE:
-        x = _sine_x_of_s(tf, tk[1], s)
-        d, a, w = tf[3], tf[4], tf[5]
-        sn, cs = math.sin(w * x), math.cos(w * x)
-        f0 = d + a * sn
-        d1, d2, d3 = a * w * cs, -a * w * w * sn, -a * w * w * w * cs
-        g = 1.0 + d1 * d1
-        kappa = d2 / g**1.5
-        dkappa = (d3 / g**1.5 - 3.0 * d1 * d2 * d2 / g**2.5) / math.sqrt(g)
-        return x, f0, math.atan(d1), kappa, dkappa
-    n_pieces = tk[1]
-    s = min(max(s, 0.0), tf[0])
-    k = 0
-    for j in range(n_pieces):  # the last piece starting at or before s
-        if tf[1 + SEGMENT_FLOATS * j] <= s:
-            k = j
-    o = 1 + SEGMENT_FLOATS * k
-    s0, x0, y0, h0, r, sign, cx, cy = (tf[o], tf[o + 1], tf[o + 2], tf[o + 3], tf[o + 5],
-                                       tf[o + 6], tf[o + 7], tf[o + 8])  # fmt: skip
-    sigma = s - s0
-    if r == 0.0:
-        return x0 + sigma * math.cos(h0), y0 + sigma * math.sin(h0), h0, 0.0, 0.0
-    h = h0 + sign * sigma / r
-    return cx + sign * r * math.sin(h), cy - sign * r * math.cos(h), h, sign / r, 0.0

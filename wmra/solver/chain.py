@@ -2,7 +2,7 @@
 
 :class:`~wmra.solver.fast.FastSolver` computes forward kinematics and the two frame
 Jacobians it needs (E and P, world-aligned) inside its compiled kernel
-(:func:`wmra.solver._kernels._fk`) rather than through four Pinocchio calls. The chain is
+(:func:`wmra.solver._fk.fk`) rather than through four Pinocchio calls. The chain is
 read from the robot's Pinocchio model: each joint's parent, placement, type and axis, and
 the placements of frames E and P on their parent joints. Every joint a
 :class:`~wmra.robot.MobileManipulator` admits is covered (the planar root; revolute,
@@ -19,7 +19,7 @@ import pinocchio as pin
 
 from ..errors import ModelError
 from ..robot import MobileManipulator
-from . import _kernels as K  # noqa: N812 - the kernels' namespace
+from . import _fk as K  # noqa: N812 - the kernels' namespace
 
 __all__ = ["CompiledChain", "compile_chain"]
 
@@ -38,7 +38,7 @@ _UNALIGNED = {
 
 @dataclass(frozen=True)
 class CompiledChain:
-    """The arrays :func:`wmra.solver._kernels._fk` reads.
+    """The arrays :func:`wmra.solver._fk.fk` reads.
 
     Attributes:
         ci: Integers: header (joints, E's and P's parent joints, nv); per joint (parent,

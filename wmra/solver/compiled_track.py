@@ -1,6 +1,6 @@
 """A platform track as flat arrays, for the fast path's compiled run loop on a track.
 
-:func:`wmra.solver._kernels.track_eval` evaluates the pose, curvature and curvature rate
+:func:`wmra.solver._track_eval.track_eval` evaluates the pose, curvature and curvature rate
 of a compiled track at an arc length, as the track's own ``pose``, ``curvature`` and
 ``curvature_rate`` do. Covered: :class:`~wmra.trajectories.SineTrack` (its arc-length
 table and Newton inversion) and :class:`~wmra.trajectories.SegmentTrack` (lines and arcs).
@@ -15,7 +15,7 @@ import numpy as np
 
 from ..trajectories.segment_track import SegmentTrack
 from ..trajectories.track import _GL_W, _GL_X, SineTrack, Track
-from . import _kernels as K  # noqa: N812 - the kernels' namespace
+from . import _track_eval as K  # noqa: N812 - the kernels' namespace
 
 __all__ = ["COMPILED_TRACKS", "CompiledTrack", "compile_track"]
 
@@ -25,7 +25,7 @@ COMPILED_TRACKS = ("SineTrack", "SegmentTrack")
 
 @dataclass(frozen=True)
 class CompiledTrack:
-    """The arrays :func:`wmra.solver._kernels.track_eval` reads.
+    """The arrays :func:`wmra.solver._track_eval.track_eval` reads.
 
     Attributes:
         tk: Integers: kind (``TRACK_SINE`` or ``TRACK_SEGMENTS``), then the number of

@@ -33,28 +33,25 @@ names what is not covered; use :func:`solve` for those.
 
 from __future__ import annotations
 
-import itertools
 import logging
 import math
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
-from dataclasses import dataclass
+from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
 
 from ..bases.track import TrackConstraint
 from ..errors import InvalidValueError, UnsupportedStackError, choices
-from ..limits import JointPositionLimit, JointSpeedLimit, WheelSpeedLimit, position_range
 from ..robot import MobileManipulator, State
-from ..tasks.task import Task
 from . import _kernels as K  # noqa: N812 - the kernels' namespace
 from .chain import compile_chain
+from .compile_watch import COMPILE_SECONDS, LOADED, compile_notice
 from .compiled_track import COMPILED_TRACKS, compile_track
-from .plan import Plan, pack
+from .fast_plan import ancestors, compile_stack, task_target
+from .fast_result import FastResult
+from .plan import pack
 from .report import LevelReport, SolveReport
-from .solve import damping_kinds
 from .stack import Stack
 
 __all__ = [
@@ -70,167 +67,8 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-_COMPONENTS = ("D", "alpha", "beta")
 #: Values of :class:`FastSolver`'s ``kinematics``.
 KINEMATICS = ("compiled", "pinocchio")
-
-
-#: About how long numba takes to compile a run's kernels on their first use ever [s]: 17-19 s
-#: of the 22 s (wall and CPU) of the first ``wmra demo`` on a shared 2-core Xeon, with
-#: some room for a loaded machine; ``step``'s kernel takes 2 s more. Later processes load
-#: them from numba's cache in about 0.2 s.
-COMPILE_SECONDS = 25
-
-#: Kernels loaded (or compiled) in this process, by :meth:`FastSolver.warm_up`.
-_LOADED: set[str] = set()
-
-
-if K.HAVE_NUMBA:
-    from numba.core import event as _event
-
-    class _CompileWatch(_event.Listener):
-        """Listens to numba's ``numba:compile`` events, which numba sends only when it
-        compiles (a cache miss), never when it loads a function from its cache.
-        """
-
-        def __init__(self, say: Callable[[str], None]) -> None:
-            self.say = say
-            self.seconds = 0.0
-            self._depth = 0
-            self._t0 = 0.0
-
-        def on_start(self, event: _event.Event) -> None:
-            if self._depth == 0:
-                if self.seconds == 0.0:
-                    self.say(
-                        f"compiling the fast path's kernels (first run only, up to about "
-                        f"{COMPILE_SECONDS} s)..."
-                    )
-                self._t0 = time.perf_counter()
-            self._depth += 1
-
-        def on_end(self, event: _event.Event) -> None:
-            self._depth -= 1
-            if self._depth == 0:
-                self.seconds += max(time.perf_counter() - self._t0, 1e-9)
-
-
-class _NoWatch:
-    """Without numba there is nothing to compile."""
-
-    seconds = 0.0
-
-
-@contextmanager
-def compile_notice(
-    announce: Callable[[str], object] | None = None,
-) -> Iterator[_CompileWatch | _NoWatch]:
-    """Say so when numba compiles inside the block, and how long it took.
-
-    Numba compiles a kernel on its first use ever and caches it on disk (next to the
-    source in ``__pycache__``, or under ``NUMBA_CACHE_DIR``); a stale or missing cache
-    means compiling again. This asks numba itself (its ``numba:compile`` event, sent
-    only for a cache miss) instead of guessing from the cache's files. As a compilation
-    starts: "compiling the fast path's kernels (first run only, up to about 20 s)..."; after
-    the block: "compiled in 15.3 s (cached for the next runs)". Nothing when the kernels
-    come from the cache.
-
-    Args:
-        announce: Where the two lines go (e.g. a progress display on stderr); they are
-            then logged at DEBUG only. Default: this module's logger at INFO.
-
-    Yields:
-        An object whose ``seconds`` is the time numba spent compiling (0.0: none).
-    """
-    if not K.HAVE_NUMBA:
-        yield _NoWatch()
-        return
-
-    def say(message: str) -> None:
-        if announce is None:
-            logger.info(message)
-        else:
-            logger.debug(message)
-            announce(message)
-
-    watch = _CompileWatch(say)
-    with _event.install_listener("numba:compile", watch):
-        yield watch
-    if watch.seconds > 0.0:
-        say(f"compiled in {watch.seconds:.1f} s (cached for the next runs)")
-
-
-def _compiled_limits(
-    robot: MobileManipulator, stack: Stack
-) -> tuple[np.ndarray, float, np.ndarray, np.ndarray, bool]:
-    """The stack's limits as the kernel bounds them: per-joint caps [rad/s], the wheel cap
-    [rad/s], joint position limits [rad] and whether they apply.
-
-    Several limits of one kind combine into their intersection (the tightest caps, the
-    innermost position limits), which bounds the velocity exactly as their rows together
-    do in :func:`~wmra.solver.solve`.
-    """
-    for lim in stack.limits:
-        if not isinstance(lim, (JointSpeedLimit, JointPositionLimit, WheelSpeedLimit)):
-            raise UnsupportedStackError(
-                f"limit {lim!r}: the fast path covers JointSpeedLimit, JointPositionLimit "
-                "and WheelSpeedLimit"
-            )
-    caps, wheel_cap = stack.joint_caps(robot), stack.wheel_cap(robot)
-    inner = position_range(stack.limits, robot)
-    positions = inner is not None
-    q_lo, q_hi = (robot.lower, robot.upper) if inner is None else inner  # unused if none
-    return (np.asarray(caps, dtype=float), float(wheel_cap), np.asarray(q_lo, dtype=float),
-            np.asarray(q_hi, dtype=float), positions)  # fmt: skip
-
-
-def task_target(task: Task) -> np.ndarray:
-    """A task's current target as the kernel reads it: its ``compiled_target()``, flat.
-
-    End-effector: T_world_target row-major (16) [m]; spherical: its rows' targets (capped)
-    [m, rad], then planar (0/1) and eps [m]; platform: x, y [m], heading [rad] (nan: none),
-    heading radius [m] and lookahead [m] (nan: none); progress: the arc length [m].
-    """
-    return task.compiled_target().reshape(-1)
-
-
-@dataclass
-class FastResult:
-    """What one :meth:`FastSolver.step` computed besides the velocity.
-
-    Attributes:
-        qdot: ``[θ̇_1..θ̇_n, Ṡ, φ̇]`` [rad/s, m/s, rad/s].
-        errors: Task errors, all levels' rows in order [row units].
-        desired: Desired task velocities ṙ [row units / s].
-        achieved: J q̇ of the returned velocity [row units / s].
-        damping: SR factor per level.
-        manipulability: Manipulability of each level's projected Jacobian.
-        rank: Rank of each level's projected Jacobian.
-        level_rows: Row slice bounds per level (K + 1 values).
-        term_scale: Fraction kept per term under the caps (level 1 entry unused).
-        scale: Uniform factor of the whole solution (level 1 alone over a cap).
-        objective: Arm manipulability (nan without the objective).
-        weights: Joint weights W_q.
-    """
-
-    qdot: np.ndarray
-    errors: np.ndarray
-    desired: np.ndarray
-    achieved: np.ndarray
-    damping: np.ndarray
-    manipulability: np.ndarray
-    rank: np.ndarray
-    level_rows: np.ndarray
-    term_scale: np.ndarray
-    scale: float
-    objective: float
-    weights: np.ndarray
-
-    def residuals(self) -> np.ndarray:
-        """‖ṙ − J q̇‖ per level."""
-        r = self.level_rows
-        d = self.desired - self.achieved
-        return np.array([float(np.linalg.norm(d[r[i] : r[i + 1]])) for i in range(r.size - 1)])
 
 
 class FastSolver:
@@ -262,7 +100,6 @@ class FastSolver:
         self.stack = stack
         self.kinematics = kinematics
         self.chain = compile_chain(robot) if kinematics == "compiled" else None
-        levels = stack.active_levels
         self.track = None
         if stack.basis is not None:
             if not isinstance(stack.basis, TrackConstraint):
@@ -276,91 +113,25 @@ class FastSolver:
                     f"covered tracks: {', '.join(COMPILED_TRACKS)}"
                 )
         use_basis = self.track is not None
-        kinds, rowp, grad, tstart, lstart, tgt_start = [], [], [], [0], [0], [0]
-        self._tasks: list = []
-        for lv in levels:
-            for task in lv.tasks:
-                plan = task.kernel_rows(robot, stack)  # UnsupportedStackError if none
-                if plan.kind not in K.KINDS or len(plan.row_param) != task.dim:
-                    raise UnsupportedStackError(
-                        f"task {task.name!r}: kernel kind {plan.kind} with "
-                        f"{len(plan.row_param)} rows; the kernel has kinds {sorted(K.KINDS)}"
-                    )
-                kinds.append(plan.kind)
-                rowp += plan.row_param
-                grad += plan.gradient_rows
-                self._tasks.append(task)
-                tstart.append(len(rowp))
-                tgt_start.append(tgt_start[-1] + plan.target_size)
-            lstart.append(len(rowp))
-        dkind, da, db = damping_kinds(levels)  # the same rule as solve()
-        obj = stack.objective if stack.uses_objective else None
-        measure = K.ARM
-        if obj is not None:
-            if obj.method != "analytic":
-                raise UnsupportedStackError(
-                    f"objective {obj!r}: only the analytic gradient is covered"
-                )
-            measure = {"arm": K.ARM, "ee": K.EE_MEASURE, "stack": K.STACK}[obj.measure]
-            if measure == K.ARM and any(k == "prismatic" for k in robot.joint_kinds):
-                raise UnsupportedStackError("the analytic arm gradient needs revolute arm joints")
-            if measure == K.STACK and -2 in grad:
-                raise UnsupportedStackError(
-                    "the 'stack' manipulability over rows without an end-effector Hessian "
-                    "(e.g. spherical rows) is not covered"
-                )
-        model = robot.model
-        self._data = model.createData()
-        self._q = pin.neutral(model)
-        self._ee, self._platform = robot.ee_frame_id, robot.platform_frame_id
-        n, nv, M, K_, T = robot.n, robot.nv, len(rowp), len(levels), len(self._tasks)
-        jla = stack.weighting
-        lo, hi = jla.limits(robot) if jla is not None else (robot.lower, robot.upper)
-        caps, wheel_cap, q_lo, q_hi, pos_limits = _compiled_limits(robot, stack)
-        if obj is None:
-            obj_rows = []
-        elif measure == K.STACK:  # per stack row its end-effector row, or -1 (constant)
-            obj_rows = list(grad)
-        else:
-            obj_rows = list(obj.row_index)
-        d = robot.drive
-        W = np.array([d.wheel_rates(1.0, 0.0), d.wheel_rates(0.0, 1.0)]).T
-        ints = lambda values: np.asarray(values, dtype=np.int64)  # noqa: E731
+        compiled = compile_stack(robot, stack, use_basis)
         #: the stack as the kernel reads it (see wmra.solver.plan)
-        self.plan = Plan(
-            nv=nv, n=n, levels=K_, rows=M, tasks=T, objective_size=len(obj_rows),
-            use_weighting=jla is not None, use_objective=obj is not None,
-            use_positions=pos_limits, use_basis=use_basis, measure=measure,
-            kinds=ints(kinds), task_rows=ints(tstart), level_rows=ints(lstart),
-            row_param=ints(rowp), damping_kind=ints(dkind), objective_rows=ints(obj_rows),
-            target_start=ints(tgt_start), v_cols=ints(robot.velocity_columns),
-            rot_cols=ints([int(k != "prismatic") for k in robot.joint_kinds] + [0, 1]),
-            weight_max=float(jla.max_weight) if jla is not None else 1e8,
-            objective_gain=float(obj.gain) if obj is not None else 0.0,
-            wheel_cap=wheel_cap, wheel_matrix=W, damping_a=np.asarray(da, float),
-            damping_b=np.asarray(db, float), caps=caps, q_lo=q_lo, q_hi=q_hi,
-            weight_lo=np.asarray(lo, float), weight_hi=np.asarray(hi, float),
-        )  # fmt: skip
+        self.plan = compiled.plan
+        self._tasks = list(compiled.tasks)
         self._ip, self._fp = pack(self.plan)
-        # anc[k, c]: velocity column k moves with column c (arm joint k is joint c or one
-        # of its ancestors; the platform's Ṡ and φ̇ move with every column)
-        ids = robot.joint_ids
-        anc = np.zeros((nv, nv), dtype=np.bool_)
-        for i, ji in enumerate(ids):
-            support = set(model.supports[ji])
-            for k, jk in enumerate(ids):
-                anc[k, i] = jk in support
-        anc[n:, :] = True
-        self._anc = anc
+        self._anc = ancestors(robot)
+        self._data = robot.model.createData()
+        self._q = pin.neutral(robot.model)
+        self._ee, self._platform = robot.ee_frame_id, robot.platform_frame_id
+        nv, M, K_, T = robot.nv, self.plan.rows, self.plan.levels, self.plan.tasks
         self._dim = nv - 1 if use_basis else nv
         self._no_track = (np.zeros(2, dtype=np.int64), np.zeros(1))
-        self._starts = np.array(lstart)  # level row bounds
-        self._task_rows = [(a, b) for a, b in itertools.pairwise(tstart)]
-        self._task_tgt = [(a, b) for a, b in itertools.pairwise(tgt_start)]
+        self._starts = compiled.level_rows
+        self._task_rows = compiled.task_rows
+        self._task_tgt = compiled.task_targets
         self._gff = np.zeros((2, M))  # gain, feed-forward per row
         self._gain_key = [math.nan] * T
         self._ff_set = [False] * T
-        self._tgt = np.zeros(tgt_start[-1])
+        self._tgt = np.zeros(compiled.task_targets[-1][1] if T else 0)
         self._seen: list = [None] * T  # the target arrays last copied into _tgt
         self._J = np.zeros((M, nv))
         # T_ee, T_p, J_ee, J_p at the last step's state (the compiled kernel writes them)
@@ -405,7 +176,7 @@ class FastSolver:
         if rollout and self.chain is None:
             raise UnsupportedStackError("rollout needs kinematics='compiled'")
         seconds = 0.0
-        if key not in _LOADED:
+        if key not in LOADED:
             t0 = time.perf_counter()
             with compile_notice(announce) as watch:
                 if rollout:
@@ -419,7 +190,7 @@ class FastSolver:
                 logger.debug(
                     "fast path's %s kernel loaded in %.2f s", key, time.perf_counter() - t0
                 )
-            _LOADED.add(key)
+            LOADED.add(key)
         if rollout:
             self._warm_rollout = True
         else:
@@ -462,12 +233,11 @@ class FastSolver:
         """Gains and feed-forwards (and, with ``targets``, the targets) from the tasks."""
         gff, key, ff_set, seen = self._gff, self._gain_key, self._ff_set, self._seen
         for i, task in enumerate(self._tasks):
-            g = task._gain
+            g, ff = task.rate_terms()
             if g != key[i]:  # rewrite the row gains only when one changed
                 a, b = self._task_rows[i]
                 gff[0, a:b] = g
                 key[i] = g
-            ff = task._feedforward
             if ff is not None:
                 a, b = self._task_rows[i]
                 gff[1, a:b] = ff

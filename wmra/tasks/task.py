@@ -100,6 +100,12 @@ class Task(ABC):
             raise InvalidValueError(f"{self.name}: feed-forward must be finite, got {v.tolist()}")
         self._feedforward = v
 
+    def rate_terms(self) -> tuple[float, np.ndarray | None]:
+        """(gain [1/s], feed-forward [row units/s] or None) as stored, not copied: for a
+        solver that reads them at every step. Do not modify the array.
+        """
+        return self._gain, self._feedforward
+
     @property
     @abstractmethod
     def dim(self) -> int:

@@ -1,0 +1,128 @@
+"""Compiled evaluation of a platform track (the fast path's track basis, see
+:mod:`wmra.bases` and :mod:`wmra.solver.compiled_track`): pose, curvature κ and its rate
+dκ/ds at arc length s [m], for a sine track (arc length tabulated, inverted by
+interpolation) or a chain of line and arc segments.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .._jit import njit
+
+__all__ = ["SEGMENT_FLOATS", "TRACK_SEGMENTS", "TRACK_SINE", "track_eval"]
+
+
+# -- ---------------------------------------------------------------------
+# track kinds
+TRACK_SINE, TRACK_SEGMENTS = 0, 1
+#: floats of a segment track's piece: s0, x0, y0, heading0, length, radius (0: line),
+#: sign, centre x, centre y
+SEGMENT_FLOATS = 9
+
+
+@njit(cache=True)
+def _sine_speed(tf, x):
+    d1 = tf[4] * tf[5] * math.cos(tf[5] * x)
+    return math.sqrt(1.0 + d1 * d1)
+
+
+@njit(cache=True)
+def _sine_s_of_x(tf, nk, x):
+    """``GraphTrack.s_of_x`` of a sine track: the knot table plus an 8-point
+    Gauss-Legendre integral over the last piece.
+    """
+    x = min(max(x, tf[1]), tf[2])
+    o_k = 22
+    o_s = o_k + nk
+    # searchsorted(knots, x, "right") - 1, at most nk - 2
+    lo, hi = 0, nk
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if tf[o_k + mid] <= x:
+            lo = mid + 1
+        else:
+            hi = mid
+    i = min(lo - 1, nk - 2)
+    a = tf[o_k + i]
+    half, mid_x = 0.5 * (x - a), 0.5 * (x + a)
+    t = 0.0
+    for j in range(8):
+        t += tf[14 + j] * _sine_speed(tf, mid_x + half * tf[6 + j])
+    return tf[o_s + i] + half * t
+
+
+@njit(cache=True)
+def _interp(x, xp, fp):
+    """Piecewise-linear interpolation of (xp, fp) at a scalar x, clamped at both ends.
+
+    xp non-decreasing and finite (the track's arc-length table); at a repeated xp the
+    last of its values counts, as in ``np.interp``. It evaluates the segment's
+    line as ``slope (x − xp[j]) + fp[j]``, the formula ``np.interp`` uses, so the result
+    is the same to the last bit, without the array machinery numba compiles for it.
+    """
+    n = xp.size
+    if math.isnan(x):
+        return x
+    if x < xp[0]:
+        return fp[0]
+    if x >= xp[n - 1]:
+        return fp[n - 1]
+    lo, hi = 0, n - 1  # invariant: xp[lo] <= x < xp[hi]; lo ends at the last such index
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if xp[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    if xp[lo] == x:
+        return fp[lo]
+    slope = (fp[hi] - fp[lo]) / (xp[hi] - xp[lo])
+    return slope * (x - xp[lo]) + fp[lo]
+
+
+@njit(cache=True)
+def _sine_x_of_s(tf, nk, s):
+    """``GraphTrack.x_of_s``: Newton on s_of_x from the table's linear interpolation."""
+    s = min(max(s, 0.0), tf[0])
+    o_k = 22
+    o_s = o_k + nk
+    x = _interp(s, tf[o_s : o_s + nk], tf[o_k : o_k + nk])
+    for _ in range(8):
+        step = (_sine_s_of_x(tf, nk, x) - s) / _sine_speed(tf, x)
+        x = min(max(x - step, tf[1]), tf[2])
+        if abs(step) < 1e-14:
+            break
+    return x
+
+
+@njit(cache=True)
+def track_eval(tk, tf, s):
+    """(x, y, heading, κ, dκ/ds) of a compiled track at arc length s (clipped)
+    [m, m, rad, 1/m, 1/m²], as the track's ``pose``, ``curvature`` and
+    ``curvature_rate``.
+    """
+    if tk[0] == TRACK_SINE:
+        x = _sine_x_of_s(tf, tk[1], s)
+        d, a, w = tf[3], tf[4], tf[5]
+        sn, cs = math.sin(w * x), math.cos(w * x)
+        f0 = d + a * sn
+        d1, d2, d3 = a * w * cs, -a * w * w * sn, -a * w * w * w * cs
+        g = 1.0 + d1 * d1
+        kappa = d2 / g**1.5
+        dkappa = (d3 / g**1.5 - 3.0 * d1 * d2 * d2 / g**2.5) / math.sqrt(g)
+        return x, f0, math.atan(d1), kappa, dkappa
+    n_pieces = tk[1]
+    s = min(max(s, 0.0), tf[0])
+    k = 0
+    for j in range(n_pieces):  # the last piece starting at or before s
+        if tf[1 + SEGMENT_FLOATS * j] <= s:
+            k = j
+    o = 1 + SEGMENT_FLOATS * k
+    s0, x0, y0, h0, r, sign, cx, cy = (tf[o], tf[o + 1], tf[o + 2], tf[o + 3], tf[o + 5],
+                                       tf[o + 6], tf[o + 7], tf[o + 8])  # fmt: skip
+    sigma = s - s0
+    if r == 0.0:
+        return x0 + sigma * math.cos(h0), y0 + sigma * math.sin(h0), h0, 0.0, 0.0
+    h = h0 + sign * sigma / r
+    return cx + sign * r * math.sin(h), cy - sign * r * math.cos(h), h, sign / r, 0.0
