@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 
 import wmra
-from wmra.cli import _TIME_SCALE, _attach_negative_values, _build_parser, _Number, main
+from wmra.cli import _build_parser, main
+from wmra.cli._options import _attach_negative_values, _Number
+from wmra.cli.hw import _TIME_SCALE
 
 
 def run(capsys, *argv):
@@ -234,8 +236,8 @@ def no_heavy_command(monkeypatch):
     def reached(args):
         pytest.fail(f"the command ran: {args}")
 
-    for name in ("_cmd_odometry_square", "_cmd_odometry_obstacle", "_cmd_hw_run",
-                 "_cmd_hw_emulator", "_cmd_view"):  # fmt: skip
+    for name in ("odometry._cmd_odometry_square", "odometry._cmd_odometry_obstacle",
+                 "hw._cmd_hw_run", "hw._cmd_hw_emulator", "view._cmd_view"):  # fmt: skip
         monkeypatch.setattr(f"wmra.cli.{name}", reached)
 
 
@@ -442,7 +444,7 @@ def test_odometry_without_its_extra_or_its_system_library(monkeypatch, capsys, e
     real_import = builtins.__import__
 
     def failing(name, globals=None, locals=None, fromlist=(), level=0):
-        if level == 1 and fromlist and "odometry" in fromlist:
+        if level == 2 and fromlist and "odometry" in fromlist:  # wmra/cli/odometry.py
             raise exc
         return real_import(name, globals, locals, fromlist, level)
 

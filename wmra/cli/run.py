@@ -1,0 +1,109 @@
+"""``wmra scenarios``, ``wmra run`` and ``wmra demo``: the simulated experiments.
+
+``run`` writes a scenario's metrics (a table, JSON), its run log and its figures, for one
+variant or all of them; ``demo`` runs the WMRA dual trajectory and writes its figure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from ..errors import WmraError, choices
+from ..scenarios import get_scenario, metrics_table, run, scenario_names
+from ..scenarios.log import LOG_FORMATS
+from ..viz.plots import plot_run, plot_variants
+from ._common import _check_png, _setup_logging, _variant_path, _write_json
+from ._options import _Parser
+
+__all__ = ["add_demo", "add_run", "add_scenarios"]
+
+
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    out = sys.stdout.write
+    for name in scenario_names():
+        sc = get_scenario(name)
+        variants = ", ".join(
+            v + (" (default)" if v == sc.default_variant else "") for v in sc.variant_names
+        )
+        out(f"{name:<16} {sc.robot:<5} {sc.chapter:<15} {sc.title}\n")
+        out(f"{'':<16} variants: {variants}\n")
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    sc = get_scenario(args.scenario)
+    if args.variant == "all":
+        variants = list(sc.variant_names)
+    else:
+        sc.with_variant(args.variant)  # validates the name before any work
+        variants = [args.variant]
+    if args.log is not None and Path(args.log).suffix.lower() not in LOG_FORMATS:
+        raise WmraError(
+            f"--log {args.log!r}: unknown format; valid choices: {choices(LOG_FORMATS)}"
+        )
+    _check_png(args.plot)
+    _setup_logging(args.quiet)
+    many = len(variants) > 1
+    results = []
+    for v in variants:
+        result = run(
+            sc,
+            v,
+            log_path=_variant_path(args.log, v or "default", many),
+            progress=not args.quiet,
+        )
+        results.append(result)
+        if args.plot is not None:
+            plot_run(result.log, _variant_path(args.plot, result.metrics["variant"] or "run", many))
+    if args.json != "-" and not args.quiet:
+        sys.stdout.write(metrics_table([r.metrics for r in results]))
+    if many and args.plot is not None:
+        plot_variants([r.log for r in results], args.plot, measure=_measure(sc))
+    docs = [r.metrics for r in results]
+    _write_json(args.json, docs if many else docs[0])
+    return 0
+
+
+def _measure(sc: Any) -> str:
+    return sc.gains.measure
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    # the WMRA dual trajectory of §8.3.1 / §9.6.1, end-effector first, all terms
+    _setup_logging(True)
+    result = run("wmra-spherical", "ee-first-all", progress=not args.quiet)
+    sys.stdout.write(metrics_table(result.metrics))
+    plot = plot_run(result.log, args.plot)
+    sys.stdout.write(f"plot written to {plot}\n")
+    return 0
+
+
+def add_scenarios(sub: argparse._SubParsersAction[_Parser]) -> None:
+    """Add the ``scenarios`` command to the top-level parser's commands."""
+    scen = sub.add_parser("scenarios", help="list the scenarios and their variants")
+    scen.set_defaults(func=_cmd_scenarios)
+
+
+def add_run(sub: argparse._SubParsersAction[_Parser]) -> None:
+    """Add the ``run`` command to the top-level parser's commands."""
+    runp = sub.add_parser("run", help="run a scenario: metrics, log and plots")
+    runp.add_argument("scenario", metavar="SCENARIO", help=f"one of {', '.join(scenario_names())}")
+    runp.add_argument(
+        "--variant", metavar="V", help="variant name, or 'all' (default: the scenario's)"
+    )
+    runp.add_argument("--json", metavar="FILE|-", help="write the metrics as JSON ('-': stdout)")
+    runp.add_argument("--plot", metavar="FILE", help="write the figure (PNG)")
+    runp.add_argument("--log", metavar="FILE", help="write the run log (.npz or .csv)")
+    runp.add_argument("--quiet", action="store_true", help="no progress bar, no table")
+    runp.set_defaults(func=_cmd_run)
+
+
+def add_demo(sub: argparse._SubParsersAction[_Parser]) -> None:
+    """Add the ``demo`` command to the top-level parser's commands."""
+    demo = sub.add_parser("demo", help="wmra-spherical, end-effector first, all terms")
+    demo.add_argument("--plot", metavar="FILE", default="wmra-demo.png", help="figure (PNG)")
+    demo.add_argument("--quiet", action="store_true", help="no progress bar")
+    demo.set_defaults(func=_cmd_demo)
