@@ -60,7 +60,8 @@ class JointPositionLimit(Limit):
             return LimitRows.empty(robot.nv)
         lo, hi = self.bounds(robot, state.arm, dt)
         keep = np.isfinite(lo) | np.isfinite(hi)
-        return LimitRows(np.eye(robot.n, robot.nv)[keep], lo[keep], hi[keep])
+        names = tuple(np.asarray(robot.arm_joints, dtype=object)[keep])
+        return LimitRows(np.eye(robot.n, robot.nv)[keep], lo[keep], hi[keep], names)
 
     def __repr__(self) -> str:
         own = self.lower is not None or self.upper is not None

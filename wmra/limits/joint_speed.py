@@ -51,7 +51,8 @@ class JointSpeedLimit(Limit):
         caps = self.caps(robot)
         keep = np.isfinite(caps)
         A = np.eye(robot.n, robot.nv)[keep]
-        return LimitRows(A, -caps[keep], caps[keep])
+        names = tuple(np.asarray(robot.arm_joints, dtype=object)[keep])
+        return LimitRows(A, -caps[keep], caps[keep], names)
 
     def __repr__(self) -> str:
         return f"JointSpeedLimit({self.spec!r})"

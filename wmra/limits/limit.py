@@ -3,7 +3,8 @@
 q̇ = [θ̇_1 … θ̇_n, Ṡ, φ̇] [rad/s, m/s, rad/s] is the full velocity; A has one row per bounded
 quantity, lo and hi may be ±inf. The stack's solver maps the rows into its own variables
 (A B W^(−½) on a track and with joint weights) and meets them by its bounds policy
-(:mod:`wmra.solver.solve`: the lowest-priority terms give way first).
+(``Stack(bounds=...)``: saturation in the null space, or the lowest-priority terms
+giving way first).
 """
 
 from __future__ import annotations
@@ -19,16 +20,23 @@ __all__ = ["Limit", "LimitRows"]
 
 
 class LimitRows(NamedTuple):
-    """lo ≤ A q̇ ≤ hi: A (m × nv), lo and hi (m) in the rows' units."""
+    """lo ≤ A q̇ ≤ hi: A (m × nv), lo and hi (m) in the rows' units; ``labels`` names what
+    each row bounds (a joint's name, "left wheel"), for the report's saturated rows.
+    """
 
     A: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
+    labels: tuple[str, ...] = ()
 
     @classmethod
     def empty(cls, nv: int) -> LimitRows:
         """No rows."""
         return cls(np.zeros((0, nv)), np.zeros(0), np.zeros(0))
+
+    def label(self, i: int, default: str) -> str:
+        """Row i's label, or ``default`` when the limit gave none."""
+        return self.labels[i] if i < len(self.labels) else default
 
 
 class Limit(ABC):

@@ -50,7 +50,7 @@ class WheelSpeedLimit(Limit):
             return LimitRows.empty(robot.nv)
         A = np.zeros((2, robot.nv))
         A[:, robot.n :] = self.wheel_matrix(robot)
-        return LimitRows(A, np.full(2, -cap), np.full(2, cap))
+        return LimitRows(A, np.full(2, -cap), np.full(2, cap), ("left wheel", "right wheel"))
 
     def __repr__(self) -> str:
         return f"WheelSpeedLimit({self.spec!r})"

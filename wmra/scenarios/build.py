@@ -184,7 +184,9 @@ def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
                 setup_kw["orientation_task"] = orient
             levels = [Level(platform_task, upper, "platform"), Level(second, lower, "spherical")]
             setup_kw["platform_task"] = platform_task
-        stack = Stack(levels, objective=objective, weighting=jla, terms=sc.terms)
+        stack = Stack(
+            levels, objective=objective, weighting=jla, terms=sc.terms, bounds=sc.bounds
+        )
         setup_kw["spherical_task"] = sph_task
     else:
         constraint = TrackConstraint(track)
@@ -201,6 +203,7 @@ def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
             objective=objective if sc.translation == "mm" else None,
             weighting=jla,
             basis=constraint,
+            bounds=sc.bounds,
         )
     setup = Setup(
         scenario=sc,

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..errors import InvalidValueError, choices
+from ..solver.stack import BOUNDS
 from ..trajectories.segments import Arc, Line
 
 __all__ = [
@@ -112,6 +113,8 @@ class Scenario:
             stretched (singular) arm; None: the constant cap only.
         joint_limits: "urdf", "pick-place" (§9.6.2's limits) and whether to avoid them.
         avoid_limits: Weighted-least-norm joint-limit avoidance on.
+        bounds: How the joint and wheel limits are met (``Stack(bounds=...)``): "sns"
+            (saturation in the null space) or "seed" (the dissertation's policy).
         gains: :class:`Gains`.
         platform_timing: "x" (the platform advances by the end-effector's x step) or
             "uniform" (equal arc-length steps over the whole track).
@@ -142,6 +145,7 @@ class Scenario:
     reach: tuple[float, float] | None = None
     joint_limits: str = "urdf"
     avoid_limits: bool = True
+    bounds: str = "seed"
     gains: Gains = field(default_factory=Gains)
     platform_timing: str = "x"
     variants: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
@@ -156,6 +160,7 @@ class Scenario:
             ("translation", self.translation, TRANSLATIONS),
             ("joint_limits", self.joint_limits, ("urdf", "pick-place")),
             ("platform_timing", self.platform_timing, ("x", "uniform")),
+            ("bounds", self.bounds, BOUNDS),
         ):
             if value not in valid:
                 raise InvalidValueError(

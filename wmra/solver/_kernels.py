@@ -23,7 +23,7 @@ from ..tasks.pointing import pointing_rows
 from ..tasks.spherical import spherical_rows
 from ..tasks.track_progress import progress_rows
 from . import _fk as _fk_mod
-from . import _gradients, _track_eval, core, plan
+from . import _gradients, _track_eval, core, plan, sns
 from ._fk import CF_JOINT, CI_HEADER, fk_kernel, kin_size
 from ._fk import fk as _fk
 from ._gradients import arm_gradient as _arm_gradient
@@ -35,13 +35,15 @@ from .core import joint_limit_weights as _joint_limit_weights
 from .core import mv as _mv
 from .core import prioritised as _prioritised
 from .plan import unpack
+from .sns import gradient_term as _gradient_term
+from .sns import sns_levels as _sns_levels
 
 # this file's kernels compile core's functions into themselves: a change there must
 # recompile them (numba checks only this file's stamp)
 drop_stale_cache(
     __file__,
-    [core.__file__, __file__, _fk_mod.__file__, _gradients.__file__, _track_eval.__file__,
-     end_effector.__file__, platform.__file__, spherical.__file__,
+    [core.__file__, sns.__file__, __file__, _fk_mod.__file__, _gradients.__file__,
+     _track_eval.__file__, end_effector.__file__, platform.__file__, spherical.__file__,
      track_progress.__file__, pointing.__file__, plan.__file__],
 )  # fmt: skip
 
@@ -79,11 +81,14 @@ def out_layout(nv: int, K: int, M: int) -> dict[str, slice]:
     """The fields of :func:`step_kernel`'s ``out`` array, in the order ``_solve`` writes
     them: q̇ (nv), per row e, ṙ and J q̇ (M each), per level (k, w, rank) (3 K), each
     term's scale (K + 1), level 1's uniform scale, the objective's value, the weights
-    (the solver's dim, padded to nv). The one decoder of ``out``
+    (the solver's dim, padded to nv), per level the side each bound row was saturated at
+    (K × (n + 2): +1 upper, −1 lower, 0; rows: the arm joints, then the left and right
+    wheel), whether the bounds could be met (1/0). The one decoder of ``out``
     (:meth:`wmra.solver.fast.FastSolver.result`, ``log_values``).
     """
     sizes = {"qdot": nv, "error": M, "desired": M, "achieved": M, "info": 3 * K,
-             "term_scale": K + 1, "scale": 1, "objective": 1, "weights": nv}  # fmt: skip
+             "term_scale": K + 1, "scale": 1, "objective": 1, "weights": nv,
+             "saturated": K * nv, "feasible": 1}  # fmt: skip
     layout, p = {}, 0
     for name, size in sizes.items():
         layout[name] = slice(p, p + size)
@@ -93,7 +98,7 @@ def out_layout(nv: int, K: int, M: int) -> dict[str, slice]:
 
 def out_size(nv: int, K: int, M: int) -> int:
     """Length of the ``out`` array of :func:`step_kernel`."""
-    return out_layout(nv, K, M)["weights"].stop
+    return out_layout(nv, K, M)["feasible"].stop
 
 
 @njit(cache=True)
@@ -110,6 +115,53 @@ def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, a
             J_ee[r, j] = J_ee_pin[r, v_cols[j]]
             J_p[r, j] = J_p_pin[r, v_cols[j]]
     return _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out)
+
+
+@njit(cache=True)
+def _bound_rows(arm, dt, p, isw, dim, kappa):
+    """The plan's limits as lo ≤ A u ≤ hi on the solver's u: one row per arm joint (its
+    speed cap and, with dt > 0, its position limits over the period, intersected), then
+    the left and right wheel; unbounded rows keep ±inf.
+    """
+    n = p.n
+    R = n + 2
+    A = np.zeros((R, dim))
+    lo = np.empty(R)
+    hi = np.empty(R)
+    for i in range(n):
+        lo[i], hi[i] = -p.caps[i], p.caps[i]
+        if p.use_positions and dt > 0.0:
+            lo[i] = max(lo[i], min(0.0, (p.q_lo[i] - arm[i]) / dt))
+            hi[i] = min(hi[i], max(0.0, (p.q_hi[i] - arm[i]) / dt))
+        A[i, i] = isw[i]
+    W = p.wheel_matrix
+    for w_i in range(2):
+        r = n + w_i
+        if p.use_basis:  # the wheels of Ṡ and φ̇ = κ Ṡ
+            A[r, n] = (W[w_i, 0] + W[w_i, 1] * kappa) * isw[n]
+        else:
+            A[r, n] = W[w_i, 0] * isw[n]
+            A[r, n + 1] = W[w_i, 1] * isw[n + 1]
+        lo[r], hi[r] = -p.wheel_cap, p.wheel_cap
+    return A, lo, hi
+
+
+@njit(cache=True)
+def _objective_gradient(J, J_ee, p, anc, dim, kappa, dkappa):
+    """The objective's manipulability and its gradient over the solver's dim directions
+    (the plan's measure: of the arm, of the end-effector rows or of the stack).
+    """
+    n, nv, m_obj, obj_rows = p.n, p.nv, p.objective_size, p.objective_rows
+    if p.measure == ARM:
+        return _arm_gradient(J_ee, obj_rows, n, anc, dim, p.use_basis, kappa)
+    if p.measure == STACK:
+        Jm = J
+    else:
+        Jm = np.empty((m_obj, nv))
+        for i in range(m_obj):
+            for j in range(nv):
+                Jm[i, j] = J_ee[obj_rows[i], j]
+    return _measure_gradient(Jm, obj_rows, J_ee, p.rot_cols, anc, p.use_basis, kappa, dkappa)
 
 
 @njit(cache=True)
@@ -134,24 +186,19 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
         fp: The plan's floats.
         anc: (nv, nv): velocity column k moves with (is, or is an ancestor of) column c.
         J: (M, nv) output: the task rows' Jacobian (full velocity space).
-        out: Output (``out_size``): qdot, e, rdot, achieved, info (k, w, rank per
-            level), term_scale, [scale, objective], weights (the solver's dim, padded).
+        out: Output (``out_size``, fields by :func:`out_layout`).
 
     With a track basis the solve runs in ``[θ̇.., Ṡ]`` on J B, B = [[I, 0], [0, 1],
     [0, κ]] (``TrackConstraint``), and q̇ = B q̇_AS.
     """
     p = unpack(ip, fp)  # the plan, by name
-    nv, n, K, M, T, m_obj = p.nv, p.n, p.levels, p.rows, p.tasks, p.objective_size
-    use_jla, use_obj, pos_limits, use_basis = p.use_weighting, p.use_objective, \
-        p.use_positions, p.use_basis  # fmt: skip
+    nv, n, K, M, T = p.nv, p.n, p.levels, p.rows, p.tasks
+    use_jla, use_obj, use_basis, use_sns = p.use_weighting, p.use_objective, p.use_basis, \
+        p.use_sns  # fmt: skip
     kinds, tstart, lstart, rowp, tgt_start = p.kinds, p.task_rows, p.level_rows, \
         p.row_param, p.target_start  # fmt: skip
-    dkind, da, db, obj_rows, rotcol = p.damping_kind, p.damping_a, p.damping_b, \
-        p.objective_rows, p.rot_cols  # fmt: skip
-    jla_max, obj_gain, wheel_cap, W = p.weight_max, p.objective_gain, p.wheel_cap, \
-        p.wheel_matrix  # fmt: skip
-    caps, q_lo, q_hi, jla_lo, jla_hi = p.caps, p.q_lo, p.q_hi, p.weight_lo, p.weight_hi
-    measure = p.measure
+    dkind, da, db = p.damping_kind, p.damping_a, p.damping_b
+    jla_max, obj_gain, jla_lo, jla_hi = p.weight_max, p.objective_gain, p.weight_lo, p.weight_hi
     phi = base[2]
     dim = nv - 1 if use_basis else nv
     s_now = base[3] if use_basis else 0.0
@@ -186,74 +233,52 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
             Js[i, n] = J[i, n] + kappa * J[i, n + 1]
     else:
         Js = J
-    # -- priority solve, with joint-limit weights (Eq. 4.24) --------------------------
+    # -- priority solve, with joint-limit weights (Eq. 4.24), under the bounds --------
     partial = np.zeros((K + 1, dim))
     info = np.zeros((K, 3))
     weights = np.ones(dim)
     isw = np.ones(dim)
     u = np.empty(dim)
     N = np.empty((dim, dim))
-    _prioritised(Js, rdot, lstart, dkind, da, db, isw, partial, info, u, N)
+    if use_jla or not use_sns:
+        _prioritised(Js, rdot, lstart, dkind, da, db, isw, partial, info, u, N)
     if use_jla:  # Eq. 4.24 decided on the unweighted candidate
         _joint_limit_weights(arm, u, jla_lo, jla_hi, jla_max, weights)
         for i in range(dim):
             isw[i] = 1.0 / math.sqrt(weights[i])
-        _prioritised(Js, rdot, lstart, dkind, da, db, isw, partial, info, u, N)
+        if not use_sns:
+            _prioritised(Js, rdot, lstart, dkind, da, db, isw, partial, info, u, N)
+    A, lo, hi = _bound_rows(arm, dt, p, isw, dim, kappa)
+    term_scale = np.ones(K + 1)
+    side = np.zeros((K, n + 2), dtype=np.int64)
+    feasible = True
+    if use_sns:  # every level saturated in the null space (wmra.solver.sns)
+        scales = np.ones(K)
+        feasible = _sns_levels(Js, rdot, lstart, dkind, da, db, isw, A, lo, hi, partial, info,
+                               scales, side, u, N)  # fmt: skip
+        for lv in range(K):
+            term_scale[lv] = scales[lv]
     n_terms = K
     objective = math.nan
     if use_obj:
-        if measure == ARM:
-            objective, g = _arm_gradient(J_ee, obj_rows, n, anc, dim, use_basis, kappa)
-        else:
-            if measure == STACK:
-                Jm = J
-            else:
-                Jm = np.empty((m_obj, nv))
-                for i in range(m_obj):
-                    for j in range(nv):
-                        Jm[i, j] = J_ee[obj_rows[i], j]
-            objective, g = _measure_gradient(Jm, obj_rows, J_ee, rotcol, anc, use_basis,
-                                             kappa, dkappa)  # fmt: skip
+        objective, g = _objective_gradient(J, J_ee, p, anc, dim, kappa, dkappa)
         h = np.zeros(dim)
         for i in range(g.size):
             h[i] = obj_gain * isw[i] * g[i]
-        u = u + _mv(N, h)
+        h = _mv(N, h)
+        if use_sns and feasible:  # the gradient term in the freedom the bounds leave
+            h, c = _gradient_term(A, lo, hi, u, N, h)
+            term_scale[K] = c
+            for i in range(dim):
+                h[i] *= c
+        u = u + h
         for j in range(dim):
             partial[K, j] = u[j]
         n_terms = K + 1
-    # -- caps and position limits, lowest-priority terms first --------------------------
-    lo_b = np.empty(n)
-    hi_b = np.empty(n)
-    for i in range(n):
-        lo_b[i], hi_b[i] = -caps[i], caps[i]
-        if pos_limits and dt > 0.0:
-            lo_b[i] = max(lo_b[i], min(0.0, (q_lo[i] - arm[i]) / dt))
-            hi_b[i] = min(hi_b[i], max(0.0, (q_hi[i] - arm[i]) / dt))
-    keep = 0
-    for i in range(n):
-        if math.isfinite(lo_b[i]) or math.isfinite(hi_b[i]):
-            keep += 1
-    has_wheels = math.isfinite(wheel_cap)
-    R = keep + (2 if has_wheels else 0)
-    A = np.zeros((R, dim))
-    lo = np.empty(R)
-    hi = np.empty(R)
-    r = 0
-    for i in range(n):
-        if math.isfinite(lo_b[i]) or math.isfinite(hi_b[i]):
-            A[r, i] = isw[i]
-            lo[r], hi[r] = lo_b[i], hi_b[i]
-            r += 1
-    if has_wheels:
-        for w_i in range(2):
-            if use_basis:  # the wheels of Ṡ and φ̇ = κ Ṡ
-                A[r + w_i, n] = (W[w_i, 0] + W[w_i, 1] * kappa) * isw[n]
-            else:
-                A[r + w_i, n] = W[w_i, 0] * isw[n]
-                A[r + w_i, n + 1] = W[w_i, 1] * isw[n + 1]
-            lo[r + w_i], hi[r + w_i] = -wheel_cap, wheel_cap
-    term_scale = np.ones(K + 1)
-    u, scale = _give_way(A, lo, hi, u, partial, n_terms, term_scale)
+    if use_sns:
+        scale = term_scale[0]
+    else:  # the lowest-priority terms give way first
+        u, scale = _give_way(A, lo, hi, u, partial, n_terms, term_scale)
     # -- outputs ----------------------------------------------------------------------
     p = 0
     for i in range(dim):
@@ -279,6 +304,11 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
     p += 2
     for i in range(nv):
         out[p + i] = weights[i] if i < dim else 1.0
+    p += nv
+    for lv in range(K):
+        for i in range(n + 2):
+            out[p + lv * (n + 2) + i] = side[lv, i]
+    out[p + K * (n + 2)] = 1.0 if feasible else 0.0
     finite = True
     for i in range(nv):
         if not math.isfinite(qdot[i]):

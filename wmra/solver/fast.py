@@ -52,6 +52,7 @@ from .fast_plan import ancestors, compile_stack, task_target
 from .fast_result import FastResult
 from .plan import pack
 from .report import LevelReport, SolveReport
+from .solve import saturated_labels
 from .stack import Stack
 
 __all__ = [
@@ -534,6 +535,8 @@ class FastSolver:
         res = self.result()
         r = res.level_rows
         tol = self.stack.tolerance
+        side = self._o["saturated"].reshape(self._K, -1)
+        labels = [*self.robot.arm_joints, "left wheel", "right wheel"]
         levels = []
         for i, lv in enumerate(self.stack.active_levels):
             rows = slice(r[i], r[i + 1])
@@ -549,6 +552,7 @@ class FastSolver:
                     manipulability=res.manipulability[i],
                     rank=res.rank[i],
                     scale=res.scale if i == 0 else res.term_scale[i],
+                    saturated=saturated_labels(self.robot, side[i], labels),
                 )
             )
         uses_obj = self.stack.uses_objective
@@ -560,6 +564,8 @@ class FastSolver:
             gradient=None,
             qdot_reduced=res.qdot[: self._dim].copy(),
             objective_scale=float(res.term_scale[self._K]) if uses_obj else 1.0,
+            bounds=self.stack.bounds,
+            feasible=bool(self._o["feasible"][0] > 0.0),
         )
 
     def __repr__(self) -> str:

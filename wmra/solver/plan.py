@@ -34,6 +34,8 @@ class Plan(NamedTuple):
         use_objective: Gradient projection on.
         use_positions: The joint position limits bound the rates over the period.
         use_basis: A track basis (the solve runs in [θ̇.., Ṡ]).
+        use_sns: The bounds met by saturation in the null space (``Stack.bounds``
+            ``"sns"``), else by the dissertation's policy (``"seed"``).
         measure: The objective's measure (``_kernels.ARM``, ``EE_MEASURE``, ``STACK``).
         kinds: Each task's kind (its branch in the kernel's task loop), (T,).
         task_rows: Task row bounds, (T + 1,).
@@ -68,6 +70,7 @@ class Plan(NamedTuple):
     use_objective: bool
     use_positions: bool
     use_basis: bool
+    use_sns: bool
     measure: int
     kinds: np.ndarray
     task_rows: np.ndarray
@@ -91,8 +94,8 @@ class Plan(NamedTuple):
     weight_hi: np.ndarray
 
 
-#: the integer header: the six sizes, then the four flags and the measure
-_IP_HEADER = 11
+#: the integer header: the six sizes, then the five flags and the measure
+_IP_HEADER = 12
 #: the float header: weight_max, objective_gain, wheel_cap, wheel_matrix (4)
 _FP_HEADER = 7
 
@@ -105,7 +108,7 @@ def pack(plan: Plan) -> tuple[np.ndarray, np.ndarray]:
     """The plan as the kernel's two flat arrays (int64, float64)."""
     head = [plan.nv, plan.n, plan.levels, plan.rows, plan.tasks, plan.objective_size,
             int(plan.use_weighting), int(plan.use_objective), int(plan.use_positions),
-            int(plan.use_basis), plan.measure]  # fmt: skip
+            int(plan.use_basis), int(plan.use_sns), plan.measure]  # fmt: skip
     ints = [np.asarray(head, dtype=np.int64)]
     ints += [np.asarray(getattr(plan, f), dtype=np.int64).reshape(-1) for f in _INT_SEGMENTS]
     floats = [np.array([plan.weight_max, plan.objective_gain, plan.wheel_cap], dtype=float)]
@@ -143,7 +146,8 @@ def unpack(ip, fp):
     rot_cols = ip[o + nv : o + 2 * nv]
     f = _FP_HEADER
     return Plan(
-        nv, n, K, M, T, m, ip[6] != 0, ip[7] != 0, ip[8] != 0, ip[9] != 0, ip[10],
+        nv, n, K, M, T, m, ip[6] != 0, ip[7] != 0, ip[8] != 0, ip[9] != 0, ip[10] != 0,
+        ip[11],
         kinds, task_rows, level_rows, row_param, damping_kind, objective_rows, target_start,
         v_cols, rot_cols, fp[0], fp[1], fp[2], fp[3:7].reshape((2, 2)),
         fp[f : f + K], fp[f + K : f + 2 * K], fp[f + 2 * K : f + 2 * K + n],

@@ -25,8 +25,12 @@ class LevelReport:
         manipulability: Manipulability of the projected Jacobian Ĵ_k.
         rank: Numerical rank of Ĵ_k.
         met: Whether ‖ṙ − J q̇‖ ≤ tolerance (1 + ‖ṙ‖).
-        scale: Fraction of this level's contribution kept under the speed caps (level
-            1: the uniform factor of the whole solution).
+        scale: Under ``bounds="sns"`` the level's task scale (1: its whole step; less:
+            the largest share any velocity inside the bounds could give it); under
+            ``"seed"`` the fraction of its contribution kept under the bounds (level 1:
+            the uniform factor of the whole solution).
+        saturated: What the level held at a bound (``bounds="sns"``): labels of the
+            limit rows, e.g. ``"elbow (upper)"``, ``"left wheel (lower)"``.
     """
 
     name: str
@@ -40,6 +44,7 @@ class LevelReport:
     rank: int
     met: bool
     scale: float = 1.0
+    saturated: tuple[str, ...] = ()
 
     @classmethod
     def of(
@@ -55,6 +60,7 @@ class LevelReport:
         manipulability: float,
         rank: int,
         scale: float,
+        saturated: tuple[str, ...] = (),
     ) -> LevelReport:
         """The report of ``level`` (a :class:`~wmra.solver.stack.Level`): its units from
         its tasks, the predicted error after a step of ``dt`` [s], and met as
@@ -73,6 +79,7 @@ class LevelReport:
             rank=int(rank),
             met=residual <= tolerance * (1.0 + float(np.linalg.norm(desired))),
             scale=float(scale),
+            saturated=tuple(saturated),
         )
 
     @property
@@ -99,6 +106,9 @@ class SolveReport:
         gradient: Its gradient in the solver's space (None without one).
         qdot_reduced: The solution in the solver's space ([θ̇.., Ṡ] on a track).
         objective_scale: Fraction of the gradient-projection term kept under the caps.
+        bounds: The bounds policy (``Stack.bounds``).
+        feasible: False when no velocity meets the bounds (crossed bounds); the velocity
+            then breaks them.
     """
 
     levels: list[LevelReport]
@@ -108,6 +118,8 @@ class SolveReport:
     gradient: np.ndarray | None = None
     qdot_reduced: np.ndarray = field(default_factory=lambda: np.zeros(0))
     objective_scale: float = 1.0
+    bounds: str = "seed"
+    feasible: bool = True
 
     @property
     def capped(self) -> bool:
@@ -147,6 +159,18 @@ class SolveReport:
                 f"{lv.residual:.3g} [{unit}/s], k = {lv.damping:.3g}, "
                 f"w = {lv.manipulability:.3g}, {'met' if lv.met else 'GAVE WAY'}"
             )
+        if not self.feasible:
+            lines.append("bounds: no velocity meets them all (crossed bounds)")
+        if self.bounds == "sns":
+            for i, lv in enumerate(self.levels):
+                if lv.saturated or lv.scale < 1.0:
+                    lines.append(
+                        f"level {i + 1}: task scale {lv.scale:.4f}, saturated: "
+                        f"{', '.join(lv.saturated) or 'none'}"
+                    )
+            if self.objective_scale < 1.0:
+                lines.append(f"bounds: gradient term kept {self.objective_scale:.3f}")
+            return "\n".join(lines)
         if self.scale < 1.0:
             lines.append(f"speed caps: solution scaled by {self.scale:.4f}")
         cut = [

@@ -13,7 +13,12 @@ which for two levels is Nakamura's Eq. 4.25 / 5.10 (Ĵ_2 = J_2 (I − J_1#J_1));
 SR factor of Eq. 4.9 from Ĵ_k's own manipulability. The weighted least norm of Eq. 4.19
 is the same solve in u = W_q^½ q̇.
 
-Speed caps (joint and wheel rates) are met by giving up the lowest-priority terms
+The limits (:mod:`wmra.limits`, lo ≤ A q̇ ≤ hi) are met by the stack's bounds policy.
+``bounds="sns"``: saturation in the null space (:mod:`wmra.solver.sns`): each level, in
+the null space of those above, saturates the rows that would leave their bounds and
+re-solves with the rest; its task is scaled only by the largest factor any velocity
+inside the bounds allows (reported per level with the saturated rows).
+``bounds="seed"``, the dissertation's: the lowest-priority terms give way
 first: each increment u_k − u_{k−1} (and the gradient term) lies in the null space of
 the levels above it, so it is shortened by the largest factor c ∈ [0, 1] that fits the
 caps, or dropped, without disturbing the levels above. Only when level 1 alone exceeds
@@ -27,15 +32,19 @@ and the limits' rows, and writes the report.
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from ..errors import DimensionError, InvalidValueError
 from ..robot import Kinematics, MobileManipulator
-from . import core
+from . import core, sns
 from .report import LevelReport, SolveReport
 from .stack import Level, SRDamping, Stack
 
-__all__ = ["solve", "stack_jacobian"]
+__all__ = ["saturated_labels", "solve", "stack_jacobian"]
+
+logger = logging.getLogger(__name__)
 
 
 def _level_terms(level: Level, kin: Kinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -160,20 +169,58 @@ def _bound_rows(
     B: np.ndarray | None,
     inv_sqrt_w: np.ndarray,
     dt: float | None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The stack's limits as lo <= A u <= hi on u (q̇ = B W^-1/2 u).
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    """The stack's limits as lo <= A u <= hi on u (q̇ = B W^-1/2 u), with row labels.
 
     Each limit gives lo ≤ A_q q̇ ≤ hi for the state and period (:mod:`wmra.limits`: joint
     speed caps, joint positions over the period, wheel speed caps); on u the rows are
     A_q B W^(−½).
     """
     M = (np.eye(robot.nv) if B is None else B) * inv_sqrt_w[None, :]
-    rows = [lim.rows(robot, kin.state, dt) for lim in stack.limits]
-    rows = [r for r in rows if r.A.shape[0]]
+    rows = [(lim, lim.rows(robot, kin.state, dt)) for lim in stack.limits]
+    rows = [(lim, r) for lim, r in rows if r.A.shape[0]]
     if not rows:
-        return np.zeros((0, M.shape[1])), np.zeros(0), np.zeros(0)
-    A = np.vstack([r.A for r in rows])
-    return A @ M, np.concatenate([r.lo for r in rows]), np.concatenate([r.hi for r in rows])
+        return np.zeros((0, M.shape[1])), np.zeros(0), np.zeros(0), []
+    A = np.vstack([r.A for _, r in rows])
+    labels = [r.label(i, lim.name) for lim, r in rows for i in range(r.A.shape[0])]
+    lo = np.concatenate([r.lo for _, r in rows])
+    hi = np.concatenate([r.hi for _, r in rows])
+    return A @ M, lo, hi, labels
+
+
+def saturated_labels(
+    robot: MobileManipulator, side: np.ndarray, labels: list[str]
+) -> tuple[str, ...]:
+    """Labels of the rows at a bound after one level, with the side, each once: the arm
+    joints in their order, then the wheels, then any other limit's rows in row order.
+    """
+    names = {f"{labels[i]} ({'upper' if side[i] > 0 else 'lower'})" for i in np.flatnonzero(side)}
+    order = [*robot.arm_joints, "left wheel", "right wheel"]
+    known = [f"{o} ({s})" for o in order for s in ("upper", "lower") if f"{o} ({s})" in names]
+    other = [f"{labels[i]} ({'upper' if side[i] > 0 else 'lower'})" for i in np.flatnonzero(side)]
+    return tuple(known + [o for o in dict.fromkeys(other) if o not in known])
+
+
+def _sns(
+    J: np.ndarray,
+    rdot: np.ndarray,
+    starts: np.ndarray,
+    damping: tuple[np.ndarray, np.ndarray, np.ndarray],
+    inv_sqrt_w: np.ndarray,
+    bounds: tuple[np.ndarray, np.ndarray, np.ndarray],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    """:func:`wmra.solver.sns.sns_levels` on the stacked levels: (u, N, info, partial,
+    scales, side, feasible).
+    """
+    A, lo, hi = bounds
+    K, dim, R = starts.size - 1, inv_sqrt_w.size, lo.size
+    u, N = np.empty(dim), np.empty((dim, dim))
+    info, partial = np.zeros((K, 3)), np.zeros((K + 1, dim))
+    scales, side = np.ones(K), np.zeros((K, R), dtype=np.int64)
+    kinds, a, b = damping
+    feasible = sns.sns_levels(J, rdot, starts, kinds, a, b, inv_sqrt_w, np.ascontiguousarray(A),
+                              lo, hi, partial, info, scales, side, u, N)  # fmt: skip
+    return u, N, info, partial, scales, side, bool(feasible)
 
 
 def damping_kinds(levels: tuple[Level, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -252,28 +299,49 @@ def solve(
     damping = damping_kinds(levels)
 
     weights = np.ones(dim)
-    u, N, info, partial = _prioritised(J_all, rdot_all, starts, damping, weights)
+    use_sns = stack.bounds == "sns"
+    if not use_sns or stack.weighting is not None:
+        u, N, info, partial = _prioritised(J_all, rdot_all, starts, damping, weights)
     if stack.weighting is not None:
         # Eq. 4.24 decided on the unweighted candidate: weight joints moving outward
         candidate = u if B is None else B @ u
         w_full = stack.weighting.weights(robot, kin.state, candidate)
         weights = w_full if B is None else np.concatenate([w_full[: robot.n], [1.0]])
-        u, N, info, partial = _prioritised(J_all, rdot_all, starts, damping, 1.0 / np.sqrt(weights))
+        if not use_sns:
+            u, N, info, partial = _prioritised(
+                J_all, rdot_all, starts, damping, 1.0 / np.sqrt(weights)
+            )
     inv_sqrt_w = 1.0 / np.sqrt(weights)
     K = len(levels)
     n_terms = K
+    A, lo, hi, labels = _bound_rows(robot, kin, stack, B, inv_sqrt_w, dt)
+    A = np.ascontiguousarray(A)
+    term_scale = np.ones(K + 1)
+    feasible, side = True, np.zeros((K, lo.size), dtype=np.int64)
+    if use_sns:  # every level saturated in the null space (wmra.solver.sns)
+        u, N, info, partial, scales, side, feasible = _sns(
+            J_all, rdot_all, starts, damping, inv_sqrt_w, (A, lo, hi)
+        )
+        term_scale[:K] = scales
+        if not feasible:
+            logger.warning("no velocity meets every bound at %r (crossed bounds)", kin.state)
 
     objective_value = gradient = None
     if stack.uses_objective:
         objective_value, gradient = _objective_gradient(robot, kin, stack, B, np.vstack(Js_full))
-        u = u + N @ (stack.objective.gain * inv_sqrt_w * gradient)
+        h = N @ (stack.objective.gain * inv_sqrt_w * gradient)
+        if use_sns and feasible:  # the gradient term in the freedom the bounds leave
+            h, c = sns.gradient_term(A, lo, hi, u, N, h)
+            term_scale[K] = c
+            h = c * h
+        u = u + h
         partial[K] = u
         n_terms = K + 1
 
-    # the limits, lo <= A u <= hi: the lowest-priority terms give way first (core.give_way)
-    A, lo, hi = _bound_rows(robot, kin, stack, B, inv_sqrt_w, dt)
-    term_scale = np.ones(K + 1)
-    u, scale = core.give_way(np.ascontiguousarray(A), lo, hi, u, partial, n_terms, term_scale)
+    if use_sns:
+        scale = float(term_scale[0])
+    else:  # the limits: the lowest-priority terms give way first (core.give_way)
+        u, scale = core.give_way(A, lo, hi, u, partial, n_terms, term_scale)
     qdot_s = inv_sqrt_w * u
     qdot = qdot_s if B is None else B @ qdot_s
     if not np.all(np.isfinite(qdot)):
@@ -296,6 +364,7 @@ def solve(
                 manipulability=w,
                 rank=int(rank),
                 scale=scale if i == 0 else float(term_scale[i]),
+                saturated=saturated_labels(robot, side[i], labels),
             )
         )
     report = SolveReport(
@@ -306,5 +375,7 @@ def solve(
         gradient=gradient,
         qdot_reduced=qdot_s,
         objective_scale=float(term_scale[K]) if stack.uses_objective else 1.0,
+        bounds=stack.bounds,
+        feasible=feasible,
     )
     return qdot, report

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..bases.track import TrackConstraint
-from ..errors import InvalidValueError
+from ..errors import InvalidValueError, choices
 from ..limits import (
     JointPositionLimit,
     JointSpeedLimit,
@@ -25,7 +25,10 @@ from ..tasks.task import Task
 from ..weightings.joint_limits import JointLimitAvoidance
 from .inverses import sr_damping
 
-__all__ = ["Level", "SRDamping", "Stack"]
+__all__ = ["BOUNDS", "Level", "SRDamping", "Stack"]
+
+#: Values of ``Stack(bounds=...)``: saturation in the null space, or the dissertation's policy.
+BOUNDS = ("sns", "seed")
 
 
 @dataclass(frozen=True)
@@ -140,6 +143,11 @@ class Stack:
             ``"urdf"`` or ``None``.
         position_limits: Without ``limits``: when the solve is given dt, bound each arm
             rate so the joint stays inside its position limits over the period.
+        bounds: How the limits are met: ``"sns"`` (saturation in the null space,
+            :mod:`wmra.solver.sns`: per level the bounded joints are saturated and the
+            rest re-solved; the level's task is scaled only when no joint set can do it)
+            or ``"seed"`` (the dissertation's: the lowest-priority terms give way first,
+            and level 1 alone over a bound is scaled uniformly).
         tolerance: A level counts as met when its residual ‖ṙ − J q̇‖ ≤ tolerance ·
             (1 + ‖ṙ‖).
         joint_limits: Deprecated name of ``weighting``.
@@ -159,7 +167,11 @@ class Stack:
         tolerance: float = 1e-6,
         position_limits: bool = True,
         joint_limits: JointLimitAvoidance | None = None,
+        bounds: str = "seed",
     ) -> None:
+        if bounds not in BOUNDS:
+            raise InvalidValueError(f"unknown bounds {bounds!r}; valid choices: {choices(BOUNDS)}")
+        self.bounds = bounds
         self.levels = tuple(lv if isinstance(lv, Level) else Level(lv) for lv in levels)
         if not self.levels:
             raise InvalidValueError("a Stack needs at least one level")
@@ -245,5 +257,5 @@ class Stack:
         return (
             f"Stack(levels={[lv.name for lv in self.levels]}, objective={self.objective!r}, "
             f"weighting={self.weighting!r}, basis={self.basis!r}, terms={self.terms}, "
-            f"limits={list(self.limits)!r})"
+            f"limits={list(self.limits)!r}, bounds={self.bounds!r})"
         )

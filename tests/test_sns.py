@@ -1,0 +1,231 @@
+"""Saturation in the null space (``Stack(bounds="sns")``, wmra.solver.sns) against a linear
+programme solved by HiGHS (scipy.optimize.linprog): each level's task scale is the largest
+any velocity inside the bounds can give it, the bounds hold, a level that fits is met
+exactly, and a joint at its limit no longer freezes the robot.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import linprog, nnls
+
+from wmra.limits import JointPositionLimit, JointSpeedLimit, WheelSpeedLimit
+from wmra.solver import Level, SRDamping, Stack, sns, solve
+from wmra.solver.fast import FastSolver
+from wmra.tasks import EndEffectorTask
+
+DT = 0.05
+PROBLEMS = 1200
+
+
+def random_problem(rng):
+    """J (1-3 levels, some rank-deficient), ṙ, level starts, and bounds lo ≤ A u ≤ hi
+    containing 0: a box on every variable (10 % of the sides exactly 0, as a joint at its
+    limit) and up to two general rows (as the wheels).
+    """
+    d = int(rng.integers(2, 10))
+    ms = [int(rng.integers(1, d + 1)) for _ in range(int(rng.integers(1, 4)))]
+    blocks = []
+    for m in ms:
+        if m > 1 and rng.random() < 0.25:
+            r = int(rng.integers(1, m))
+            blocks.append(rng.normal(size=(m, r)) @ rng.normal(size=(r, d)))
+        else:
+            blocks.append(rng.normal(size=(m, d)))
+    J = np.vstack(blocks)
+    rdot = rng.normal(size=J.shape[0]) * rng.choice([0.3, 1.0, 3.0])
+    starts = np.concatenate([[0], np.cumsum(ms)]).astype(np.int64)
+    A = np.vstack([np.eye(d), rng.normal(size=(int(rng.integers(0, 3)), d))])
+    R = A.shape[0]
+    lo = -rng.uniform(0.0, 1.5, R) * (rng.random(R) > 0.1)
+    hi = rng.uniform(0.0, 1.5, R) * (rng.random(R) > 0.1)
+    return J, rdot, starts, A, lo, hi
+
+
+def run_sns(J, rdot, starts, A, lo, hi):
+    d, K, R = J.shape[1], starts.size - 1, A.shape[0]
+    u, N = np.empty(d), np.empty((d, d))
+    partial, info = np.zeros((K + 1, d)), np.zeros((K, 3))
+    scales, side = np.zeros(K), np.zeros((K, R), dtype=np.int64)
+    none = np.zeros(K, dtype=np.int64)  # no damping: the level's step is the pseudo-inverse's
+    ok = sns.sns_levels(J, rdot, starts, none, np.zeros(K), np.zeros(K), np.ones(d), A, lo, hi,
+                        partial, info, scales, side, u, N)  # fmt: skip
+    return ok, u, partial, scales
+
+
+def lp_scale(J_keep, J_task, t, A, lo, hi):
+    """max s: J_keep x = 0, J_task x = s t, lo ≤ A x ≤ hi, 0 ≤ s ≤ 1 (HiGHS)."""
+    d = J_task.shape[1]
+    mk, mt, R = J_keep.shape[0], J_task.shape[0], A.shape[0]
+    c = np.zeros(d + 1)
+    c[-1] = -1.0
+    A_eq = np.vstack([np.hstack([J_keep, np.zeros((mk, 1))]), np.hstack([J_task, -t[:, None]])])
+    zero = np.zeros((R, 1))
+    A_ub = np.vstack([np.hstack([A, zero]), np.hstack([-A, zero])])
+    res = linprog(c, A_ub=A_ub, b_ub=np.concatenate([hi, -lo]), A_eq=A_eq,
+                  b_eq=np.zeros(mk + mt), bounds=[(None, None)] * d + [(0, 1)],
+                  method="highs")  # fmt: skip
+    assert res.status == 0, res.message
+    return res.x[-1]
+
+
+def test_level_scales_are_the_linear_programmes_optimum():
+    rng = np.random.default_rng(2016)
+    worst = {"bound": 0.0, "scale1": 0.0, "scale2": 0.0, "met": 0.0}
+    full, level2 = 0, 0
+    for _ in range(PROBLEMS):
+        J, rdot, starts, A, lo, hi = random_problem(rng)
+        ok, u, partial, scales = run_sns(J, rdot, starts, A, lo, hi)
+        assert ok
+        a = A @ u
+        worst["bound"] = max(worst["bound"], float(np.max(a - hi)), float(np.max(lo - a)))
+        J1, r1 = J[: starts[1]], rdot[: starts[1]]
+        t1 = J1 @ (np.linalg.pinv(J1, rcond=1e-10) @ r1)  # what level 1 asks for
+        s1 = lp_scale(np.zeros((0, J.shape[1])), J1, t1, A, lo, hi)
+        worst["scale1"] = max(worst["scale1"], abs(scales[0] - s1))
+        if s1 == 1.0:  # it fits: level 1 is met exactly
+            full += 1
+            worst["met"] = max(worst["met"], float(np.abs(J1 @ partial[0] - t1).max()))
+        if starts.size > 2:  # level 2 from level 1's solution, keeping level 1
+            u1, J2 = partial[0], J[starts[1] : starts[2]]
+            N1 = np.eye(J.shape[1]) - np.linalg.pinv(J1, rcond=1e-10) @ J1
+            if np.linalg.matrix_rank(J2 @ N1, tol=1e-8) == 0:
+                continue
+            du2 = np.linalg.pinv(J2 @ N1, rcond=1e-10) @ (rdot[starts[1] : starts[2]] - J2 @ u1)
+            s2 = lp_scale(J1, J2, J2 @ du2, A, lo - A @ u1, hi - A @ u1)
+            worst["scale2"] = max(worst["scale2"], abs(scales[1] - s2))
+            level2 += 1
+    assert worst["bound"] <= 1e-9, worst
+    assert worst["scale1"] <= 1e-6, worst
+    assert worst["scale2"] <= 1e-6, worst
+    assert worst["met"] <= 1e-9, worst
+    # the set exercises both outcomes and the lower levels
+    assert 0.2 * PROBLEMS < full < 0.9 * PROBLEMS and level2 > 0.3 * PROBLEMS
+
+
+def test_the_scale_needs_the_saturation():
+    """A box that cuts one joint: uniform scaling would stop at 0.5; saturating that joint
+    and re-solving on the other meets the task."""
+    J = np.array([[1.0, 1.0]])
+    rdot = np.array([2.0])
+    A, lo, hi = np.eye(2), np.array([-0.5, -5.0]), np.array([0.5, 5.0])
+    ok, u, _, scales = run_sns(J, rdot, np.array([0, 1]), A, lo, hi)
+    assert ok and scales[0] == 1.0
+    np.testing.assert_allclose(u, [0.5, 1.5], atol=1e-12)
+    # the other joint capped too: the largest share is (0.5 + 1.0) / 2
+    ok, u, _, scales = run_sns(J, rdot, np.array([0, 1]), A, lo, np.array([0.5, 1.0]))
+    np.testing.assert_allclose(scales[0], 0.75, atol=1e-12)
+    np.testing.assert_allclose(u, [0.5, 1.0], atol=1e-12)
+
+
+def test_a_saturated_joint_may_leave_the_set_again():
+    """Rows that join early can block the optimum; the multipliers let them go."""
+    rng = np.random.default_rng(7)
+    released = 0
+    for _ in range(300):
+        J, rdot, starts, A, lo, hi = random_problem(rng)
+        J1 = J[: starts[1]]
+        t1 = J1 @ (np.linalg.pinv(J1, rcond=1e-10) @ rdot[: starts[1]])
+        p = J.shape[1]
+        T = np.linalg.svd(J1)[2][: np.linalg.matrix_rank(J1, tol=1e-10)]
+        tau = T @ (np.linalg.pinv(J1, rcond=1e-10) @ rdot[: starts[1]])
+        side, y = np.zeros(A.shape[0], dtype=np.int64), np.zeros(p)
+        s, pivots, optimal = sns.scale_level(T, tau, A, lo, hi, side, y)
+        assert optimal
+        assert abs(s - lp_scale(np.zeros((0, p)), J1, t1, A, lo, hi)) <= 1e-6
+        released += pivots > np.count_nonzero(side) + 1
+    assert released > 0  # some problems needed a release to reach their optimum
+
+
+def test_the_nearest_point_inside_bounds_that_exclude_zero():
+    """Where 0 breaks a bound (an acceleration bound around a moving joint) the solve
+    starts from the nearest point inside: x = −Σ μ_i n_i with μ ≥ 0 over the rows it
+    touches (the projection's optimality condition, checked by NNLS)."""
+    rng = np.random.default_rng(3)
+    outside = 0
+    for _ in range(200):
+        d = int(rng.integers(2, 6))
+        A = np.vstack([np.eye(d), rng.normal(size=(int(rng.integers(1, 3)), d))])
+        c = rng.normal(size=d)  # a point the bounds are built around, away from 0
+        half = rng.uniform(0.1, 1.0, A.shape[0])
+        lo, hi = A @ c - half, A @ c + half
+        x = np.empty(d)
+        assert sns.nearest_feasible(A, lo, hi, x)
+        if np.all((lo <= 0.0) & (hi >= 0.0)):  # 0 inside after all
+            assert not x.any()
+            continue
+        outside += 1
+        a = A @ x
+        assert np.all(a <= hi + 1e-9) and np.all(a >= lo - 1e-9)
+        at_hi, at_lo = np.abs(a - hi) <= 1e-7, np.abs(a - lo) <= 1e-7
+        normals = np.vstack([A[at_hi], -A[at_lo]]).T  # outward normals of the touched rows
+        assert normals.shape[1] > 0  # 0 is outside: the nearest point is on the boundary
+        mu, residual = nnls(np.ascontiguousarray(normals), -x)
+        assert residual <= 1e-6 * (1 + np.linalg.norm(x)), (x, mu)
+    assert outside > 150
+    crossed = np.array([1.0]), np.array([-1.0])
+    assert not sns.nearest_feasible(np.eye(1), *crossed, np.empty(1))
+
+
+def _pushing_task(robot, joint):
+    """State with ``joint`` exactly at its upper limit and a tool motion whose least-norm
+    solution drives that joint further up."""
+    home = robot.state()
+    arm = home.arm.copy()
+    arm[joint] = robot.upper[joint]
+    state = robot.state(arm, home.base)
+    kin = robot.forward(state)
+    J = kin.J_world_ee[:3]
+    d = np.linalg.pinv(J)[joint]
+    d /= np.linalg.norm(d)
+    T = kin.T_world_ee.copy()
+    T.translation = T.translation + 0.005 * d
+    return state, kin, EndEffectorTask(T, rows=("x", "y", "z"), gain=1 / DT), 0.005 * d / DT
+
+
+@pytest.mark.parametrize(("name", "joint"), [("wmra", 1), ("tiago", 0), ("tiago", 3)])
+def test_a_joint_at_its_limit_does_not_freeze_the_robot(robots, name, joint):
+    robot = robots[name]
+    state, kin, task, v = _pushing_task(robot, joint)
+    for bounds, fast in (("seed", False), ("sns", False), ("sns", True)):
+        stack = Stack([Level(task, SRDamping())], bounds=bounds)
+        if fast:
+            solver = FastSolver(robot, stack)
+            qdot, report = solver.step(state, DT), solver.report(DT)
+        else:
+            qdot, report = solve(robot, kin, stack, dt=DT)
+        achieved = kin.J_world_ee[:3] @ qdot
+        if bounds == "seed":  # the dissertation's policy scales level 1 to a halt
+            assert report.scale == 0.0 and np.abs(qdot).max() == 0.0
+            continue
+        assert report.levels[0].scale == 1.0 and report.levels[0].met
+        np.testing.assert_allclose(achieved, v, atol=1e-9 * np.linalg.norm(v))
+        assert qdot[joint] <= 1e-12  # the joint holds at its limit
+        assert f"{robot.arm_joints[joint]} (upper)" in report.levels[0].saturated
+
+
+def test_both_paths_agree_and_report_the_saturated_rows(robots):
+    """Plumbing (both paths call sns_levels): the same velocity, scales and labels."""
+    robot = robots["tiago"]
+    rng = np.random.default_rng(11)
+    limits = [JointSpeedLimit(0.3), JointPositionLimit(), WheelSpeedLimit(3.0)]
+    seen = 0
+    for _ in range(20):
+        state = robot.random_state(rng)
+        kin = robot.forward(state)
+        T = kin.T_world_ee.copy()
+        T.translation = T.translation + rng.normal(scale=0.03, size=3)
+        task = EndEffectorTask(T, gain=1 / DT)
+        stack = Stack([Level(task, SRDamping())], limits=limits, bounds="sns")
+        qdot, report = solve(robot, kin, stack, dt=DT)
+        solver = FastSolver(robot, stack)
+        np.testing.assert_allclose(solver.step(state, DT), qdot, atol=1e-9)
+        fast = solver.report(DT)
+        assert fast.levels[0].saturated == report.levels[0].saturated
+        assert abs(fast.levels[0].scale - report.levels[0].scale) <= 1e-9
+        caps = np.abs(qdot[: robot.n]) <= 0.3 + 1e-9
+        wheels = np.abs(np.array(robot.drive.wheel_rates(*qdot[robot.n :]))) <= 3.0 + 1e-9
+        assert caps.all() and wheels.all()
+        seen += bool(report.levels[0].saturated)
+    assert seen >= 10

@@ -1,0 +1,596 @@
+"""Saturation in the null space: the prioritised solve under hard bounds lo ≤ A u ≤ hi.
+
+The bounds policy named ``"sns"`` (after Flacco, De Luca and Khatib's saturation in the
+null space, T-RO 2015), written here as an exact parametric linear programme per level.
+
+Level k of the stack (Jacobian J_k, desired ṙ_k) starts from the solution u_{k−1} of the
+levels above, which meets the bounds, and moves in the null space N_{k−1} of those levels
+(so they keep what they achieved). Its unbounded step is the SR-damped
+du_k = Ĵ_k* (ṙ_k − J_k u_{k−1}), Ĵ_k = J_k N_{k−1}. Under the bounds it takes the largest
+task scale s_k ∈ [0, 1] for which some increment x in range(N_{k−1}) has
+
+    Ĵ_k x = s_k Ĵ_k du_k   and   lo ≤ A (u_{k−1} + x) ≤ hi,
+
+i.e. J_k u = J_k u_{k−1} + s_k (what the level asked for); s_k = 1 when it fits. s_k is
+found by following x(s) from s = 0 (x = 0) upwards: along the least-norm direction of the
+task with the saturated rows held at their bounds (those rows taken out of the level's
+freedom); a row reaching its bound joins the saturated set; when it cannot (it depends on
+the task and the saturated rows), a saturated row whose multiplier says it can move back
+inside leaves the set instead (Bland's rule against cycling), and when none can, no
+direction raises s any more and s is the programme's optimum (the multipliers are the
+certificate). At the final set the least-norm increment is taken if it fits. Lower levels
+then see the bounds met and the saturated rows at their bounds.
+
+The gradient-projection term goes into the freedom the levels leave: rows at a bound it
+would push out are taken out of its directions, and what remains is shortened to fit
+(:func:`gradient_term`).
+
+If u = 0 itself breaks a bound (an acceleration bound around a moving joint), level 1
+starts from the point of the bounds nearest 0 (Dykstra's alternating projections), and its
+scale interpolates from what that point achieves.
+
+Plain loops and small SVDs, compiled by numba when it is installed, plain Python
+otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import njit
+from .core import fits, level_solve, mv
+
+__all__ = [
+    "NEAREST_SWEEPS",
+    "gradient_term",
+    "nearest_feasible",
+    "range_basis",
+    "scale_level",
+    "sns_levels",
+]
+
+#: Dykstra sweeps at most, then plain projections until the bounds hold
+NEAREST_SWEEPS = 500
+#: singular values below SV_TOL σ_max (σ_max at least 1) count as zero
+SV_TOL = 1e-10
+#: a blocking row is independent of the task and saturated rows above this relative residual
+INDEPENDENT = 1e-9
+
+
+@njit(cache=True)
+def nearest_feasible(A, lo, hi, x):
+    """The point of {lo ≤ A x ≤ hi} nearest 0 into ``x``; returns False if the bounds
+    cannot be met (crossed bounds, lo > hi, or rows that contradict each other).
+
+    Dykstra's alternating projections over the rows' slabs find the rows the nearest
+    point touches; an active-set pass then solves min ‖x‖ with those rows at their bounds
+    exactly (x = A_Wᵀ λ, KKT: σ_i λ_i ≤ 0 for a row at its upper (σ = +1) or lower
+    (σ = −1) bound), adding violated rows and dropping ones of the wrong sign.
+    """
+    R, d = A.shape
+    for i in range(d):
+        x[i] = 0.0
+    if fits(mv(A, x), lo, hi):
+        return True
+    for i in range(R):
+        if lo[i] > hi[i]:
+            return False
+    _dykstra(A, lo, hi, x)
+    if _polish(A, lo, hi, x):
+        return True
+    for _ in range(200):  # plain projections onto the slabs, until every row holds
+        if fits(mv(A, x), lo, hi):
+            return True
+        _project_once(A, lo, hi, x)
+    return fits(mv(A, x), lo, hi)
+
+
+@njit(cache=True)
+def _project_once(A, lo, hi, x):
+    """One sweep of projections onto each row's slab."""
+    R, d = A.shape
+    for i in range(R):
+        v, n2 = 0.0, 0.0
+        for j in range(d):
+            v += A[i, j] * x[j]
+            n2 += A[i, j] * A[i, j]
+        if n2 == 0.0:
+            continue
+        c = (hi[i] - v) / n2 if v > hi[i] else ((lo[i] - v) / n2 if v < lo[i] else 0.0)
+        for j in range(d):
+            x[j] += c * A[i, j]
+
+
+@njit(cache=True)
+def _dykstra(A, lo, hi, x):
+    """Dykstra's algorithm from 0 over the rows' slabs (at most NEAREST_SWEEPS sweeps)."""
+    R, d = A.shape
+    norm2 = np.empty(R)
+    for i in range(R):
+        t = 0.0
+        for j in range(d):
+            t += A[i, j] * A[i, j]
+        norm2[i] = t
+    P = np.zeros((R, d))  # the increments
+    z = np.empty(d)
+    for _ in range(NEAREST_SWEEPS):
+        moved = 0.0
+        for i in range(R):
+            if norm2[i] == 0.0:
+                continue
+            v = 0.0
+            for j in range(d):
+                z[j] = x[j] + P[i, j]
+                v += A[i, j] * z[j]
+            c = (hi[i] - v) / norm2[i] if v > hi[i] else (
+                (lo[i] - v) / norm2[i] if v < lo[i] else 0.0)  # fmt: skip
+            for j in range(d):
+                new = z[j] + c * A[i, j]
+                P[i, j] = z[j] - new
+                moved = max(moved, abs(new - x[j]))
+                x[j] = new
+        if moved <= 1e-13 * (1.0 + _norm(x)):
+            break
+
+
+@njit(cache=True)
+def _polish(A, lo, hi, x):
+    """The exact nearest point from Dykstra's estimate ``x`` (active set on the touched
+    rows); True, with x replaced, when it met the bounds and the KKT signs.
+    """
+    R, d = A.shape
+    a = mv(A, x)
+    side = np.zeros(R, dtype=np.int64)
+    for i in range(R):
+        tol = 1e-7 * (1.0 + abs(a[i]))
+        if a[i] >= hi[i] - tol:
+            side[i] = 1
+        elif a[i] <= lo[i] + tol:
+            side[i] = -1
+    y = np.empty(d)
+    for _ in range(3 * R + 3):
+        nW = 0
+        for i in range(R):
+            nW += side[i] != 0
+        rows = np.empty(nW, dtype=np.int64)
+        b = np.empty(nW)
+        M = np.empty((nW, d))
+        k = 0
+        for i in range(R):
+            if side[i] != 0:
+                rows[k] = i
+                b[k] = hi[i] if side[i] > 0 else lo[i]
+                M[k] = A[i]
+                k += 1
+        if nW == 0:
+            return False
+        U, S, Vt = np.linalg.svd(M, full_matrices=False)
+        smax = S[0]
+        for j in range(d):
+            y[j] = 0.0
+        lam = np.zeros(nW)  # y = Mᵀ λ, λ = U S⁻² Uᵀ b
+        for r in range(S.size):
+            if S[r] <= SV_TOL * max(smax, 1.0):
+                continue
+            t = 0.0
+            for q in range(nW):
+                t += U[q, r] * b[q]
+            for j in range(d):
+                y[j] += Vt[r, j] * t / S[r]
+            for q in range(nW):
+                lam[q] += U[q, r] * t / (S[r] * S[r])
+        worst, drop = 0.0, -1
+        for q in range(nW):
+            v = side[rows[q]] * lam[q]
+            if v > worst + 1e-12:
+                worst, drop = v, rows[q]
+        if drop >= 0:
+            side[drop] = 0
+            continue
+        ay = mv(A, y)
+        viol, add, sa = 0.0, -1, 0
+        for i in range(R):
+            if side[i] != 0:
+                continue
+            over, under = ay[i] - hi[i], lo[i] - ay[i]
+            if over > viol:
+                viol, add, sa = over, i, 1
+            if under > viol:
+                viol, add, sa = under, i, -1
+        if add < 0 or fits(ay, lo, hi):
+            if fits(ay, lo, hi):
+                for j in range(d):
+                    x[j] = y[j]
+                return True
+            return False
+        side[add] = sa
+    return False
+
+
+@njit(cache=True)
+def _norm(x):
+    t = 0.0
+    for i in range(x.size):
+        t += x[i] * x[i]
+    return math.sqrt(t)
+
+
+@njit(cache=True)
+def range_basis(N):
+    """An orthonormal basis (columns) of the range of the projector N, (d, p)."""
+    d = N.shape[0]
+    vals, vecs = np.linalg.eigh(N)
+    p = 0
+    for i in range(d):
+        if vals[i] > 0.5:
+            p += 1
+    Z = np.empty((d, p))
+    c = 0
+    for i in range(d):
+        if vals[i] > 0.5:
+            for j in range(d):
+                Z[j, c] = vecs[j, i]
+            c += 1
+    return Z
+
+
+@njit(cache=True)
+def _direction(T, tau, G, rows, nW, s_target, bvals, dy):
+    """Least-norm dy of [T; G[rows[:nW]]] dy = [s_target τ; bvals], into ``dy``; returns
+    (Vt, S, U, rank) of that matrix's SVD for the multipliers.
+    """
+    rho, p = T.shape
+    q = rho + nW
+    M = np.empty((q, p))
+    b = np.empty(q)
+    for i in range(rho):
+        for j in range(p):
+            M[i, j] = T[i, j]
+        b[i] = s_target * tau[i]
+    for k in range(nW):
+        for j in range(p):
+            M[rho + k, j] = G[rows[k], j]
+        b[rho + k] = bvals[k]
+    U, S, Vt = np.linalg.svd(M, full_matrices=False)
+    smax = S[0] if S.size > 0 else 0.0
+    rank = 0
+    for i in range(S.size):
+        if S[i] > SV_TOL * max(smax, 1.0):
+            rank += 1
+    for j in range(p):
+        dy[j] = 0.0
+    for r in range(rank):
+        t = 0.0
+        for i in range(q):
+            t += U[i, r] * b[i]
+        t /= S[r]
+        for j in range(p):
+            dy[j] += Vt[r, j] * t
+    return Vt, S, U, rank
+
+
+@njit(cache=True)
+def _ratio_test(G, glo, ghi, side, y, dy, step):
+    """The largest step ≤ ``step`` along dy keeping the free rows inside; (step, row, side)
+    of the row that blocks (row −1: none).
+    """
+    R, p = G.shape
+    nd = _norm(dy)
+    j, sj = -1, 0
+    for i in range(R):
+        if side[i] != 0:
+            continue
+        rate, v, gn = 0.0, 0.0, 0.0
+        for c in range(p):
+            rate += G[i, c] * dy[c]
+            v += G[i, c] * y[c]
+            gn += G[i, c] * G[i, c]
+        if abs(rate) <= 1e-13 * math.sqrt(gn) * nd:
+            continue
+        if rate > 0.0:
+            t, si = (ghi[i] - v) / rate, 1
+        else:
+            t, si = (glo[i] - v) / rate, -1
+        t = max(t, 0.0)
+        if t < step:
+            step, j, sj = t, i, si
+    return step, j, sj
+
+
+@njit(cache=True)
+def _release(G, j, Vt, S, U, rank, rho, rows, nW, side, sj):
+    """The saturated row to swap for the dependent blocking row j, or −1 (s is optimal).
+
+    With G_j = λ_Tᵀ T + Σ λ_i G_i over the matrix's rows, row i may move back inside
+    while j holds its bound iff sign(λ_i) = side_i · side_j (λ_i ≠ 0); the lowest row
+    index wins (Bland's rule).
+    """
+    q, p = rho + nW, G.shape[1]
+    c = np.zeros(rank)  # λ = U diag(1/S) Vt G_jᵀ
+    for r in range(rank):
+        t = 0.0
+        for k in range(p):
+            t += Vt[r, k] * G[j, k]
+        c[r] = t / S[r]
+    best = -1
+    scale = 0.0
+    for k in range(q):
+        lam = 0.0
+        for r in range(rank):
+            lam += U[k, r] * c[r]
+        if k < rho:
+            scale = max(scale, abs(lam))
+    for k in range(nW):
+        lam = 0.0
+        for r in range(rank):
+            lam += U[rho + k, r] * c[r]
+        i = rows[k]
+        if abs(lam) > 1e-9 * max(scale, 1.0) and lam * side[i] * sj > 0.0:
+            if best < 0 or i < best:
+                best = i
+    return best
+
+
+@njit(cache=True)
+def _independent(G, j, Vt, rank):
+    """Whether row j of G is outside the row space spanned by Vt[:rank]."""
+    p = G.shape[1]
+    proj = np.zeros(p)
+    for r in range(rank):
+        t = 0.0
+        for k in range(p):
+            t += Vt[r, k] * G[j, k]
+        for k in range(p):
+            proj[k] += Vt[r, k] * t
+    res, nrm = 0.0, 0.0
+    for k in range(p):
+        res += (G[j, k] - proj[k]) ** 2
+        nrm += G[j, k] ** 2
+    return math.sqrt(res) > INDEPENDENT * max(math.sqrt(nrm), 1e-300)
+
+
+@njit(cache=True)
+def scale_level(T, tau, G, glo, ghi, side, y):
+    """The largest s ∈ [0, 1] with T y = s τ and glo ≤ G y ≤ ghi (glo ≤ 0 ≤ ghi), and a y
+    reaching it, into ``y``; ``side[i]`` ends +1 / −1 for a row saturated at ghi / glo.
+
+    T (ρ × p) has orthonormal rows. Returns (s, pivots, optimal): ``optimal`` False only
+    if the pivot budget ran out (then s is feasible, maybe not the largest).
+    """
+    rho, p = T.shape
+    R = G.shape[0]
+    for i in range(R):
+        side[i] = 0
+    for i in range(p):
+        y[i] = 0.0
+    rows = np.empty(max(R, 1), dtype=np.int64)
+    bvals = np.zeros(max(R, 1))
+    nW = 0
+    s = 0.0
+    dy = np.empty(p)
+    optimal = False
+    budget = 4 * (R + p) + 10
+    it = 0
+    while it < budget:
+        it += 1
+        Vt, S, U, rank = _direction(T, tau, G, rows, nW, 1.0, np.zeros(nW), dy)
+        step, j, sj = _ratio_test(G, glo, ghi, side, y, dy, 1.0 - s)
+        for c in range(p):
+            y[c] += step * dy[c]
+        s += step
+        if j < 0:
+            s = 1.0
+            optimal = True
+            break
+        if nW + rho < p and _independent(G, j, Vt, rank):
+            rows[nW] = j
+            nW += 1
+            side[j] = sj
+            continue
+        i = _release(G, j, Vt, S, U, rank, rho, rows, nW, side, sj)
+        if i < 0:
+            optimal = True
+            break
+        for k in range(nW):
+            if rows[k] == i:
+                rows[k] = j
+        side[i] = 0
+        side[j] = sj
+    # the least-norm y at the final saturated set, if it fits
+    for k in range(nW):
+        bvals[k] = ghi[rows[k]] if side[rows[k]] > 0 else glo[rows[k]]
+    y2 = np.empty(p)
+    _direction(T, tau, G, rows, nW, s, bvals[:nW], y2)
+    if fits(mv(G, y2), glo, ghi):
+        ok = True
+        for r in range(rho):
+            t = 0.0
+            for c in range(p):
+                t += T[r, c] * y2[c]
+            if abs(t - s * tau[r]) > 1e-9 * (1.0 + abs(tau[r])):
+                ok = False
+        if ok:
+            for c in range(p):
+                y[c] = y2[c]
+    return s, it, optimal
+
+
+@njit(cache=True)
+def sns_levels(J, rdot, starts, dkind, da, db, isw, A, lo, hi, partial, info, scales, side, u,
+               N):  # fmt: skip
+    """The prioritised solve of :func:`wmra.solver.core.prioritised` with every level
+    saturated in the null space under lo ≤ A u ≤ hi (rows in the solver's variables u).
+
+    Writes u, N (the levels' null-space projector, as the unbounded solve's), partial[k]
+    (u after level k), info[k] = (damping, manipulability, rank), scales[k] (level k's
+    task scale) and side[k, i] (+1 / −1: row i at hi / lo after level k). Returns
+    False when no u meets the bounds (crossed bounds); u then breaks them.
+    """
+    dim = isw.size
+    K = starts.size - 1
+    R = A.shape[0]
+    feasible = True
+    if R > 0:
+        feasible = nearest_feasible(A, lo, hi, u)
+    else:
+        for i in range(dim):
+            u[i] = 0.0
+    for i in range(dim):
+        for j in range(dim):
+            N[i, j] = 1.0 if i == j else 0.0
+    P = np.empty((dim, dim))
+    du = np.empty(dim)
+    cand = np.empty(dim)
+    for lv in range(K):
+        r0, r1 = starts[lv], starts[lv + 1]
+        m = r1 - r0
+        Jw = np.empty((m, dim))
+        r = np.empty(m)
+        for i in range(m):
+            t = 0.0
+            for j in range(dim):
+                Jw[i, j] = J[r0 + i, j] * isw[j]
+                t += Jw[i, j] * u[j]
+            r[i] = rdot[r0 + i] - t
+        Jh = Jw if lv == 0 else Jw @ N
+        k, w, rank = level_solve(np.ascontiguousarray(Jh), m, dim, dkind[lv], da[lv], db[lv],
+                                 r, du, P)  # fmt: skip
+        info[lv, 0], info[lv, 1], info[lv, 2] = k, w, rank
+        scales[lv] = 1.0
+        for i in range(R):
+            side[lv, i] = 0
+        for i in range(dim):
+            cand[i] = u[i] + du[i]
+        if R == 0 or not feasible or fits(mv(A, cand), lo, hi):
+            for i in range(dim):
+                u[i] = cand[i]
+        else:
+            scales[lv] = _saturate(A, lo, hi, N, P, du, lv == 0, side[lv], u)
+        _mark_at_bound(A, lo, hi, u, side[lv])
+        for i in range(dim):
+            for j in range(dim):
+                N[i, j] -= P[i, j]
+            partial[lv, i] = u[i]
+    return feasible
+
+
+@njit(cache=True)
+def _mark_at_bound(A, lo, hi, u, side):
+    """side[i] = +1 / −1 for a row at its finite upper / lower bound (to 1e-9), else 0."""
+    a = mv(A, u)
+    for i in range(a.size):
+        tol = 1e-9 * (1.0 + abs(a[i]))
+        side[i] = 0
+        if math.isfinite(hi[i]) and a[i] >= hi[i] - tol:
+            side[i] = 1
+        elif math.isfinite(lo[i]) and a[i] <= lo[i] + tol:
+            side[i] = -1
+
+
+@njit(cache=True)
+def _saturate(A, lo, hi, N, P, du, first, side, u):
+    """One level under the bounds: u += Z y with y from :func:`scale_level` in the basis
+    Z of range(N), the task rows T = Bᵀ Z (B: a basis of the level's row space, range P)
+    and τ = Bᵀ du; returns the level's scale.
+    """
+    dim = u.size
+    Z = np.eye(dim) if first else range_basis(N)
+    B = range_basis(P)
+    if Z.shape[1] == 0 or B.shape[1] == 0:  # no freedom left (N is 0 but for round-off)
+        return 0.0
+    T = np.ascontiguousarray(B.T @ Z)
+    tau = B.T @ du
+    G = np.ascontiguousarray(A @ Z)
+    Au = mv(A, u)
+    R = A.shape[0]
+    glo = np.empty(R)
+    ghi = np.empty(R)
+    for i in range(R):  # u meets the bounds: 0 is inside (round-off aside)
+        glo[i] = min(lo[i] - Au[i], 0.0)
+        ghi[i] = max(hi[i] - Au[i], 0.0)
+    y = np.empty(Z.shape[1])
+    s, _, _ = scale_level(T, tau, G, glo, ghi, side, y)
+    x = Z @ y
+    for i in range(dim):
+        u[i] += x[i]
+    return s
+
+
+@njit(cache=True)
+def _at_bound_pushed(A, lo, hi, a0, h, held):
+    """Mark (in ``held``) rows at a bound that h pushes out; returns how many were new."""
+    a1 = mv(A, h)
+    top = 0.0
+    for i in range(a1.size):
+        top = max(top, abs(a1[i]))
+    new = 0
+    for i in range(a1.size):
+        if held[i] or abs(a1[i]) <= 1e-10 * top:
+            continue
+        tol = 1e-9 * (1.0 + abs(a0[i]))
+        if (a1[i] > 0.0 and a0[i] >= hi[i] - tol) or (a1[i] < 0.0 and a0[i] <= lo[i] + tol):
+            held[i] = True
+            new += 1
+    return new
+
+
+@njit(cache=True)
+def gradient_term(A, lo, hi, u, N, h):
+    """The gradient-projection term under the bounds: h (in range N) with the rows it
+    would push past a bound they sit at taken out (h projected onto their null space
+    inside range N, repeated while another is pushed), then shortened by the largest
+    c ∈ [0, 1] that fits (rates below 1e-10 of the largest ignored as round-off).
+
+    Returns:
+        (h', c): the term to add is c h'.
+    """
+    R = A.shape[0]
+    if R == 0:
+        return h.copy(), 1.0
+    a0 = mv(A, u)
+    held = np.zeros(R, dtype=np.bool_)
+    hp = h.copy()
+    if _at_bound_pushed(A, lo, hi, a0, hp, held) > 0:
+        Z = range_basis(N)
+        p = Z.shape[1]
+        for _ in range(R):
+            nh = 0
+            for i in range(R):
+                nh += held[i]
+            G = np.zeros((nh, p))
+            r = 0
+            for i in range(R):
+                if held[i]:
+                    for c in range(p):
+                        for j in range(A.shape[1]):
+                            G[r, c] += A[i, j] * Z[j, c]
+                    r += 1
+            y = np.ascontiguousarray(Z.T) @ h
+            if p > 0 and nh > 0:  # y minus its part in the held rows' row space
+                _, S, Vt = np.linalg.svd(G, full_matrices=False)
+                smax = S[0] if S.size > 0 else 0.0
+                for k in range(S.size):
+                    if S[k] > SV_TOL * max(smax, 1.0):
+                        t = 0.0
+                        for c in range(p):
+                            t += Vt[k, c] * y[c]
+                        for c in range(p):
+                            y[c] -= Vt[k, c] * t
+            hp = Z @ y
+            if _at_bound_pushed(A, lo, hi, a0, hp, held) == 0:
+                break
+    a1 = mv(A, hp)
+    top = 0.0
+    for i in range(R):
+        top = max(top, abs(a1[i]))
+    c = 1.0
+    for i in range(R):
+        if abs(a1[i]) <= 1e-10 * top:
+            continue
+        if a1[i] > 0.0:
+            c = min(c, (hi[i] - a0[i]) / a1[i])
+        else:
+            c = min(c, (lo[i] - a0[i]) / a1[i])
+    return hp, max(0.0, c)
