@@ -1,8 +1,16 @@
-"""The fast path (FastSolver) returns what the general solve returns, to round-off."""
+"""The fast path (FastSolver) against the textbook oracle in tests/oracle.py.
+
+Both paths run the one compiled core (wmra/solver/core.py) and the tasks' shared row
+functions, so "fast equals solve" would not check the math: every numerical comparison
+here is with the oracle (SVD / pinv, the task rows from the frames, the objective's
+gradient by finite differences), whose task rows test_oracle.py checks by finite
+differences. Tests that still compare the two paths say why that is plumbing.
+"""
 
 from __future__ import annotations
 
 import numpy as np
+import oracle
 import pinocchio as pin
 import pytest
 
@@ -21,6 +29,62 @@ from wmra.trajectories import Arc, Line, SegmentTrack, SineTrack
 from wmra.weightings import JointLimitAvoidance
 
 DT = 0.05
+# q̇ against the oracle, as in test_oracle.py: |Δq̇|∞ ≤ RTOL ‖q̇‖ + ATOL. The core solves a
+# well-conditioned level by Cholesky of Ĵ Ĵᵀ, the oracle by SVD / pinv: both are backward
+# stable, so they differ by about κ(Ĵ) ε relative (κ ≲ 1e4 in these states), and the
+# oracle's 5-point gradient (h = 1e-3) is good to ~1e-10 relative. A wrong sign, a lost
+# projection or another damping factor moves q̇ by far more than 1e-9 ‖q̇‖.
+RTOL, ATOL = 1e-9, 1e-12
+
+
+def assert_velocity(qdot, ref, label):
+    err = float(np.abs(qdot - ref).max())
+    assert err <= RTOL * np.linalg.norm(ref) + ATOL, f"{label}: |Δq̇| = {err:.3g}"
+
+
+def check_fast(robot, state, stack, label, dt=DT, fast=None):
+    """FastSolver.step at ``state`` and all of its result() against the oracle, and
+    solve's q̇ too (it costs little). Returns (fast, the oracle's q̇, its info)."""
+    ref, info = oracle.solve(robot, robot.forward(state), stack, dt)
+    fast = FastSolver(robot, stack) if fast is None else fast
+    assert_velocity(fast.step(state, dt), ref, f"fast {label}")
+    qdot, _ = solve(robot, robot.forward(state), stack, dt=dt)
+    assert_velocity(qdot, ref, f"general {label}")
+    res = fast.result()
+    # the rows: the compiled row functions on the kernel's own kinematics against the
+    # closed forms on Pinocchio's (the two kinematics agree to 1e-12, see
+    # test_compiled_kinematics_match_pinocchio); ṙ = gain e + ff with gains ≤ 400
+    J = np.vstack(info["J"])
+    np.testing.assert_allclose(
+        res.errors, np.concatenate(info["error"]), rtol=0, atol=1e-12, err_msg=label
+    )
+    np.testing.assert_allclose(fast.J_stack(), J, rtol=0, atol=1e-12, err_msg=label)
+    np.testing.assert_allclose(
+        res.desired, np.concatenate(info["rdot"]), rtol=1e-12, atol=1e-10, err_msg=label
+    )
+    # J q̇ and ‖ṙ − J q̇‖ carry q̇'s error times ‖J‖ (≲ 10)
+    tol = 1e-8 * (1 + np.linalg.norm(ref))
+    np.testing.assert_allclose(res.achieved, J @ ref, rtol=0, atol=tol, err_msg=label)
+    residuals = [r for r, _, _ in oracle.level_values(info, ref, dt, stack.tolerance)]
+    np.testing.assert_allclose(res.residuals(), residuals, rtol=0, atol=tol, err_msg=label)
+    # w = Π of the Cholesky pivots vs Π σ_i: the same √det to round-off; λ = k0 (1 − w/w0)²
+    # inherits w's error, amplified by 2 w / (w0 − w); the ranks by the same 1e-10 σ_max cut
+    np.testing.assert_allclose(
+        res.manipulability, info["manipulability"], rtol=1e-9, atol=1e-12, err_msg=label
+    )
+    np.testing.assert_allclose(res.damping, info["damping"], rtol=1e-8, atol=1e-12, err_msg=label)
+    np.testing.assert_array_equal(res.rank, info["rank"], err_msg=label)
+    # Eq. 4.24's weights at the same q (the candidate only picks the branch)
+    np.testing.assert_allclose(res.weights, info["weights"], rtol=1e-12, err_msg=label)
+    # the caps' factors are ratios of bounds to A q̇: q̇'s relative error
+    assert res.scale == pytest.approx(info["scale"], rel=1e-9, abs=1e-12), label
+    kept = info["kept"]
+    np.testing.assert_allclose(
+        res.term_scale[1 : len(kept)], kept[1:], rtol=0, atol=1e-8, err_msg=label
+    )
+    if stack.uses_objective:
+        assert res.objective == pytest.approx(info["objective"], rel=1e-9, abs=1e-14), label
+    return fast, ref, info
 
 
 def _stacks(robot, kin, name):
@@ -75,7 +139,9 @@ def _stacks(robot, kin, name):
 
 
 @pytest.mark.parametrize("name", ["pmm", "wmra", "tiago"])
-def test_fast_equals_solve(robots, name):
+def test_fast_step_matches_the_oracle(robots, name):
+    """Every field of FastResult, on stacks test_oracle.py's free stacks do not have
+    (constant damping, feed-forward, a waypoint heading, terms=1 without damping)."""
     robot = robots[name]
     rng = np.random.default_rng(4)
     checked = 0
@@ -88,33 +154,16 @@ def test_fast_equals_solve(robots, name):
         kin = robot.forward(state)
         T0 = kin.T_world_ee.homogeneous.copy()
         stacks = _stacks(robot, kin, name)
-        # targets away from the current pose, so every level has work to do
+        # targets away from the current pose (and turned), so every level has work to do
         for label, stack in stacks.items():
             for lv in stack.levels:
                 task = lv.tasks[0]
                 if isinstance(task, EndEffectorTask):
                     T = T0.copy()
                     T[:3, 3] += rng.normal(scale=0.02, size=3)
+                    T[:3, :3] = pin.exp3(rng.normal(scale=0.03, size=3)) @ T[:3, :3]
                     task.set_target(T)
-            fast = FastSolver(robot, stack)
-            qdot = fast.step(state, DT)
-            ref, report = solve(robot, robot.forward(state), stack, dt=DT)
-            np.testing.assert_allclose(qdot, ref, atol=1e-9, rtol=1e-7, err_msg=label)
-            res = fast.result()
-            levels = report.levels
-            np.testing.assert_allclose(res.damping, [lv.damping for lv in levels], atol=1e-12)
-            np.testing.assert_allclose(
-                res.manipulability, [lv.manipulability for lv in levels], rtol=1e-7, atol=1e-12
-            )
-            np.testing.assert_array_equal(res.rank, [lv.rank for lv in levels])
-            np.testing.assert_allclose(res.residuals(), [lv.residual for lv in levels], atol=1e-8)
-            np.testing.assert_allclose(
-                res.errors, np.concatenate([lv.error for lv in levels]), rtol=1e-7, atol=1e-12
-            )
-            np.testing.assert_allclose(res.weights, report.weights, rtol=1e-9)
-            assert res.scale == pytest.approx(report.scale, abs=1e-12)
-            if stack.uses_objective:
-                assert res.objective == pytest.approx(report.objective, rel=1e-9, abs=1e-14)
+            check_fast(robot, state, stack, f"{label} #{trial}")
             checked += 1
     assert checked == 8 * 12
 
@@ -171,9 +220,7 @@ def test_each_spherical_task_carries_its_own_parameters(wmra_robot):
     flat = SphericalTask(("D", "alpha"), [0.9, 0.3], planar=True, eps=1e-6, gain=1 / DT)
     tall = SphericalTask(("beta",), [0.2], eps=1e-9, gain=1 / DT)
     stack = Stack([Level(ee, SRDamping()), Level([flat, tall], SRDamping())])
-    qdot = FastSolver(robot, stack).step(state, DT)
-    ref, _ = solve(robot, robot.forward(state), stack, dt=DT)
-    np.testing.assert_allclose(qdot, ref, rtol=1e-9, atol=1e-12)
+    check_fast(robot, state, stack, "flat and tall")  # the oracle reads each task's own
     # and the parameters matter: the same task measured in 3-D has another D error
     spatial = SphericalTask(("D", "alpha"), [0.9, 0.3], gain=1 / DT)
     kin = robot.forward(state)
@@ -211,42 +258,127 @@ def test_a_users_task_runs_on_the_general_path_and_the_fast_path_says_why(wmra_r
         FastSolver(robot, stack)
 
 
-def test_report_matches_solve(wmra_robot):
+def test_report_matches_the_oracle(wmra_robot):
+    """FastSolver.report: the level reports (errors, predicted errors, met, scales) and the
+    caps' and damping flags, from the oracle's solve."""
     robot = wmra_robot
     state = robot.random_state(np.random.default_rng(9))
     kin = robot.forward(state)
-    stack = _stacks(robot, kin, "wmra")["all"]
-    fast = FastSolver(robot, stack)
-    fast.step(state, DT)
-    rep = fast.report(DT)
-    _, ref = solve(robot, robot.forward(state), stack, dt=DT)
-    assert [lv.name for lv in rep.levels] == [lv.name for lv in ref.levels]
-    for a, b in zip(rep.levels, ref.levels, strict=True):
-        assert a.units == b.units and a.met == b.met and a.rank == b.rank
-        np.testing.assert_allclose(a.error_after, b.error_after, atol=1e-10)
-        assert a.scale == pytest.approx(b.scale, abs=1e-12)
-    assert rep.objective == pytest.approx(ref.objective, rel=1e-9)
-    assert rep.objective_scale == pytest.approx(ref.objective_scale, abs=1e-12)
-    assert rep.singular == ref.singular and rep.capped == ref.capped
+    stacks = _stacks(robot, kin, "wmra")
+    T0 = kin.T_world_ee.homogeneous
+    flags = set()
+    # a small step on "all", a large one on "slow" (over the caps), the platform first
+    for label, offset in (("all", 0.004), ("slow", 0.03), ("platform_first", None)):
+        stack = stacks[label]
+        if offset is not None:
+            T = T0.copy()
+            T[:3, 3] += offset * np.array([1.0, -0.7, 0.3])
+            stack.levels[0].tasks[0].set_target(T)
+        fast, ref, info = check_fast(robot, state, stack, label)
+        rep = fast.report(DT)
+        levels = stack.active_levels
+        assert [lv.name for lv in rep.levels] == [lv.name for lv in levels]
+        tol = 1e-8 * (1 + np.linalg.norm(ref))  # J q̇'s error, as in check_fast
+        kept = [info["scale"], *info["kept"][1 : len(levels)]]
+        values = oracle.level_values(info, ref, DT, stack.tolerance)
+        for i, (a, lv, e, (residual, met, after)) in enumerate(
+            zip(rep.levels, levels, info["error"], values, strict=True)
+        ):
+            assert a.units == tuple(u for t in lv.tasks for u in t.units)
+            assert a.met == met and a.rank == info["rank"][i], (label, i)
+            np.testing.assert_allclose(a.error, e, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(a.error_after, after, rtol=0, atol=tol * DT)
+            assert a.residual == pytest.approx(residual, abs=tol)
+            assert a.scale == pytest.approx(kept[i], abs=1e-8), (label, i)
+        assert rep.objective == pytest.approx(info["objective"], rel=1e-9)
+        objective_scale = info["kept"][-1] if stack.uses_objective else 1.0
+        assert rep.objective_scale == pytest.approx(objective_scale, abs=1e-8)
+        np.testing.assert_allclose(
+            rep.qdot_reduced, info["reduced"], rtol=0, atol=RTOL * np.linalg.norm(ref) + ATOL
+        )
+        assert rep.singular == any(lam > 0 for lam in info["damping"])
+        capped = info["scale"] < 1 or min(info["kept"]) < 1
+        assert rep.capped == capped
+        flags |= {("singular", rep.singular), ("capped", rep.capped)}
+    # the flags were seen both ways
+    assert flags == {(f, v) for f in ("singular", "capped") for v in (True, False)}
+
+
+def logged_steps(log, every):
+    """Some steps of a run to check: the first two, every ``every``-th, the last, and
+    the first damped, capped and unmet ones (if any)."""
+    ks = {1, 2, log.rows - 1, *range(every, log.rows, every)}
+    for flags in (log["singular"] > 0, log["scale"] < 1, log["level_met"].min(axis=1) < 1):
+        ks |= set(np.flatnonzero(flags[1:])[:1] + 1)
+    return sorted(ks)
+
+
+def check_logged_steps(result, ks):
+    """Steps ``ks`` of a run's log against the oracle: step k solved at row k − 1's state
+    toward waypoint k gives row k's q̇ and level values, integrating that q̇ over dt gives
+    row k's state, and row k's pose and manipulabilities are Pinocchio's at that state."""
+    setup, log = result.setup, result.log
+    robot, stack, dt = setup.robot, setup.stack, setup.scenario.dt
+    n, B_of = robot.n, (lambda kin: None if stack.basis is None else stack.basis.basis(kin))
+    for k in ks:
+        before = robot.state(log["arm"][k - 1], log["platform"][k - 1])
+        setup.set_targets(k)
+        ref, info = oracle.solve(robot, robot.forward(before), stack, dt)
+        qdot = log["qdot"][k]
+        assert_velocity(qdot, ref, f"step {k}")
+        tol = 1e-8 * (1 + np.linalg.norm(ref))  # J q̇'s error, as in check_fast
+        values = oracle.level_values(info, ref, dt, stack.tolerance)
+        np.testing.assert_allclose(log["level_residual"][k], [v[0] for v in values], atol=tol)
+        np.testing.assert_array_equal(log["level_met"][k], [float(v[1]) for v in values])
+        np.testing.assert_allclose(log["level_damping"][k], info["damping"], rtol=1e-8, atol=1e-12)
+        assert log["singular"][k] == any(lam > 0 for lam in info["damping"])
+        assert log["scale"][k] == pytest.approx(info["scale"], rel=1e-9, abs=1e-12)
+        # the exact arc / the track at s + Ṡ dt, from the logged q̇: round-off only
+        after = oracle.step(robot, stack, before, qdot, dt)
+        np.testing.assert_allclose(log["arm"][k], after.arm, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(log["platform"][k], after.base, rtol=0, atol=1e-11)
+        kin = robot.forward(robot.state(log["arm"][k], log["platform"][k]))
+        T = kin.T_world_ee
+        np.testing.assert_allclose(log["ee_pos"][k], T.translation, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(log["ee_rot"][k], T.rotation, rtol=0, atol=1e-12)
+        J_ee, B = kin.J_world_ee[setup.ee_task.row_index], B_of(kin)
+        J_stack = np.vstack(
+            [oracle.rows(kin, t)[1] for lv in stack.active_levels for t in lv.tasks]
+        )
+        manips = [
+            J_ee[:, :n],
+            J_ee if B is None else J_ee @ B,
+            J_stack if B is None else J_stack @ B,
+        ]
+        for field, J in zip(("manip_arm", "manip_ee", "manip_stack"), manips, strict=True):
+            # the library's √det(J Jᵀ) (Cholesky pivots of J Jᵀ) is good to ~κ(J)² ε
+            sv = np.linalg.svd(J, compute_uv=False)
+            rel = 1e-9 + 10 * np.finfo(float).eps * (sv[0] / sv[-1]) ** 2
+            w = oracle.manipulability(J)
+            assert log[field][k] == pytest.approx(w, rel=rel, abs=1e-15), (field, k)
+    setup.set_targets(log.rows - 1)  # as the run left them
 
 
 @pytest.mark.parametrize("variant", ["ee-first-all", "platform-first-all"])
 def test_scenario_run_fast_equals_reference(tiago, variant):
+    """A spherical run on the compiled loop, some of its steps against the oracle; and its
+    log equal to the reference loop's. The latter is plumbing, not math (both loops call
+    the one core): the compiled loop's precomputed targets, its own kinematics and
+    integration and its bulk log rows give the log the general loop writes."""
     from wmra.scenarios import run
 
     fast = run("tiago-spherical", variant, robot=tiago, solver="fast")
     ref = run("tiago-spherical", variant, robot=tiago, solver="reference")
     assert fast.log.meta["solver"] == "fast" and ref.log.meta["solver"] == "reference"
-    # the compiled loop (precomputed targets, its own kinematics, bulk rows) writes the
-    # same log, field by field
+    # the run leaves the tasks at the last waypoint, as the reference loop does
+    np.testing.assert_allclose(
+        fast.setup.ee_task.target.translation, fast.setup.trajectory.ee_position[-1]
+    )
+    check_logged_steps(fast, logged_steps(fast.log, 100))
     assert fast.log.rows == ref.log.rows == 801
     for field in ref.log.arrays:
         np.testing.assert_allclose(fast.log[field], ref.log[field], atol=1e-9, err_msg=field)
     np.testing.assert_array_equal(fast.log["level_met"], ref.log["level_met"])
-    # and leaves the tasks at the last waypoint, as the reference loop does
-    np.testing.assert_allclose(
-        fast.setup.ee_task.target.translation, fast.setup.trajectory.ee_position[-1]
-    )
     for key in ("ee_pos_err_max", "platform_pos_err_max", "manip_arm_mean", "singular_steps"):
         assert fast.metrics[key] == pytest.approx(ref.metrics[key], rel=1e-9, abs=1e-12), key
 
@@ -257,6 +389,9 @@ def test_scenario_run_fast_equals_reference(tiago, variant):
      ("wmra-pick-place", "mm")],
 )  # fmt: skip
 def test_track_run_fast_equals_reference(robots, scenario, variant):
+    """A track run on the compiled loop, some of its steps against the oracle; and its log
+    equal to the reference loop's (plumbing, as in test_scenario_run_fast_equals_reference:
+    the compiled loop keeps s and κ(s) itself and integrates along the compiled track)."""
     from wmra.scenarios import get_scenario, run
 
     robot = robots[get_scenario(scenario).robot]
@@ -265,6 +400,7 @@ def test_track_run_fast_equals_reference(robots, scenario, variant):
     ref = run(scenario, variant, robot=robot, solver="reference", step=0.02)
     assert fast.log.meta["solver"] == "fast" and ref.log.meta["solver"] == "reference"
     assert fast.log.rows == ref.log.rows > 50
+    check_logged_steps(fast, logged_steps(fast.log, 40))
     for field in ref.log.arrays:
         np.testing.assert_allclose(fast.log[field], ref.log[field], atol=1e-9, err_msg=field)
     np.testing.assert_array_equal(fast.log["level_met"], ref.log["level_met"])
@@ -287,14 +423,24 @@ def test_runs_fall_back_to_the_general_solve(tiago, monkeypatch):
         run("tiago-spherical", robot=tiago, solver="numba")
 
 
-def test_log_values_match_the_report(wmra_robot):
+def test_log_values_match_the_oracle(wmra_robot):
+    """FastSolver.log_values (what the compiled loop logs) against the oracle, on the slow
+    stack (caps bind, level 2 gives way); and equal to what report() reads from the same
+    step, which is plumbing: two read-outs of one kernel output."""
     robot = wmra_robot
     state = robot.random_state(np.random.default_rng(12))
     kin = robot.forward(state)
     stack = _stacks(robot, kin, "wmra")["slow"]
-    fast = FastSolver(robot, stack)
-    fast.step(state, DT)
+    fast, ref, info = check_fast(robot, state, stack, "slow")
     met, residual, damping, singular, scale = fast.log_values()
+    values = oracle.level_values(info, ref, DT, stack.tolerance)
+    tol = 1e-8 * (1 + np.linalg.norm(ref))  # J q̇'s error, as in check_fast
+    np.testing.assert_array_equal(met, [float(m) for _, m, _ in values])
+    np.testing.assert_allclose(residual, [r for r, _, _ in values], rtol=0, atol=tol)
+    np.testing.assert_allclose(damping, info["damping"], rtol=1e-8, atol=1e-12)
+    assert singular == float(any(lam > 0 for lam in info["damping"]))
+    assert scale == pytest.approx(info["scale"], rel=1e-9, abs=1e-12)
+    assert min(met) == 0.0 and max(residual) > 0.01  # a level gave way
     rep = fast.report(DT)
     np.testing.assert_array_equal(met, [float(lv.met) for lv in rep.levels])
     np.testing.assert_allclose(residual, [lv.residual for lv in rep.levels], rtol=1e-12)
@@ -362,19 +508,19 @@ def test_targets_gains_and_feedforward_are_read_at_every_step(wmra_robot):
     for change in range(4):
         if change == 0:
             T = kin.T_world_ee.homogeneous.copy()
-            T[:3, :3] = pin.exp3(np.array([0.0, 0.05, 0.02])) @ T[:3, :3]
+            T[:3, :3] = pin.exp3(np.array([0.03, 0.05, 0.02])) @ T[:3, :3]
             orient.set_target(T)
         elif change == 1:
             sph.set_target(sph.target + rng.normal(scale=0.03, size=sph.dim))
             platform.set_target(platform.target + np.array([0.02, -0.01]))
         elif change == 2:
             sph.gain, platform.gain = 3.0, 7.0
-            platform.heading_radius = 1.0  # the waypoint is now "on the spot"
+            # the waypoint is now within the heading radius: "on the spot"
+            platform.heading_radius = 1.5 * np.linalg.norm(platform.target - state.base[:2])
         else:
             orient.feedforward = [0.01, -0.02, 0.03]
-        qdot = fast.step(state, DT)
-        ref, _ = solve(robot, robot.forward(state), stack, dt=DT)
-        np.testing.assert_allclose(qdot, ref, atol=1e-9, rtol=1e-7, err_msg=str(change))
+        # the same FastSolver: it must read the changed targets, gains and feed-forwards
+        check_fast(robot, state, stack, f"change {change}", fast=fast)
 
 
 _MIXED_URDF = """<?xml version="1.0"?>
@@ -444,7 +590,7 @@ def test_compiled_kinematics_match_pinocchio(robots, tmp_path):
                 np.testing.assert_allclose(kin[16 * f : 16 * f + 16].reshape(4, 4), T, atol=1e-12)
                 Jk = kin[32 + 6 * nv * f : 32 + 6 * nv * (f + 1)].reshape(6, nv)
                 np.testing.assert_allclose(Jk, J, atol=1e-12, err_msg=robot.name)
-    # and the solve on it equals the general one
+    # and the solve on it matches the oracle's
     state = mixed.random_state(rng)
     kin0 = mixed.forward(state)
     T = kin0.T_world_ee.homogeneous.copy()
@@ -452,19 +598,17 @@ def test_compiled_kinematics_match_pinocchio(robots, tmp_path):
     sph = SphericalTask(("D", "alpha", "beta"), gain=1 / DT)
     sph.set_target(sph.values(kin0) + 0.05)
     stack = Stack([Level(EndEffectorTask(T, gain=1 / DT), SRDamping(0.1, 0.001)), Level(sph)])
-    ref, _ = solve(mixed, kin0, stack, dt=DT)
     for kinematics in ("compiled", "pinocchio"):
-        qdot = FastSolver(mixed, stack, kinematics=kinematics).step(state, DT)
-        np.testing.assert_allclose(qdot, ref, atol=1e-9, rtol=1e-7, err_msg=kinematics)
+        fast = FastSolver(mixed, stack, kinematics=kinematics)
+        check_fast(mixed, state, stack, kinematics, fast=fast)
     with pytest.raises(wmra.InvalidValueError, match="valid choices"):
         FastSolver(mixed, stack, kinematics="numba")
 
 
+SEGMENTS = [Line(1.0), Arc(0.8, np.pi / 3), Arc(1.2, -np.pi / 2), Line(2.0)]
 TRACKS = {
     "sine": lambda: SineTrack(0.2, -0.5, 1.7, -3.0, 6.0),
-    "segments": lambda: SegmentTrack(
-        [0.3, -0.2], 0.4, [Line(1.0), Arc(0.8, np.pi / 3), Arc(1.2, -np.pi / 2), Line(2.0)]
-    ),
+    "segments": lambda: SegmentTrack([0.3, -0.2], 0.4, SEGMENTS),
 }
 
 
@@ -482,6 +626,22 @@ def test_compiled_tracks_match_the_tracks():
             inside = min(max(s, 0.0), track.length)
             assert kappa == pytest.approx(track.curvature(inside), abs=1e-12), name
             assert dkappa == pytest.approx(track.curvature_rate(inside), abs=1e-11), name
+        # and they are each other's derivatives: (x, y)' = (cos h, sin h), h' = κ, κ' = dκ/ds
+        # (central differences, h = 1e-5: truncation ~1e-10 · the third derivative; away
+        # from a segment track's joints, where κ jumps)
+        d = 1e-5
+        joints = np.cumsum([0.0, *(p.length for p in SEGMENTS)]) if name == "segments" else []
+        for s in rng.uniform(0.01, track.length - 0.01, 50):
+            if np.any(np.abs(np.asarray(joints) - s) < 2 * d):
+                continue
+            plus, minus = np.array(compiled.eval(s + d)), np.array(compiled.eval(s - d))
+            x, y, h, kappa, dkappa = compiled.eval(s)
+            np.testing.assert_allclose(
+                (plus - minus)[:4] / (2 * d),
+                [np.cos(h), np.sin(h), kappa, dkappa],
+                atol=1e-7,
+                err_msg=f"{name} at s = {s}",
+            )
 
 
 def _track_stacks(robot, kin, constraint, name):
@@ -516,7 +676,10 @@ def _track_stacks(robot, kin, constraint, name):
 
 @pytest.mark.parametrize("track", TRACKS)
 @pytest.mark.parametrize("name", ["pmm", "wmra", "tiago"])
-def test_fast_on_a_track_equals_solve(robots, name, track):
+def test_fast_on_a_track_matches_the_oracle(robots, name, track):
+    """FastResult on a track basis (κ(s) from the compiled track) against the oracle, on
+    stacks test_oracle.py's track stacks do not have (every measure, the progress row on
+    level 2, JLA on a track; the "ee" and "stack" measures without a basis)."""
     robot = robots[name]
     constraint = TrackConstraint(TRACKS[track]())
     rng = np.random.default_rng(17)
@@ -529,20 +692,16 @@ def test_fast_on_a_track_equals_solve(robots, name, track):
         for label, stack in _track_stacks(robot, kin, constraint, name).items():
             T = T0.copy()
             T[:3, 3] += rng.normal(scale=0.02, size=3)
+            T[:3, :3] = pin.exp3(rng.normal(scale=0.03, size=3)) @ T[:3, :3]
             stack.levels[0].tasks[0].set_target(T)
-            fast = FastSolver(robot, stack)
-            qdot = fast.step(state, DT)
-            ref, report = solve(robot, robot.forward(state), stack, dt=DT)
-            np.testing.assert_allclose(qdot, ref, atol=1e-9, rtol=1e-7, err_msg=label)
-            res = fast.result()
-            np.testing.assert_allclose(res.weights, report.weights, rtol=1e-9, err_msg=label)
+            fast, ref, info = check_fast(robot, state, stack, label)
             np.testing.assert_allclose(
-                res.manipulability, [lv.manipulability for lv in report.levels], rtol=1e-7,
-                atol=1e-12, err_msg=label,
-            )  # fmt: skip
-            if stack.uses_objective:
-                assert res.objective == pytest.approx(report.objective, rel=1e-9), label
-            assert fast.report(DT).qdot_reduced.shape == report.qdot_reduced.shape
+                fast.report(DT).qdot_reduced,
+                info["reduced"],
+                rtol=0,
+                atol=RTOL * np.linalg.norm(ref) + ATOL,
+                err_msg=label,
+            )
             checked += 1
     assert checked == 6 * 10
 

@@ -1,5 +1,7 @@
 """Both solver paths (solve and FastSolver) against the textbook oracle in tests/oracle.py,
-and the tasks' closed-form rows (and their Jacobians, by finite differences) against it.
+and the tasks' closed-form rows (and their Jacobians, the library's and the oracle's, by
+finite differences) against it. tests/test_fast.py checks the rest of the fast path's
+output (its result, report, log values and run loop) against the same oracle.
 """
 
 from __future__ import annotations
@@ -282,7 +284,7 @@ def test_arm_measure_on_rows_that_turn_with_the_platform(wmra_robot):
     # own finite differences agree with the analytic gradient to 2.7e-10
     np.testing.assert_allclose(qdot, ref, rtol=0, atol=1e-8 * np.linalg.norm(ref))
     fast = FastSolver(robot, stack).step(state, DT)
-    np.testing.assert_allclose(fast, qdot, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-8 * np.linalg.norm(ref))
     assert abs(qdot[robot.n]) > 1e-3  # the gradient moves the platform along the track
 
 
@@ -343,15 +345,23 @@ def test_limit_rows_are_the_textbook_bounds(robots, name):
 def test_joint_limit_weights_are_eq_4_24(robots, name):
     robot = robots[name]
     rng = np.random.default_rng(5)
-    jla = JointLimitAvoidance()
     lo, hi = robot.lower, robot.upper
-    for _ in range(10):
+    capped = 0
+    for trial in range(10):
+        jla = JointLimitAvoidance(max_weight=1e8 if trial % 2 else 50.0)
         state = robot.random_state(rng)
-        q, qdot = state.arm, rng.normal(size=robot.nv)
-        dH = (hi - lo) ** 2 * (2 * q - hi - lo) / (4 * (hi - q) ** 2 * (q - lo) ** 2)
-        want = np.ones(robot.nv)
-        want[: robot.n] = np.where(dH * qdot[: robot.n] > 0, 1 + np.abs(dH), 1.0)
+        q, qdot = state.arm.copy(), rng.normal(size=robot.nv)
+        if trial < 4:  # at, beyond and next to the limits, moving in and out
+            q[0], q[1], q[2] = hi[0], lo[1] - 0.01, hi[2] - 1e-4
+            state = robot.state(q, state.base)
+        want = oracle.jla_weights(jla, robot, state, qdot)
+        if trial >= 4:  # inside the limits: Eq. 4.24 as written, capped
+            dH = (hi - lo) ** 2 * (2 * q - hi - lo) / (4 * (hi - q) ** 2 * (q - lo) ** 2)
+            w = np.where(dH * qdot[: robot.n] > 0, 1 + np.abs(dH), 1.0)
+            np.testing.assert_allclose(want[: robot.n], np.minimum(w, jla.max_weight))
         np.testing.assert_allclose(jla.weights(robot, state, qdot), want, rtol=1e-12)
+        capped += want.max() == jla.max_weight
+    assert capped  # the cap and the at-limit rule were exercised
 
 
 # -- task rows in closed form, and their Jacobians by finite differences -----------------
@@ -386,6 +396,10 @@ def test_task_errors_match_the_closed_forms(robots, name):
             e = PlatformTask([*xy, heading], lookahead=0.3).compute_error(kin)
             want = oracle.platform_error(state, xy, heading, lookahead=0.3)
             np.testing.assert_allclose(e, want, atol=1e-13)
+            for radius in (0.4, 0.6):  # the waypoint beyond, then within the heading radius
+                e = PlatformTask([*xy, heading], heading_radius=radius).compute_error(kin)
+                want = oracle.platform_error(state, xy, heading, radius=radius)
+                np.testing.assert_allclose(e, want, atol=1e-13)
 
 
 def fd_columns(robot, state, value, h=1e-6):
@@ -407,21 +421,28 @@ def test_task_jacobians_are_the_derivatives_of_the_closed_forms(robots, name):
         state = robot.random_state(rng)
         kin = robot.forward(state)
         T = kin.T_world_ee.homogeneous.copy()
-        J = EndEffectorTask(T).compute_jacobian(kin).copy()
+        ee = EndEffectorTask(T)
+        J = ee.compute_jacobian(kin).copy()
+        J_oracle = oracle.rows(kin, ee)[1].copy()
         # e = p_d − p, and at R = R_d the Luh error moves as −ω: J = −∂e/∂q
         J_fd = -fd_columns(robot, state, lambda k, T=T: oracle.ee_error(k, T))
         np.testing.assert_allclose(J, J_fd, atol=2e-7)
+        np.testing.assert_allclose(J_oracle, J_fd, atol=2e-7)
         for planar in (False, True):
             comps = ("D", "alpha") if planar else ("D", "alpha", "beta")
-            J = SphericalTask(comps, planar=planar).compute_jacobian(robot.forward(state)).copy()
-            ref = oracle.spherical(robot.forward(state), planar)[: len(comps)]
+            task = SphericalTask(comps, planar=planar)
+            kin = robot.forward(state)
+            J, J_oracle = task.compute_jacobian(kin).copy(), oracle.rows(kin, task)[1]
+            ref = oracle.spherical(kin, planar)[: len(comps)]
 
             def unwrapped(k, ref=ref, planar=planar):
                 v = oracle.spherical(k, planar)[: ref.size]
                 v[1] = ref[1] + oracle.wrap(v[1] - ref[1])
                 return v
 
-            np.testing.assert_allclose(J, fd_columns(robot, state, unwrapped), atol=2e-7)
+            J_fd = fd_columns(robot, state, unwrapped)
+            np.testing.assert_allclose(J, J_fd, atol=2e-7)
+            np.testing.assert_allclose(J_oracle, J_fd, atol=2e-7)
 
 
 def test_track_basis_is_the_derivative_of_the_track(wmra_robot):
