@@ -49,8 +49,11 @@ def run_sns(J, rdot, starts, A, lo, hi):
     partial, info = np.zeros((K + 1, d)), np.zeros((K, 3))
     scales, side = np.zeros(K), np.zeros((K, R), dtype=np.int64)
     none = np.zeros(K, dtype=np.int64)  # no damping: the level's step is the pseudo-inverse's
-    ok = sns.sns_levels(J, rdot, starts, none, np.zeros(K), np.zeros(K), np.ones(d), A, lo, hi,
-                        partial, info, scales, side, u, N)  # fmt: skip
+    soft = np.zeros(R, dtype=np.bool_)
+    status, _ = sns.sns_levels(J, rdot, starts, none, np.zeros(K), np.zeros(K), np.ones(d), A,
+                               lo.copy(), hi.copy(), soft, partial, info, scales, side, u,
+                               N)  # fmt: skip
+    ok = status == sns.MET
     return ok, u, partial, scales
 
 
@@ -188,8 +191,9 @@ def _pushing_task(robot, joint):
 def test_a_joint_at_its_limit_does_not_freeze_the_robot(robots, name, joint):
     robot = robots[name]
     state, kin, task, v = _pushing_task(robot, joint)
+    limits = [JointSpeedLimit(), JointPositionLimit(), WheelSpeedLimit()]  # no accelerations
     for bounds, fast in (("seed", False), ("sns", False), ("sns", True)):
-        stack = Stack([Level(task, SRDamping())], bounds=bounds)
+        stack = Stack([Level(task, SRDamping())], limits=limits, bounds=bounds)
         if fast:
             solver = FastSolver(robot, stack)
             qdot, report = solver.step(state, DT), solver.report(DT)

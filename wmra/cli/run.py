@@ -14,6 +14,7 @@ from typing import Any
 from ..errors import WmraError, choices
 from ..scenarios import get_scenario, metrics_table, run, scenario_names
 from ..scenarios.log import LOG_FORMATS
+from ..solver.stack import BOUNDS
 from ..viz.plots import plot_run, plot_variants
 from ._common import _check_png, _setup_logging, _variant_path, _write_json
 from ._options import _Parser
@@ -49,11 +50,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
     many = len(variants) > 1
     results = []
     for v in variants:
+        overrides: dict[str, Any] = {}
+        if args.bounds is not None:
+            overrides["bounds"] = args.bounds
+        if args.no_accelerations:
+            overrides["accelerations"] = False
         result = run(
             sc,
             v,
             log_path=_variant_path(args.log, v or "default", many),
             progress=not args.quiet,
+            **overrides,
         )
         results.append(result)
         if args.plot is not None:
@@ -97,6 +104,17 @@ def add_run(sub: argparse._SubParsersAction[_Parser]) -> None:
     runp.add_argument("--json", metavar="FILE|-", help="write the metrics as JSON ('-': stdout)")
     runp.add_argument("--plot", metavar="FILE", help="write the figure (PNG)")
     runp.add_argument("--log", metavar="FILE", help="write the run log (.npz or .csv)")
+    runp.add_argument(
+        "--bounds",
+        choices=BOUNDS,
+        help="how the limits are met: 'sns' (saturation in the null space) or 'seed' (the "
+        "dissertation's policy); default: the scenario's",
+    )
+    runp.add_argument(
+        "--no-accelerations",
+        action="store_true",
+        help="under --bounds sns: no joint or platform acceleration bounds",
+    )
     runp.add_argument("--quiet", action="store_true", help="no progress bar, no table")
     runp.set_defaults(func=_cmd_run)
 

@@ -231,6 +231,7 @@ def run_hardware(
     stepper = stepper_for(setup, "auto")
     stepper.prepare(single=True)
     next_tick = clock.now()
+    previous = np.zeros(robot.nv)  # the last commanded velocity, for acceleration bounds
     completed = False
     overruns = 0
     try:
@@ -240,7 +241,8 @@ def run_hardware(
         ):
             for k in range(1, len(traj)):
                 setup.set_targets(k)
-                qdot, report, values = stepper.solve(state, kin, dt)
+                qdot, report, values = stepper.solve(state, kin, dt, previous)
+                previous = qdot
                 arm_rates, wheel_rates = supervisor.command(qdot, state, dt)
                 rig.arm.jog(m.arm_jog(arm_rates * time_scale))
                 rig.wheels.jog(m.wheel_jog(*(wheel_rates * time_scale)))

@@ -13,12 +13,25 @@ from collections.abc import Iterable
 import numpy as np
 
 from ..robot import MobileManipulator
+from .joint_acceleration import JointAccelerationLimit
 from .joint_position import JointPositionLimit
 from .joint_speed import JointSpeedLimit
 from .limit import Limit
+from .platform_acceleration import PlatformAccelerationLimit
 from .wheel_speed import WheelSpeedLimit
 
-__all__ = ["joint_caps", "position_range", "wheel_cap"]
+__all__ = [
+    "JOINT_KINDS",
+    "joint_accelerations",
+    "joint_caps",
+    "platform_accelerations",
+    "position_range",
+    "wheel_cap",
+]
+
+#: The limits that bound each arm joint on its own; a stack combines them into one
+#: interval per joint (:func:`wmra.limits.rate_bounds.joint_rate_bounds`).
+JOINT_KINDS = (JointSpeedLimit, JointPositionLimit, JointAccelerationLimit)
 
 
 def joint_caps(limits: Iterable[Limit], robot: MobileManipulator) -> np.ndarray:
@@ -54,3 +67,25 @@ def position_range(
                 np.maximum(out[0], lower), np.minimum(out[1], upper)
             )  # fmt: skip
     return out
+
+
+def joint_accelerations(limits: Iterable[Limit], robot: MobileManipulator) -> np.ndarray:
+    """The tightest acceleration bound per arm joint [rad/s²] of the
+    :class:`JointAccelerationLimit` limits (inf where none).
+    """
+    acc = np.full(robot.n, np.inf)
+    for lim in limits:
+        if isinstance(lim, JointAccelerationLimit):
+            acc = np.minimum(acc, lim.accelerations(robot))
+    return acc
+
+
+def platform_accelerations(limits: Iterable[Limit]) -> tuple[float, float]:
+    """The tightest (linear [m/s²], yaw [rad/s²]) bounds of the
+    :class:`PlatformAccelerationLimit` limits (inf if none).
+    """
+    lin, yaw = math.inf, math.inf
+    for lim in limits:
+        if isinstance(lim, PlatformAccelerationLimit):
+            lin, yaw = min(lin, lim.linear), min(yaw, lim.yaw)
+    return lin, yaw

@@ -55,7 +55,13 @@ class JointPositionLimit(Limit):
         lower, upper = self.range(robot)
         return np.minimum(0.0, (lower - q) / dt), np.maximum(0.0, (upper - q) / dt)
 
-    def rows(self, robot: MobileManipulator, state: State, dt: float | None) -> LimitRows:
+    def rows(
+        self,
+        robot: MobileManipulator,
+        state: State,
+        dt: float | None,
+        previous: np.ndarray | None = None,
+    ) -> LimitRows:
         if dt is None:
             return LimitRows.empty(robot.nv)
         lo, hi = self.bounds(robot, state.arm, dt)

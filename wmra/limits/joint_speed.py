@@ -47,7 +47,13 @@ class JointSpeedLimit(Limit):
             )
         return np.broadcast_to(self._caps, (robot.n,)).copy()
 
-    def rows(self, robot: MobileManipulator, state: State, dt: float | None) -> LimitRows:
+    def rows(
+        self,
+        robot: MobileManipulator,
+        state: State,
+        dt: float | None,
+        previous: np.ndarray | None = None,
+    ) -> LimitRows:
         caps = self.caps(robot)
         keep = np.isfinite(caps)
         A = np.eye(robot.n, robot.nv)[keep]

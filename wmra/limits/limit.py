@@ -44,11 +44,22 @@ class Limit(ABC):
 
     #: report label
     name: str = "limit"
+    #: a bound the solver may widen when the bounds cannot all be met (acceleration
+    #: bounds: a period's change, not a speed or a position the hardware must keep)
+    soft: bool = False
 
     @abstractmethod
-    def rows(self, robot: MobileManipulator, state: State, dt: float | None) -> LimitRows:
+    def rows(
+        self,
+        robot: MobileManipulator,
+        state: State,
+        dt: float | None,
+        previous: np.ndarray | None = None,
+    ) -> LimitRows:
         """The limit's rows at ``state`` for a period ``dt`` [s] (None: no period known).
 
+        ``previous`` is the velocity commanded in the period before
+        ``[θ̇.., Ṡ, φ̇]`` [rad/s, m/s, rad/s], for bounds on its change (None: at rest).
         Rows whose bounds are both infinite are left out.
         """
 

@@ -44,7 +44,13 @@ class WheelSpeedLimit(Limit):
         """W (2 × 2): wheel rates (left, right) [rad/s] from (Ṡ, φ̇) [m/s, rad/s]."""
         return np.array([robot.drive.wheel_rates(1.0, 0.0), robot.drive.wheel_rates(0.0, 1.0)]).T
 
-    def rows(self, robot: MobileManipulator, state: State, dt: float | None) -> LimitRows:
+    def rows(
+        self,
+        robot: MobileManipulator,
+        state: State,
+        dt: float | None,
+        previous: np.ndarray | None = None,
+    ) -> LimitRows:
         cap = self.cap(robot)
         if not math.isfinite(cap):
             return LimitRows.empty(robot.nv)

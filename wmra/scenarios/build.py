@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -111,6 +112,13 @@ def _track(spec: SineSpec | SegmentSpec, xy: tuple[float, float], control: str) 
     return SineTrack(xy[1], a, f, -before, spec.length + after)
 
 
+def _bounds(sc: Scenario) -> dict[str, Any]:
+    """The stack's bounds policy and whether it bounds accelerations."""
+    if sc.accelerations:
+        return {"bounds": sc.bounds}
+    return {"bounds": sc.bounds, "max_joint_acceleration": None, "max_platform_acceleration": None}
+
+
 def _ee_path(spec: SineSpec | SegmentSpec, start: np.ndarray) -> Path:
     if isinstance(spec, SegmentSpec):
         return SegmentPath(start, (1.0, 0.0, 0.0), spec.segments)
@@ -184,9 +192,7 @@ def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
                 setup_kw["orientation_task"] = orient
             levels = [Level(platform_task, upper, "platform"), Level(second, lower, "spherical")]
             setup_kw["platform_task"] = platform_task
-        stack = Stack(
-            levels, objective=objective, weighting=jla, terms=sc.terms, bounds=sc.bounds
-        )
+        stack = Stack(levels, objective=objective, weighting=jla, terms=sc.terms, **_bounds(sc))
         setup_kw["spherical_task"] = sph_task
     else:
         constraint = TrackConstraint(track)
@@ -203,7 +209,7 @@ def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
             objective=objective if sc.translation == "mm" else None,
             weighting=jla,
             basis=constraint,
-            bounds=sc.bounds,
+            **_bounds(sc),
         )
     setup = Setup(
         scenario=sc,

@@ -56,9 +56,9 @@ class CompiledStepper(Stepper):
         self.fast.warm_up(rollout=not single, announce=announce)
 
     def solve(
-        self, state: State, kin: Kinematics, dt: float
+        self, state: State, kin: Kinematics, dt: float, previous: np.ndarray | None = None
     ) -> tuple[np.ndarray, SolveReport | None, LogValues | None]:
-        qdot = self.fast.step(state, dt)
+        qdot = self.fast.step(state, dt, previous=previous)
         return qdot, None, self.fast.log_values()
 
     def advance(self, k0: int, k1: int, writer: LogWriter) -> None:

@@ -115,6 +115,9 @@ class Scenario:
         avoid_limits: Weighted-least-norm joint-limit avoidance on.
         bounds: How the joint and wheel limits are met (``Stack(bounds=...)``): "sns"
             (saturation in the null space) or "seed" (the dissertation's policy).
+        accelerations: Under "sns", also bound the joint and platform accelerations
+            (:class:`~wmra.limits.JointAccelerationLimit`,
+            :class:`~wmra.limits.PlatformAccelerationLimit` with their defaults).
         gains: :class:`Gains`.
         platform_timing: "x" (the platform advances by the end-effector's x step) or
             "uniform" (equal arc-length steps over the whole track).
@@ -146,6 +149,7 @@ class Scenario:
     joint_limits: str = "urdf"
     avoid_limits: bool = True
     bounds: str = "seed"
+    accelerations: bool = True
     gains: Gains = field(default_factory=Gains)
     platform_timing: str = "x"
     variants: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)

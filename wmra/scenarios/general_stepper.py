@@ -26,11 +26,12 @@ class GeneralStepper(Stepper):
         super().__init__(setup)
         self.state = setup.state0
         self.kin: Kinematics | None = None  # of ``state``, computed when first needed
+        self.qdot = np.zeros(setup.robot.nv)  # the last step's velocity (at rest first)
 
     def solve(
-        self, state: State, kin: Kinematics, dt: float
+        self, state: State, kin: Kinematics, dt: float, previous: np.ndarray | None = None
     ) -> tuple[np.ndarray, SolveReport | None, LogValues | None]:
-        qdot, report = solve(self.setup.robot, kin, self.setup.stack, dt=dt)
+        qdot, report = solve(self.setup.robot, kin, self.setup.stack, dt=dt, previous=previous)
         return qdot, report, None
 
     def advance(self, k0: int, k1: int, writer: LogWriter) -> None:
@@ -39,7 +40,8 @@ class GeneralStepper(Stepper):
             self.kin = robot.forward(self.state)
         for k in range(k0, k1):
             setup.set_targets(k)
-            qdot, report, _ = self.solve(self.state, self.kin, dt)
+            qdot, report, _ = self.solve(self.state, self.kin, dt, self.qdot)
+            self.qdot = qdot
             self.state = setup.stack.integrate(robot, self.state, qdot, dt)
             self.kin = robot.forward(self.state)
             writer.append(log_row(setup, k, self.state, self.kin, qdot, report))

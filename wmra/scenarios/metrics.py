@@ -91,6 +91,7 @@ def compute_metrics(log: RunLog) -> dict[str, Any]:
     out: dict[str, Any] = {
         "scenario": meta.get("scenario"),
         "variant": meta.get("variant"),
+        "bounds": meta.get("bounds", "seed"),
         "complete": log.complete,
         "ee_pos_err_max": stat(ee_err, np.max),
         "ee_pos_err_rms": rms(ee_err),

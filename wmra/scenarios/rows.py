@@ -200,6 +200,8 @@ def run_meta(setup: Setup) -> dict[str, Any]:
         "upper": robot.upper.tolist(),
         "ee_rows": list(sc.ee_rows),
         "control": sc.control,
+        "bounds": setup.stack.bounds,
+        "limits": [repr(lim) for lim in setup.stack.limits],
         "config": sc.describe(),
         "wmra_version": __version__,
         "pinocchio_version": pin.__version__,

@@ -66,8 +66,10 @@ class Stepper(ABC):
 
     @abstractmethod
     def solve(
-        self, state: State, kin: Kinematics, dt: float
+        self, state: State, kin: Kinematics, dt: float, previous: np.ndarray | None = None
     ) -> tuple[np.ndarray, SolveReport | None, LogValues | None]:
         """One step's velocity at a (measured) state, the tasks' targets already set:
         (q̇ [rad/s, m/s, rad/s], the report or None, the log values or None).
+        ``previous`` is the last commanded velocity, for the acceleration bounds (None:
+        at rest).
         """

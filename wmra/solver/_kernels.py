@@ -16,6 +16,8 @@ import math
 import numpy as np
 
 from .._jit import HAVE_NUMBA, drop_stale_cache, njit
+from ..limits import rate_bounds
+from ..limits.rate_bounds import joint_rate_bounds as _joint_rate_bounds
 from ..tasks import end_effector, platform, pointing, spherical, track_progress
 from ..tasks.end_effector import end_effector_rows
 from ..tasks.platform import PLATFORM_TARGET, platform_rows
@@ -42,9 +44,9 @@ from .sns import sns_levels as _sns_levels
 # recompile them (numba checks only this file's stamp)
 drop_stale_cache(
     __file__,
-    [core.__file__, sns.__file__, __file__, _fk_mod.__file__, _gradients.__file__,
-     _track_eval.__file__, end_effector.__file__, platform.__file__, spherical.__file__,
-     track_progress.__file__, pointing.__file__, plan.__file__],
+    [core.__file__, sns.__file__, rate_bounds.__file__, __file__, _fk_mod.__file__,
+     _gradients.__file__, _track_eval.__file__, end_effector.__file__, platform.__file__,
+     spherical.__file__, track_progress.__file__, pointing.__file__, plan.__file__],
 )  # fmt: skip
 
 __all__ = [
@@ -82,13 +84,13 @@ def out_layout(nv: int, K: int, M: int) -> dict[str, slice]:
     them: q̇ (nv), per row e, ṙ and J q̇ (M each), per level (k, w, rank) (3 K), each
     term's scale (K + 1), level 1's uniform scale, the objective's value, the weights
     (the solver's dim, padded to nv), per level the side each bound row was saturated at
-    (K × (n + 2): +1 upper, −1 lower, 0; rows: the arm joints, then the left and right
-    wheel), whether the bounds could be met (1/0). The one decoder of ``out``
-    (:meth:`wmra.solver.fast.FastSolver.result`, ``log_values``).
+    (K × (n + 4): +1 upper, −1 lower, 0; rows: the arm joints, the left and right wheel,
+    the platform speed and yaw rate), the bounds' relaxation (1: met as given). The one
+    decoder of ``out`` (:meth:`wmra.solver.fast.FastSolver.result`, ``log_values``).
     """
     sizes = {"qdot": nv, "error": M, "desired": M, "achieved": M, "info": 3 * K,
              "term_scale": K + 1, "scale": 1, "objective": 1, "weights": nv,
-             "saturated": K * nv, "feasible": 1}  # fmt: skip
+             "saturated": K * (nv + 2), "relaxation": 1}  # fmt: skip
     layout, p = {}, 0
     for name, size in sizes.items():
         layout[name] = slice(p, p + size)
@@ -98,11 +100,12 @@ def out_layout(nv: int, K: int, M: int) -> dict[str, slice]:
 
 def out_size(nv: int, K: int, M: int) -> int:
     """Length of the ``out`` array of :func:`step_kernel`."""
-    return out_layout(nv, K, M)["feasible"].stop
+    return out_layout(nv, K, M)["relaxation"].stop
 
 
 @njit(cache=True)
-def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
+def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J,
+                out):  # fmt: skip
     """One solve from Pinocchio's kinematics: :func:`_solve` on the Jacobians' columns
     ``v_cols`` (``J_ee_pin``, ``J_p_pin``: world-aligned, over Pinocchio's velocity).
     """
@@ -114,25 +117,25 @@ def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, a
         for j in range(nv):
             J_ee[r, j] = J_ee_pin[r, v_cols[j]]
             J_p[r, j] = J_p_pin[r, v_cols[j]]
-    return _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out)
+    return _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, out)
 
 
 @njit(cache=True)
-def _bound_rows(arm, dt, p, isw, dim, kappa):
+def _bound_rows(arm, prev, dt, p, isw, dim, kappa):
     """The plan's limits as lo ≤ A u ≤ hi on the solver's u: one row per arm joint (its
-    speed cap and, with dt > 0, its position limits over the period, intersected), then
-    the left and right wheel; unbounded rows keep ±inf.
+    speed cap, acceleration and, with dt > 0, position limits braking at that
+    acceleration: :func:`wmra.limits.joint_rate_bounds`), the left and right wheel, the
+    platform's speed and yaw rate (their acceleration bounds around ``prev``); unbounded
+    rows keep ±inf.
     """
     n = p.n
-    R = n + 2
+    R = n + 4
     A = np.zeros((R, dim))
     lo = np.empty(R)
     hi = np.empty(R)
+    _joint_rate_bounds(arm, prev, p.caps, p.q_lo, p.q_hi, p.use_positions, p.accel, dt, lo,
+                       hi)  # fmt: skip
     for i in range(n):
-        lo[i], hi[i] = -p.caps[i], p.caps[i]
-        if p.use_positions and dt > 0.0:
-            lo[i] = max(lo[i], min(0.0, (p.q_lo[i] - arm[i]) / dt))
-            hi[i] = min(hi[i], max(0.0, (p.q_hi[i] - arm[i]) / dt))
         A[i, i] = isw[i]
     W = p.wheel_matrix
     for w_i in range(2):
@@ -143,6 +146,14 @@ def _bound_rows(arm, dt, p, isw, dim, kappa):
             A[r, n] = W[w_i, 0] * isw[n]
             A[r, n + 1] = W[w_i, 1] * isw[n + 1]
         lo[r], hi[r] = -p.wheel_cap, p.wheel_cap
+    A[n + 2, n] = isw[n]  # Ṡ
+    if p.use_basis:  # φ̇ = κ Ṡ
+        A[n + 3, n] = kappa * isw[n]
+    else:
+        A[n + 3, n + 1] = isw[n + 1]
+    for c in range(2):
+        step = p.platform_accel[c] * dt if dt > 0.0 else math.inf
+        lo[n + 2 + c], hi[n + 2 + c] = prev[n + c] - step, prev[n + c] + step
     return A, lo, hi
 
 
@@ -165,7 +176,7 @@ def _objective_gradient(J, J_ee, p, anc, dim, kappa, dkappa):
 
 
 @njit(cache=True)
-def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
+def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, out):
     """One solve of an end-effector / spherical / platform stack (``solve`` with its
     tasks); True when the velocity is finite.
 
@@ -177,6 +188,8 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
         arm: Arm positions (n,) [rad].
         base: Platform pose (x, y, φ) [m, m, rad]; with a track basis also the arc length
             s [m], the curvature κ(s) [1/m] and dκ/ds [1/m²].
+        prev: The velocity commanded in the period before (nv) [rad/s, m/s, rad/s],
+            for the acceleration bounds.
         tgt: Every task's target, in task order (``EE_TARGET`` values for an end-effector
             task, one per row for a spherical task, ``PLATFORM_TARGET`` for a platform
             task).
@@ -248,14 +261,16 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
             isw[i] = 1.0 / math.sqrt(weights[i])
         if not use_sns:
             _prioritised(Js, rdot, lstart, dkind, da, db, isw, partial, info, u, N)
-    A, lo, hi = _bound_rows(arm, dt, p, isw, dim, kappa)
+    A, lo, hi = _bound_rows(arm, prev, dt, p, isw, dim, kappa)
     term_scale = np.ones(K + 1)
-    side = np.zeros((K, n + 2), dtype=np.int64)
-    feasible = True
+    side = np.zeros((K, n + 4), dtype=np.int64)
+    relaxation = 1.0
     if use_sns:  # every level saturated in the null space (wmra.solver.sns)
         scales = np.ones(K)
-        feasible = _sns_levels(Js, rdot, lstart, dkind, da, db, isw, A, lo, hi, partial, info,
-                               scales, side, u, N)  # fmt: skip
+        soft = np.zeros(n + 4, dtype=np.bool_)
+        soft[n + 2] = soft[n + 3] = True  # the platform's acceleration rows
+        _, relaxation = _sns_levels(Js, rdot, lstart, dkind, da, db, isw, A, lo, hi, soft,
+                                    partial, info, scales, side, u, N)  # fmt: skip
         for lv in range(K):
             term_scale[lv] = scales[lv]
     n_terms = K
@@ -266,7 +281,7 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
         for i in range(g.size):
             h[i] = obj_gain * isw[i] * g[i]
         h = _mv(N, h)
-        if use_sns and feasible:  # the gradient term in the freedom the bounds leave
+        if use_sns:  # the gradient term in the freedom the bounds leave
             h, c = _gradient_term(A, lo, hi, u, N, h)
             term_scale[K] = c
             for i in range(dim):
@@ -306,9 +321,9 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
         out[p + i] = weights[i] if i < dim else 1.0
     p += nv
     for lv in range(K):
-        for i in range(n + 2):
-            out[p + lv * (n + 2) + i] = side[lv, i]
-    out[p + K * (n + 2)] = 1.0 if feasible else 0.0
+        for i in range(n + 4):
+            out[p + lv * (n + 4) + i] = side[lv, i]
+    out[p + K * (n + 4)] = relaxation
     finite = True
     for i in range(nv):
         if not math.isfinite(qdot[i]):
@@ -317,7 +332,7 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out):
 
 
 @njit(cache=True)
-def fk_step_kernel(arm, base, tgt, gff, dt, ip, fp, anc, ci, cf, J, out, kin):
+def fk_step_kernel(arm, base, prev, tgt, gff, dt, ip, fp, anc, ci, cf, J, out, kin):
     """One step on a compiled chain: :func:`_fk` at (arm, base), then :func:`_solve`;
     True when the velocity is finite.
     """
@@ -327,7 +342,7 @@ def fk_step_kernel(arm, base, tgt, gff, dt, ip, fp, anc, ci, cf, J, out, kin):
     T_p = kin[16:32].reshape((4, 4))
     J_ee = kin[32 : 32 + 6 * nv].reshape((6, nv))
     J_p = kin[32 + 6 * nv : 32 + 12 * nv].reshape((6, nv))
-    return _solve(J_ee, J_p, T_ee, T_p, arm, base, tgt, gff, dt, ip, fp, anc, J, out)
+    return _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, out)
 
 
 def row_size(n: int, nv: int, K: int) -> int:
@@ -373,12 +388,16 @@ def run_kernel(k0, k1, arm, base, targets, gff, dt, tol, log_rows, ip, fp, anc, 
     T_p = kin[16:32].reshape((4, 4))
     J_ee = kin[32 : 32 + 6 * nv].reshape((6, nv))
     J_p = kin[32 + 6 * nv : 32 + 12 * nv].reshape((6, nv))
+    prev = np.zeros(nv)  # step 1 starts at rest
     for k in range(k0, k1):
         # fk_step_kernel's two calls, not fk_step_kernel itself: a run then compiles no
         # step kernel (every compiled function is optimised again inside each caller)
         _fk(ci, cf, arm, base, kin)
-        finite = _solve(J_ee, J_p, T_ee, T_p, arm, base, targets[min(k, n_way - 1)], gff, dt,
-                        ip, fp, anc, J, out)  # fmt: skip
+        if k >= 2:  # the velocity of step k − 1 (row k − 1)
+            for i in range(nv):
+                prev[i] = rows[k - 1, n + 3 + i]
+        finite = _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, targets[min(k, n_way - 1)], gff,
+                        dt, ip, fp, anc, J, out)  # fmt: skip
         # row k − 1's kinematics
         r = rows[k - 1]
         for a in range(3):

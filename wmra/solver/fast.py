@@ -144,6 +144,7 @@ class FastSolver:
         self._qdot = self._o["qdot"]
         self._M, self._K = M, K_
         self._warm_step = self._warm_rollout = False
+        self._rest = np.zeros(nv)  # the previous velocity when none is given
 
     @property
     def tasks(self) -> tuple:
@@ -204,8 +205,8 @@ class FastSolver:
         state = robot.state()
         base = np.zeros(3 if self.track is None else 6)
         base[:3] = state.base
-        args = (state.arm, base, self._tgt.copy(), self._gff.copy(), 0.05, self._ip, self._fp,
-                self._anc)  # fmt: skip
+        args = (state.arm, base, self._rest, self._tgt.copy(), self._gff.copy(), 0.05, self._ip,
+                self._fp, self._anc)  # fmt: skip
         J, out = self._J.copy(), self._out.copy()
         try:
             if self.chain is not None:
@@ -255,13 +256,16 @@ class FastSolver:
                     self._tgt[a:b] = task_target(task)
                     seen[i] = src
 
-    def step(self, state: State, dt: float | None = None, *, targets: np.ndarray | None = None
-             ) -> np.ndarray:  # fmt: skip
+    def step(self, state: State, dt: float | None = None, *, targets: np.ndarray | None = None,
+             previous: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
         """Solve the stack at ``state``: the velocity ``solve`` would return.
 
         Args:
             state: Current state.
-            dt: Control period [s] (needed for the position-limit bound, as in ``solve``).
+            dt: Control period [s] (needed for the position and acceleration bounds, as in
+                ``solve``).
+            previous: The velocity commanded in the period before (None: at rest), as in
+                ``solve``.
             targets: A packed target row (:meth:`pack_targets`) in place of the tasks' own
                 targets, for a loop that has them precomputed. The tasks are left as they
                 are (their gains and feed-forwards are still read).
@@ -288,6 +292,13 @@ class FastSolver:
                     f"targets need shape {self._tgt.shape} (pack_targets), got {tgt.shape}"
                 )
         dt_ = -1.0 if dt is None else float(dt)
+        prev = self._rest
+        if previous is not None:
+            prev = np.ascontiguousarray(previous, dtype=float)
+            if prev.shape != (self.robot.nv,) or not np.all(np.isfinite(prev)):
+                raise InvalidValueError(
+                    f"previous must be {self.robot.nv} finite velocities, got {previous!r}"
+                )
         if self.track is not None:  # s, κ(s), dκ/ds(s) at the state, as B(s) reads them
             s = self.stack.basis.arclength(state)
             _, _, _, kappa, dkappa = self.track.eval(s)
@@ -295,14 +306,14 @@ class FastSolver:
         try:
             if self.chain is not None:
                 ok = K.fk_step_kernel(
-                    arm, base, tgt, self._gff, dt_, self._ip, self._fp, self._anc,
+                    arm, base, prev, tgt, self._gff, dt_, self._ip, self._fp, self._anc,
                     self.chain.ci, self.chain.cf, self._J, self._out, self._kin,
                 )  # fmt: skip
             else:
                 T_ee, T_p, J_ee, J_p = self._pinocchio(state)
                 ok = K.step_kernel(
-                    J_ee, J_p, T_ee, T_p, arm, base, tgt, self._gff, dt_, self._ip, self._fp,
-                    self._anc, self._J, self._out,
+                    J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, self._gff, dt_, self._ip,
+                    self._fp, self._anc, self._J, self._out,
                 )  # fmt: skip
         except (np.linalg.LinAlgError, ZeroDivisionError) as exc:  # NaN reached the SVD
             raise InvalidValueError(f"non-finite velocity: state {state!r} ({exc})") from None
@@ -536,7 +547,8 @@ class FastSolver:
         r = res.level_rows
         tol = self.stack.tolerance
         side = self._o["saturated"].reshape(self._K, -1)
-        labels = [*self.robot.arm_joints, "left wheel", "right wheel"]
+        labels = [*self.robot.arm_joints, "left wheel", "right wheel", "platform speed",
+                  "platform yaw rate"]  # fmt: skip
         levels = []
         for i, lv in enumerate(self.stack.active_levels):
             rows = slice(r[i], r[i + 1])
@@ -565,7 +577,7 @@ class FastSolver:
             qdot_reduced=res.qdot[: self._dim].copy(),
             objective_scale=float(res.term_scale[self._K]) if uses_obj else 1.0,
             bounds=self.stack.bounds,
-            feasible=bool(self._o["feasible"][0] > 0.0),
+            relaxation=float(self._o["relaxation"][0]),
         )
 
     def __repr__(self) -> str:

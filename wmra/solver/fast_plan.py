@@ -16,7 +16,16 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import UnsupportedStackError
-from ..limits import JointPositionLimit, JointSpeedLimit, WheelSpeedLimit, position_range
+from ..limits import (
+    JointAccelerationLimit,
+    JointPositionLimit,
+    JointSpeedLimit,
+    PlatformAccelerationLimit,
+    WheelSpeedLimit,
+    joint_accelerations,
+    platform_accelerations,
+    position_range,
+)
 from ..robot import MobileManipulator
 from ..tasks.task import Task
 from . import _kernels as K  # noqa: N812 - the kernels' namespace
@@ -55,11 +64,12 @@ def compiled_limits(
     innermost position limits), which bounds the velocity exactly as their rows together
     do in :func:`~wmra.solver.solve`.
     """
+    covered = (JointSpeedLimit, JointPositionLimit, JointAccelerationLimit, WheelSpeedLimit,
+               PlatformAccelerationLimit)  # fmt: skip
     for lim in stack.limits:
-        if not isinstance(lim, (JointSpeedLimit, JointPositionLimit, WheelSpeedLimit)):
+        if not isinstance(lim, covered):
             raise UnsupportedStackError(
-                f"limit {lim!r}: the fast path covers JointSpeedLimit, JointPositionLimit "
-                "and WheelSpeedLimit"
+                f"limit {lim!r}: the fast path covers {', '.join(c.__name__ for c in covered)}"
             )
     caps, wheel_cap = stack.joint_caps(robot), stack.wheel_cap(robot)
     inner = position_range(stack.limits, robot)
@@ -186,6 +196,8 @@ def compile_stack(robot: MobileManipulator, stack: Stack, use_basis: bool) -> Co
         wheel_cap=wheel_cap, wheel_matrix=W, damping_a=np.asarray(da, float),
         damping_b=np.asarray(db, float), caps=caps, q_lo=q_lo, q_hi=q_hi,
         weight_lo=np.asarray(lo, float), weight_hi=np.asarray(hi, float),
+        accel=joint_accelerations(stack.limits, robot),
+        platform_accel=np.array(platform_accelerations(stack.limits)),
     )  # fmt: skip
     pairs = lambda b: tuple(itertools.pairwise(b))  # noqa: E731
     return CompiledStack(

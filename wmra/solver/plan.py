@@ -58,6 +58,8 @@ class Plan(NamedTuple):
         q_hi: Position limits' upper bounds [rad], (n,).
         weight_lo: The weighting's lower limits [rad], (n,).
         weight_hi: The weighting's upper limits [rad], (n,).
+        accel: Arm acceleration bounds [rad/s²] (inf: none), (n,).
+        platform_accel: Platform (linear [m/s²], yaw [rad/s²]) bounds (inf: none), (2,).
     """
 
     nv: int
@@ -92,6 +94,8 @@ class Plan(NamedTuple):
     q_hi: np.ndarray
     weight_lo: np.ndarray
     weight_hi: np.ndarray
+    accel: np.ndarray
+    platform_accel: np.ndarray
 
 
 #: the integer header: the six sizes, then the five flags and the measure
@@ -101,7 +105,8 @@ _FP_HEADER = 7
 
 _INT_SEGMENTS = ("kinds", "task_rows", "level_rows", "row_param", "damping_kind",
                  "objective_rows", "target_start", "v_cols", "rot_cols")  # fmt: skip
-_FLOAT_SEGMENTS = ("damping_a", "damping_b", "caps", "q_lo", "q_hi", "weight_lo", "weight_hi")
+_FLOAT_SEGMENTS = ("damping_a", "damping_b", "caps", "q_lo", "q_hi", "weight_lo", "weight_hi",
+                   "accel", "platform_accel")  # fmt: skip
 
 
 def pack(plan: Plan) -> tuple[np.ndarray, np.ndarray]:
@@ -117,7 +122,7 @@ def pack(plan: Plan) -> tuple[np.ndarray, np.ndarray]:
     ip, fp = np.concatenate(ints), np.concatenate(floats)
     nv, n, K, M, T, m = head[:6]
     if ip.size != _IP_HEADER + 3 * T + 2 * K + M + m + 3 + 2 * nv or fp.size != (
-        _FP_HEADER + 2 * K + 5 * n
+        _FP_HEADER + 2 * K + 6 * n + 2
     ):
         raise ValueError("plan arrays do not match the plan's sizes")  # a bug, not input
     return ip, fp
@@ -153,4 +158,5 @@ def unpack(ip, fp):
         fp[f : f + K], fp[f + K : f + 2 * K], fp[f + 2 * K : f + 2 * K + n],
         fp[f + 2 * K + n : f + 2 * K + 2 * n], fp[f + 2 * K + 2 * n : f + 2 * K + 3 * n],
         fp[f + 2 * K + 3 * n : f + 2 * K + 4 * n], fp[f + 2 * K + 4 * n : f + 2 * K + 5 * n],
+        fp[f + 2 * K + 5 * n : f + 2 * K + 6 * n], fp[f + 2 * K + 6 * n : f + 2 * K + 6 * n + 2],
     )  # fmt: skip

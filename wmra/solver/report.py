@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -107,8 +108,10 @@ class SolveReport:
         qdot_reduced: The solution in the solver's space ([θ̇.., Ṡ] on a track).
         objective_scale: Fraction of the gradient-projection term kept under the caps.
         bounds: The bounds policy (``Stack.bounds``).
-        feasible: False when no velocity meets the bounds (crossed bounds); the velocity
-            then breaks them.
+        relaxation: 1 when the bounds could all be met; else the factor by which the
+            soft (acceleration) bounds were widened about their centres so they could be
+            (e.g. a yaw-acceleration bound against a track's change of curvature), or inf
+            when even the hard bounds could not be met (each widened just enough).
     """
 
     levels: list[LevelReport]
@@ -119,7 +122,12 @@ class SolveReport:
     qdot_reduced: np.ndarray = field(default_factory=lambda: np.zeros(0))
     objective_scale: float = 1.0
     bounds: str = "seed"
-    feasible: bool = True
+    relaxation: float = 1.0
+
+    @property
+    def feasible(self) -> bool:
+        """Whether the velocity met every bound as given."""
+        return self.relaxation == 1.0
 
     @property
     def capped(self) -> bool:
@@ -159,8 +167,10 @@ class SolveReport:
                 f"{lv.residual:.3g} [{unit}/s], k = {lv.damping:.3g}, "
                 f"w = {lv.manipulability:.3g}, {'met' if lv.met else 'GAVE WAY'}"
             )
-        if not self.feasible:
-            lines.append("bounds: no velocity meets them all (crossed bounds)")
+        if math.isinf(self.relaxation):
+            lines.append("bounds: no velocity meets them all (crossed); each widened to fit")
+        elif self.relaxation > 1.0:
+            lines.append(f"bounds: acceleration bounds widened x{self.relaxation:.3g} to be met")
         if self.bounds == "sns":
             for i, lv in enumerate(self.levels):
                 if lv.saturated or lv.scale < 1.0:

@@ -26,8 +26,14 @@ would push out are taken out of its directions, and what remains is shortened to
 (:func:`gradient_term`).
 
 If u = 0 itself breaks a bound (an acceleration bound around a moving joint), level 1
-starts from the point of the bounds nearest 0 (Dykstra's alternating projections), and its
-scale interpolates from what that point achieves.
+starts from the point of the bounds nearest 0 (Dykstra's alternating projections, then an
+exact active-set pass), and its scale interpolates from what that point achieves toward
+what the level asks for. (Starting from the previous velocity instead was tried: the
+freedom the tasks leave then keeps its old motion and the joints drift into their
+limits.) Bounds
+that cannot all be met (a yaw-acceleration bound against a track's change of curvature)
+are widened, the soft (acceleration) rows first, by the least factor that makes them
+meetable; the report says so.
 
 Plain loops and small SVDs, compiled by numba when it is installed, plain Python
 otherwise.
@@ -43,7 +49,11 @@ from .._jit import njit
 from .core import fits, level_solve, mv
 
 __all__ = [
+    "CROSSED",
+    "MET",
     "NEAREST_SWEEPS",
+    "RELAXED",
+    "feasible_start",
     "gradient_term",
     "nearest_feasible",
     "range_basis",
@@ -352,6 +362,18 @@ def _independent(G, j, Vt, rank):
 
 
 @njit(cache=True)
+def _fits_loosely(a, lo, hi):
+    """Whether lo ≤ a ≤ hi to 1e-10 (1 + |a|): the least-norm point of the final set is
+    taken over the path's point unless it leaves the bounds by more than round-off.
+    """
+    for i in range(a.size):
+        tol = 1e-10 * (1.0 + abs(a[i]))
+        if a[i] < lo[i] - tol or a[i] > hi[i] + tol:
+            return False
+    return True
+
+
+@njit(cache=True)
 def scale_level(T, tau, G, glo, ghi, side, y):
     """The largest s ∈ [0, 1] with T y = s τ and glo ≤ G y ≤ ghi (glo ≤ 0 ≤ ghi), and a y
     reaching it, into ``y``; ``side[i]`` ends +1 / −1 for a row saturated at ghi / glo.
@@ -403,7 +425,7 @@ def scale_level(T, tau, G, glo, ghi, side, y):
         bvals[k] = ghi[rows[k]] if side[rows[k]] > 0 else glo[rows[k]]
     y2 = np.empty(p)
     _direction(T, tau, G, rows, nW, s, bvals[:nW], y2)
-    if fits(mv(G, y2), glo, ghi):
+    if _fits_loosely(mv(G, y2), glo, ghi):
         ok = True
         for r in range(rho):
             t = 0.0
@@ -417,26 +439,96 @@ def scale_level(T, tau, G, glo, ghi, side, y):
     return s, it, optimal
 
 
+#: what :func:`sns_levels` could do with the bounds: met as given, met with the soft rows
+#: widened, or crossed (every row widened just enough to hold the nearest point)
+MET, RELAXED, CROSSED = 0, 1, 2
+
+
 @njit(cache=True)
-def sns_levels(J, rdot, starts, dkind, da, db, isw, A, lo, hi, partial, info, scales, side, u,
-               N):  # fmt: skip
+def _relax_soft(A, lo, hi, soft, u):
+    """Widen the soft rows about their centres by the least factor λ ≥ 1 (to 1e-12) that
+    lets the bounds be met (bisection; u receives the nearest point); lo and hi are
+    changed in place. Returns λ, or inf if even without the soft rows they cannot be met.
+    """
+    R = lo.size
+    c = (lo + hi) * 0.5
+    h = (hi - lo) * 0.5
+    lo2, hi2 = lo.copy(), hi.copy()
+    for i in range(R):
+        if soft[i]:
+            lo2[i], hi2[i] = -math.inf, math.inf
+    if not nearest_feasible(A, lo2, hi2, u):
+        return math.inf
+    a, b = 1.0, 2.0
+    for _ in range(60):  # grow until feasible
+        for i in range(R):
+            if soft[i]:
+                lo2[i], hi2[i] = c[i] - b * h[i], c[i] + b * h[i]
+        if nearest_feasible(A, lo2, hi2, u):
+            break
+        a, b = b, 2.0 * b
+    for _ in range(60):
+        if b - a <= 1e-12 * a:
+            break
+        m = 0.5 * (a + b)
+        for i in range(R):
+            if soft[i]:
+                lo2[i], hi2[i] = c[i] - m * h[i], c[i] + m * h[i]
+        if nearest_feasible(A, lo2, hi2, u):
+            b = m
+        else:
+            a = m
+    for i in range(R):
+        if soft[i]:
+            lo[i], hi[i] = c[i] - b * h[i], c[i] + b * h[i]
+    nearest_feasible(A, lo, hi, u)
+    return b
+
+
+@njit(cache=True)
+def feasible_start(A, lo, hi, soft, u):
+    """The start of level 1: the point of the bounds nearest 0 into ``u``; lo and hi may
+    be widened in place so that the bounds can be met. Returns (status, λ): MET;
+    RELAXED, the soft rows (acceleration bounds) widened about their centres by λ; or
+    CROSSED, every row widened to hold the nearest point of the projections (λ: inf).
+    """
+    R = lo.size
+    if R == 0:
+        for i in range(u.size):
+            u[i] = 0.0
+        return MET, 1.0
+    if nearest_feasible(A, lo, hi, u):
+        return MET, 1.0
+    any_soft = False
+    for i in range(R):
+        any_soft = any_soft or soft[i]
+    if any_soft:
+        lam = _relax_soft(A, lo, hi, soft, u)
+        if math.isfinite(lam):
+            return RELAXED, lam
+    a = mv(A, u)  # hard rows crossed: hold the projections' point
+    for i in range(R):
+        lo[i] = min(lo[i], a[i])
+        hi[i] = max(hi[i], a[i])
+    return CROSSED, math.inf
+
+
+@njit(cache=True)
+def sns_levels(J, rdot, starts, dkind, da, db, isw, A, lo, hi, soft, partial, info, scales, side,
+               u, N):  # fmt: skip
     """The prioritised solve of :func:`wmra.solver.core.prioritised` with every level
     saturated in the null space under lo ≤ A u ≤ hi (rows in the solver's variables u).
 
     Writes u, N (the levels' null-space projector, as the unbounded solve's), partial[k]
     (u after level k), info[k] = (damping, manipulability, rank), scales[k] (level k's
-    task scale) and side[k, i] (+1 / −1: row i at hi / lo after level k). Returns
-    False when no u meets the bounds (crossed bounds); u then breaks them.
+    task scale) and side[k, i] (+1 / −1: row i at hi / lo after level k). When the bounds
+    cannot all be met, the ``soft`` rows are widened first, then all (:func:`feasible_start`;
+    lo and hi are changed in place). Returns (status, λ) of :func:`feasible_start`.
     """
     dim = isw.size
     K = starts.size - 1
     R = A.shape[0]
-    feasible = True
-    if R > 0:
-        feasible = nearest_feasible(A, lo, hi, u)
-    else:
-        for i in range(dim):
-            u[i] = 0.0
+    status, lam = feasible_start(A, lo, hi, soft, u)
     for i in range(dim):
         for j in range(dim):
             N[i, j] = 1.0 if i == j else 0.0
@@ -463,7 +555,7 @@ def sns_levels(J, rdot, starts, dkind, da, db, isw, A, lo, hi, partial, info, sc
             side[lv, i] = 0
         for i in range(dim):
             cand[i] = u[i] + du[i]
-        if R == 0 or not feasible or fits(mv(A, cand), lo, hi):
+        if R == 0 or fits(mv(A, cand), lo, hi):
             for i in range(dim):
                 u[i] = cand[i]
         else:
@@ -473,7 +565,7 @@ def sns_levels(J, rdot, starts, dkind, da, db, isw, A, lo, hi, partial, info, sc
             for j in range(dim):
                 N[i, j] -= P[i, j]
             partial[lv, i] = u[i]
-    return feasible
+    return status, lam
 
 
 @njit(cache=True)
@@ -493,7 +585,10 @@ def _mark_at_bound(A, lo, hi, u, side):
 def _saturate(A, lo, hi, N, P, du, first, side, u):
     """One level under the bounds: u += Z y with y from :func:`scale_level` in the basis
     Z of range(N), the task rows T = Bᵀ Z (B: a basis of the level's row space, range P)
-    and τ = Bᵀ du; returns the level's scale.
+    and τ = Bᵀ du; returns the level's scale. When the task had to be scaled, y then moves
+    on to the task velocity nearest the asked one that the bounds allow
+    (:func:`closest_inside`): the direction gives way rather than the robot freezing
+    where another direction still closes part of the error.
     """
     dim = u.size
     Z = np.eye(dim) if first else range_basis(N)
@@ -512,6 +607,8 @@ def _saturate(A, lo, hi, N, P, du, first, side, u):
         ghi[i] = max(hi[i] - Au[i], 0.0)
     y = np.empty(Z.shape[1])
     s, _, _ = scale_level(T, tau, G, glo, ghi, side, y)
+    if s < 1.0 - 1e-9:  # what the scaled task leaves: the nearest task velocity inside
+        closest_inside(T, tau, G, glo, ghi, y)
     x = Z @ y
     for i in range(dim):
         u[i] += x[i]
@@ -594,3 +691,80 @@ def gradient_term(A, lo, hi, u, N, h):
         else:
             c = min(c, (lo[i] - a0[i]) / a1[i])
     return hp, max(0.0, c)
+
+
+@njit(cache=True)
+def _null_basis(M, p):
+    """An orthonormal basis of the null space of M (rows × p), (p, p − rank)."""
+    if M.shape[0] == 0:
+        return np.eye(p)
+    _, S, Vt = np.linalg.svd(M, full_matrices=True)
+    smax = S[0] if S.size > 0 else 0.0
+    rank = 0
+    for i in range(S.size):
+        if S[i] > SV_TOL * max(smax, 1.0):
+            rank += 1
+    return np.ascontiguousarray(Vt[rank:].T)
+
+
+@njit(cache=True)
+def closest_inside(T, tau, G, glo, ghi, y):
+    """min ½‖T y − τ‖² + ½ ε‖y‖² subject to glo ≤ G y ≤ ghi, from a feasible y (updated
+    in place); ε = 1e-6 makes the minimiser unique and its reduced Hessian well
+    conditioned (1e-9 left directions the task does not see decided by round-off). A
+    primal active-set method. Per iteration the step is the
+    equality-constrained minimiser on the null space of the active rows; at a zero step
+    the multipliers λ of G_Wᵀ λ = −∇ (sign σ_i λ_i ≥ 0 for a row at its upper (σ = +1) or
+    lower (σ = −1) bound) either prove optimality or name the row to release; otherwise
+    a ratio test adds the row that blocks. Returns the iterations used.
+    """
+    p = y.size
+    R = G.shape[0]
+    H = T.T @ T + 1e-6 * np.eye(p)
+    g = T.T @ tau
+    side = np.zeros(R, dtype=np.int64)
+    a = mv(G, y)
+    for i in range(R):
+        tol = 1e-9 * (1.0 + abs(a[i]))
+        if a[i] >= ghi[i] - tol:
+            side[i] = 1
+        elif a[i] <= glo[i] + tol:
+            side[i] = -1
+    budget = 4 * (R + p) + 10
+    for it in range(budget):
+        nW = 0
+        for i in range(R):
+            nW += side[i] != 0
+        rows = np.empty(nW, dtype=np.int64)
+        M = np.empty((nW, p))
+        k = 0
+        for i in range(R):
+            if side[i] != 0:
+                rows[k] = i
+                M[k] = G[i]
+                k += 1
+        q = H @ y - g
+        Zw = _null_basis(M, p)
+        step = np.zeros(p)
+        if Zw.shape[1] > 0:
+            Hr = Zw.T @ H @ Zw
+            step = -(Zw @ np.linalg.solve(Hr, Zw.T @ q))
+        if _norm(step) <= 1e-12 * (1.0 + _norm(y)):
+            if nW == 0:
+                return it
+            lam = np.linalg.lstsq(M.T, -q)[0]
+            worst, drop = -1e-12 * (1.0 + _norm(q)), -1
+            for kk in range(nW):
+                v = side[rows[kk]] * lam[kk]
+                if v < worst:
+                    worst, drop = v, rows[kk]
+            if drop < 0:
+                return it
+            side[drop] = 0
+            continue
+        alpha, j, sj = _ratio_test(G, glo, ghi, side, y, step, 1.0)
+        for c in range(p):
+            y[c] += alpha * step[c]
+        if j >= 0:
+            side[j] = sj
+    return budget

@@ -32,17 +32,28 @@ and the limits' rows, and writes the report.
 
 from __future__ import annotations
 
+import functools
+import inspect
 import logging
 
 import numpy as np
 
 from ..errors import DimensionError, InvalidValueError
-from ..robot import Kinematics, MobileManipulator
+from ..limits import (
+    JOINT_KINDS,
+    Limit,
+    LimitRows,
+    joint_accelerations,
+    joint_caps,
+    joint_rate_bounds,
+    position_range,
+)
+from ..robot import Kinematics, MobileManipulator, State
 from . import core, sns
 from .report import LevelReport, SolveReport
 from .stack import Level, SRDamping, Stack
 
-__all__ = ["saturated_labels", "solve", "stack_jacobian"]
+__all__ = ["joint_rows", "saturated_labels", "solve", "stack_jacobian"]
 
 logger = logging.getLogger(__name__)
 
@@ -162,6 +173,40 @@ def _objective_gradient(
     return w, obj.fd_gradient(jacobian_at, dim, obj.step)
 
 
+@functools.cache
+def _takes_previous(kind: type) -> bool:
+    """Whether a limit class's ``rows`` accepts ``previous`` (older user limits may not)."""
+    params = inspect.signature(kind.rows).parameters
+    return "previous" in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
+
+
+def joint_rows(
+    robot: MobileManipulator,
+    limits: tuple[Limit, ...],
+    state: State,
+    dt: float | None,
+    previous: np.ndarray,
+) -> LimitRows:
+    """The stack's joint speed, position and acceleration limits as one row per bounded
+    arm joint (:func:`wmra.limits.joint_rate_bounds`: the intersection, positions braking
+    at the acceleration bound).
+    """
+    kinds = [lim for lim in limits if isinstance(lim, JOINT_KINDS)]
+    if not kinds:
+        return LimitRows.empty(robot.nv)
+    caps = joint_caps(kinds, robot)
+    inner = position_range(kinds, robot)
+    q_lo, q_hi = (robot.lower, robot.upper) if inner is None else inner
+    acc = joint_accelerations(kinds, robot)
+    lo, hi = np.empty(robot.n), np.empty(robot.n)
+    joint_rate_bounds(state.arm, np.ascontiguousarray(previous[: robot.n]), caps,
+                      np.asarray(q_lo, float), np.asarray(q_hi, float), inner is not None,
+                      acc, -1.0 if dt is None else float(dt), lo, hi)  # fmt: skip
+    keep = np.isfinite(lo) | np.isfinite(hi)
+    names = tuple(np.asarray(robot.arm_joints, dtype=object)[keep])
+    return LimitRows(np.eye(robot.n, robot.nv)[keep], lo[keep], hi[keep], names)
+
+
 def _bound_rows(
     robot: MobileManipulator,
     kin: Kinematics,
@@ -169,23 +214,42 @@ def _bound_rows(
     B: np.ndarray | None,
     inv_sqrt_w: np.ndarray,
     dt: float | None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
-    """The stack's limits as lo <= A u <= hi on u (q̇ = B W^-1/2 u), with row labels.
+    previous: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str], np.ndarray]:
+    """The stack's limits as lo <= A u <= hi on u (q̇ = B W^-1/2 u), with row labels and
+    which rows are soft (:attr:`wmra.limits.Limit.soft`).
 
-    Each limit gives lo ≤ A_q q̇ ≤ hi for the state and period (:mod:`wmra.limits`: joint
-    speed caps, joint positions over the period, wheel speed caps); on u the rows are
-    A_q B W^(−½).
+    Each limit gives lo ≤ A_q q̇ ≤ hi for the state, period and previous velocity
+    (:mod:`wmra.limits`); the joint kinds as one row per joint (:func:`joint_rows`), the
+    others as they are. On u the rows are A_q B W^(−½).
     """
     M = (np.eye(robot.nv) if B is None else B) * inv_sqrt_w[None, :]
-    rows = [(lim, lim.rows(robot, kin.state, dt)) for lim in stack.limits]
+    state = kin.state
+    # the joint kinds combined: never crossed (rate_bounds' precedence), so hard
+    rows: list[tuple[Limit | None, LimitRows]] = [
+        (None, joint_rows(robot, stack.limits, state, dt, previous))
+    ]
+    for lim in stack.limits:
+        if isinstance(lim, JOINT_KINDS):
+            continue
+        if _takes_previous(type(lim)):
+            rows.append((lim, lim.rows(robot, state, dt, previous)))
+        else:
+            rows.append((lim, lim.rows(robot, state, dt)))
     rows = [(lim, r) for lim, r in rows if r.A.shape[0]]
     if not rows:
-        return np.zeros((0, M.shape[1])), np.zeros(0), np.zeros(0), []
+        return np.zeros((0, M.shape[1])), np.zeros(0), np.zeros(0), [], np.zeros(0, bool)
     A = np.vstack([r.A for _, r in rows])
-    labels = [r.label(i, lim.name) for lim, r in rows for i in range(r.A.shape[0])]
+    labels = [
+        r.label(i, "joint" if lim is None else lim.name)
+        for lim, r in rows
+        for i in range(r.A.shape[0])
+    ]
+    soft = np.concatenate([np.full(r.A.shape[0], bool(lim is not None and lim.soft))
+                           for lim, r in rows])  # fmt: skip
     lo = np.concatenate([r.lo for _, r in rows])
     hi = np.concatenate([r.hi for _, r in rows])
-    return A @ M, lo, hi, labels
+    return A @ M, lo, hi, labels, soft
 
 
 def saturated_labels(
@@ -207,20 +271,21 @@ def _sns(
     starts: np.ndarray,
     damping: tuple[np.ndarray, np.ndarray, np.ndarray],
     inv_sqrt_w: np.ndarray,
-    bounds: tuple[np.ndarray, np.ndarray, np.ndarray],
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     """:func:`wmra.solver.sns.sns_levels` on the stacked levels: (u, N, info, partial,
-    scales, side, feasible).
+    scales, side, relaxation); lo and hi widened in place where they had to be.
     """
-    A, lo, hi = bounds
+    A, lo, hi, soft = bounds
     K, dim, R = starts.size - 1, inv_sqrt_w.size, lo.size
     u, N = np.empty(dim), np.empty((dim, dim))
     info, partial = np.zeros((K, 3)), np.zeros((K + 1, dim))
     scales, side = np.ones(K), np.zeros((K, R), dtype=np.int64)
     kinds, a, b = damping
-    feasible = sns.sns_levels(J, rdot, starts, kinds, a, b, inv_sqrt_w, np.ascontiguousarray(A),
-                              lo, hi, partial, info, scales, side, u, N)  # fmt: skip
-    return u, N, info, partial, scales, side, bool(feasible)
+    _, relaxation = sns.sns_levels(J, rdot, starts, kinds, a, b, inv_sqrt_w,
+                                   np.ascontiguousarray(A), lo, hi, soft, partial, info,
+                                   scales, side, u, N)  # fmt: skip
+    return u, N, info, partial, scales, side, float(relaxation)
 
 
 def damping_kinds(levels: tuple[Level, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -265,6 +330,7 @@ def solve(
     stack: Stack,
     *,
     dt: float | None = None,
+    previous: np.ndarray | None = None,
 ) -> tuple[np.ndarray, SolveReport]:
     """Velocity that executes a stack of tasks at one state.
 
@@ -272,8 +338,10 @@ def solve(
         robot: The robot.
         kin: ``robot.forward(state)`` of the current state (forward kinematics once).
         stack: Tasks in priority order and solver options.
-        dt: Control period [s]; if given, reports predict each level's error after the
-            step.
+        dt: Control period [s]; if given, the position and acceleration limits bound the
+            step and reports predict each level's error after it.
+        previous: The velocity commanded in the period before ``[θ̇.., Ṡ, φ̇]``
+            [rad/s, m/s, rad/s], for the acceleration limits (None: at rest).
 
     Returns:
         ``(qdot, report)``: ``[θ̇_1..θ̇_n, Ṡ, φ̇]`` [rad/s, m/s, rad/s] and a
@@ -314,23 +382,28 @@ def solve(
     inv_sqrt_w = 1.0 / np.sqrt(weights)
     K = len(levels)
     n_terms = K
-    A, lo, hi, labels = _bound_rows(robot, kin, stack, B, inv_sqrt_w, dt)
+    prev = np.zeros(robot.nv) if previous is None else np.asarray(previous, dtype=float)
+    if prev.shape != (robot.nv,) or not np.all(np.isfinite(prev)):
+        raise InvalidValueError(
+            f"previous must be {robot.nv} finite velocities [θ̇.., Ṡ, φ̇], got {previous!r}"
+        )
+    A, lo, hi, labels, soft = _bound_rows(robot, kin, stack, B, inv_sqrt_w, dt, prev)
     A = np.ascontiguousarray(A)
     term_scale = np.ones(K + 1)
-    feasible, side = True, np.zeros((K, lo.size), dtype=np.int64)
+    relaxation, side = 1.0, np.zeros((K, lo.size), dtype=np.int64)
     if use_sns:  # every level saturated in the null space (wmra.solver.sns)
-        u, N, info, partial, scales, side, feasible = _sns(
-            J_all, rdot_all, starts, damping, inv_sqrt_w, (A, lo, hi)
+        u, N, info, partial, scales, side, relaxation = _sns(
+            J_all, rdot_all, starts, damping, inv_sqrt_w, (A, lo, hi, soft)
         )
         term_scale[:K] = scales
-        if not feasible:
-            logger.warning("no velocity meets every bound at %r (crossed bounds)", kin.state)
+        if relaxation > 1.0:
+            logger.debug("bounds widened by %.3g to be met at %r", relaxation, kin.state)
 
     objective_value = gradient = None
     if stack.uses_objective:
         objective_value, gradient = _objective_gradient(robot, kin, stack, B, np.vstack(Js_full))
         h = N @ (stack.objective.gain * inv_sqrt_w * gradient)
-        if use_sns and feasible:  # the gradient term in the freedom the bounds leave
+        if use_sns:  # the gradient term in the freedom the bounds leave
             h, c = sns.gradient_term(A, lo, hi, u, N, h)
             term_scale[K] = c
             h = c * h
@@ -376,6 +449,6 @@ def solve(
         qdot_reduced=qdot_s,
         objective_scale=float(term_scale[K]) if stack.uses_objective else 1.0,
         bounds=stack.bounds,
-        feasible=feasible,
+        relaxation=relaxation,
     )
     return qdot, report

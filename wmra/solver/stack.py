@@ -12,13 +12,16 @@ import numpy as np
 from ..bases.track import TrackConstraint
 from ..errors import InvalidValueError, choices
 from ..limits import (
+    JointAccelerationLimit,
     JointPositionLimit,
     JointSpeedLimit,
     Limit,
+    PlatformAccelerationLimit,
     WheelSpeedLimit,
     joint_caps,
     wheel_cap,
 )
+from ..limits.platform_acceleration import DEFAULT_LINEAR, DEFAULT_YAW
 from ..objectives.manipulability import ManipulabilityObjective
 from ..robot import MobileManipulator, State
 from ..tasks.task import Task
@@ -99,13 +102,21 @@ class Level:
         return f"Level({self.name!r}, dim={self.dim}, damping={self.damping!r})"
 
 
-_KEYWORD_DEFAULTS = {"max_joint_speed": "urdf", "max_wheel_speed": "urdf", "position_limits": True}
+_KEYWORD_DEFAULTS = {
+    "max_joint_speed": "urdf",
+    "max_wheel_speed": "urdf",
+    "position_limits": True,
+    "max_joint_acceleration": "default",
+    "max_platform_acceleration": (DEFAULT_LINEAR, DEFAULT_YAW),
+}
 
 
 def default_limits(
     max_joint_speed: float | Sequence[float] | str | None = "urdf",
     max_wheel_speed: float | str | None = "urdf",
     position_limits: bool = True,
+    max_joint_acceleration: float | Sequence[float] | str | None = None,
+    max_platform_acceleration: tuple[float, float] | None = None,
 ) -> tuple[Limit, ...]:
     """The limits a :class:`Stack` gets from its keywords (None: that limit left out)."""
     out: list[Limit] = []
@@ -113,8 +124,12 @@ def default_limits(
         out.append(JointSpeedLimit(max_joint_speed))
     if position_limits:
         out.append(JointPositionLimit())
+    if max_joint_acceleration is not None:
+        out.append(JointAccelerationLimit(max_joint_acceleration))
     if max_wheel_speed is not None:
         out.append(WheelSpeedLimit(max_wheel_speed))
+    if max_platform_acceleration is not None:
+        out.append(PlatformAccelerationLimit(*max_platform_acceleration))
     return tuple(out)
 
 
@@ -142,7 +157,13 @@ class Stack:
         max_wheel_speed: Without ``limits``: wheel speed cap [rad/s], a number,
             ``"urdf"`` or ``None``.
         position_limits: Without ``limits``: when the solve is given dt, bound each arm
-            rate so the joint stays inside its position limits over the period.
+            rate so the joint stays inside its position limits over the period (braking
+            at the acceleration bound when there is one).
+        max_joint_acceleration: Without ``limits`` and under ``bounds="sns"``: arm
+            acceleration bounds [rad/s²], ``"default"``
+            (:class:`~wmra.limits.JointAccelerationLimit`), a number, n numbers or None.
+        max_platform_acceleration: Without ``limits`` and under ``bounds="sns"``:
+            (linear [m/s²], yaw [rad/s²]) bounds of the platform, or None.
         bounds: How the limits are met: ``"sns"`` (saturation in the null space,
             :mod:`wmra.solver.sns`: per level the bounded joints are saturated and the
             rest re-solved; the level's task is scaled only when no joint set can do it)
@@ -168,6 +189,8 @@ class Stack:
         position_limits: bool = True,
         joint_limits: JointLimitAvoidance | None = None,
         bounds: str = "seed",
+        max_joint_acceleration: float | Sequence[float] | str | None = "default",
+        max_platform_acceleration: tuple[float, float] | None = (DEFAULT_LINEAR, DEFAULT_YAW),
     ) -> None:
         if bounds not in BOUNDS:
             raise InvalidValueError(f"unknown bounds {bounds!r}; valid choices: {choices(BOUNDS)}")
@@ -197,9 +220,18 @@ class Stack:
             "max_joint_speed": max_joint_speed,
             "max_wheel_speed": max_wheel_speed,
             "position_limits": position_limits,
+            "max_joint_acceleration": max_joint_acceleration,
+            "max_platform_acceleration": max_platform_acceleration,
         }
         if limits is None:
-            limits = default_limits(max_joint_speed, max_wheel_speed, bool(position_limits))
+            sns = bounds == "sns"  # the seed policy has no acceleration bounds
+            limits = default_limits(
+                max_joint_speed,
+                max_wheel_speed,
+                bool(position_limits),
+                max_joint_acceleration if sns else None,
+                max_platform_acceleration if sns else None,
+            )
         else:
             changed = [k for k, v in keywords.items() if v != _KEYWORD_DEFAULTS[k]]
             if changed:
@@ -210,6 +242,13 @@ class Stack:
             bad = [lim for lim in limits if not isinstance(lim, Limit)]
             if bad:
                 raise InvalidValueError(f"limits must be wmra.limits.Limit objects, got {bad!r}")
+            accel = (JointAccelerationLimit, PlatformAccelerationLimit)
+            if bounds == "seed" and any(isinstance(lim, accel) for lim in limits):
+                raise InvalidValueError(
+                    "acceleration limits need bounds='sns' (the seed policy assumes that "
+                    "q̇ = 0 meets every bound); valid choices: bounds='sns', or no "
+                    "acceleration limits"
+                )
         self.objective = objective
         self.weighting = weighting
         self.basis = basis

@@ -1,0 +1,203 @@
+"""Acceleration bounds and braking position limits (wmra.limits), and whole runs under
+saturation in the null space that keep every bound."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from wmra.errors import InvalidValueError
+from wmra.limits import (
+    JointAccelerationLimit,
+    JointPositionLimit,
+    JointSpeedLimit,
+    PlatformAccelerationLimit,
+    WheelSpeedLimit,
+    braking_rate,
+    joint_rate_bounds,
+)
+from wmra.scenarios import run
+from wmra.solver import Level, SRDamping, Stack, solve
+from wmra.solver.fast import FastSolver
+from wmra.solver.sns import closest_inside
+from wmra.tasks import EndEffectorTask, PlatformTask
+
+DT = 0.05
+
+
+def bounds(q, prev, cap, lo, hi, accel, dt=DT, positions=True):
+    out_lo, out_hi = np.empty(len(q)), np.empty(len(q))
+    joint_rate_bounds(np.asarray(q, float), np.asarray(prev, float), np.asarray(cap, float),
+                      np.asarray(lo, float), np.asarray(hi, float), positions,
+                      np.asarray(accel, float), dt, out_lo, out_hi)  # fmt: skip
+    return out_lo, out_hi
+
+
+def test_braking_rate_stops_inside_and_tends_to_the_period_bound():
+    a, d = 2.0, 0.1
+    v = braking_rate(d, a, DT)
+    assert v * DT + v * v / (2 * a) == pytest.approx(d, rel=1e-12)  # just stops at the limit
+    assert braking_rate(0.0, a, DT) == 0.0 and braking_rate(-0.1, a, DT) == 0.0
+    assert braking_rate(d, math.inf, DT) == d / DT  # no acceleration bound
+    assert braking_rate(d, 1e9, DT) == pytest.approx(d / DT, rel=1e-5)
+
+
+def test_precedence_when_bounds_do_not_meet():
+    # moving at 3 rad/s with a cap of 1: slow down as fast as allowed, not to the cap
+    lo, hi = bounds([0.0], [3.0], [1.0], [-10.0], [10.0], [4.0])
+    assert lo[0] == hi[0] == pytest.approx(3.0 - 4.0 * DT)
+    # past the upper limit and moving out: brake at a, the position gives way
+    lo, hi = bounds([1.1], [0.5], [2.0], [-1.0], [1.0], [4.0])
+    assert lo[0] == hi[0] == pytest.approx(0.5 - 4.0 * DT)
+    # at rest inside: the usual box
+    lo, hi = bounds([0.0], [0.0], [1.0], [-1.0], [1.0], [math.inf])
+    assert (lo[0], hi[0]) == (-1.0, 1.0)
+    # without positions or a period only the cap (and no acceleration without a period)
+    lo, hi = bounds([0.99], [0.0], [1.0], [-1.0], [1.0], [4.0], dt=-1.0)
+    assert (lo[0], hi[0]) == (-1.0, 1.0)
+
+
+def test_a_joint_driven_at_its_limit_brakes_and_never_crosses():
+    """Full speed toward the limit, every period at the upper bound: the joint stops
+    inside, its rate changes by at most a dt, and every period's bound can be met."""
+    q, v, q_max, a, cap = 0.0, 0.0, 0.5, 3.0, 1.5
+    for _ in range(400):
+        lo, hi = bounds([q], [v], [cap], [-1.0], [q_max], [a])
+        assert lo[0] <= hi[0]
+        new = hi[0]
+        assert abs(new - v) <= a * DT * (1 + 1e-12)
+        assert abs(new) <= cap + 1e-12
+        q, v = q + new * DT, new
+        assert q <= q_max + 1e-12
+    assert q == pytest.approx(q_max, abs=1e-3) and abs(v) < 1e-2
+
+
+def test_limit_objects_rows_and_errors(wmra_robot):
+    robot, state = wmra_robot, wmra_robot.state()
+    prev = np.linspace(-0.3, 0.3, robot.nv)
+    rows = JointAccelerationLimit(2.0).rows(robot, state, DT, prev)
+    np.testing.assert_allclose(rows.lo, prev[: robot.n] - 0.1)
+    np.testing.assert_allclose(rows.hi, prev[: robot.n] + 0.1)
+    assert rows.labels == robot.arm_joints
+    default = JointAccelerationLimit().accelerations(robot)
+    np.testing.assert_allclose(default, robot.velocity_limit / 0.5)
+    plat = PlatformAccelerationLimit().rows(robot, state, DT, prev)
+    np.testing.assert_allclose(plat.lo, prev[robot.n :] - [0.05, 0.075])
+    assert plat.labels == ("platform speed", "platform yaw rate")
+    assert JointAccelerationLimit().rows(robot, state, None, prev).A.shape[0] == 0
+    for bad in (lambda: JointAccelerationLimit(-1.0), lambda: JointAccelerationLimit("urdf"),
+                lambda: PlatformAccelerationLimit(0.0)):  # fmt: skip
+        with pytest.raises(InvalidValueError):
+            bad()
+    task = EndEffectorTask(robot.forward(state).T_world_ee)
+    with pytest.raises(InvalidValueError, match="bounds='sns'"):
+        Stack([task], limits=[JointAccelerationLimit()], bounds="seed")
+    # the seed policy's default limits carry no acceleration bound; sns's do
+    assert not any(isinstance(lim, JointAccelerationLimit) for lim in Stack([task]).limits)
+    assert any(isinstance(lim, PlatformAccelerationLimit)
+               for lim in Stack([task], bounds="sns").limits)  # fmt: skip
+
+
+def _moving_stack(robot, state, rng):
+    kin = robot.forward(state)
+    T = kin.T_world_ee.copy()
+    T.translation = T.translation + rng.normal(scale=0.03, size=3)
+    ee = EndEffectorTask(T, gain=1 / DT)
+    plat = PlatformTask([state.x + 0.1, state.y, state.phi], gain=1 / DT)
+    return kin, Stack([Level(ee, SRDamping()), Level(plat, SRDamping())], bounds="sns")
+
+
+@pytest.mark.parametrize("name", ["pmm", "wmra", "tiago"])
+def test_both_paths_bound_the_change_from_the_previous_velocity(robots, name):
+    robot = robots[name]
+    rng = np.random.default_rng(21)
+    acc = robot.velocity_limit / 0.5
+    moved = 0
+    for _ in range(15):
+        state = robot.random_state(rng)
+        kin, stack = _moving_stack(robot, state, rng)
+        prev = np.concatenate([rng.uniform(-0.5, 0.5, robot.n) * robot.velocity_limit,
+                               rng.uniform(-0.05, 0.05, 2)])  # fmt: skip
+        qdot, report = solve(robot, kin, stack, dt=DT, previous=prev)
+        fast = FastSolver(robot, stack)
+        np.testing.assert_allclose(fast.step(state, DT, previous=prev), qdot, atol=1e-9)
+        assert fast.report(DT).relaxation == report.relaxation
+        assert report.feasible
+        change = np.abs(qdot - prev)
+        assert np.all(change[: robot.n] <= acc * DT + 1e-9)
+        assert change[robot.n] <= 1.0 * DT + 1e-9 and change[robot.n + 1] <= 1.5 * DT + 1e-9
+        moved += bool(np.any(change > 1e-6))
+    assert moved >= 10
+
+
+def test_bounds_that_cannot_be_met_are_widened_softest_first(wmra_robot):
+    """A yaw rate far above what its acceleration bound lets the wheel caps keep: the
+    yaw-acceleration bound is widened, by the least factor, and the report says so."""
+    robot, state = wmra_robot, wmra_robot.state()
+    kin, stack = _moving_stack(robot, state, np.random.default_rng(2))
+    cap = 2.0
+    stack = Stack(stack.levels, bounds="sns", limits=[
+        JointSpeedLimit(), JointPositionLimit(), WheelSpeedLimit(cap),
+        PlatformAccelerationLimit()])  # fmt: skip
+    b, r = robot.drive.wheel_separation, robot.drive.wheel_radius
+    yaw_max = cap * r / (b / 2)  # the wheels' limit at Ṡ = 0
+    prev = np.zeros(robot.nv)
+    prev[-1] = yaw_max + 0.5  # faster than the wheels allow
+    qdot, report = solve(robot, kin, stack, dt=DT, previous=prev)
+    assert report.relaxation > 1.0 and not report.feasible
+    assert "widened" in report.summary()
+    wheels = np.abs(robot.drive.wheel_rates(*qdot[robot.n :]))
+    assert np.all(wheels <= cap + 1e-9)  # the hard bound holds
+    # the least widening: the yaw rate only just reaches the wheels' limit
+    assert abs(qdot[-1]) == pytest.approx(yaw_max, rel=1e-5)
+    fast = FastSolver(robot, stack)
+    np.testing.assert_allclose(fast.step(state, DT, previous=prev), qdot, atol=1e-9)
+    assert fast.report(DT).relaxation == pytest.approx(report.relaxation, rel=1e-12)
+
+
+def test_closest_inside_meets_its_optimality_conditions():
+    from scipy.optimize import nnls
+
+    rng = np.random.default_rng(8)
+    for _ in range(200):
+        p = int(rng.integers(2, 7))
+        rho = int(rng.integers(1, p + 1))
+        T = np.linalg.qr(rng.normal(size=(p, rho)))[0].T  # orthonormal rows
+        tau = rng.normal(size=rho) * 3
+        G = np.vstack([np.eye(p), rng.normal(size=(2, p))])
+        glo, ghi = -rng.uniform(0.1, 1, G.shape[0]), rng.uniform(0.1, 1, G.shape[0])
+        y = np.zeros(p)
+        closest_inside(T, tau, G, glo, ghi, y)
+        a = G @ y
+        assert np.all(a <= ghi + 1e-9) and np.all(a >= glo - 1e-9)
+        grad = T.T @ (T @ y - tau) + 1e-6 * y
+        up, down = a >= ghi - 1e-7, a <= glo + 1e-7
+        normals = np.vstack([G[up], -G[down]]).T
+        if normals.shape[1] == 0:
+            assert np.linalg.norm(grad) <= 1e-7
+            continue
+        mu, residual = nnls(np.ascontiguousarray(normals), -grad)
+        assert residual <= 1e-6 * (1 + np.linalg.norm(tau))
+
+
+def test_a_whole_run_keeps_every_bound():
+    """wmra-spherical, end-effector first, all terms, under saturation in the null space
+    with its acceleration bounds: no bound broken in any period, and the tool on its path.
+    """
+    r = run("wmra-spherical", "ee-first-all", bounds="sns", solver="reference")
+    a, robot = r.log.arrays, r.setup.robot
+    qdot, arm, n = a["qdot"], a["arm"], robot.n
+    assert np.all(arm >= robot.lower - 1e-9) and np.all(arm <= robot.upper + 1e-9)
+    assert np.all(np.abs(qdot[:, :n]) <= robot.velocity_limit + 1e-9)
+    change = np.abs(np.diff(qdot, axis=0)) / r.setup.scenario.dt
+    assert np.all(change[:, :n] <= robot.velocity_limit / 0.5 + 1e-7)
+    assert change[:, n].max() <= 1.0 + 1e-7 and change[:, n + 1].max() <= 1.5 + 1e-7
+    cap = robot.drive.max_wheel_speed
+    assert np.abs(a["wheel_speed"]).max() <= cap + 1e-9
+    # the seed policy on the same run lurches: 5.7 m/s² at the platform (issue 16)
+    seed = run("wmra-spherical", "ee-first-all")
+    seed_change = np.abs(np.diff(seed.log.arrays["qdot"], axis=0)) / 0.05
+    assert seed_change[:, n].max() > 5.0
+    assert r.metrics["ee_pos_err_max"] < 1.1e-3  # measured 1.01 mm (seed 0.53 mm)

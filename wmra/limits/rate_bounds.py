@@ -1,0 +1,87 @@
+"""Per-joint rate bounds from a joint's speed cap, position limits and acceleration, one
+interval per joint and period (compiled; shared by :func:`wmra.solver.solve`, the fast
+path's kernel and the hardware supervisor).
+
+For joint i at q with the previous rate q̇⁻ over a period dt:
+
+- acceleration a: q̇⁻ − a dt ≤ q̇ ≤ q̇⁻ + a dt;
+- speed cap c: −c ≤ q̇ ≤ c;
+- position [q_min, q_max], with braking: the joint must still be able to stop inside its
+  limit at deceleration a after this period's motion, q̇ dt + q̇²/(2a) ≤ q_max − q, so
+
+      q̇ ≤ −a dt + √((a dt)² + 2 a (q_max − q))    (and likewise toward q_min),
+
+  which tends to (q_max − q)/dt as a → ∞ (no acceleration limit: the joint just must not
+  cross its limit within the period). It never excludes 0 inside the limits; outside, 0
+  (stop) is the bound.
+
+The three intervals are met in that order of precedence: when two do not overlap, the
+weaker one gives way to the point of the stronger nearest it (a joint moving faster than
+its cap slows down as fast as it may), so the result is never empty. Once a period has
+met its bounds, the next always can (braking at a from a feasible rate stays feasible).
+"""
+
+from __future__ import annotations
+
+import math
+
+from .._jit import njit
+
+__all__ = ["braking_rate", "joint_rate_bounds", "meet"]
+
+
+@njit(cache=True)
+def braking_rate(distance, accel, dt):
+    """The largest rate [rad/s] toward a limit ``distance`` [rad] away (≥ 0) that can
+    still be stopped inside it at ``accel`` [rad/s²] after a period ``dt`` [s].
+    """
+    if distance <= 0.0:
+        return 0.0
+    if not math.isfinite(accel):
+        return distance / dt
+    ad = accel * dt
+    return -ad + math.sqrt(ad * ad + 2.0 * accel * distance)
+
+
+@njit(cache=True)
+def meet(lo, hi, lo2, hi2):
+    """[lo, hi] ∩ [lo2, hi2], or the point of [lo, hi] nearest [lo2, hi2] if they do not
+    overlap (the first interval takes precedence).
+    """
+    a, b = max(lo, lo2), min(hi, hi2)
+    if a <= b:
+        return a, b
+    if hi2 < lo:
+        return lo, lo
+    return hi, hi
+
+
+@njit(cache=True)
+def joint_rate_bounds(q, prev, caps, q_lo, q_hi, use_positions, accel, dt, lo, hi):
+    """Each joint's rate interval into ``lo``, ``hi`` [rad/s] (see the module docstring).
+
+    Args:
+        q: Joint positions [rad] (n).
+        prev: The previous rates [rad/s] (n); read where ``accel`` is finite.
+        caps: Speed caps [rad/s] (n; inf: none).
+        q_lo: Lower position limits [rad] (n; −inf: none).
+        q_hi: Upper position limits [rad] (n; inf: none).
+        use_positions: Whether the position limits apply.
+        accel: Acceleration bounds [rad/s²] (n; inf: none).
+        dt: Control period [s] (≤ 0: none; then only the caps apply).
+        lo: Output lower bounds (n).
+        hi: Output upper bounds (n).
+    """
+    for i in range(q.size):
+        a, b = -math.inf, math.inf
+        if dt > 0.0 and math.isfinite(accel[i]):
+            a, b = prev[i] - accel[i] * dt, prev[i] + accel[i] * dt
+        a, b = meet(a, b, -caps[i], caps[i])
+        if use_positions and dt > 0.0:
+            up, down = math.inf, -math.inf
+            if math.isfinite(q_hi[i]):
+                up = braking_rate(q_hi[i] - q[i], accel[i], dt)
+            if math.isfinite(q_lo[i]):
+                down = -braking_rate(q[i] - q_lo[i], accel[i], dt)
+            a, b = meet(a, b, down, up)
+        lo[i], hi[i] = a, b
