@@ -201,3 +201,25 @@ def test_a_whole_run_keeps_every_bound():
     seed_change = np.abs(np.diff(seed.log.arrays["qdot"], axis=0)) / 0.05
     assert seed_change[:, n].max() > 5.0
     assert r.metrics["ee_pos_err_max"] < 1.1e-3  # measured 1.01 mm (seed 0.53 mm)
+
+
+def test_the_supervisors_slew_limits_agree_with_the_stack(wmra_robot):
+    from wmra.hw.supervisor import DEFAULT_JOINT_ACCEL, Supervisor
+
+    robot = wmra_robot
+    task = EndEffectorTask(robot.forward(robot.state()).T_world_ee)
+    sup = Supervisor(robot, lambda reason: None, limits=Stack([task], bounds="sns").limits)
+    np.testing.assert_allclose(sup.max_joint_accel, robot.velocity_limit / 0.5)
+    d = robot.drive
+    assert sup.max_wheel_accel == pytest.approx(
+        (1.0 + 1.5 * d.wheel_separation / 2) / d.wheel_radius
+    )
+    seed = Supervisor(robot, lambda reason: None, limits=Stack([task]).limits)
+    assert np.all(seed.max_joint_accel == DEFAULT_JOINT_ACCEL)
+    # a command within the solver's bounds passes the slew limit unchanged
+    sup.arm()
+    state = robot.state()
+    step = np.zeros(robot.nv)
+    step[: robot.n] = 0.9 * robot.velocity_limit / 0.5 * DT
+    arm, wheels = sup.command(step, state, DT)
+    np.testing.assert_allclose(arm, step[: robot.n])

@@ -27,6 +27,7 @@ emulator (wmra-spherical, largest end-effector distance from the pure simulation
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,6 +37,7 @@ from tqdm import tqdm
 
 from ..base import integrate_odometry
 from ..errors import InvalidValueError
+from ..limits import joint_accelerations, platform_accelerations
 from ..robot import State
 from ..scenarios.build import Setup
 from ..scenarios.log import LogWriter, RunLog
@@ -164,8 +166,8 @@ def run_hardware(
     *,
     time_scale: float = 1.0,
     accel: float = 100.0,
-    max_joint_accel: float = 100.0,
-    max_wheel_accel: float = 400.0,
+    max_joint_accel: float | None = None,
+    max_wheel_accel: float | None = None,
     log_path: str | Path | None = None,
     progress: bool = False,
     deadline: float | None = None,
@@ -177,8 +179,11 @@ def run_hardware(
         rig: The controllers (and their clock).
         time_scale: Run this many times faster than the scenario's clock (> 0).
         accel: Axis acceleration and deceleration (AC, DC) [rad/s² of the joint].
-        max_joint_accel: The supervisor's slew limit on joint rates [rad/s²].
-        max_wheel_accel: The supervisor's slew limit on wheel rates [rad/s²].
+        max_joint_accel: The supervisor's slew limit on joint rates [rad/s²]. None: the
+            stack's acceleration limits (the solver's bounds, checked again), or 100 when
+            it has none (the seed policy's commands change fast).
+        max_wheel_accel: The supervisor's slew limit on wheel rates [rad/s²]. None: from
+            the stack's platform acceleration limit, or 400 when it has none.
         log_path: Log file (.npz or .csv), kept loadable throughout.
         progress: Show a tqdm bar.
         deadline: The supervisor's watchdog deadline [s of the rig's clock] (default four
@@ -196,6 +201,11 @@ def run_hardware(
             faults.append(reason)
         rig.stop_all(reason)
 
+    accels = joint_accelerations(setup.stack.limits, robot)
+    if max_joint_accel is None and not np.any(np.isfinite(accels)):
+        max_joint_accel = 100.0
+    if max_wheel_accel is None and not math.isfinite(platform_accelerations(setup.stack.limits)[0]):
+        max_wheel_accel = 400.0
     supervisor = Supervisor(
         robot,
         stop,

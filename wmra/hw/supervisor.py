@@ -30,14 +30,43 @@ from collections.abc import Callable, Iterator, Sequence
 
 import numpy as np
 
-from ..limits import Limit, position_range
+from ..limits import Limit, joint_accelerations, platform_accelerations, position_range
 from ..limits import joint_caps as limit_joint_caps
 from ..limits import wheel_cap as limit_wheel_cap
 from ..robot import MobileManipulator, State
 from .clock import Clock, Timer, WallClock
 from .errors import HardwareError
 
-__all__ = ["STATES", "Supervisor", "SupervisorFaultError"]
+__all__ = ["DEFAULT_JOINT_ACCEL", "DEFAULT_WHEEL_ACCEL", "STATES", "Supervisor",
+           "SupervisorFaultError"]  # fmt: skip
+
+#: Slew limits when the stack bounds no acceleration [rad/s²]
+DEFAULT_JOINT_ACCEL, DEFAULT_WHEEL_ACCEL = 5.0, 20.0
+
+
+def _slew_limits(
+    robot: MobileManipulator,
+    limits: Sequence[Limit],
+    joint: float | Sequence[float] | None,
+    wheel: float | None,
+) -> tuple[np.ndarray, float]:
+    """Per-joint and wheel slew limits [rad/s²]: given, else the stack's acceleration
+    limits', else the defaults.
+    """
+    if joint is None:
+        acc = joint_accelerations(limits, robot)
+        acc = np.where(np.isfinite(acc), acc, DEFAULT_JOINT_ACCEL)
+    else:
+        acc = np.broadcast_to(np.asarray(joint, dtype=float), (robot.n,)).copy()
+    if wheel is None:
+        lin, yaw = platform_accelerations(limits)
+        d = robot.drive
+        bound = (lin + yaw * d.wheel_separation / 2) / d.wheel_radius
+        wheel = bound if math.isfinite(bound) else DEFAULT_WHEEL_ACCEL
+    if np.any(acc <= 0) or not wheel > 0:
+        raise ValueError(f"slew limits must be > 0, got {acc.tolist()} and {wheel}")
+    return acc, float(wheel)
+
 
 logger = logging.getLogger(__name__)
 
@@ -61,8 +90,12 @@ class Supervisor:
             in any case: limits only tighten them.
         joint_caps: Arm rate caps [rad/s], overriding ``limits``'.
         wheel_cap: Wheel rate cap [rad/s], overriding ``limits``'.
-        max_joint_accel: Largest change of a joint rate [rad/s²].
-        max_wheel_accel: Largest change of a wheel rate [rad/s²].
+        max_joint_accel: Largest change of a joint rate [rad/s²], one or per joint. None:
+            the tightest :class:`~wmra.limits.JointAccelerationLimit` of ``limits`` (so the
+            slew limit agrees with the solver's bounds), else 5.
+        max_wheel_accel: Largest change of a wheel rate [rad/s²]. None: what the
+            :class:`~wmra.limits.PlatformAccelerationLimit` of ``limits`` allows a wheel,
+            (a + α b/2)/r for linear a, yaw α, track b and wheel radius r, else 20.
         limit_margin: Distance to a position limit inside which motion toward it is
             stopped [rad].
         latency: How late a command acts after the reading it was computed from [s]
@@ -80,8 +113,8 @@ class Supervisor:
         limits: Sequence[Limit] | None = None,
         joint_caps: np.ndarray | None = None,
         wheel_cap: float | None = None,
-        max_joint_accel: float = 5.0,
-        max_wheel_accel: float = 20.0,
+        max_joint_accel: float | Sequence[float] | None = None,
+        max_wheel_accel: float | None = None,
         limit_margin: float = math.radians(1.0),
         deadline: float = 0.2,
         latency: float | None = None,
@@ -106,7 +139,9 @@ class Supervisor:
             )
         self.joint_caps = caps if joint_caps is None else np.asarray(joint_caps, float)
         self.wheel_cap = float(wheel) if wheel_cap is None else float(wheel_cap)
-        self.max_joint_accel, self.max_wheel_accel = float(max_joint_accel), float(max_wheel_accel)
+        self.max_joint_accel, self.max_wheel_accel = _slew_limits(
+            robot, limits, max_joint_accel, max_wheel_accel
+        )
         self.limit_margin = float(limit_margin)
         self.deadline = float(deadline)
         self.latency = latency
@@ -128,6 +163,8 @@ class Supervisor:
                 )
             self.state = "armed"
             self._prev[:] = 0.0
+            # the deadline counts from arming: time spent before is no missed command
+            self._last_tick = self.clock.now()
             self._last_tick = self.clock.now()
 
     def rearm(self) -> None:
@@ -182,7 +219,7 @@ class Supervisor:
         if ratio > 1.0:
             cmd = cmd / ratio
         # 4. slew limit on the change
-        step = np.concatenate([np.full(n, self.max_joint_accel), [self.max_wheel_accel] * 2]) * dt
+        step = np.concatenate([self.max_joint_accel, [self.max_wheel_accel] * 2]) * dt
         delta = cmd - self._prev
         with np.errstate(divide="ignore", invalid="ignore"):
             over = np.max(np.abs(delta) / step)
