@@ -48,7 +48,8 @@ __all__ = [
     "wmra_steps",
 ]
 
-STEPS = ("floor", "ln", "sr", "priority2", "priority2_gpm_fd", "priority2_gpm_analytic")
+STEPS = ("floor", "ln", "sr", "priority2", "priority2_gpm_fd", "priority2_gpm_analytic",
+         "priority2_gpm_sns_noacc", "priority2_gpm_sns", "priority2_gpm_sns_saturated")  # fmt: skip
 DT = 0.05  # [s]
 #: How to get the contenders that install with wmra (see pyproject.toml's ``bench`` extra).
 BENCH_EXTRA = "pip install 'wmra[bench]'"
@@ -126,29 +127,62 @@ def wmra_steps(
             [Level(ee(), sr), Level(sph, SRDamping(k0=0.1, w0=0.01))],
             objective=ManipulabilityObjective("arm", gain=5.0, method="analytic"),
         ),
+        # saturation in the null space: on the same stack and limits as the step above ...
+        "priority2_gpm_sns_noacc": Stack(
+            [Level(ee(), sr), Level(sph, SRDamping(k0=0.1, w0=0.01))],
+            objective=ManipulabilityObjective("arm", gain=5.0, method="analytic"),
+            bounds="sns",
+            max_joint_acceleration=None,
+            max_platform_acceleration=None,
+        ),
+        # ... with its acceleration bounds, the previous velocity where repeating the step
+        # settles (level 2 then saturates a joint and a wheel and is scaled) ...
+        "priority2_gpm_sns": Stack(
+            [Level(ee(), sr), Level(sph, SRDamping(k0=0.1, w0=0.01))],
+            objective=ManipulabilityObjective("arm", gain=5.0, method="analytic"),
+            bounds="sns",
+        ),
+        # ... and from rest with caps that bind: every level saturates joints and scales
+        "priority2_gpm_sns_saturated": Stack(
+            [Level(ee(), sr), Level(sph, SRDamping(k0=0.1, w0=0.01))],
+            objective=ManipulabilityObjective("arm", gain=5.0, method="analytic"),
+            bounds="sns",
+            max_joint_speed=0.2,
+        ),
     }
     steps: dict[str, Callable[[], object]] = {"floor": _floor(robot, state)}
     for name, stack in stacks.items():
+        previous = None
+        if name == "priority2_gpm_sns":  # steady: the step's own velocity as the previous
+            previous = solve(robot, kin0, stack, dt=DT, previous=np.zeros(robot.nv))[0]
+            for _ in range(50):
+                previous = solve(robot, kin0, stack, dt=DT, previous=previous)[0]
         if fast and name != "priority2_gpm_fd":
-            steps[name] = _fast_step(FastSolver(robot, stack, kinematics=kinematics), state)
+            solver = FastSolver(robot, stack, kinematics=kinematics)
+            steps[name] = _fast_step(solver, state, previous)
         else:
-            steps[name] = _solve_step(robot, state, stack)
+            steps[name] = _solve_step(robot, state, stack, previous)
     return steps
 
 
-def _fast_step(solver: FastSolver, state: wmra.State) -> Callable[[], object]:
+def _fast_step(
+    solver: FastSolver, state: wmra.State, previous: np.ndarray | None = None
+) -> Callable[[], object]:
     def step() -> object:
-        return solver.step(state, DT)
+        return solver.step(state, DT, previous=previous)
 
     return step
 
 
 def _solve_step(
-    robot: wmra.MobileManipulator, state: wmra.State, stack: Stack
+    robot: wmra.MobileManipulator,
+    state: wmra.State,
+    stack: Stack,
+    previous: np.ndarray | None = None,
 ) -> Callable[[], object]:
     def step() -> object:
         kin = robot.forward(state)
-        return solve(robot, kin, stack, dt=DT)
+        return solve(robot, kin, stack, dt=DT, previous=previous)
 
     return step
 

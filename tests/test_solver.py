@@ -380,6 +380,28 @@ def test_spherical_target_cap_eq_5_17():
     assert SphericalTask(("D",), [3.0], d_max=2.0).target[0] == 2.0
 
 
+def test_reach_sphere_is_eq_5_17_in_three_dimensions():
+    from wmra.tasks import reach_limit, reach_sphere
+    from wmra.trajectories.dual import spherical_targets
+
+    planar, sphere = reach_limit(1.8, 0.4), reach_sphere(1.8, (0.4, 0.0, 0.0))
+    for alpha in np.linspace(-3.0, 3.0, 13):
+        assert sphere(alpha, 0.0) == pytest.approx(planar(alpha), rel=1e-12)
+    a = np.array([0.5, 0.3, 0.25])
+    bound = reach_sphere(0.9, tuple(a))
+    rng = np.random.default_rng(1)
+    for alpha, beta in rng.uniform([-np.pi, -1.2], [np.pi, 1.2], (50, 2)):
+        u = np.array([np.cos(beta) * np.cos(alpha), np.cos(beta) * np.sin(alpha), np.sin(beta)])
+        d = bound(alpha, beta)
+        assert d > 0 and np.linalg.norm(d * u - a) == pytest.approx(0.9, rel=1e-12)
+    # the trajectory's targets take the cap at their own α and β
+    E, P = np.array([[3.0, 0.0, 1.0]]), np.zeros((1, 3))
+    D, alpha, beta = spherical_targets(E, P, 0.0, bound)[0]
+    assert D == pytest.approx(bound(alpha, beta)) and beta > 0.3
+    with pytest.raises(wmra.InvalidValueError):
+        reach_sphere(0.5, (0.5, 0.3, 0.25))  # the shoulder outside its own reach
+
+
 def test_spherical_guards_give_zero_rows_not_nan():
     robot = wmra.load_robot("wmra")
     kin = robot.forward(robot.state())

@@ -17,7 +17,7 @@ from ..robot import MobileManipulator, State
 from ..solver.stack import Level, SRDamping, Stack
 from ..tasks.end_effector import EndEffectorTask
 from ..tasks.platform import PlatformTask
-from ..tasks.spherical import SphericalTask, reach_limit
+from ..tasks.spherical import SphericalTask, reach_limit, reach_sphere
 from ..tasks.track_progress import TrackProgressTask
 from ..trajectories.dual import DualTrajectory, sample_dual
 from ..trajectories.orientation import OrientationProfile
@@ -127,12 +127,13 @@ def _ee_path(spec: SineSpec | SegmentSpec, start: np.ndarray) -> Path:
     return SinePath(start[0], spec.length, y=y, z=z, y0=start[1], z0=start[2])
 
 
-def _d_max(sc: Scenario) -> float | Callable[[float], float] | None:
+def _d_max(sc: Scenario) -> float | Callable[[float, float], float] | None:
     if sc.reach is None:
         return sc.d_max
-    bound = reach_limit(*sc.reach)
+    l_max, where = sc.reach
+    bound = reach_sphere(l_max, where) if isinstance(where, tuple) else reach_limit(l_max, where)
     cap = math.inf if sc.d_max is None else float(sc.d_max)
-    return lambda alpha: min(cap, bound(alpha))
+    return lambda alpha, beta: min(cap, bound(alpha, beta))
 
 
 def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
@@ -175,7 +176,7 @@ def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
     if sc.control == "spherical":
         sph_task = SphericalTask(
             sc.spherical,
-            d_max=d_max,
+            d_max=None,  # set_targets hands it the waypoints' D, capped already (d_max)
             planar=sc.planar,
             gain=gain,
             name="D_alpha" + ("_beta" if "beta" in sc.spherical else ""),

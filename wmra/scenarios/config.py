@@ -110,7 +110,9 @@ class Scenario:
         d_max: Stretch limit on the desired D [m] (None: no cap).
         reach: (L_max, l_A) [m]: also cap D at the reach bound D_max(α) of Eq. 5.17
             (:func:`wmra.tasks.reach_limit`), so the desired D never needs a fully
-            stretched (singular) arm; None: the constant cap only.
+            stretched (singular) arm; or (L_max, (a_x, a_y, a_z)) [m]: the sphere of
+            radius L_max about the shoulder a in the platform frame
+            (:func:`wmra.tasks.reach_sphere`); None: the constant cap only.
         joint_limits: "urdf", "pick-place" (§9.6.2's limits) and whether to avoid them.
         avoid_limits: Weighted-least-norm joint-limit avoidance on.
         bounds: How the joint and wheel limits are met (``Stack(bounds=...)``): "sns"
@@ -145,7 +147,7 @@ class Scenario:
     spherical: tuple[str, ...] = ("D", "alpha")
     planar: bool = False
     d_max: float | None = None
-    reach: tuple[float, float] | None = None
+    reach: tuple[float, float] | tuple[float, tuple[float, float, float]] | None = None
     joint_limits: str = "urdf"
     avoid_limits: bool = True
     bounds: str = "seed"

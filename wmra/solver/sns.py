@@ -731,6 +731,7 @@ def closest_inside(T, tau, G, glo, ghi, y):
         elif a[i] <= glo[i] + tol:
             side[i] = -1
     budget = 4 * (R + p) + 10
+    stationary = False  # y minimises on the current active set (after a full step)
     for it in range(budget):
         nW = 0
         for i in range(R):
@@ -744,16 +745,18 @@ def closest_inside(T, tau, G, glo, ghi, y):
                 M[k] = G[i]
                 k += 1
         q = H @ y - g
-        Zw = _null_basis(M, p)
         step = np.zeros(p)
-        if Zw.shape[1] > 0:
-            Hr = Zw.T @ H @ Zw
-            step = -(Zw @ np.linalg.solve(Hr, Zw.T @ q))
-        if _norm(step) <= 1e-12 * (1.0 + _norm(y)):
+        if not stationary:
+            Zw = _null_basis(M, p)
+            if Zw.shape[1] > 0:
+                Hr = Zw.T @ H @ Zw
+                step = -(Zw @ np.linalg.solve(Hr, Zw.T @ q))
+        if stationary or _norm(step) <= 1e-9 * (1.0 + _norm(y)):
+            stationary = False
             if nW == 0:
                 return it
             lam = np.linalg.lstsq(M.T, -q)[0]
-            worst, drop = -1e-12 * (1.0 + _norm(q)), -1
+            worst, drop = -1e-9 * (1.0 + _norm(q)), -1
             for kk in range(nW):
                 v = side[rows[kk]] * lam[kk]
                 if v < worst:
@@ -767,4 +770,6 @@ def closest_inside(T, tau, G, glo, ghi, y):
             y[c] += alpha * step[c]
         if j >= 0:
             side[j] = sj
+        else:
+            stationary = True
     return budget

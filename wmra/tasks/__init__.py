@@ -12,7 +12,7 @@ import warnings
 from .end_effector import EndEffectorTask, orientation_error
 from .platform import PlatformTask, wrap_angle
 from .pointing import PointingTask
-from .spherical import SphericalTask, reach_limit
+from .spherical import SphericalTask, reach_limit, reach_sphere
 from .task import Task
 from .track_progress import TrackProgressTask
 
@@ -25,6 +25,7 @@ __all__ = [
     "TrackProgressTask",
     "orientation_error",
     "reach_limit",
+    "reach_sphere",
     "wrap_angle",
 ]
 

@@ -13,7 +13,7 @@ from ..robot import Kinematics, MobileManipulator
 from .platform import wrap_angle
 from .task import KernelRows, Task
 
-__all__ = ["COMPONENTS", "SphericalTask", "reach_limit", "spherical_rows"]
+__all__ = ["COMPONENTS", "SphericalTask", "reach_limit", "reach_sphere", "spherical_rows"]
 
 #: the kernel's code for this task kind (its branch in the kernel's task loop)
 KIND = 1
@@ -79,7 +79,8 @@ def spherical_rows(T_ee, T_p, J_ee, J_p, phi, comps, target, planar, eps, e, J):
 
 
 def reach_limit(l_max: float, l_a: float) -> Callable[[float], float]:
-    """The PMM's stretch limit D_max(α) = √(L_max² − l_A² sin²α) + l_A cos α (Eq. 5.17).
+    """The PMM's stretch limit D_max(α) = √(L_max² − l_A² sin²α) + l_A cos α (Eq. 5.17);
+    the returned function also takes β, and ignores it (a planar arm).
 
     Args:
         l_max: Full stretch of the arm L_max [m].
@@ -88,9 +89,40 @@ def reach_limit(l_max: float, l_a: float) -> Callable[[float], float]:
     if not (l_max > 0 and l_max >= abs(l_a)):
         raise InvalidValueError(f"reach_limit needs l_max > |l_a| >= 0 [m], got {l_max}, {l_a}")
 
-    def d_max(alpha: float) -> float:
+    def d_max(alpha: float, beta: float = 0.0) -> float:
         s = l_a * math.sin(alpha)
         return math.sqrt(l_max * l_max - s * s) + l_a * math.cos(alpha)
+
+    return d_max
+
+
+def reach_sphere(
+    l_max: float, offset: tuple[float, float, float]
+) -> Callable[[float, float], float]:
+    """The stretch limit of an arm whose reach is a sphere about its shoulder.
+
+    With the shoulder at a = ``offset`` in the platform frame P and the reach L_max, the
+    largest D along u(α, β) = (cos β cos α, cos β sin α, sin β) with |D u − a| ≤ L_max is
+
+        D_max(α, β) = u·a + √((u·a)² − |a|² + L_max²)
+
+    (Eq. 5.17 in three dimensions; it is Eq. 5.17 for a = (l_A, 0, 0) and β = 0).
+
+    Args:
+        l_max: Reach of the arm from its shoulder [m].
+        offset: The shoulder's position in the platform frame [m]; inside the sphere.
+    """
+    a = np.asarray(offset, dtype=float)
+    if a.shape != (3,) or not (l_max > 0 and float(a @ a) < l_max * l_max):
+        raise InvalidValueError(
+            f"reach_sphere needs l_max > |offset| [m] and a 3-vector offset, got {l_max}, {offset}"
+        )
+    a2 = float(a @ a)
+
+    def d_max(alpha: float, beta: float = 0.0) -> float:
+        cb = math.cos(beta)
+        ua = cb * math.cos(alpha) * a[0] + cb * math.sin(alpha) * a[1] + math.sin(beta) * a[2]
+        return ua + math.sqrt(ua * ua - a2 + l_max * l_max)
 
     return d_max
 

@@ -26,7 +26,7 @@ def spherical_targets(
     ee_position: np.ndarray,
     platform_pose: np.ndarray,
     platform_height: float | np.ndarray,
-    d_max: float | Callable[[float], float] | None = None,
+    d_max: float | Callable[[float, float], float] | None = None,
     planar: bool = False,
 ) -> np.ndarray:
     """Desired D, α, β from the two desired trajectories (Eq. 5.6-5.8), D capped.
@@ -34,7 +34,8 @@ def spherical_targets(
     Δ = E_i − P_i with P_i = (x_i, y_i, platform_height):
     D = |Δ| (|Δ_xy| if planar), α = atan2(Δy, Δx) − φ_i wrapped to (−π, π],
     β = atan2(Δz, √(Δx² + Δy²)); D is capped at ``d_max`` (a number, or a function of
-    the desired α such as :func:`wmra.tasks.reach_limit`) — the arm-stretch limit.
+    the desired α and β such as :func:`wmra.tasks.reach_limit` or
+    :func:`wmra.tasks.reach_sphere`) — the arm-stretch limit.
 
     Args:
         ee_position: (N, 3) end-effector waypoints [m].
@@ -59,7 +60,10 @@ def spherical_targets(
     alpha = _wrap(np.arctan2(delta[:, 1], delta[:, 0]) - P[:, 2])
     beta = np.zeros(len(E)) if planar else np.arctan2(delta[:, 2], rho)
     if d_max is not None:
-        caps = np.array([d_max(a) for a in alpha]) if callable(d_max) else float(d_max)
+        if callable(d_max):
+            caps = np.array([d_max(a, b) for a, b in zip(alpha, beta, strict=True)])
+        else:
+            caps = float(d_max)
         D = np.minimum(D, caps)
     return np.column_stack([D, alpha, beta])
 
@@ -116,7 +120,7 @@ class DualTrajectory:
     def spherical(
         self,
         platform_height: float,
-        d_max: float | Callable[[float], float] | None = None,
+        d_max: float | Callable[[float, float], float] | None = None,
         planar: bool = False,
     ) -> np.ndarray:
         """Desired (D, α, β) per waypoint: :func:`spherical_targets`."""

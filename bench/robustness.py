@@ -1,0 +1,755 @@
+"""Robustness of the scenarios over many start configurations, per bounds policy (issue 16).
+
+Usage::
+
+    python -m bench.robustness [--n 50] [--seed 16] [--robots pmm,wmra,tiago,srs7]
+                               [--kinds spherical,track,pick-place] [--sets ...]
+                               [--policies seed,sns,sns-noacc] [--workers 1] [--quick]
+                               [--json FILE|-] [--plot FILE.png]
+
+Robots: the embedded PMM, WMRA and TIAGo, and ``srs7``, a synthetic 7-DoF
+spherical-rotational-spherical arm on a differential base, built here from a URDF string
+(:func:`srs7_urdf`) through :meth:`wmra.MobileManipulator.from_urdf`, as a user's robot
+would be. Kinds: the robot's spherical scenario (``ee-first-all``), its track scenario
+(``mm``) and pick-and-place (``wmra-pick-place`` ``mm``, defined for the WMRA only). The
+synthetic robot runs TIAGo's two scenarios with ``robot=`` and its own start
+(:data:`SRS7_ARM_DEG`).
+
+Start sets, each start drawn from its own generator, seeded by (``--seed``, robot,
+scenario, set, index) through numpy's ``SeedSequence`` (the same seed gives the same
+starts on any machine, whatever ``--n``, ``--workers`` or the other sets):
+
+- ``perturb-10`` / ``perturb-25``: the scenario's ``arm_deg`` plus a uniform ±10° / ±25°
+  per joint, clipped to 1e-3 rad inside the joint limits;
+- ``random``: uniform inside the joint limits shrunk by 30 % of each joint's range at
+  each end, kept when the tool is ≥ 0.35 m above the floor (world z of the tool at the
+  scenario's platform start; not checked on the PMM, whose planar arm holds the tool at
+  a constant 0.32 m) and the arm manipulability (the log's ``manip_arm``) is ≥ 0.03;
+  rejection sampling, at most :data:`MAX_ATTEMPTS` draws per start.
+
+Policies: ``seed`` (``bounds="seed"``), ``sns`` (``bounds="sns"``, with its default joint
+and platform acceleration bounds) and ``sns-noacc`` (``bounds="sns",
+accelerations=False``). Every policy runs on the same starts; the summary pairs them.
+
+Per run: the metrics, worst tool error, whether it stayed within 1 mm of its waypoints
+the whole run, limit crossings, speed-cap violations, accelerations, level-1 scale,
+frozen rows, wall time, and a heuristic failure class (:func:`classify`). A run that
+raises is a row with its error text. The summary table goes to stdout (to stderr when
+``--json -`` takes stdout), the progress bar to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import math
+import multiprocessing
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+import zlib
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+from tqdm import tqdm
+
+import wmra
+from wmra.robot import MobileManipulator, manipulability
+from wmra.scenarios import build, get_scenario, run, scenario_robot
+
+from ._io import write_json
+
+ROBOTS = ("pmm", "wmra", "tiago", "srs7")
+KINDS = ("spherical", "track", "pick-place")
+SETS = ("perturb-10", "perturb-25", "random")
+POLICIES: dict[str, dict[str, Any]] = {
+    "seed": {"bounds": "seed"},
+    "sns": {"bounds": "sns"},
+    "sns-noacc": {"bounds": "sns", "accelerations": False},
+}
+#: (robot, kind) → (scenario, variant); a pair that is missing is not defined
+CASES: dict[tuple[str, str], tuple[str, str]] = {
+    ("pmm", "spherical"): ("pmm-spherical", "ee-first-all"),
+    ("pmm", "track"): ("pmm-track", "mm"),
+    ("wmra", "spherical"): ("wmra-spherical", "ee-first-all"),
+    ("wmra", "track"): ("wmra-track", "mm"),
+    ("wmra", "pick-place"): ("wmra-pick-place", "mm"),
+    ("tiago", "spherical"): ("tiago-spherical", "ee-first-all"),
+    ("tiago", "track"): ("tiago-track", "mm"),
+    ("srs7", "spherical"): ("tiago-spherical", "ee-first-all"),
+    ("srs7", "track"): ("tiago-track", "mm"),
+}
+PERTURB_DEG = {"perturb-10": 10.0, "perturb-25": 25.0}
+CLIP_INSIDE = 1e-3  # [rad] perturbed starts are clipped this far inside the limits
+RANDOM_MARGIN = 0.30  # share of each joint's range left out at each end
+MIN_TOOL_HEIGHT = 0.35  # [m] above the floor (world z = 0)
+MIN_MANIP = 0.03  # arm manipulability of a random start
+MAX_ATTEMPTS = 2000  # draws per random start
+NO_FLOOR_CHECK = {"pmm": "planar arm: the tool is at a constant 0.32 m"}
+TOL_MM = 1e-3  # [m] the "within 1 mm" bound
+LIMIT_TOL = 1e-9  # [rad], [rad/s] tolerance of a crossing / speed violation
+FROZEN_SCALE = 1e-6  # level-1 scale below this …
+FROZEN_ERR = 0.01  # … while the tool error is above this [m] is a frozen row
+FREEZE_ROWS = 10  # a failed run with at least this many frozen rows is a "freeze"
+ACCEL_RAMP = 0.5  # [s] the default joint acceleration bound's ramp (v_max / 0.5 s)
+CLASSES = ("freeze", "singularity", "scaled", "limit", "other", "error")
+
+#: The synthetic robot's start [deg]: tool 0.74 m ahead of the base at 0.73 m height,
+#: D = 0.89 m (tiago-spherical caps D at 1.0 m), arm manipulability 0.087.
+SRS7_ARM_DEG = (30.0, 30.0, -30.0, 90.0, 30.0, 45.0, 0.0)
+#: srs7's joints: axis, offset along the parent's z [m], limit ±[deg], speed [rad/s]
+SRS7_JOINTS = (
+    ("z", 0.10, 170.0, 1.7),
+    ("y", 0.20, 120.0, 1.7),
+    ("z", 0.00, 170.0, 1.7),
+    ("y", 0.40, 120.0, 1.7),
+    ("z", 0.00, 170.0, 2.2),
+    ("y", 0.40, 120.0, 2.3),
+    ("z", 0.00, 175.0, 2.3),
+)
+SRS7_TOOL = 0.15  # [m] flange to tool
+SRS7_WHEEL = (0.15, 0.55)  # radius, separation [m]
+
+
+def _inertial(mass: float = 1.0) -> str:
+    return (
+        f'<inertial><mass value="{mass}"/><inertia ixx="0.01" iyy="0.01" izz="0.01" '
+        'ixy="0" ixz="0" iyz="0"/></inertial>'
+    )
+
+
+def srs7_urdf() -> str:
+    """URDF text of ``srs7``: a 7-DoF S-R-S arm (z y z y z y z, 0.4 + 0.4 + 0.15 m after
+    the shoulder, shoulder 0.70 m above the floor) on a 0.7 × 0.5 m differential base.
+    """
+    radius, separation = SRS7_WHEEL
+    parts = [
+        '<?xml version="1.0"?>',
+        '<robot name="srs7">',
+        f'<link name="base_footprint">{_inertial()}</link>',
+        '<link name="base_link"><visual><geometry><box size="0.7 0.5 0.3"/></geometry>'
+        f"</visual>{_inertial(20.0)}</link>",
+        '<joint name="base_joint" type="fixed"><parent link="base_footprint"/>'
+        f'<child link="base_link"/><origin xyz="0 0 {radius + 0.1}"/></joint>',
+    ]
+    for side, y in (("left", separation / 2), ("right", -separation / 2)):
+        parts.append(
+            f'<link name="wheel_{side}_link"><collision><origin rpy="1.5708 0 0"/><geometry>'
+            f'<cylinder radius="{radius}" length="0.05"/></geometry></collision>'
+            f"{_inertial()}</link>"
+        )
+        parts.append(
+            f'<joint name="wheel_{side}_joint" type="continuous"><parent link="base_footprint"/>'
+            f'<child link="wheel_{side}_link"/><origin xyz="0 {y} {radius}"/>'
+            '<axis xyz="0 1 0"/><limit effort="10" velocity="10"/></joint>'
+        )
+    parts.append(f'<link name="arm_base_link">{_inertial()}</link>')
+    parts.append(
+        '<joint name="arm_mount" type="fixed"><parent link="base_link"/>'
+        '<child link="arm_base_link"/><origin xyz="0.15 0 0.15"/></joint>'
+    )
+    parent = "arm_base_link"
+    for i, (axis, z, limit, speed) in enumerate(SRS7_JOINTS, 1):
+        xyz = {"z": "0 0 1", "y": "0 1 0"}[axis]
+        lim = math.radians(limit)
+        parts.append(f'<link name="link_{i}">{_inertial()}</link>')
+        parts.append(
+            f'<joint name="joint_{i}" type="revolute"><parent link="{parent}"/>'
+            f'<child link="link_{i}"/><origin xyz="0 0 {z}"/><axis xyz="{xyz}"/>'
+            f'<limit lower="{-lim:.9f}" upper="{lim:.9f}" effort="50" velocity="{speed}"/>'
+            "</joint>"
+        )
+        parent = f"link_{i}"
+    parts.append(f'<link name="ee_link">{_inertial()}</link>')
+    parts.append(
+        f'<joint name="ee_joint" type="fixed"><parent link="{parent}"/><child link="ee_link"/>'
+        f'<origin xyz="0 0 {SRS7_TOOL}"/></joint>'
+    )
+    parts.append("</robot>")
+    return "\n".join(parts)
+
+
+def srs7_robot() -> MobileManipulator:
+    """Load ``srs7`` from its URDF (written to a temporary file)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "srs7.urdf"
+        path.write_text(srs7_urdf(), encoding="utf-8")
+        return MobileManipulator.from_urdf(
+            path,
+            ee_frame="ee_link",
+            arm_joints=[f"joint_{i}" for i in range(1, 8)],
+            wheel_joints=("wheel_left_joint", "wheel_right_joint"),
+            platform_frame="base_link",
+            arm_base_frame="arm_base_link",
+            name="srs7",
+            home=np.radians(SRS7_ARM_DEG).tolist(),
+        )
+
+
+_ROBOTS: dict[tuple[str, str], MobileManipulator] = {}
+
+
+def case_robot(robot: str, kind: str) -> MobileManipulator:
+    """The robot of a case, with its scenario's joint limits (loaded once per process)."""
+    sc = get_scenario(CASES[robot, kind][0])
+    key = (robot, sc.joint_limits)
+    if key not in _ROBOTS:
+        _ROBOTS[key] = srs7_robot() if robot == "srs7" else scenario_robot(sc)
+    return _ROBOTS[key]
+
+
+def nominal_arm_deg(robot: str, kind: str) -> tuple[float, ...]:
+    """The start of a case [deg]: its scenario's, or srs7's own."""
+    return SRS7_ARM_DEG if robot == "srs7" else get_scenario(CASES[robot, kind][0]).arm_deg
+
+
+# ---------------------------------------------------------------------------------- starts
+
+
+@dataclass(frozen=True)
+class Start:
+    """One start configuration (or why none was found)."""
+
+    arm_deg: tuple[float, ...] | None
+    attempts: int
+    tool_z: float | None
+    manip_arm: float | None
+    error: str | None = None
+
+
+def start_rng(seed: int, robot: str, scenario: str, start_set: str, index: int):
+    """The generator of one start: the same on every machine for the same arguments."""
+    words = [seed, zlib.crc32(robot.encode()), zlib.crc32(scenario.encode())]
+    words += [zlib.crc32(start_set.encode()), index]
+    return np.random.default_rng(np.random.SeedSequence(words))
+
+
+@functools.cache
+def _start_probe(robot_name: str, kind: str):
+    """(robot, platform start pose, ee-task row indices) of a case."""
+    scenario, variant = CASES[robot_name, kind]
+    robot = case_robot(robot_name, kind)
+    sc = get_scenario(scenario).with_variant(variant, arm_deg=nominal_arm_deg(robot_name, kind))
+    setup = build(sc, robot)
+    return robot, setup.state0.base.copy(), setup.ee_task.row_index
+
+
+def make_start(seed: int, robot_name: str, kind: str, start_set: str, index: int) -> Start:
+    """Start ``index`` of a set (see the module docstring)."""
+    scenario = CASES[robot_name, kind][0]
+    rng = start_rng(seed, robot_name, scenario, start_set, index)
+    robot, base, rows = _start_probe(robot_name, kind)
+    lo, hi = robot.lower.copy(), robot.upper.copy()
+    lo[~np.isfinite(lo)], hi[~np.isfinite(hi)] = -math.pi, math.pi
+
+    def probe(arm: np.ndarray) -> tuple[float, float]:
+        kin = robot.forward(robot.state(arm, base))
+        z = float(kin.T_world_ee.translation[2])
+        return z, manipulability(kin.J_world_ee[rows][:, : robot.n])
+
+    if start_set in PERTURB_DEG:
+        d = math.radians(PERTURB_DEG[start_set])
+        arm0 = np.radians(nominal_arm_deg(robot_name, kind))
+        arm = np.clip(arm0 + rng.uniform(-d, d, robot.n), lo + CLIP_INSIDE, hi - CLIP_INSIDE)
+        z, w = probe(arm)
+        return Start(tuple(np.degrees(arm).tolist()), 1, z, w)
+    if start_set != "random":
+        raise ValueError(f"unknown start set {start_set!r}; valid: {', '.join(SETS)}")
+    span = hi - lo
+    a, b = lo + RANDOM_MARGIN * span, hi - RANDOM_MARGIN * span
+    check_floor = robot_name not in NO_FLOOR_CHECK
+    for attempt in range(1, MAX_ATTEMPTS + 1):
+        arm = rng.uniform(a, b)
+        z, w = probe(arm)
+        if (not check_floor or z >= MIN_TOOL_HEIGHT) and w >= MIN_MANIP:
+            return Start(tuple(np.degrees(arm).tolist()), attempt, z, w)
+    return Start(None, MAX_ATTEMPTS, None, None, f"no start found in {MAX_ATTEMPTS} draws")
+
+
+# ------------------------------------------------------------------------------------ runs
+
+
+def _max(x: np.ndarray) -> float:
+    return float(np.max(x)) if x.size else 0.0
+
+
+def run_record(log: dict[str, np.ndarray], robot: MobileManipulator, dt: float) -> dict:
+    """The per-run measures from a run's log arrays (rows 1… are the steps)."""
+    n = robot.n
+    arm, qdot, scale = log["arm"], log["qdot"], log["scale"]
+    err = np.linalg.norm(log["ee_pos"] - log["ee_pos_des"], axis=1)
+    crossing = np.any((arm < robot.lower - LIMIT_TOL) | (arm > robot.upper + LIMIT_TOL), axis=1)
+    speed_ratio = np.abs(qdot[:, :n]) / robot.velocity_limit
+    violation = np.any(np.abs(qdot[:, :n]) > robot.velocity_limit + LIMIT_TOL, axis=1)
+    acc = np.abs(np.diff(qdot, axis=0)) / dt  # row k − 1: the change into row k (row 0 at rest)
+    acc_ratio = acc[:, :n] / (robot.velocity_limit / ACCEL_RAMP)
+    s, e = scale[1:], err[1:]
+    frozen = (s < FROZEN_SCALE) & (e > FROZEN_ERR)
+    over = np.flatnonzero(e > TOL_MM) + 1
+    k_first = int(over[0]) if over.size else None
+    k_worst = int(np.argmax(err[1:]) + 1) if err.size > 1 else 0
+    manip = log["manip_arm"]
+
+    def at(k: int | None, x: np.ndarray) -> float | None:
+        return None if k is None else float(x[k])
+
+    window = slice(max(1, (k_first or 1) - 20), (k_first or 1) + 1)
+    return {
+        "err_max": _max(e),
+        "err_final": float(e[-1]) if e.size else 0.0,
+        "within_1mm": bool(_max(e) <= TOL_MM),
+        "rows_over_1mm": int(over.size),
+        "first_row_over_1mm": k_first,
+        "worst_row": k_worst,
+        "steps": int(e.size),
+        "limit_crossing_rows": int(np.count_nonzero(crossing)),
+        "speed_violation_rows": int(np.count_nonzero(violation)),
+        "joint_acc_max": _max(acc[:, :n]),
+        "joint_acc_ratio_max": _max(acc_ratio),
+        "platform_lin_acc_max": _max(acc[:, n]),
+        "platform_yaw_acc_max": _max(acc[:, n + 1]),
+        "scale_min": float(np.min(s)) if s.size else 1.0,
+        "scale_median": float(np.median(s)) if s.size else 1.0,
+        "scale_below_1_rows": int(np.count_nonzero(s < 1.0 - 1e-9)),
+        "frozen_rows": int(np.count_nonzero(frozen)),
+        "manip_arm_start": float(manip[0]),
+        "manip_arm_min_to_worst": float(np.min(manip[: k_worst + 1])),
+        "at_first": None
+        if k_first is None
+        else {
+            "t": float(log["t"][k_first]),
+            "scale": at(k_first, scale),
+            "scale_min_20": float(np.min(scale[window])),
+            "manip_arm": at(k_first, manip),
+            "limit_margin": at(k_first, log["limit_margin"]),
+            "speed_ratio_max": float(np.max(speed_ratio[window])),
+            "acc_ratio_max": float(np.max(acc_ratio[window.start - 1 : window.stop - 1])),
+        },
+    }
+
+
+def classify(rec: dict) -> str | None:
+    """A first, heuristic class of a failed run (None when it stayed within 1 mm).
+
+    In order: ``error`` (it raised); ``freeze`` (≥ :data:`FREEZE_ROWS` rows with level 1's
+    scale < 1e-6 while the tool is > 1 cm off); ``singularity`` (the arm's manipulability
+    fell below 10 % of its start before the worst error); ``scaled`` (level 1 was scaled,
+    scale < 0.999, within the 20 rows up to the first row over 1 mm: a speed cap or an
+    acceleration bound); ``limit`` (a joint within 1e-3 rad of its limit there);
+    ``other``.
+    """
+    if rec.get("error"):
+        return "error"
+    if rec["within_1mm"]:
+        return None
+    if rec["frozen_rows"] >= FREEZE_ROWS:
+        return "freeze"
+    if rec["manip_arm_min_to_worst"] < 0.1 * rec["manip_arm_start"]:
+        return "singularity"
+    first = rec["at_first"]
+    if first["scale_min_20"] < 0.999:
+        return "scaled"
+    if first["limit_margin"] < 1e-3:
+        return "limit"
+    return "other"
+
+
+METRICS = (
+    "ee_pos_err_max",
+    "ee_pos_err_rms",
+    "ee_rot_err_max",
+    "platform_pos_err_max",
+    "manip_arm_min",
+    "joint_limit_margin_min",
+    "platform_speed_max",
+    "level1_met_fraction",
+    "singular_steps",
+)
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run: a case, a start and a policy."""
+
+    robot: str
+    kind: str
+    start_set: str
+    index: int
+    policy: str
+    start: Start
+
+
+def sort_key(row: dict) -> tuple:
+    """Rows in a stable order, whatever the workers did first."""
+    return (
+        ROBOTS.index(row["robot"]),
+        KINDS.index(row["kind"]),
+        SETS.index(row["start_set"]),
+        row["index"],
+        list(POLICIES).index(row["policy"]),
+    )
+
+
+def run_job(job: Job) -> dict:
+    """Run one job; a run that raises is a row with its error text."""
+    scenario, variant = CASES[job.robot, job.kind]
+    row: dict[str, Any] = {
+        "robot": job.robot,
+        "kind": job.kind,
+        "scenario": scenario,
+        "variant": variant,
+        "start_set": job.start_set,
+        "index": job.index,
+        "policy": job.policy,
+        "arm_deg": None if job.start.arm_deg is None else list(job.start.arm_deg),
+        "start_attempts": job.start.attempts,
+        "start_tool_z": job.start.tool_z,
+        "start_manip_arm": job.start.manip_arm,
+        "error": job.start.error,
+    }
+    if job.start.arm_deg is None:
+        row["class"] = "error"
+        return row
+    t0 = time.perf_counter()
+    try:
+        robot = case_robot(job.robot, job.kind)
+        result = run(
+            scenario, variant, robot=robot, arm_deg=job.start.arm_deg, **POLICIES[job.policy]
+        )
+        row["solver"] = result.log.meta["solver"]
+        row.update({k: result.metrics.get(k) for k in METRICS})
+        row.update(run_record(result.log.arrays, robot, result.setup.scenario.dt))
+    except Exception as exc:
+        row["error"] = f"{type(exc).__name__}: {exc}"
+    row["wall_s"] = time.perf_counter() - t0
+    row["class"] = classify(row)
+    return row
+
+
+# --------------------------------------------------------------------------------- summary
+
+
+def _ok(rows: Iterable[dict]) -> list[dict]:
+    return [r for r in rows if not r.get("error")]
+
+
+def _median(xs: Sequence[float]) -> float | None:
+    return float(statistics.median(xs)) if xs else None
+
+
+def summarize(rows: Sequence[dict]) -> list[dict]:
+    """One summary row per robot × kind × start set × policy, and per robot × kind ×
+    policy over all sets (``start_set`` = ``"all"``), with the pairing against ``seed``.
+    """
+    by_start: dict[tuple, dict[str, dict]] = {}
+    for r in rows:
+        key = (r["robot"], r["kind"], r["start_set"], r["index"])
+        by_start.setdefault(key, {})[r["policy"]] = r
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        for s in (r["start_set"], "all"):
+            groups.setdefault((r["robot"], r["kind"], s, r["policy"]), []).append(r)
+    out = []
+    order = (*SETS, "all")
+    for key in sorted(
+        groups,
+        key=lambda k: (
+            ROBOTS.index(k[0]),
+            KINDS.index(k[1]),
+            order.index(k[2]),
+            list(POLICIES).index(k[3]),
+        ),
+    ):
+        group = groups[key]
+        ok = _ok(group)
+        errs = [r["err_max"] for r in ok]
+        classes = {c: sum(r.get("class") == c for r in group) for c in CLASSES}
+        s: dict[str, Any] = {
+            "robot": key[0],
+            "kind": key[1],
+            "start_set": key[2],
+            "policy": key[3],
+            "runs": len(group),
+            "errors": sum(1 for r in group if r.get("error")),
+            "within_1mm": sum(r["within_1mm"] for r in ok),
+            "share_within_1mm": (sum(r["within_1mm"] for r in ok) / len(group)) if group else None,
+            "err_median": _median(errs),
+            "err_worst": max(errs) if errs else None,
+            "runs_with_limit_crossing": sum(r["limit_crossing_rows"] > 0 for r in ok),
+            "limit_crossing_rows": sum(r["limit_crossing_rows"] for r in ok),
+            "runs_with_speed_violation": sum(r["speed_violation_rows"] > 0 for r in ok),
+            "speed_violation_rows": sum(r["speed_violation_rows"] for r in ok),
+            "scale_median": _median([r["scale_median"] for r in ok]),
+            "scale_min": min((r["scale_min"] for r in ok), default=None),
+            "platform_lin_acc_max": max((r["platform_lin_acc_max"] for r in ok), default=None),
+            "platform_yaw_acc_max": max((r["platform_yaw_acc_max"] for r in ok), default=None),
+            "joint_acc_max": max((r["joint_acc_max"] for r in ok), default=None),
+            "runs_frozen": sum(r["frozen_rows"] > 0 for r in ok),
+            "classes": {c: k for c, k in classes.items() if k},
+            "wall_s_total": sum(r.get("wall_s", 0.0) for r in group),
+        }
+        if key[3] != "seed":
+            pairs = [
+                (p[key[3]], p["seed"])
+                for (rb, kd, st, _), p in by_start.items()
+                if (rb, kd) == key[:2] and (key[2] == "all" or st == key[2])
+                if key[3] in p and "seed" in p
+                if not p[key[3]].get("error") and not p["seed"].get("error")
+            ]
+            s["paired"] = len(pairs)
+            s["worse_than_seed_by_1mm"] = sum(
+                a["err_max"] > b["err_max"] + TOL_MM for a, b in pairs
+            )
+            s["better_than_seed_by_1mm"] = sum(
+                b["err_max"] > a["err_max"] + TOL_MM for a, b in pairs
+            )
+            s["seed_frozen_of_pairs"] = sum(b["frozen_rows"] > 0 for _, b in pairs)
+        out.append(s)
+    return out
+
+
+def _f(x: float | None, fmt: str) -> str:
+    return "n/a" if x is None else format(x, fmt)
+
+
+def summary_table(summary: Sequence[dict]) -> str:
+    """The summary as a Markdown table (also the one in docs/robustness.md)."""
+    head = (
+        "| robot | kind | starts | policy | ≤ 1 mm | median err [mm] | worst [mm] | crossings "
+        "| speed viol. | scale med/min | plat. acc lin/yaw | joint acc | frozen | vs seed "
+        "worse/better | classes |"
+    )
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for s in summary:
+        share = f"{s['within_1mm']}/{s['runs']}"
+        cls = ", ".join(f"{c} {k}" for c, k in s["classes"].items()) or "-"
+        vs = (
+            "-"
+            if s["policy"] == "seed"
+            else f"{s['worse_than_seed_by_1mm']}/{s['better_than_seed_by_1mm']}"
+        )
+        err_med = None if s["err_median"] is None else 1e3 * s["err_median"]
+        err_worst = None if s["err_worst"] is None else 1e3 * s["err_worst"]
+        lines.append(
+            f"| {s['robot']} | {s['kind']} | {s['start_set']} | {s['policy']} | {share} "
+            f"| {_f(err_med, '.3g')} | {_f(err_worst, '.4g')} "
+            f"| {s['runs_with_limit_crossing']} | {s['runs_with_speed_violation']} "
+            f"| {_f(s['scale_median'], '.3g')}/{_f(s['scale_min'], '.3g')} "
+            f"| {_f(s['platform_lin_acc_max'], '.3g')}/{_f(s['platform_yaw_acc_max'], '.3g')} "
+            f"| {_f(s['joint_acc_max'], '.3g')} | {s['runs_frozen']} | {vs} | {cls} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+# ------------------------------------------------------------------------------------ plot
+
+
+def plot(rows: Sequence[dict], path: str) -> None:
+    """Per robot × kind, the CDF of each run's worst tool error, per policy and start set."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cases = [c for c in CASES if any((r["robot"], r["kind"]) == c for r in rows)]
+    cols = min(3, max(1, len(cases)))
+    nrows = math.ceil(len(cases) / cols)
+    fig, axes = plt.subplots(
+        nrows, cols, figsize=(4.6 * cols, 3.4 * nrows), squeeze=False, sharex=True
+    )
+    colors = {"seed": "tab:blue", "sns": "tab:red", "sns-noacc": "tab:green"}
+    styles = {"perturb-10": ":", "perturb-25": "--", "random": "-"}
+    errs = [r["err_max"] for r in _ok(rows)]
+    lo = max(1e-7, min(errs, default=1e-6) / 2)
+    hi = max(errs, default=1.0) * 2
+    for ax, case in zip(axes.flat, cases, strict=False):
+        for policy in POLICIES:
+            for start_set in SETS:
+                sel = [
+                    r
+                    for r in rows
+                    if (r["robot"], r["kind"]) == case
+                    and r["policy"] == policy
+                    and r["start_set"] == start_set
+                ]
+                if not sel:
+                    continue
+                # a run that raised counts as an error beyond the axis (never reaches 1)
+                x = np.sort([r["err_max"] if not r.get("error") else math.inf for r in sel])
+                y = np.arange(1, len(x) + 1) / len(x)
+                ax.step(
+                    np.clip(x, lo, hi),
+                    y,
+                    where="post",
+                    color=colors[policy],
+                    ls=styles[start_set],
+                    lw=1.3,
+                    label=f"{policy}, {start_set}",
+                )
+        ax.axvline(TOL_MM, color="0.4", lw=0.8)
+        ax.set_xscale("log")
+        ax.set_xlim(lo, hi)
+        ax.set_ylim(0, 1.02)
+        scenario, variant = CASES[case]
+        ax.set_title(f"{case[0]}: {scenario} {variant}", fontsize=9)
+        ax.grid(True, which="major", alpha=0.3)
+    for ax in axes.flat[len(cases) :]:
+        ax.axis("off")
+    for ax in axes[-1]:
+        ax.set_xlabel("worst tool error [m]")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("share of starts ≤ x")
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(POLICIES), fontsize=8)
+    fig.suptitle("Worst tool error per start (CDF; grey line: 1 mm)", fontsize=11)
+    fig.tight_layout(rect=(0, 0.03 + 0.03 * len(SETS) / max(1, nrows), 1, 0.97))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# ------------------------------------------------------------------------------------ main
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def _csv(text: str, valid: Sequence[str], what: str) -> list[str]:
+    items = [s.strip() for s in text.split(",") if s.strip()]
+    bad = [s for s in items if s not in valid]
+    if bad or not items:
+        raise SystemExit(f"unknown {what} {bad or text!r}; valid: {', '.join(valid)}")
+    return items
+
+
+def _init_worker() -> None:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark; summary table on stdout (stderr with ``--json -``)."""
+    parser = argparse.ArgumentParser(
+        prog="python -m bench.robustness", description=__doc__.splitlines()[0]
+    )
+    parser.add_argument("--n", type=int, default=50, help="starts per set (default 50)")
+    parser.add_argument("--seed", type=int, default=16, help="seed of the starts (default 16)")
+    parser.add_argument("--robots", default=",".join(ROBOTS))
+    parser.add_argument("--kinds", default=",".join(KINDS))
+    parser.add_argument("--sets", default=",".join(SETS))
+    parser.add_argument("--policies", default=",".join(POLICIES))
+    parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    parser.add_argument(
+        "--quick", action="store_true", help="smoke run: 3 starts per set, the PMM only"
+    )
+    parser.add_argument("--json", metavar="FILE|-")
+    parser.add_argument("--plot", metavar="FILE.png")
+    args = parser.parse_args(argv)
+    robots = _csv(args.robots, ROBOTS, "robots")
+    kinds = _csv(args.kinds, KINDS, "kinds")
+    sets = _csv(args.sets, SETS, "start sets")
+    policies = _csv(args.policies, list(POLICIES), "policies")
+    n = args.n
+    if args.quick:
+        n = min(n, 3)
+        if args.robots == ",".join(ROBOTS):
+            robots = ["pmm"]
+    if n < 1:
+        raise SystemExit("--n must be ≥ 1")
+    cases = [(rb, kd) for rb in robots for kd in kinds if (rb, kd) in CASES]
+    not_defined = [f"{rb}/{kd}" for rb in robots for kd in kinds if (rb, kd) not in CASES]
+    t0 = time.perf_counter()
+    starts = {
+        (rb, kd, st, i): make_start(args.seed, rb, kd, st, i)
+        for rb, kd in cases
+        for st in sets
+        for i in range(n)
+    }
+    jobs = [
+        Job(rb, kd, st, i, pol, start)
+        for (rb, kd, st, i), start in starts.items()
+        for pol in policies
+    ]
+    rows: list[dict] = []
+    bar = tqdm(total=len(jobs), desc="robustness", unit="run", file=sys.stderr)
+    if args.workers > 1:
+        ctx = multiprocessing.get_context("spawn" if sys.platform == "darwin" else "fork")
+        with ctx.Pool(args.workers, initializer=_init_worker) as pool:
+            for row in pool.imap_unordered(run_job, jobs, chunksize=4):
+                rows.append(row)
+                bar.update()
+    else:
+        for job in jobs:
+            rows.append(run_job(job))
+            bar.update()
+    bar.close()
+    wall = time.perf_counter() - t0
+    rows.sort(key=sort_key)
+    summary = summarize(rows)
+    out = sys.stderr if args.json == "-" else sys.stdout
+    out.write(summary_table([s for s in summary if s["start_set"] != "all"]))
+    out.write("\nAll start sets together:\n\n")
+    out.write(summary_table([s for s in summary if s["start_set"] == "all"]))
+    if not_defined:
+        out.write(
+            f"\nnot defined: {', '.join(not_defined)} (pick-and-place is wmra-pick-place, "
+            "the WMRA's only)\n"
+        )
+    out.write(f"\n{len(rows)} runs in {wall:.1f} s with {args.workers} worker(s)\n")
+    doc = {
+        "meta": {
+            "command": "python -m bench.robustness "
+            + " ".join(sys.argv[1:] if argv is None else argv),
+            "seed": args.seed,
+            "n": n,
+            "robots": robots,
+            "kinds": kinds,
+            "start_sets": sets,
+            "policies": {p: POLICIES[p] for p in policies},
+            "cases": {f"{rb}/{kd}": list(CASES[rb, kd]) for rb, kd in cases},
+            "not_defined": not_defined,
+            "srs7_urdf": "bench.robustness.srs7_urdf()",
+            "srs7_arm_deg": list(SRS7_ARM_DEG),
+            "random_start": {
+                "margin": RANDOM_MARGIN,
+                "min_tool_height_m": MIN_TOOL_HEIGHT,
+                "min_manip_arm": MIN_MANIP,
+                "max_attempts": MAX_ATTEMPTS,
+                "no_floor_check": NO_FLOOR_CHECK,
+            },
+            "workers": args.workers,
+            "wall_s": wall,
+            "machine": platform.processor() or platform.machine(),
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "pinocchio": pin.__version__,
+            "wmra": wmra.__version__,
+        },
+        "summary": summary,
+        "rows": rows,
+    }
+    write_json(args.json, _jsonable(doc))
+    if args.plot:
+        plot(rows, args.plot)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
