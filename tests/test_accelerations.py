@@ -169,7 +169,7 @@ def test_closest_inside_meets_its_optimality_conditions():
         G = np.vstack([np.eye(p), rng.normal(size=(2, p))])
         glo, ghi = -rng.uniform(0.1, 1, G.shape[0]), rng.uniform(0.1, 1, G.shape[0])
         y = np.zeros(p)
-        closest_inside(T, tau, G, glo, ghi, y)
+        closest_inside(T, tau, G, glo, ghi, y, np.eye(p), True)
         a = G @ y
         assert np.all(a <= ghi + 1e-9) and np.all(a >= glo - 1e-9)
         grad = T.T @ (T @ y - tau) + 1e-6 * y

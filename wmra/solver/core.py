@@ -150,9 +150,10 @@ def lower_times(Li, m, B, Y):
 
 
 @njit(cache=True)
-def level_solve(Jh, m, dim, kind, a, b, r, du, P):
-    """One level: du = Ĵ* r into ``du`` (dim) and the row-space projector Ĵ⁺Ĵ into ``P``
-    (dim, dim); returns (k, w, rank).
+def level_solve(Jh, m, dim, kind, a, b, r, du, P, V):
+    """One level: du = Ĵ* r into ``du`` (dim), the row-space projector Ĵ⁺Ĵ into ``P``
+    (dim, dim) and an orthonormal basis of that row space into the first ``rank`` rows of
+    ``V`` (m, dim); returns (k, w, rank).
 
     Cholesky when A = Ĵ Ĵᵀ is proven well-conditioned: with
     A = L Lᵀ and Y = L⁻¹ Ĵ, P = Yᵀ Y and, undamped, Ĵ* r = Yᵀ (L⁻¹ r); damped by k,
@@ -175,7 +176,10 @@ def level_solve(Jh, m, dim, kind, a, b, r, du, P):
             w *= L[i, i]
         k = damping(kind, a, b, w)
         Y = np.empty((m, dim))
-        lower_times(Li, m, Jh, Y)
+        lower_times(Li, m, Jh, Y)  # Y Yᵀ = L⁻¹ Ĵ Ĵᵀ L⁻ᵀ = I: orthonormal rows
+        for i in range(m):
+            for j in range(dim):
+                V[i, j] = Y[i, j]
         for i in range(dim):  # P = Yᵀ Y, symmetric
             for j in range(i + 1):
                 t = 0.0
@@ -239,6 +243,9 @@ def level_solve(Jh, m, dim, kind, a, b, r, du, P):
             for q in range(rank):
                 t += Vt[q, i] * Vt[q, j]
             P[i, j] = t
+    for q in range(rank):
+        for j in range(dim):
+            V[q, j] = Vt[q, j]
     return k, w, rank
 
 
@@ -276,7 +283,8 @@ def prioritised(J, rdot, starts, dkind, da, db, isw, partial, info, u, N):
                     a = Jw[i, q]
                     for j in range(dim):
                         Jh[i, j] += a * N[q, j]
-        k, w, rank = level_solve(Jh, m, dim, dkind[lv], da[lv], db[lv], r, du, P)
+        V = np.empty((m, dim))
+        k, w, rank = level_solve(Jh, m, dim, dkind[lv], da[lv], db[lv], r, du, P, V)
         for i in range(dim):
             u[i] += du[i]
             for j in range(dim):

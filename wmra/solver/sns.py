@@ -46,7 +46,7 @@ import math
 import numpy as np
 
 from .._jit import njit
-from .core import fits, level_solve, mv
+from .core import aat, cholesky, fits, level_solve, lower_times, mv, tri_inverse
 
 __all__ = [
     "CROSSED",
@@ -247,9 +247,45 @@ def range_basis(N):
 
 
 @njit(cache=True)
+def _row_basis(M):
+    """(Y, C, rank) with Y (rank × p) an orthonormal basis of M's row space and C
+    (q × rank) such that M⁺ b = Yᵀ Cᵀ b and G = Σ λ_k M_k has λ = C Y Gᵀ for G in that
+    space: Y = L⁻¹ M, C = L⁻ᵀ from the Cholesky factor of M Mᵀ when it proves M well
+    conditioned (as :func:`wmra.solver.core.level_solve`), else Y = Vᵀ[:rank],
+    C = U[:, :rank] S⁻¹ of M's SVD.
+    """
+    q, p = M.shape
+    if q == 0:
+        return np.zeros((0, p)), np.zeros((0, 0)), 0
+    A = aat(M)
+    L = np.zeros((q, q))
+    Li = np.empty((q, q))
+    trace = 0.0
+    for i in range(q):
+        trace += A[i, i]
+    if q <= p and cholesky(A, q, L):
+        bound = tri_inverse(L, q, Li)  # λ_min ≥ 1/‖L⁻¹‖²_F
+        if math.isfinite(bound) and bound * 1e-12 * max(trace, 1.0) <= 1.0:
+            Y = np.empty((q, p))
+            lower_times(Li, q, M, Y)
+            return Y, np.ascontiguousarray(Li.T), q
+    U, S, Vt = np.linalg.svd(M, full_matrices=False)
+    smax = S[0] if S.size > 0 else 0.0
+    rank = 0
+    for i in range(S.size):
+        if S[i] > SV_TOL * max(smax, 1.0):
+            rank += 1
+    C = np.empty((q, rank))
+    for i in range(q):
+        for r in range(rank):
+            C[i, r] = U[i, r] / S[r]
+    return np.ascontiguousarray(Vt[:rank]), C, rank
+
+
+@njit(cache=True)
 def _direction(T, tau, G, rows, nW, s_target, bvals, dy):
     """Least-norm dy of [T; G[rows[:nW]]] dy = [s_target τ; bvals], into ``dy``; returns
-    (Vt, S, U, rank) of that matrix's SVD for the multipliers.
+    that matrix's :func:`_row_basis` for the independence test and the multipliers.
     """
     rho, p = T.shape
     q = rho + nW
@@ -263,22 +299,16 @@ def _direction(T, tau, G, rows, nW, s_target, bvals, dy):
         for j in range(p):
             M[rho + k, j] = G[rows[k], j]
         b[rho + k] = bvals[k]
-    U, S, Vt = np.linalg.svd(M, full_matrices=False)
-    smax = S[0] if S.size > 0 else 0.0
-    rank = 0
-    for i in range(S.size):
-        if S[i] > SV_TOL * max(smax, 1.0):
-            rank += 1
+    Y, C, rank = _row_basis(M)
     for j in range(p):
         dy[j] = 0.0
     for r in range(rank):
         t = 0.0
         for i in range(q):
-            t += U[i, r] * b[i]
-        t /= S[r]
+            t += C[i, r] * b[i]
         for j in range(p):
-            dy[j] += Vt[r, j] * t
-    return Vt, S, U, rank
+            dy[j] += Y[r, j] * t
+    return Y, C, rank
 
 
 @njit(cache=True)
@@ -310,32 +340,32 @@ def _ratio_test(G, glo, ghi, side, y, dy, step):
 
 
 @njit(cache=True)
-def _release(G, j, Vt, S, U, rank, rho, rows, nW, side, sj):
+def _release(G, j, Y, C, rank, rho, rows, nW, side, sj):
     """The saturated row to swap for the dependent blocking row j, or −1 (s is optimal).
 
-    With G_j = λ_Tᵀ T + Σ λ_i G_i over the matrix's rows, row i may move back inside
-    while j holds its bound iff sign(λ_i) = side_i · side_j (λ_i ≠ 0); the lowest row
-    index wins (Bland's rule).
+    With G_j = λ_Tᵀ T + Σ λ_i G_i over the matrix's rows (λ = C Y G_jᵀ), row i may move
+    back inside while j holds its bound iff sign(λ_i) = side_i · side_j (λ_i ≠ 0); the
+    lowest row index wins (Bland's rule).
     """
     q, p = rho + nW, G.shape[1]
-    c = np.zeros(rank)  # λ = U diag(1/S) Vt G_jᵀ
+    c = np.zeros(rank)
     for r in range(rank):
         t = 0.0
         for k in range(p):
-            t += Vt[r, k] * G[j, k]
-        c[r] = t / S[r]
+            t += Y[r, k] * G[j, k]
+        c[r] = t
     best = -1
     scale = 0.0
     for k in range(q):
         lam = 0.0
         for r in range(rank):
-            lam += U[k, r] * c[r]
+            lam += C[k, r] * c[r]
         if k < rho:
             scale = max(scale, abs(lam))
     for k in range(nW):
         lam = 0.0
         for r in range(rank):
-            lam += U[rho + k, r] * c[r]
+            lam += C[rho + k, r] * c[r]
         i = rows[k]
         if abs(lam) > 1e-9 * max(scale, 1.0) and lam * side[i] * sj > 0.0:
             if best < 0 or i < best:
@@ -397,7 +427,7 @@ def scale_level(T, tau, G, glo, ghi, side, y):
     it = 0
     while it < budget:
         it += 1
-        Vt, S, U, rank = _direction(T, tau, G, rows, nW, 1.0, np.zeros(nW), dy)
+        Y, C, rank = _direction(T, tau, G, rows, nW, 1.0, np.zeros(nW), dy)
         step, j, sj = _ratio_test(G, glo, ghi, side, y, dy, 1.0 - s)
         for c in range(p):
             y[c] += step * dy[c]
@@ -406,12 +436,12 @@ def scale_level(T, tau, G, glo, ghi, side, y):
             s = 1.0
             optimal = True
             break
-        if nW + rho < p and _independent(G, j, Vt, rank):
+        if nW + rho < p and _independent(G, j, Y, rank):
             rows[nW] = j
             nW += 1
             side[j] = sj
             continue
-        i = _release(G, j, Vt, S, U, rank, rho, rows, nW, side, sj)
+        i = _release(G, j, Y, C, rank, rho, rows, nW, side, sj)
         if i < 0:
             optimal = True
             break
@@ -547,8 +577,9 @@ def sns_levels(J, rdot, starts, dkind, da, db, isw, A, lo, hi, soft, partial, in
                 t += Jw[i, j] * u[j]
             r[i] = rdot[r0 + i] - t
         Jh = Jw if lv == 0 else Jw @ N
+        V = np.empty((m, dim))
         k, w, rank = level_solve(np.ascontiguousarray(Jh), m, dim, dkind[lv], da[lv], db[lv],
-                                 r, du, P)  # fmt: skip
+                                 r, du, P, V)  # fmt: skip
         info[lv, 0], info[lv, 1], info[lv, 2] = k, w, rank
         scales[lv] = 1.0
         for i in range(R):
@@ -559,7 +590,7 @@ def sns_levels(J, rdot, starts, dkind, da, db, isw, A, lo, hi, soft, partial, in
             for i in range(dim):
                 u[i] = cand[i]
         else:
-            scales[lv] = _saturate(A, lo, hi, N, P, du, lv == 0, side[lv], u)
+            scales[lv] = _saturate(A, lo, hi, N, V, rank, du, lv == 0, side[lv], u)
         _mark_at_bound(A, lo, hi, u, side[lv])
         for i in range(dim):
             for j in range(dim):
@@ -582,22 +613,22 @@ def _mark_at_bound(A, lo, hi, u, side):
 
 
 @njit(cache=True)
-def _saturate(A, lo, hi, N, P, du, first, side, u):
-    """One level under the bounds: u += Z y with y from :func:`scale_level` in the basis
-    Z of range(N), the task rows T = Bᵀ Z (B: a basis of the level's row space, range P)
-    and τ = Bᵀ du; returns the level's scale. When the task had to be scaled, y then moves
-    on to the task velocity nearest the asked one that the bounds allow
-    (:func:`closest_inside`): the direction gives way rather than the robot freezing
-    where another direction still closes part of the error.
+def _saturate(A, lo, hi, N, V, rank, du, first, side, u):
+    """One level under the bounds: u += x, x from :func:`scale_level` with the task rows
+    T = V[:rank] (an orthonormal basis of the level's row space, inside range N),
+    τ = T du and the bound rows projected onto range N (G = A N): every direction the
+    least-norm solves take is a combination of those rows, so it stays in range N and
+    the levels above keep what they achieved. Returns the level's scale. When the task
+    had to be scaled, x then moves on to the task velocity nearest the asked one that the
+    bounds allow (:func:`closest_inside`): the direction gives way rather than the robot
+    freezing where another direction still closes part of the error.
     """
     dim = u.size
-    Z = np.eye(dim) if first else range_basis(N)
-    B = range_basis(P)
-    if Z.shape[1] == 0 or B.shape[1] == 0:  # no freedom left (N is 0 but for round-off)
+    if rank == 0:
         return 0.0
-    T = np.ascontiguousarray(B.T @ Z)
-    tau = B.T @ du
-    G = np.ascontiguousarray(A @ Z)
+    T = np.ascontiguousarray(V[:rank])
+    tau = mv(T, du)
+    G = A if first else np.ascontiguousarray(A @ N)
     Au = mv(A, u)
     R = A.shape[0]
     glo = np.empty(R)
@@ -605,11 +636,10 @@ def _saturate(A, lo, hi, N, P, du, first, side, u):
     for i in range(R):  # u meets the bounds: 0 is inside (round-off aside)
         glo[i] = min(lo[i] - Au[i], 0.0)
         ghi[i] = max(hi[i] - Au[i], 0.0)
-    y = np.empty(Z.shape[1])
-    s, _, _ = scale_level(T, tau, G, glo, ghi, side, y)
+    x = np.empty(dim)
+    s, _, _ = scale_level(T, tau, G, glo, ghi, side, x)
     if s < 1.0 - 1e-9:  # what the scaled task leaves: the nearest task velocity inside
-        closest_inside(T, tau, G, glo, ghi, y)
-    x = Z @ y
+        closest_inside(T, tau, G, glo, ghi, x, N, first)
     for i in range(dim):
         u[i] += x[i]
     return s
@@ -650,32 +680,28 @@ def gradient_term(A, lo, hi, u, N, h):
     held = np.zeros(R, dtype=np.bool_)
     hp = h.copy()
     if _at_bound_pushed(A, lo, hi, a0, hp, held) > 0:
-        Z = range_basis(N)
-        p = Z.shape[1]
+        dim = h.size
         for _ in range(R):
             nh = 0
             for i in range(R):
                 nh += held[i]
-            G = np.zeros((nh, p))
+            Ah = np.empty((nh, dim))
             r = 0
             for i in range(R):
                 if held[i]:
-                    for c in range(p):
-                        for j in range(A.shape[1]):
-                            G[r, c] += A[i, j] * Z[j, c]
+                    Ah[r] = A[i]
                     r += 1
-            y = np.ascontiguousarray(Z.T) @ h
-            if p > 0 and nh > 0:  # y minus its part in the held rows' row space
-                _, S, Vt = np.linalg.svd(G, full_matrices=False)
-                smax = S[0] if S.size > 0 else 0.0
-                for k in range(S.size):
-                    if S[k] > SV_TOL * max(smax, 1.0):
-                        t = 0.0
-                        for c in range(p):
-                            t += Vt[k, c] * y[c]
-                        for c in range(p):
-                            y[c] -= Vt[k, c] * t
-            hp = Z @ y
+            G = Ah @ N  # the held rows inside range N, where h lives
+            hp = h.copy()
+            _, S, Vt = np.linalg.svd(G, full_matrices=False)
+            smax = S[0] if S.size > 0 else 0.0
+            for k in range(S.size):  # h minus its part in the held rows' row space
+                if S[k] > SV_TOL * max(smax, 1.0):
+                    t = 0.0
+                    for c in range(dim):
+                        t += Vt[k, c] * hp[c]
+                    for c in range(dim):
+                        hp[c] -= Vt[k, c] * t
             if _at_bound_pushed(A, lo, hi, a0, hp, held) == 0:
                 break
     a1 = mv(A, hp)
@@ -708,11 +734,12 @@ def _null_basis(M, p):
 
 
 @njit(cache=True)
-def closest_inside(T, tau, G, glo, ghi, y):
+def closest_inside(T, tau, G, glo, ghi, y, N, free):
     """min ½‖T y − τ‖² + ½ ε‖y‖² subject to glo ≤ G y ≤ ghi, from a feasible y (updated
     in place); ε = 1e-6 makes the minimiser unique and its reduced Hessian well
     conditioned (1e-9 left directions the task does not see decided by round-off). A
-    primal active-set method. Per iteration the step is the
+    primal active-set method. Unless ``free``, the steps are kept in range N (the null
+    space of the levels above; T's and G's rows lie in it). Per iteration the step is the
     equality-constrained minimiser on the null space of the active rows; at a zero step
     the multipliers λ of G_Wᵀ λ = −∇ (sign σ_i λ_i ≥ 0 for a row at its upper (σ = +1) or
     lower (σ = −1) bound) either prove optimality or name the row to release; otherwise
@@ -751,6 +778,8 @@ def closest_inside(T, tau, G, glo, ghi, y):
             if Zw.shape[1] > 0:
                 Hr = Zw.T @ H @ Zw
                 step = -(Zw @ np.linalg.solve(Hr, Zw.T @ q))
+                if not free:
+                    step = mv(N, step)
         if stationary or _norm(step) <= 1e-9 * (1.0 + _norm(y)):
             stationary = False
             if nW == 0:

@@ -1,0 +1,77 @@
+"""`python -m bench.robustness` (issue 16) in its smallest form: the summary's structure,
+starts that a seed reproduces, and a run that raises kept as a row.
+
+No timing is asserted; one robot, one kind, one start per set.
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]  # bench/ is not in the wheel: import the checkout's
+
+
+@pytest.fixture
+def rb(monkeypatch):
+    monkeypatch.syspath_prepend(str(ROOT))
+    import bench.robustness
+
+    return bench.robustness
+
+
+def test_smallest_run_writes_rows_and_a_paired_summary(rb, tmp_path, capsys):
+    out = tmp_path / "robustness.json"
+    argv = ["--n", "1", "--robots", "pmm", "--kinds", "spherical,pick-place", "--json", str(out)]
+    assert rb.main(argv) == 0
+    table = capsys.readouterr().out
+    assert "| pmm | spherical | random | sns |" in table
+    assert "not defined: pmm/pick-place" in table
+    doc = json.loads(out.read_text(encoding="utf-8"))
+    rows, summary = doc["rows"], doc["summary"]
+    assert len(rows) == len(rb.SETS) * len(rb.POLICIES)
+    assert rows == sorted(rows, key=rb.sort_key)
+    assert doc["meta"]["seed"] == 16 and doc["meta"]["not_defined"] == ["pmm/pick-place"]
+    for r in rows:
+        assert r["error"] is None, r["error"]
+        assert r["within_1mm"] == (r["err_max"] <= 1e-3)
+        assert (r["class"] is None) == r["within_1mm"]
+        assert r["limit_crossing_rows"] >= 0 and 0.0 <= r["scale_min"] <= 1.0
+    # one group per start set and policy, and one per policy over all sets
+    assert len(summary) == (len(rb.SETS) + 1) * len(rb.POLICIES)
+    for s in summary:
+        assert s["runs"] == (len(rb.POOLED) if s["start_set"] == "all" else 1)
+        assert 0 <= s["within_1mm"] <= s["runs"]
+        if s["policy"] == "seed":
+            assert "paired" not in s
+        else:
+            assert s["paired"] == s["runs"]
+            assert s["worse_than_seed_by_1mm"] + s["better_than_seed_by_1mm"] <= s["paired"]
+
+
+def test_a_seed_gives_the_same_starts_and_random_starts_meet_their_rules(rb):
+    for start_set in rb.POOLED:
+        a = rb.make_start(16, "wmra", "track", start_set, 3)
+        assert a == rb.make_start(16, "wmra", "track", start_set, 3)
+        assert a != rb.make_start(17, "wmra", "track", start_set, 3)
+        assert a != rb.make_start(16, "wmra", "track", start_set, 4)
+    robot = rb.case_robot("wmra", "track")
+    span = robot.upper - robot.lower
+    for i in range(3):
+        s = rb.make_start(16, "wmra", "track", "random", i)
+        arm = np.radians(s.arm_deg)
+        assert np.all(arm >= robot.lower + rb.RANDOM_MARGIN * span)
+        assert np.all(arm <= robot.upper - rb.RANDOM_MARGIN * span)
+        assert s.tool_z >= rb.MIN_TOOL_HEIGHT and s.manip_arm >= rb.MIN_MANIP
+        p = rb.make_start(16, "wmra", "track", "perturb-10", i)
+        nominal = np.array(rb.nominal_arm_deg("wmra", "track"))
+        assert np.all(np.abs(np.array(p.arm_deg) - nominal) <= 10.0 + 1e-9)
+
+
+def test_a_run_that_raises_is_a_row(rb):
+    start = rb.Start(arm_deg=(0.0, 0.0), attempts=1, tool_z=None, manip_arm=None)  # 2 of 3
+    row = rb.run_job(rb.Job("pmm", "spherical", "random", 0, "seed", start))
+    assert row["class"] == "error" and row["error"]
+    none = rb.Start(None, rb.MAX_ATTEMPTS, None, None, "no start found")
+    assert rb.run_job(rb.Job("pmm", "spherical", "random", 0, "sns", none))["class"] == "error"
