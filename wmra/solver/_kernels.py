@@ -25,7 +25,7 @@ from ..tasks.pointing import pointing_rows
 from ..tasks.spherical import spherical_rows
 from ..tasks.track_progress import progress_rows
 from . import _fk as _fk_mod
-from . import _gradients, _track_eval, core, plan, sns
+from . import _gradients, _track_eval, core, feasible, inside, plan, sns
 from ._fk import CF_JOINT, CI_HEADER, fk_kernel, kin_size
 from ._fk import fk as _fk
 from ._gradients import arm_gradient as _arm_gradient
@@ -44,7 +44,8 @@ from .sns import sns_levels as _sns_levels
 # recompile them (numba checks only this file's stamp)
 drop_stale_cache(
     __file__,
-    [core.__file__, sns.__file__, rate_bounds.__file__, __file__, _fk_mod.__file__,
+    [core.__file__, sns.__file__, feasible.__file__, inside.__file__, rate_bounds.__file__,
+     __file__, _fk_mod.__file__,
      _gradients.__file__, _track_eval.__file__, end_effector.__file__, platform.__file__,
      spherical.__file__, track_progress.__file__, pointing.__file__, plan.__file__],
 )  # fmt: skip

@@ -23,7 +23,7 @@ then see the bounds met and the saturated rows at their bounds.
 
 The gradient-projection term goes into the freedom the levels leave: rows at a bound it
 would push out are taken out of its directions, and what remains is shortened to fit
-(:func:`gradient_term`).
+(:func:`wmra.solver.inside.gradient_term`).
 
 If u = 0 itself breaks a bound (an acceleration bound around a moving joint), level 1
 starts from the point of the bounds nearest 0 (Dykstra's alternating projections, then an
@@ -45,205 +45,29 @@ import math
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import drop_stale_cache, njit
+from . import core, feasible, inside
 from .core import aat, cholesky, fits, level_solve, lower_times, mv, tri_inverse
+from .feasible import CROSSED, MET, RELAXED, SV_TOL, feasible_start, nearest_feasible
+from .inside import closest_inside, gradient_term, ratio_test
 
 __all__ = [
     "CROSSED",
     "MET",
-    "NEAREST_SWEEPS",
     "RELAXED",
+    "closest_inside",
     "feasible_start",
     "gradient_term",
     "nearest_feasible",
-    "range_basis",
     "scale_level",
     "sns_levels",
 ]
 
-#: Dykstra sweeps at most, then plain projections until the bounds hold
-NEAREST_SWEEPS = 500
-#: singular values below SV_TOL σ_max (σ_max at least 1) count as zero
-SV_TOL = 1e-10
+# these compile functions of the modules they import: a change there must recompile them
+drop_stale_cache(__file__, [core.__file__, feasible.__file__, inside.__file__, __file__])
+
 #: a blocking row is independent of the task and saturated rows above this relative residual
 INDEPENDENT = 1e-9
-
-
-@njit(cache=True)
-def nearest_feasible(A, lo, hi, x):
-    """The point of {lo ≤ A x ≤ hi} nearest 0 into ``x``; returns False if the bounds
-    cannot be met (crossed bounds, lo > hi, or rows that contradict each other).
-
-    Dykstra's alternating projections over the rows' slabs find the rows the nearest
-    point touches; an active-set pass then solves min ‖x‖ with those rows at their bounds
-    exactly (x = A_Wᵀ λ, KKT: σ_i λ_i ≤ 0 for a row at its upper (σ = +1) or lower
-    (σ = −1) bound), adding violated rows and dropping ones of the wrong sign.
-    """
-    R, d = A.shape
-    for i in range(d):
-        x[i] = 0.0
-    if fits(mv(A, x), lo, hi):
-        return True
-    for i in range(R):
-        if lo[i] > hi[i]:
-            return False
-    _dykstra(A, lo, hi, x)
-    if _polish(A, lo, hi, x):
-        return True
-    for _ in range(200):  # plain projections onto the slabs, until every row holds
-        if fits(mv(A, x), lo, hi):
-            return True
-        _project_once(A, lo, hi, x)
-    return fits(mv(A, x), lo, hi)
-
-
-@njit(cache=True)
-def _project_once(A, lo, hi, x):
-    """One sweep of projections onto each row's slab."""
-    R, d = A.shape
-    for i in range(R):
-        v, n2 = 0.0, 0.0
-        for j in range(d):
-            v += A[i, j] * x[j]
-            n2 += A[i, j] * A[i, j]
-        if n2 == 0.0:
-            continue
-        c = (hi[i] - v) / n2 if v > hi[i] else ((lo[i] - v) / n2 if v < lo[i] else 0.0)
-        for j in range(d):
-            x[j] += c * A[i, j]
-
-
-@njit(cache=True)
-def _dykstra(A, lo, hi, x):
-    """Dykstra's algorithm from 0 over the rows' slabs (at most NEAREST_SWEEPS sweeps)."""
-    R, d = A.shape
-    norm2 = np.empty(R)
-    for i in range(R):
-        t = 0.0
-        for j in range(d):
-            t += A[i, j] * A[i, j]
-        norm2[i] = t
-    P = np.zeros((R, d))  # the increments
-    z = np.empty(d)
-    for _ in range(NEAREST_SWEEPS):
-        moved = 0.0
-        for i in range(R):
-            if norm2[i] == 0.0:
-                continue
-            v = 0.0
-            for j in range(d):
-                z[j] = x[j] + P[i, j]
-                v += A[i, j] * z[j]
-            c = (hi[i] - v) / norm2[i] if v > hi[i] else (
-                (lo[i] - v) / norm2[i] if v < lo[i] else 0.0)  # fmt: skip
-            for j in range(d):
-                new = z[j] + c * A[i, j]
-                P[i, j] = z[j] - new
-                moved = max(moved, abs(new - x[j]))
-                x[j] = new
-        if moved <= 1e-13 * (1.0 + _norm(x)):
-            break
-
-
-@njit(cache=True)
-def _polish(A, lo, hi, x):
-    """The exact nearest point from Dykstra's estimate ``x`` (active set on the touched
-    rows); True, with x replaced, when it met the bounds and the KKT signs.
-    """
-    R, d = A.shape
-    a = mv(A, x)
-    side = np.zeros(R, dtype=np.int64)
-    for i in range(R):
-        tol = 1e-7 * (1.0 + abs(a[i]))
-        if a[i] >= hi[i] - tol:
-            side[i] = 1
-        elif a[i] <= lo[i] + tol:
-            side[i] = -1
-    y = np.empty(d)
-    for _ in range(3 * R + 3):
-        nW = 0
-        for i in range(R):
-            nW += side[i] != 0
-        rows = np.empty(nW, dtype=np.int64)
-        b = np.empty(nW)
-        M = np.empty((nW, d))
-        k = 0
-        for i in range(R):
-            if side[i] != 0:
-                rows[k] = i
-                b[k] = hi[i] if side[i] > 0 else lo[i]
-                M[k] = A[i]
-                k += 1
-        if nW == 0:
-            return False
-        U, S, Vt = np.linalg.svd(M, full_matrices=False)
-        smax = S[0]
-        for j in range(d):
-            y[j] = 0.0
-        lam = np.zeros(nW)  # y = Mᵀ λ, λ = U S⁻² Uᵀ b
-        for r in range(S.size):
-            if S[r] <= SV_TOL * max(smax, 1.0):
-                continue
-            t = 0.0
-            for q in range(nW):
-                t += U[q, r] * b[q]
-            for j in range(d):
-                y[j] += Vt[r, j] * t / S[r]
-            for q in range(nW):
-                lam[q] += U[q, r] * t / (S[r] * S[r])
-        worst, drop = 0.0, -1
-        for q in range(nW):
-            v = side[rows[q]] * lam[q]
-            if v > worst + 1e-12:
-                worst, drop = v, rows[q]
-        if drop >= 0:
-            side[drop] = 0
-            continue
-        ay = mv(A, y)
-        viol, add, sa = 0.0, -1, 0
-        for i in range(R):
-            if side[i] != 0:
-                continue
-            over, under = ay[i] - hi[i], lo[i] - ay[i]
-            if over > viol:
-                viol, add, sa = over, i, 1
-            if under > viol:
-                viol, add, sa = under, i, -1
-        if add < 0 or fits(ay, lo, hi):
-            if fits(ay, lo, hi):
-                for j in range(d):
-                    x[j] = y[j]
-                return True
-            return False
-        side[add] = sa
-    return False
-
-
-@njit(cache=True)
-def _norm(x):
-    t = 0.0
-    for i in range(x.size):
-        t += x[i] * x[i]
-    return math.sqrt(t)
-
-
-@njit(cache=True)
-def range_basis(N):
-    """An orthonormal basis (columns) of the range of the projector N, (d, p)."""
-    d = N.shape[0]
-    vals, vecs = np.linalg.eigh(N)
-    p = 0
-    for i in range(d):
-        if vals[i] > 0.5:
-            p += 1
-    Z = np.empty((d, p))
-    c = 0
-    for i in range(d):
-        if vals[i] > 0.5:
-            for j in range(d):
-                Z[j, c] = vecs[j, i]
-            c += 1
-    return Z
 
 
 @njit(cache=True)
@@ -309,34 +133,6 @@ def _direction(T, tau, G, rows, nW, s_target, bvals, dy):
         for j in range(p):
             dy[j] += Y[r, j] * t
     return Y, C, rank
-
-
-@njit(cache=True)
-def _ratio_test(G, glo, ghi, side, y, dy, step):
-    """The largest step ≤ ``step`` along dy keeping the free rows inside; (step, row, side)
-    of the row that blocks (row −1: none).
-    """
-    R, p = G.shape
-    nd = _norm(dy)
-    j, sj = -1, 0
-    for i in range(R):
-        if side[i] != 0:
-            continue
-        rate, v, gn = 0.0, 0.0, 0.0
-        for c in range(p):
-            rate += G[i, c] * dy[c]
-            v += G[i, c] * y[c]
-            gn += G[i, c] * G[i, c]
-        if abs(rate) <= 1e-13 * math.sqrt(gn) * nd:
-            continue
-        if rate > 0.0:
-            t, si = (ghi[i] - v) / rate, 1
-        else:
-            t, si = (glo[i] - v) / rate, -1
-        t = max(t, 0.0)
-        if t < step:
-            step, j, sj = t, i, si
-    return step, j, sj
 
 
 @njit(cache=True)
@@ -428,7 +224,7 @@ def scale_level(T, tau, G, glo, ghi, side, y):
     while it < budget:
         it += 1
         Y, C, rank = _direction(T, tau, G, rows, nW, 1.0, np.zeros(nW), dy)
-        step, j, sj = _ratio_test(G, glo, ghi, side, y, dy, 1.0 - s)
+        step, j, sj = ratio_test(G, glo, ghi, side, y, dy, 1.0 - s)
         for c in range(p):
             y[c] += step * dy[c]
         s += step
@@ -467,80 +263,6 @@ def scale_level(T, tau, G, glo, ghi, side, y):
             for c in range(p):
                 y[c] = y2[c]
     return s, it, optimal
-
-
-#: what :func:`sns_levels` could do with the bounds: met as given, met with the soft rows
-#: widened, or crossed (every row widened just enough to hold the nearest point)
-MET, RELAXED, CROSSED = 0, 1, 2
-
-
-@njit(cache=True)
-def _relax_soft(A, lo, hi, soft, u):
-    """Widen the soft rows about their centres by the least factor λ ≥ 1 (to 1e-12) that
-    lets the bounds be met (bisection; u receives the nearest point); lo and hi are
-    changed in place. Returns λ, or inf if even without the soft rows they cannot be met.
-    """
-    R = lo.size
-    c = (lo + hi) * 0.5
-    h = (hi - lo) * 0.5
-    lo2, hi2 = lo.copy(), hi.copy()
-    for i in range(R):
-        if soft[i]:
-            lo2[i], hi2[i] = -math.inf, math.inf
-    if not nearest_feasible(A, lo2, hi2, u):
-        return math.inf
-    a, b = 1.0, 2.0
-    for _ in range(60):  # grow until feasible
-        for i in range(R):
-            if soft[i]:
-                lo2[i], hi2[i] = c[i] - b * h[i], c[i] + b * h[i]
-        if nearest_feasible(A, lo2, hi2, u):
-            break
-        a, b = b, 2.0 * b
-    for _ in range(60):
-        if b - a <= 1e-12 * a:
-            break
-        m = 0.5 * (a + b)
-        for i in range(R):
-            if soft[i]:
-                lo2[i], hi2[i] = c[i] - m * h[i], c[i] + m * h[i]
-        if nearest_feasible(A, lo2, hi2, u):
-            b = m
-        else:
-            a = m
-    for i in range(R):
-        if soft[i]:
-            lo[i], hi[i] = c[i] - b * h[i], c[i] + b * h[i]
-    nearest_feasible(A, lo, hi, u)
-    return b
-
-
-@njit(cache=True)
-def feasible_start(A, lo, hi, soft, u):
-    """The start of level 1: the point of the bounds nearest 0 into ``u``; lo and hi may
-    be widened in place so that the bounds can be met. Returns (status, λ): MET;
-    RELAXED, the soft rows (acceleration bounds) widened about their centres by λ; or
-    CROSSED, every row widened to hold the nearest point of the projections (λ: inf).
-    """
-    R = lo.size
-    if R == 0:
-        for i in range(u.size):
-            u[i] = 0.0
-        return MET, 1.0
-    if nearest_feasible(A, lo, hi, u):
-        return MET, 1.0
-    any_soft = False
-    for i in range(R):
-        any_soft = any_soft or soft[i]
-    if any_soft:
-        lam = _relax_soft(A, lo, hi, soft, u)
-        if math.isfinite(lam):
-            return RELAXED, lam
-    a = mv(A, u)  # hard rows crossed: hold the projections' point
-    for i in range(R):
-        lo[i] = min(lo[i], a[i])
-        hi[i] = max(hi[i], a[i])
-    return CROSSED, math.inf
 
 
 @njit(cache=True)
@@ -643,162 +365,3 @@ def _saturate(A, lo, hi, N, V, rank, du, first, side, u):
     for i in range(dim):
         u[i] += x[i]
     return s
-
-
-@njit(cache=True)
-def _at_bound_pushed(A, lo, hi, a0, h, held):
-    """Mark (in ``held``) rows at a bound that h pushes out; returns how many were new."""
-    a1 = mv(A, h)
-    top = 0.0
-    for i in range(a1.size):
-        top = max(top, abs(a1[i]))
-    new = 0
-    for i in range(a1.size):
-        if held[i] or abs(a1[i]) <= 1e-10 * top:
-            continue
-        tol = 1e-9 * (1.0 + abs(a0[i]))
-        if (a1[i] > 0.0 and a0[i] >= hi[i] - tol) or (a1[i] < 0.0 and a0[i] <= lo[i] + tol):
-            held[i] = True
-            new += 1
-    return new
-
-
-@njit(cache=True)
-def gradient_term(A, lo, hi, u, N, h):
-    """The gradient-projection term under the bounds: h (in range N) with the rows it
-    would push past a bound they sit at taken out (h projected onto their null space
-    inside range N, repeated while another is pushed), then shortened by the largest
-    c ∈ [0, 1] that fits (rates below 1e-10 of the largest ignored as round-off).
-
-    Returns:
-        (h', c): the term to add is c h'.
-    """
-    R = A.shape[0]
-    if R == 0:
-        return h.copy(), 1.0
-    a0 = mv(A, u)
-    held = np.zeros(R, dtype=np.bool_)
-    hp = h.copy()
-    if _at_bound_pushed(A, lo, hi, a0, hp, held) > 0:
-        dim = h.size
-        for _ in range(R):
-            nh = 0
-            for i in range(R):
-                nh += held[i]
-            Ah = np.empty((nh, dim))
-            r = 0
-            for i in range(R):
-                if held[i]:
-                    Ah[r] = A[i]
-                    r += 1
-            G = Ah @ N  # the held rows inside range N, where h lives
-            hp = h.copy()
-            _, S, Vt = np.linalg.svd(G, full_matrices=False)
-            smax = S[0] if S.size > 0 else 0.0
-            for k in range(S.size):  # h minus its part in the held rows' row space
-                if S[k] > SV_TOL * max(smax, 1.0):
-                    t = 0.0
-                    for c in range(dim):
-                        t += Vt[k, c] * hp[c]
-                    for c in range(dim):
-                        hp[c] -= Vt[k, c] * t
-            if _at_bound_pushed(A, lo, hi, a0, hp, held) == 0:
-                break
-    a1 = mv(A, hp)
-    top = 0.0
-    for i in range(R):
-        top = max(top, abs(a1[i]))
-    c = 1.0
-    for i in range(R):
-        if abs(a1[i]) <= 1e-10 * top:
-            continue
-        if a1[i] > 0.0:
-            c = min(c, (hi[i] - a0[i]) / a1[i])
-        else:
-            c = min(c, (lo[i] - a0[i]) / a1[i])
-    return hp, max(0.0, c)
-
-
-@njit(cache=True)
-def _null_basis(M, p):
-    """An orthonormal basis of the null space of M (rows × p), (p, p − rank)."""
-    if M.shape[0] == 0:
-        return np.eye(p)
-    _, S, Vt = np.linalg.svd(M, full_matrices=True)
-    smax = S[0] if S.size > 0 else 0.0
-    rank = 0
-    for i in range(S.size):
-        if S[i] > SV_TOL * max(smax, 1.0):
-            rank += 1
-    return np.ascontiguousarray(Vt[rank:].T)
-
-
-@njit(cache=True)
-def closest_inside(T, tau, G, glo, ghi, y, N, free):
-    """min ½‖T y − τ‖² + ½ ε‖y‖² subject to glo ≤ G y ≤ ghi, from a feasible y (updated
-    in place); ε = 1e-6 makes the minimiser unique and its reduced Hessian well
-    conditioned (1e-9 left directions the task does not see decided by round-off). A
-    primal active-set method. Unless ``free``, the steps are kept in range N (the null
-    space of the levels above; T's and G's rows lie in it). Per iteration the step is the
-    equality-constrained minimiser on the null space of the active rows; at a zero step
-    the multipliers λ of G_Wᵀ λ = −∇ (sign σ_i λ_i ≥ 0 for a row at its upper (σ = +1) or
-    lower (σ = −1) bound) either prove optimality or name the row to release; otherwise
-    a ratio test adds the row that blocks. Returns the iterations used.
-    """
-    p = y.size
-    R = G.shape[0]
-    H = T.T @ T + 1e-6 * np.eye(p)
-    g = T.T @ tau
-    side = np.zeros(R, dtype=np.int64)
-    a = mv(G, y)
-    for i in range(R):
-        tol = 1e-9 * (1.0 + abs(a[i]))
-        if a[i] >= ghi[i] - tol:
-            side[i] = 1
-        elif a[i] <= glo[i] + tol:
-            side[i] = -1
-    budget = 4 * (R + p) + 10
-    stationary = False  # y minimises on the current active set (after a full step)
-    for it in range(budget):
-        nW = 0
-        for i in range(R):
-            nW += side[i] != 0
-        rows = np.empty(nW, dtype=np.int64)
-        M = np.empty((nW, p))
-        k = 0
-        for i in range(R):
-            if side[i] != 0:
-                rows[k] = i
-                M[k] = G[i]
-                k += 1
-        q = H @ y - g
-        step = np.zeros(p)
-        if not stationary:
-            Zw = _null_basis(M, p)
-            if Zw.shape[1] > 0:
-                Hr = Zw.T @ H @ Zw
-                step = -(Zw @ np.linalg.solve(Hr, Zw.T @ q))
-                if not free:
-                    step = mv(N, step)
-        if stationary or _norm(step) <= 1e-9 * (1.0 + _norm(y)):
-            stationary = False
-            if nW == 0:
-                return it
-            lam = np.linalg.lstsq(M.T, -q)[0]
-            worst, drop = -1e-9 * (1.0 + _norm(q)), -1
-            for kk in range(nW):
-                v = side[rows[kk]] * lam[kk]
-                if v < worst:
-                    worst, drop = v, rows[kk]
-            if drop < 0:
-                return it
-            side[drop] = 0
-            continue
-        alpha, j, sj = _ratio_test(G, glo, ghi, side, y, step, 1.0)
-        for c in range(p):
-            y[c] += alpha * step[c]
-        if j >= 0:
-            side[j] = sj
-        else:
-            stationary = True
-    return budget
