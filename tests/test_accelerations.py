@@ -223,3 +223,26 @@ def test_the_supervisors_slew_limits_agree_with_the_stack(wmra_robot):
     step[: robot.n] = 0.9 * robot.velocity_limit / 0.5 * DT
     arm, wheels = sup.command(step, state, DT)
     np.testing.assert_allclose(arm, step[: robot.n])
+
+
+def _all_variants():
+    from wmra.scenarios import SCENARIOS, get_scenario
+
+    return [(name, v) for name in SCENARIOS for v in get_scenario(name).variant_names]
+
+
+@pytest.mark.parametrize(("name", "variant"), _all_variants())
+def test_every_scenario_keeps_its_joint_bounds_under_sns(name, variant):
+    """Every run of every scenario under saturation in the null space with acceleration
+    bounds (the fast path): no position limit crossed, no speed cap or acceleration bound
+    broken, to 1e-9 — the predefined-translation runs, built to fail, included."""
+    r = run(name, variant, bounds="sns")
+    a, robot, dt = r.log.arrays, r.setup.robot, r.setup.scenario.dt
+    n = robot.n
+    assert np.all(a["arm"] >= robot.lower) and np.all(a["arm"] <= robot.upper)
+    assert np.all(np.abs(a["qdot"][:, :n]) <= robot.velocity_limit + 1e-9)
+    change = np.abs(np.diff(a["qdot"][:, :n], axis=0))
+    assert np.all(change <= robot.velocity_limit / 0.5 * dt + 1e-9)
+    cap = robot.drive.max_wheel_speed
+    if cap is not None:
+        assert np.abs(a["wheel_speed"]).max() <= cap + 1e-9

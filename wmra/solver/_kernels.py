@@ -37,6 +37,7 @@ from .core import joint_limit_weights as _joint_limit_weights
 from .core import mv as _mv
 from .core import prioritised as _prioritised
 from .plan import unpack
+from .sns import clamp_box_rows as _clamp_box_rows
 from .sns import gradient_term as _gradient_term
 from .sns import sns_levels as _sns_levels
 
@@ -293,6 +294,7 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, 
         n_terms = K + 1
     if use_sns:
         scale = term_scale[0]
+        _clamp_box_rows(A, lo, hi, u)  # the joints' rows exactly, not to round-off
     else:  # the lowest-priority terms give way first
         u, scale = _give_way(A, lo, hi, u, partial, n_terms, term_scale)
     # -- outputs ----------------------------------------------------------------------

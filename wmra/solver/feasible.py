@@ -21,8 +21,8 @@ from .._jit import drop_stale_cache, njit
 from . import core
 from .core import fits, mv
 
-__all__ = ["CROSSED", "MET", "NEAREST_SWEEPS", "RELAXED", "SV_TOL", "feasible_start",
-           "nearest_feasible", "vector_norm"]  # fmt: skip
+__all__ = ["CROSSED", "MET", "NEAREST_SWEEPS", "RELAXED", "SV_TOL", "clamp_box_rows",
+           "feasible_start", "nearest_feasible", "vector_norm"]  # fmt: skip
 
 # these compile functions of the modules they import: a change there must recompile them
 drop_stale_cache(__file__, [core.__file__, __file__])
@@ -262,3 +262,28 @@ def feasible_start(A, lo, hi, soft, u):
         lo[i] = min(lo[i], a[i])
         hi[i] = max(hi[i], a[i])
     return CROSSED, math.inf
+
+
+@njit(cache=True)
+def clamp_box_rows(A, lo, hi, u):
+    """Clamp u into every row of one variable (lo ≤ a u_j ≤ hi), in place.
+
+    The solves meet the bounds to round-off (1e-9 relative at most); a joint held at its
+    position limit for many periods would add those crumbs up past the limit. A row of
+    one variable (a joint's) is met exactly by moving that variable alone, which changes
+    what the tasks achieve by no more than the crumb.
+    """
+    R, d = A.shape
+    for i in range(R):
+        j, count = -1, 0
+        for c in range(d):
+            if A[i, c] != 0.0:
+                j, count = c, count + 1
+        if count != 1:
+            continue
+        a = A[i, j]
+        v = a * u[j]
+        if v > hi[i]:
+            u[j] = hi[i] / a
+        elif v < lo[i]:
+            u[j] = lo[i] / a

@@ -30,10 +30,9 @@ starts from the point of the bounds nearest 0 (Dykstra's alternating projections
 exact active-set pass), and its scale interpolates from what that point achieves toward
 what the level asks for. (Starting from the previous velocity instead was tried: the
 freedom the tasks leave then keeps its old motion and the joints drift into their
-limits.) Bounds
-that cannot all be met (a yaw-acceleration bound against a track's change of curvature)
-are widened, the soft (acceleration) rows first, by the least factor that makes them
-meetable; the report says so.
+limits.) Bounds that cannot all be met (a yaw-acceleration bound against a track's
+change of curvature) are widened, the soft (acceleration) rows first, by the least
+factor that makes them meetable; the report says so (:mod:`wmra.solver.feasible`).
 
 Plain loops and small SVDs, compiled by numba when it is installed, plain Python
 otherwise.
@@ -48,13 +47,22 @@ import numpy as np
 from .._jit import drop_stale_cache, njit
 from . import core, feasible, inside
 from .core import aat, cholesky, fits, level_solve, lower_times, mv, tri_inverse
-from .feasible import CROSSED, MET, RELAXED, SV_TOL, feasible_start, nearest_feasible
+from .feasible import (
+    CROSSED,
+    MET,
+    RELAXED,
+    SV_TOL,
+    clamp_box_rows,
+    feasible_start,
+    nearest_feasible,
+)
 from .inside import closest_inside, gradient_term, ratio_test
 
 __all__ = [
     "CROSSED",
     "MET",
     "RELAXED",
+    "clamp_box_rows",
     "closest_inside",
     "feasible_start",
     "gradient_term",

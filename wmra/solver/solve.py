@@ -411,6 +411,9 @@ def solve(
         partial[K] = u
         n_terms = K + 1
 
+    if use_sns and lo.size:  # the joints' rows exactly, not to round-off
+        sns.clamp_box_rows(A, lo, hi, u)
+
     if use_sns:
         scale = float(term_scale[0])
     else:  # the limits: the lowest-priority terms give way first (core.give_way)
