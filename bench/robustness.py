@@ -19,6 +19,8 @@ Start sets, each start drawn from its own generator, seeded by (``--seed``, robo
 scenario, set, index) through numpy's ``SeedSequence`` (the same seed gives the same
 starts on any machine, whatever ``--n``, ``--workers`` or the other sets):
 
+- ``nominal``: the scenario's own start, one run per policy (the reference; not pooled
+  into the summary's ``all``);
 - ``perturb-10`` / ``perturb-25``: the scenario's ``arm_deg`` plus a uniform ±10° / ±25°
   per joint, clipped to 1e-3 rad inside the joint limits;
 - ``random``: uniform inside the joint limits shrunk by 30 % of each joint's range at
@@ -42,11 +44,13 @@ from __future__ import annotations
 
 import argparse
 import functools
+import hashlib
 import math
 import multiprocessing
 import os
 import platform
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -61,14 +65,18 @@ import pinocchio as pin
 from tqdm import tqdm
 
 import wmra
+from wmra.limits.joint_acceleration import DEFAULT_RAMP
+from wmra.limits.platform_acceleration import DEFAULT_LINEAR, DEFAULT_YAW
 from wmra.robot import MobileManipulator, manipulability
-from wmra.scenarios import build, get_scenario, run, scenario_robot
+from wmra.scenarios import Setup, build, get_scenario, run, scenario_robot
 
 from ._io import write_json
 
 ROBOTS = ("pmm", "wmra", "tiago", "srs7")
 KINDS = ("spherical", "track", "pick-place")
-SETS = ("perturb-10", "perturb-25", "random")
+SETS = ("nominal", "perturb-10", "perturb-25", "random")
+#: the sets pooled as "all" in the summary (the nominal start is one reference run)
+POOLED = ("perturb-10", "perturb-25", "random")
 POLICIES: dict[str, dict[str, Any]] = {
     "seed": {"bounds": "seed"},
     "sns": {"bounds": "sns"},
@@ -98,8 +106,25 @@ LIMIT_TOL = 1e-9  # [rad], [rad/s] tolerance of a crossing / speed violation
 FROZEN_SCALE = 1e-6  # level-1 scale below this …
 FROZEN_ERR = 0.01  # … while the tool error is above this [m] is a frozen row
 FREEZE_ROWS = 10  # a failed run with at least this many frozen rows is a "freeze"
-ACCEL_RAMP = 0.5  # [s] the default joint acceleration bound's ramp (v_max / 0.5 s)
-CLASSES = ("freeze", "singularity", "scaled", "limit", "other", "error")
+ACC_TOL = 1e-6  # relative tolerance of an acceleration over the default bounds
+WINDOW = 20  # rows up to the first row over 1 mm that the failure class is read from
+TRANSIENT_ROWS = 5  # a failure with at most this many rows over 1 mm is transient
+CHASE_ROWS = 20  # rows over 1 mm after the first one, most of them scaled: a chase
+JSON_DIGITS = 4  # significant digits of the floats in the JSON …
+FULL_PRECISION = ("arm_deg",)  # … except the starts
+KAPPA_JUMP = 0.05  # [1/m] a jump of the track's curvature within one period
+CLASSES = (
+    "track-junction",
+    "start",
+    "d-cap",
+    "freeze",
+    "joint-limit",
+    "singularity",
+    "scaled",
+    "linearisation",
+    "other",
+    "error",
+)
 
 #: The synthetic robot's start [deg]: tool 0.74 m ahead of the base at 0.73 m height,
 #: D = 0.89 m (tiago-spherical caps D at 1.0 m), arm manipulability 0.087.
@@ -254,6 +279,10 @@ def make_start(seed: int, robot_name: str, kind: str, start_set: str, index: int
         z = float(kin.T_world_ee.translation[2])
         return z, manipulability(kin.J_world_ee[rows][:, : robot.n])
 
+    if start_set == "nominal":
+        arm = np.radians(nominal_arm_deg(robot_name, kind))
+        z, w = probe(arm)
+        return Start(tuple(nominal_arm_deg(robot_name, kind)), 1, z, w)
     if start_set in PERTURB_DEG:
         d = math.radians(PERTURB_DEG[start_set])
         arm0 = np.radians(nominal_arm_deg(robot_name, kind))
@@ -280,89 +309,154 @@ def _max(x: np.ndarray) -> float:
     return float(np.max(x)) if x.size else 0.0
 
 
-def run_record(log: dict[str, np.ndarray], robot: MobileManipulator, dt: float) -> dict:
-    """The per-run measures from a run's log arrays (rows 1… are the steps)."""
+def run_record(log: dict[str, np.ndarray], setup: Setup) -> dict:
+    """The per-run measures from a run's log arrays (row 0 is the start, rows 1… the steps).
+
+    Accelerations are |Δq̇| / dt between consecutive rows, row 0 at rest. The ``at_first``
+    block describes the 20 rows up to the first row over 1 mm (the window the failure
+    class is read from).
+    """
+    robot, dt = setup.robot, setup.scenario.dt
     n = robot.n
     arm, qdot, scale = log["arm"], log["qdot"], log["scale"]
+    vmax = robot.velocity_limit
     err = np.linalg.norm(log["ee_pos"] - log["ee_pos_des"], axis=1)
     crossing = np.any((arm < robot.lower - LIMIT_TOL) | (arm > robot.upper + LIMIT_TOL), axis=1)
-    speed_ratio = np.abs(qdot[:, :n]) / robot.velocity_limit
-    violation = np.any(np.abs(qdot[:, :n]) > robot.velocity_limit + LIMIT_TOL, axis=1)
-    acc = np.abs(np.diff(qdot, axis=0)) / dt  # row k − 1: the change into row k (row 0 at rest)
-    acc_ratio = acc[:, :n] / (robot.velocity_limit / ACCEL_RAMP)
+    excess = np.abs(qdot[:, :n]) - vmax
+    acc = np.abs(np.diff(qdot, axis=0)) / dt  # row k - 1: the change into row k
+    acc_ratio = acc[:, :n] / (vmax / DEFAULT_RAMP)
+    over_acc = (
+        np.any(acc_ratio > 1.0 + ACC_TOL, axis=1)
+        | (acc[:, n] > DEFAULT_LINEAR * (1.0 + ACC_TOL))
+        | (acc[:, n + 1] > DEFAULT_YAW * (1.0 + ACC_TOL))
+    )
     s, e = scale[1:], err[1:]
     frozen = (s < FROZEN_SCALE) & (e > FROZEN_ERR)
     over = np.flatnonzero(e > TOL_MM) + 1
-    k_first = int(over[0]) if over.size else None
-    k_worst = int(np.argmax(err[1:]) + 1) if err.size > 1 else 0
-    manip = log["manip_arm"]
-
-    def at(k: int | None, x: np.ndarray) -> float | None:
-        return None if k is None else float(x[k])
-
-    window = slice(max(1, (k_first or 1) - 20), (k_first or 1) + 1)
-    return {
+    k1 = int(over[0]) if over.size else None
+    k_worst = int(np.argmax(e) + 1) if e.size else 0
+    manip, stack = log["manip_arm"], log["manip_stack"]
+    rec: dict[str, Any] = {
         "err_max": _max(e),
         "err_final": float(e[-1]) if e.size else 0.0,
         "within_1mm": bool(_max(e) <= TOL_MM),
         "rows_over_1mm": int(over.size),
-        "first_row_over_1mm": k_first,
+        "first_row_over_1mm": k1,
         "worst_row": k_worst,
         "steps": int(e.size),
         "limit_crossing_rows": int(np.count_nonzero(crossing)),
-        "speed_violation_rows": int(np.count_nonzero(violation)),
+        "limit_crossing_max": max(
+            0.0, _max(np.maximum(robot.lower - arm, arm - robot.upper).max(axis=1))
+        ),
+        "speed_violation_rows": int(np.count_nonzero(np.any(excess > LIMIT_TOL, axis=1))),
+        "speed_excess_max": max(0.0, _max(excess)),
         "joint_acc_max": _max(acc[:, :n]),
         "joint_acc_ratio_max": _max(acc_ratio),
         "platform_lin_acc_max": _max(acc[:, n]),
         "platform_yaw_acc_max": _max(acc[:, n + 1]),
+        "acc_over_default_rows": int(np.count_nonzero(over_acc)),
         "scale_min": float(np.min(s)) if s.size else 1.0,
         "scale_median": float(np.median(s)) if s.size else 1.0,
         "scale_below_1_rows": int(np.count_nonzero(s < 1.0 - 1e-9)),
         "frozen_rows": int(np.count_nonzero(frozen)),
+        "first_frozen_row": int(np.flatnonzero(frozen)[0] + 1) if frozen.any() else None,
         "manip_arm_start": float(manip[0]),
-        "manip_arm_min_to_worst": float(np.min(manip[: k_worst + 1])),
-        "at_first": None
-        if k_first is None
-        else {
-            "t": float(log["t"][k_first]),
-            "scale": at(k_first, scale),
-            "scale_min_20": float(np.min(scale[window])),
-            "manip_arm": at(k_first, manip),
-            "limit_margin": at(k_first, log["limit_margin"]),
-            "speed_ratio_max": float(np.max(speed_ratio[window])),
-            "acc_ratio_max": float(np.max(acc_ratio[window.start - 1 : window.stop - 1])),
-        },
+        "manip_stack_start": float(stack[0]),
+        "start_d": float(log["spherical"][0, 0]),
+        "start_d_des": float(log["spherical_des"][0, 0]),
     }
+    # a spherical start farther out than the capped D target: level 2 asks for the whole
+    # gap in one period (gain 1/dt)
+    rec["start_d_capped"] = bool(
+        setup.spherical_task is not None and rec["start_d"] > rec["start_d_des"] + 1e-6
+    )
+    if rec["first_frozen_row"] is not None:
+        rec["frozen_at_limit"] = bool(log["limit_margin"][rec["first_frozen_row"]] < 1e-3)
+    if over.size:
+        w = slice(max(1, k1 - WINDOW), k1 + 1)
+        later = over[over > k1]
+        kappa = None
+        if setup.constraint is not None:
+            track_s = log["track_s"]
+            kappa = abs(setup.track.curvature(track_s[k1]) - setup.track.curvature(track_s[k1 - 1]))
+        rec["at_first"] = {
+            "t": float(log["t"][k1]),
+            "scale_min": float(np.min(scale[w])),
+            "manip_arm_min": float(np.min(manip[w])),
+            "manip_stack_min": float(np.min(stack[w])),
+            "limit_margin_min": float(np.min(log["limit_margin"][w])),
+            "speed_ratio_max": float(np.max(np.abs(qdot[w, :n]) / vmax)),
+            "acc_ratio_max": float(np.max(acc_ratio[w.start - 1 : w.stop - 1])),
+            "damping_max": float(np.max(log["level_damping"][w, 0])),
+            "level1_met": bool(log["level_met"][k1, 0] > 0.5),
+            "yaw_rate_max": float(np.max(np.abs(qdot[w, n + 1]))),
+            "track_curvature_jump": kappa,
+        }
+        rec["transient"] = bool(over.size <= TRANSIENT_ROWS)
+        rec["recovered"] = bool(rec["err_final"] <= TOL_MM)
+        # the tool behind its waypoint for many rows while level 1 is scaled: the 1/dt gain
+        # asks for the whole lag in one period, and the caps cut that request down
+        chase = later[s[later - 1] < 1.0 - 1e-9] if later.size else later
+        rec["chase"] = bool(later.size >= CHASE_ROWS and chase.size >= later.size // 2)
+    return rec
 
 
 def classify(rec: dict) -> str | None:
     """A first, heuristic class of a failed run (None when it stayed within 1 mm).
 
-    In order: ``error`` (it raised); ``freeze`` (≥ :data:`FREEZE_ROWS` rows with level 1's
-    scale < 1e-6 while the tool is > 1 cm off); ``singularity`` (the arm's manipulability
-    fell below 10 % of its start before the worst error); ``scaled`` (level 1 was scaled,
-    scale < 0.999, within the 20 rows up to the first row over 1 mm: a speed cap or an
-    acceleration bound); ``limit`` (a joint within 1e-3 rad of its limit there);
-    ``other``.
+    The first rule that holds, read in the :data:`WINDOW` rows up to the first row over
+    1 mm (``at_first``):
+
+    - ``error``: the run raised (or no start was found);
+    - ``track-junction``: at most :data:`TRANSIENT_ROWS` rows over 1 mm, the first where the
+      platform crossed a jump of its track's curvature (> 0.05 1/m in one period);
+    - ``start``: at most :data:`TRANSIENT_ROWS` rows over 1 mm, the first in rows 1-3 (the
+      first period from rest: an acceleration bound, or a large level-2 correction);
+    - ``d-cap``: a spherical run whose start is farther out than its capped D target, the
+      first row over 1 mm within the first :data:`WINDOW` rows (level 2 asks the platform
+      to close the gap in one period);
+    - ``freeze``: ≥ :data:`FREEZE_ROWS` rows with level 1's scale < 1e-6 while the tool is
+      > 1 cm off;
+    - ``joint-limit``: a joint within 0.01 rad of a position limit in the window;
+    - ``singularity``: the arm's or the stack's manipulability below 10 % of its start in
+      the window;
+    - ``scaled``: level 1 scaled (scale < 0.999) in the window: a speed cap or an
+      acceleration bound;
+    - ``linearisation``: level 1 met (unscaled) in the step that left the tool over 1 mm:
+      the one-period error of the first-order step (e.g. a platform yawing fast under a
+      long arm);
+    - ``other``.
     """
     if rec.get("error"):
         return "error"
     if rec["within_1mm"]:
         return None
+    first = rec["at_first"]
+    k1 = rec["first_row_over_1mm"]
+    if rec["transient"] and (first["track_curvature_jump"] or 0.0) > KAPPA_JUMP:
+        return "track-junction"
+    if rec["transient"] and k1 <= 3:
+        return "start"
+    if rec["start_d_capped"] and k1 <= WINDOW:
+        return "d-cap"
     if rec["frozen_rows"] >= FREEZE_ROWS:
         return "freeze"
-    if rec["manip_arm_min_to_worst"] < 0.1 * rec["manip_arm_start"]:
+    if first["limit_margin_min"] < 0.01:
+        return "joint-limit"
+    if (
+        first["manip_arm_min"] < 0.1 * rec["manip_arm_start"]
+        or first["manip_stack_min"] < 0.1 * rec["manip_stack_start"]
+    ):
         return "singularity"
-    first = rec["at_first"]
-    if first["scale_min_20"] < 0.999:
+    if first["scale_min"] < 0.999:
         return "scaled"
-    if first["limit_margin"] < 1e-3:
-        return "limit"
+    if first["level1_met"]:
+        return "linearisation"
     return "other"
 
 
+#: the metrics kept per run (``ee_pos_err_max`` is the row's ``err_max``)
 METRICS = (
-    "ee_pos_err_max",
     "ee_pos_err_rms",
     "ee_rot_err_max",
     "platform_pos_err_max",
@@ -411,7 +505,6 @@ def run_job(job: Job) -> dict:
         "arm_deg": None if job.start.arm_deg is None else list(job.start.arm_deg),
         "start_attempts": job.start.attempts,
         "start_tool_z": job.start.tool_z,
-        "start_manip_arm": job.start.manip_arm,
         "error": job.start.error,
     }
     if job.start.arm_deg is None:
@@ -425,12 +518,12 @@ def run_job(job: Job) -> dict:
         )
         row["solver"] = result.log.meta["solver"]
         row.update({k: result.metrics.get(k) for k in METRICS})
-        row.update(run_record(result.log.arrays, robot, result.setup.scenario.dt))
+        row.update(run_record(result.log.arrays, result.setup))
     except Exception as exc:
         row["error"] = f"{type(exc).__name__}: {exc}"
     row["wall_s"] = time.perf_counter() - t0
     row["class"] = classify(row)
-    return row
+    return {k: v for k, v in row.items() if v is not None or k in ("error", "class")}
 
 
 # --------------------------------------------------------------------------------- summary
@@ -454,7 +547,7 @@ def summarize(rows: Sequence[dict]) -> list[dict]:
         by_start.setdefault(key, {})[r["policy"]] = r
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
-        for s in (r["start_set"], "all"):
+        for s in (r["start_set"], "all") if r["start_set"] in POOLED else (r["start_set"],):
             groups.setdefault((r["robot"], r["kind"], s, r["policy"]), []).append(r)
     out = []
     order = (*SETS, "all")
@@ -484,6 +577,7 @@ def summarize(rows: Sequence[dict]) -> list[dict]:
             "err_worst": max(errs) if errs else None,
             "runs_with_limit_crossing": sum(r["limit_crossing_rows"] > 0 for r in ok),
             "limit_crossing_rows": sum(r["limit_crossing_rows"] for r in ok),
+            "limit_crossing_max": max((r["limit_crossing_max"] for r in ok), default=None),
             "runs_with_speed_violation": sum(r["speed_violation_rows"] > 0 for r in ok),
             "speed_violation_rows": sum(r["speed_violation_rows"] for r in ok),
             "scale_median": _median([r["scale_median"] for r in ok]),
@@ -491,7 +585,12 @@ def summarize(rows: Sequence[dict]) -> list[dict]:
             "platform_lin_acc_max": max((r["platform_lin_acc_max"] for r in ok), default=None),
             "platform_yaw_acc_max": max((r["platform_yaw_acc_max"] for r in ok), default=None),
             "joint_acc_max": max((r["joint_acc_max"] for r in ok), default=None),
+            "speed_excess_max": max((r["speed_excess_max"] for r in ok), default=None),
+            "runs_over_default_acc": sum(r["acc_over_default_rows"] > 0 for r in ok),
             "runs_frozen": sum(r["frozen_rows"] > 0 for r in ok),
+            "runs_failed_transient": sum(bool(r.get("transient")) for r in ok),
+            "runs_failed_recovered": sum(bool(r.get("recovered")) for r in ok),
+            "runs_chase": sum(bool(r.get("chase")) for r in ok),
             "classes": {c: k for c, k in classes.items() if k},
             "wall_s_total": sum(r.get("wall_s", 0.0) for r in group),
         }
@@ -499,7 +598,7 @@ def summarize(rows: Sequence[dict]) -> list[dict]:
             pairs = [
                 (p[key[3]], p["seed"])
                 for (rb, kd, st, _), p in by_start.items()
-                if (rb, kd) == key[:2] and (key[2] == "all" or st == key[2])
+                if (rb, kd) == key[:2] and (st == key[2] or (key[2] == "all" and st in POOLED))
                 if key[3] in p and "seed" in p
                 if not p[key[3]].get("error") and not p["seed"].get("error")
             ]
@@ -520,29 +619,44 @@ def _f(x: float | None, fmt: str) -> str:
 
 
 def summary_table(summary: Sequence[dict]) -> str:
-    """The summary as a Markdown table (also the one in docs/robustness.md)."""
+    """The summary as a Markdown table (also the one in docs/robustness.md).
+
+    Columns: runs within 1 mm; median and worst tool error [mm]; runs with a limit
+    crossing (and the deepest [rad]); runs over a speed cap (and the largest excess
+    [rad/s]); median of the runs'
+    median level-1 scale / smallest scale; largest platform linear [m/s²] / yaw
+    [rad/s²] and joint [rad/s²] acceleration; runs with a frozen row; against ``seed`` on
+    the same starts, runs worse / better by > 1 mm; failure classes (:func:`classify`).
+    """
     head = (
-        "| robot | kind | starts | policy | ≤ 1 mm | median err [mm] | worst [mm] | crossings "
-        "| speed viol. | scale med/min | plat. acc lin/yaw | joint acc | frozen | vs seed "
-        "worse/better | classes |"
+        "| robot | kind | starts | policy | ≤ 1 mm | err median / worst [mm] | crossings "
+        "| speed viol. | scale med / min | plat. acc lin / yaw | joint acc | frozen "
+        "| vs seed worse / better | failure classes |"
     )
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for s in summary:
-        share = f"{s['within_1mm']}/{s['runs']}"
         cls = ", ".join(f"{c} {k}" for c, k in s["classes"].items()) or "-"
+        if s["runs_chase"]:
+            cls += f" (chase {s['runs_chase']})"
         vs = (
             "-"
             if s["policy"] == "seed"
-            else f"{s['worse_than_seed_by_1mm']}/{s['better_than_seed_by_1mm']}"
+            else f"{s['worse_than_seed_by_1mm']} / {s['better_than_seed_by_1mm']}"
         )
-        err_med = None if s["err_median"] is None else 1e3 * s["err_median"]
-        err_worst = None if s["err_worst"] is None else 1e3 * s["err_worst"]
+        med = None if s["err_median"] is None else 1e3 * s["err_median"]
+        worst = None if s["err_worst"] is None else 1e3 * s["err_worst"]
+        cross = str(s["runs_with_limit_crossing"])
+        if s["runs_with_limit_crossing"]:
+            cross += f" ({s['limit_crossing_max']:.1e})"
+        speed = str(s["runs_with_speed_violation"])
+        if s["runs_with_speed_violation"]:
+            speed += f" (+{s['speed_excess_max']:.1e})"
         lines.append(
-            f"| {s['robot']} | {s['kind']} | {s['start_set']} | {s['policy']} | {share} "
-            f"| {_f(err_med, '.3g')} | {_f(err_worst, '.4g')} "
-            f"| {s['runs_with_limit_crossing']} | {s['runs_with_speed_violation']} "
-            f"| {_f(s['scale_median'], '.3g')}/{_f(s['scale_min'], '.3g')} "
-            f"| {_f(s['platform_lin_acc_max'], '.3g')}/{_f(s['platform_yaw_acc_max'], '.3g')} "
+            f"| {s['robot']} | {s['kind']} | {s['start_set']} | {s['policy']} "
+            f"| {s['within_1mm']}/{s['runs']} | {_f(med, '.3g')} / {_f(worst, '.4g')} "
+            f"| {cross} | {speed} "
+            f"| {_f(s['scale_median'], '.3g')} / {_f(s['scale_min'], '.2g')} "
+            f"| {_f(s['platform_lin_acc_max'], '.3g')} / {_f(s['platform_yaw_acc_max'], '.3g')} "
             f"| {_f(s['joint_acc_max'], '.3g')} | {s['runs_frozen']} | {vs} | {cls} |"
         )
     return "\n".join(lines) + "\n"
@@ -571,7 +685,7 @@ def plot(rows: Sequence[dict], path: str) -> None:
     hi = max(errs, default=1.0) * 2
     for ax, case in zip(axes.flat, cases, strict=False):
         for policy in POLICIES:
-            for start_set in SETS:
+            for start_set in POOLED:
                 sel = [
                     r
                     for r in rows
@@ -583,7 +697,8 @@ def plot(rows: Sequence[dict], path: str) -> None:
                     continue
                 # a run that raised counts as an error beyond the axis (never reaches 1)
                 x = np.sort([r["err_max"] if not r.get("error") else math.inf for r in sel])
-                y = np.arange(1, len(x) + 1) / len(x)
+                x = np.r_[lo, x]
+                y = np.arange(len(x)) / (len(x) - 1)
                 ax.step(
                     np.clip(x, lo, hi),
                     y,
@@ -609,7 +724,7 @@ def plot(rows: Sequence[dict], path: str) -> None:
     handles, labels = axes.flat[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=len(POLICIES), fontsize=8)
     fig.suptitle("Worst tool error per start (CDF; grey line: 1 mm)", fontsize=11)
-    fig.tight_layout(rect=(0, 0.03 + 0.03 * len(SETS) / max(1, nrows), 1, 0.97))
+    fig.tight_layout(rect=(0, 0.03 + 0.03 * len(POOLED) / max(1, nrows), 1, 0.97))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -618,12 +733,13 @@ def plot(rows: Sequence[dict], path: str) -> None:
 
 
 def _jsonable(x: Any) -> Any:
+    """JSON values: floats to :data:`JSON_DIGITS` digits (starts in full), NaN/inf to null."""
     if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
+        return {k: x[k] if k in FULL_PRECISION else _jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
         return [_jsonable(v) for v in x]
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(x) else None
+    if isinstance(x, (float, np.floating)):  # 4 significant digits keep the file small
+        return float(f"{x:.{JSON_DIGITS}g}") if math.isfinite(x) else None
     if isinstance(x, np.integer):
         return int(x)
     if isinstance(x, np.bool_):
@@ -637,6 +753,34 @@ def _csv(text: str, valid: Sequence[str], what: str) -> list[str]:
     if bad or not items:
         raise SystemExit(f"unknown {what} {bad or text!r}; valid: {', '.join(valid)}")
     return items
+
+
+def _git_state() -> dict[str, Any] | None:
+    """The checkout's commit, its uncommitted library files and a hash of their diff
+    (read-only git calls), to tell which library the rows measured.
+    """
+    root = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        status = subprocess.run(
+            ["git", "status", "--porcelain", "--", "wmra"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.splitlines()
+        diff = subprocess.run(
+            ["git", "diff", "HEAD", "--", "wmra"], cwd=root, capture_output=True, check=True
+        ).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return {
+        "commit": head,
+        "uncommitted": [line.strip() for line in status],
+        "wmra_diff_sha256": hashlib.sha256(diff).hexdigest() if diff else None,
+    }
 
 
 def _init_worker() -> None:
@@ -674,12 +818,13 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("--n must be ≥ 1")
     cases = [(rb, kd) for rb in robots for kd in kinds if (rb, kd) in CASES]
     not_defined = [f"{rb}/{kd}" for rb in robots for kd in kinds if (rb, kd) not in CASES]
+    git_start = _git_state()
     t0 = time.perf_counter()
     starts = {
         (rb, kd, st, i): make_start(args.seed, rb, kd, st, i)
         for rb, kd in cases
         for st in sets
-        for i in range(n)
+        for i in range(1 if st == "nominal" else n)
     }
     jobs = [
         Job(rb, kd, st, i, pol, start)
@@ -741,6 +886,9 @@ def main(argv: list[str] | None = None) -> int:
             "numpy": np.__version__,
             "pinocchio": pin.__version__,
             "wmra": wmra.__version__,
+            "git": git_start,
+            # the tree changed while the runs ran: the rows may mix library versions
+            "git_changed_during_run": _git_state() != git_start,
         },
         "summary": summary,
         "rows": rows,
