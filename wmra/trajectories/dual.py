@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -22,6 +23,16 @@ def _wrap(a: np.ndarray) -> np.ndarray:
     return np.remainder(a + np.pi, 2 * np.pi) - np.pi
 
 
+def _takes_beta(f: Callable[..., float]) -> bool:
+    """Whether a D cap takes (α, β) rather than α alone."""
+    try:
+        params = list(inspect.signature(f).parameters.values())
+    except (TypeError, ValueError):  # a builtin without a signature: α alone
+        return False
+    positional = [p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    return len(positional) >= 2 or any(p.kind is p.VAR_POSITIONAL for p in params)
+
+
 def spherical_targets(
     ee_position: np.ndarray,
     platform_pose: np.ndarray,
@@ -34,7 +45,7 @@ def spherical_targets(
     Δ = E_i − P_i with P_i = (x_i, y_i, platform_height):
     D = |Δ| (|Δ_xy| if planar), α = atan2(Δy, Δx) − φ_i wrapped to (−π, π],
     β = atan2(Δz, √(Δx² + Δy²)); D is capped at ``d_max`` (a number, or a function of
-    the desired α and β such as :func:`wmra.tasks.reach_limit` or
+    the desired α, or of α and β, such as :func:`wmra.tasks.reach_limit` or
     :func:`wmra.tasks.reach_sphere`) — the arm-stretch limit.
 
     Args:
@@ -60,8 +71,10 @@ def spherical_targets(
     alpha = _wrap(np.arctan2(delta[:, 1], delta[:, 0]) - P[:, 2])
     beta = np.zeros(len(E)) if planar else np.arctan2(delta[:, 2], rho)
     if d_max is not None:
-        if callable(d_max):
+        if callable(d_max) and _takes_beta(d_max):
             caps = np.array([d_max(a, b) for a, b in zip(alpha, beta, strict=True)])
+        elif callable(d_max):  # a cap of α alone, e.g. a user's lambda alpha: ...
+            caps = np.array([d_max(a) for a in alpha])
         else:
             caps = float(d_max)
         D = np.minimum(D, caps)
