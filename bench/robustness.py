@@ -43,8 +43,12 @@ raises is a row with its error text. The summary table goes to stdout (to stderr
 from __future__ import annotations
 
 import argparse
+import csv
 import functools
+import gzip
 import hashlib
+import io
+import json
 import math
 import multiprocessing
 import os
@@ -112,14 +116,17 @@ TRANSIENT_ROWS = 5  # a failure with at most this many rows over 1 mm is transie
 CHASE_ROWS = 20  # rows over 1 mm after the first one, most of them scaled: a chase
 JSON_DIGITS = 4  # significant digits of the floats in the JSON …
 FULL_PRECISION = ("arm_deg",)  # … except the starts
+TRACK_END = 0.01  # [m] the platform this close to a track's end is at it
 KAPPA_JUMP = 0.05  # [1/m] a jump of the track's curvature within one period
 CLASSES = (
+    "track-end",
     "track-junction",
     "start",
     "d-cap",
     "freeze",
     "joint-limit",
     "singularity",
+    "damped",
     "scaled",
     "linearisation",
     "other",
@@ -375,10 +382,12 @@ def run_record(log: dict[str, np.ndarray], setup: Setup) -> dict:
     if over.size:
         w = slice(max(1, k1 - WINDOW), k1 + 1)
         later = over[over > k1]
-        kappa = None
+        kappa, at_end = None, False
         if setup.constraint is not None:
             track_s = log["track_s"]
             kappa = abs(setup.track.curvature(track_s[k1]) - setup.track.curvature(track_s[k1 - 1]))
+            s_worst = float(track_s[k_worst])
+            at_end = s_worst < TRACK_END or s_worst > setup.track.length - TRACK_END
         rec["at_first"] = {
             "t": float(log["t"][k1]),
             "scale_min": float(np.min(scale[w])),
@@ -392,6 +401,7 @@ def run_record(log: dict[str, np.ndarray], setup: Setup) -> dict:
             "yaw_rate_max": float(np.max(np.abs(qdot[w, n + 1]))),
             "track_curvature_jump": kappa,
         }
+        rec["worst_at_track_end"] = bool(at_end)
         rec["transient"] = bool(over.size <= TRANSIENT_ROWS)
         rec["recovered"] = bool(rec["err_final"] <= TOL_MM)
         # the tool behind its waypoint for many rows while level 1 is scaled: the 1/dt gain
@@ -408,6 +418,8 @@ def classify(rec: dict) -> str | None:
     1 mm (``at_first``):
 
     - ``error``: the run raised (or no start was found);
+    - ``track-end``: on a track, the platform at either end of it (within 1 cm) at the
+      worst row: the tool's path goes beyond what the arm reaches from there;
     - ``track-junction``: at most :data:`TRANSIENT_ROWS` rows over 1 mm, the first where the
       platform crossed a jump of its track's curvature (> 0.05 1/m in one period);
     - ``start``: at most :data:`TRANSIENT_ROWS` rows over 1 mm, the first in rows 1-3 (the
@@ -420,6 +432,8 @@ def classify(rec: dict) -> str | None:
     - ``joint-limit``: a joint within 0.01 rad of a position limit in the window;
     - ``singularity``: the arm's or the stack's manipulability below 10 % of its start in
       the window;
+    - ``damped``: level 1 not met while its SR damping is on in the window (its weighted
+      Jacobian near singular: the joint-limit weights or a singular direction);
     - ``scaled``: level 1 scaled (scale < 0.999) in the window: a speed cap or an
       acceleration bound;
     - ``linearisation``: level 1 met (unscaled) in the step that left the tool over 1 mm:
@@ -433,6 +447,8 @@ def classify(rec: dict) -> str | None:
         return None
     first = rec["at_first"]
     k1 = rec["first_row_over_1mm"]
+    if rec["worst_at_track_end"]:
+        return "track-end"
     if rec["transient"] and (first["track_curvature_jump"] or 0.0) > KAPPA_JUMP:
         return "track-junction"
     if rec["transient"] and k1 <= 3:
@@ -448,6 +464,8 @@ def classify(rec: dict) -> str | None:
         or first["manip_stack_min"] < 0.1 * rec["manip_stack_start"]
     ):
         return "singularity"
+    if first["damping_max"] > 0.0 and not first["level1_met"]:
+        return "damped"
     if first["scale_min"] < 0.999:
         return "scaled"
     if first["level1_met"]:
@@ -761,9 +779,13 @@ def _git_state() -> dict[str, Any] | None:
     """
     root = Path(__file__).resolve().parents[1]
     try:
-        head = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
-        ).stdout.strip()
+        head, tree = subprocess.run(
+            ["git", "rev-parse", "HEAD", "HEAD:wmra"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.split()
         status = subprocess.run(
             ["git", "status", "--porcelain", "--", "wmra"],
             cwd=root,
@@ -778,13 +800,36 @@ def _git_state() -> dict[str, Any] | None:
         return None
     return {
         "commit": head,
+        "wmra_tree": tree,
         "uncommitted": [line.strip() for line in status],
         "wmra_diff_sha256": hashlib.sha256(diff).hexdigest() if diff else None,
     }
 
 
+def _library(git: dict[str, Any] | None) -> Any:
+    """What of the git state names the library (not the commit: others may land)."""
+    return None if git is None else {k: v for k, v in git.items() if k != "commit"}
+
+
 def _init_worker() -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def write_rows(path: str, rows: list[dict]) -> None:
+    """The rows as a gzip CSV, byte-for-byte the same for the same rows (no timestamp in
+    the gzip header), columns in the first row's order plus any later ones.
+    """
+    columns: list[str] = []
+    for row in rows:
+        columns += [k for k in row if k not in columns]
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
+    writer.writeheader()
+    for row in _jsonable(rows):
+        writer.writerow({k: json.dumps(v) if isinstance(v, (list, dict)) else v
+                         for k, v in row.items()})  # fmt: skip
+    with open(path, "wb") as raw, gzip.GzipFile(fileobj=raw, mode="wb", mtime=0) as gz:
+        gz.write(buffer.getvalue().encode())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -803,8 +848,15 @@ def main(argv: list[str] | None = None) -> int:
         "--quick", action="store_true", help="smoke run: 3 starts per set, the PMM only"
     )
     parser.add_argument("--json", metavar="FILE|-")
+    parser.add_argument(
+        "--rows",
+        metavar="FILE.csv.gz",
+        help="write the per-run rows there (gzip CSV) and keep only meta and summary in --json",
+    )
     parser.add_argument("--plot", metavar="FILE.png")
     args = parser.parse_args(argv)
+    if args.rows is not None and not args.rows.endswith(".csv.gz"):
+        raise SystemExit(f"--rows {args.rows!r}: the rows file must end in .csv.gz")
     robots = _csv(args.robots, ROBOTS, "robots")
     kinds = _csv(args.kinds, KINDS, "kinds")
     sets = _csv(args.sets, SETS, "start sets")
@@ -888,11 +940,14 @@ def main(argv: list[str] | None = None) -> int:
             "wmra": wmra.__version__,
             "git": git_start,
             # the tree changed while the runs ran: the rows may mix library versions
-            "git_changed_during_run": _git_state() != git_start,
+            "git_changed_during_run": _library(_git_state()) != _library(git_start),
         },
         "summary": summary,
         "rows": rows,
     }
+    if args.rows is not None:
+        write_rows(args.rows, rows)
+        doc["rows"] = args.rows
     write_json(args.json, _jsonable(doc))
     if args.plot:
         plot(rows, args.plot)
