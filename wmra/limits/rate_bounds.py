@@ -30,7 +30,7 @@ from .._jit import njit
 __all__ = ["braking_rate", "joint_rate_bounds", "meet"]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def braking_rate(distance, accel, dt):
     """The largest rate [rad/s] toward a limit ``distance`` [rad] away (≥ 0) that can
     still be stopped inside it at ``accel`` [rad/s²] after a period ``dt`` [s].
@@ -43,7 +43,7 @@ def braking_rate(distance, accel, dt):
     return -ad + math.sqrt(ad * ad + 2.0 * accel * distance)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def meet(lo, hi, lo2, hi2):
     """[lo, hi] ∩ [lo2, hi2], or the point of [lo, hi] nearest [lo2, hi2] if they do not
     overlap (the first interval takes precedence).
@@ -56,7 +56,7 @@ def meet(lo, hi, lo2, hi2):
     return hi, hi
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def joint_rate_bounds(q, prev, caps, q_lo, q_hi, use_positions, accel, dt, lo, hi):
     """Each joint's rate interval into ``lo``, ``hi`` [rad/s] (see the module docstring).
 

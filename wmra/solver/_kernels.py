@@ -122,7 +122,7 @@ def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip,
     return _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, out)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _bound_rows(arm, prev, dt, p, isw, dim, kappa):
     """The plan's limits as lo ≤ A u ≤ hi on the solver's u: one row per arm joint (its
     speed cap, acceleration and, with dt > 0, position limits braking at that
@@ -159,7 +159,7 @@ def _bound_rows(arm, prev, dt, p, isw, dim, kappa):
     return A, lo, hi
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _objective_gradient(J, J_ee, p, anc, dim, kappa, dkappa):
     """The objective's manipulability and its gradient over the solver's dim directions
     (the plan's measure: of the arm, of the end-effector rows or of the stack).
@@ -265,7 +265,7 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, 
             _prioritised(Js, rdot, lstart, dkind, da, db, isw, partial, info, u, N)
     A, lo, hi = _bound_rows(arm, prev, dt, p, isw, dim, kappa)
     term_scale = np.ones(K + 1)
-    side = np.zeros((K, n + 4), dtype=np.int64)
+    side = np.zeros((K if use_sns else 0, n + 4), dtype=np.int64)  # sns only
     relaxation = 1.0
     if use_sns:  # every level saturated in the null space (wmra.solver.sns)
         scales = np.ones(K)
@@ -323,7 +323,7 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, 
     for i in range(nv):
         out[p + i] = weights[i] if i < dim else 1.0
     p += nv
-    for lv in range(K):
+    for lv in range(side.shape[0]):
         for i in range(n + 4):
             out[p + lv * (n + 4) + i] = side[lv, i]
     out[p + K * (n + 4)] = relaxation

@@ -203,7 +203,7 @@ def joint_rows(
                       np.asarray(q_lo, float), np.asarray(q_hi, float), inner is not None,
                       acc, -1.0 if dt is None else float(dt), lo, hi)  # fmt: skip
     keep = np.isfinite(lo) | np.isfinite(hi)
-    names = tuple(np.asarray(robot.arm_joints, dtype=object)[keep])
+    names = tuple(j for j, k in zip(robot.arm_joints, keep.tolist(), strict=True) if k)
     return LimitRows(np.eye(robot.n, robot.nv)[keep], lo[keep], hi[keep], names)
 
 
@@ -239,7 +239,11 @@ def _bound_rows(
     rows = [(lim, r) for lim, r in rows if r.A.shape[0]]
     if not rows:
         return np.zeros((0, M.shape[1])), np.zeros(0), np.zeros(0), [], np.zeros(0, bool)
-    A = np.vstack([r.A for _, r in rows])
+    A = np.vstack([r.A for _, r in rows]) if len(rows) > 1 else rows[0][1].A
+    lo = np.concatenate([r.lo for _, r in rows]) if len(rows) > 1 else rows[0][1].lo
+    hi = np.concatenate([r.hi for _, r in rows]) if len(rows) > 1 else rows[0][1].hi
+    if stack.bounds != "sns":  # labels and soft rows matter to saturation only
+        return A @ M, lo, hi, [], np.zeros(0, bool)
     labels = [
         r.label(i, "joint" if lim is None else lim.name)
         for lim, r in rows
@@ -247,8 +251,6 @@ def _bound_rows(
     ]
     soft = np.concatenate([np.full(r.A.shape[0], bool(lim is not None and lim.soft))
                            for lim, r in rows])  # fmt: skip
-    lo = np.concatenate([r.lo for _, r in rows])
-    hi = np.concatenate([r.hi for _, r in rows])
     return A @ M, lo, hi, labels, soft
 
 
@@ -440,7 +442,7 @@ def solve(
                 manipulability=w,
                 rank=int(rank),
                 scale=scale if i == 0 else float(term_scale[i]),
-                saturated=saturated_labels(robot, side[i], labels),
+                saturated=saturated_labels(robot, side[i], labels) if use_sns else (),
             )
         )
     report = SolveReport(
