@@ -233,3 +233,73 @@ def test_both_paths_agree_and_report_the_saturated_rows(robots):
         assert caps.all() and wheels.all()
         seen += bool(report.levels[0].saturated)
     assert seen >= 10
+
+
+@pytest.mark.parametrize(
+    ("name", "variant", "scaled_steps"),
+    [("wmra-spherical", "ee-first-all", 0), ("tiago-track", "mm", 0), ("pmm-track", "mm", 400)],
+)
+def test_no_needless_scaling_over_whole_runs(monkeypatch, name, variant, scaled_steps):
+    """At every step of a run (general path, SNS with acceleration bounds), level 1's scale
+    is the linear programme's: 1 whenever HiGHS can reach 1, else the same to 1e-6 (the
+    issue's "no needless scaling"; pmm-track scales level 1 at 419 steps).
+
+    The programme, in the solver's variables u: max s with J₁ u = J₁ u₀ + s J₁ du₁ and
+    lo ≤ A u ≤ hi, where u₀ is level 1's start (0, or the bounds' point nearest 0) and
+    du₁ the level's unbounded (damped) step from there.
+    """
+    import importlib
+
+    from wmra.scenarios import run
+    from wmra.solver import core
+
+    solve_module = importlib.import_module("wmra.solver.solve")  # the module, not solve()
+    steps = []
+    original = solve_module._sns
+
+    def recording(J, rdot, starts, damping, isw, bounds):
+        A, lo, hi, soft = (b.copy() for b in bounds)
+        out = original(J, rdot, starts, damping, isw, bounds)
+        steps.append((J.copy(), rdot.copy(), starts.copy(), damping, isw.copy(), A, lo, hi,
+                      soft, out[4][0], out[6]))  # fmt: skip
+        return out
+
+    monkeypatch.setattr(solve_module, "_sns", recording)
+    run(name, variant, bounds="sns", solver="reference")
+    checked = scaled = 0
+    for J, rdot, starts, (kinds, a, b), isw, A, lo, hi, soft, scale, relax in steps:
+        if relax != 1.0:  # widened bounds: another programme
+            continue
+        dim, m = isw.size, starts[1]
+        u0 = np.empty(dim)
+        sns.feasible_start(A, lo.copy(), hi.copy(), soft, u0)
+        J1 = J[:m] * isw
+        du, P, V = np.empty(dim), np.empty((dim, dim)), np.empty((m, dim))
+        core.level_solve(np.ascontiguousarray(J1), m, dim, kinds[0], a[0], b[0],
+                         rdot[:m] - J1 @ u0, du, P, V)  # fmt: skip
+        t = J1 @ du
+        if np.linalg.norm(t) < 1e-12:
+            continue
+        c = np.zeros(dim + 1)
+        c[-1] = -1.0
+        R = A.shape[0]
+        res = linprog(
+            c,
+            A_ub=np.vstack([np.hstack([A, np.zeros((R, 1))]), np.hstack([-A, np.zeros((R, 1))])]),
+            b_ub=np.concatenate([hi, -lo]),
+            A_eq=np.hstack([J1, -t[:, None]]),
+            b_eq=J1 @ u0,
+            bounds=[(None, None)] * dim + [(0, 1)],
+            method="highs",
+        )
+        assert res.status == 0, res.message
+        s_opt = res.x[-1]
+        if s_opt >= 1.0 - 1e-9:
+            assert scale == pytest.approx(1.0, abs=1e-9)
+        else:
+            assert abs(scale - s_opt) <= 1e-6, (scale, s_opt)
+            scaled += 1
+        checked += 1
+    assert checked > 0.9 * len(steps) > 0
+    # measured: 0 of 1200, 0 of 800 and 419 of 1479 steps had level 1 scaled
+    assert scaled >= scaled_steps
