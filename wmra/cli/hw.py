@@ -15,6 +15,7 @@ from typing import Any
 
 from ..errors import WmraError
 from ..scenarios import get_scenario, metrics_table, run
+from ..solver.stack import BOUNDS
 from ._common import _check_png, _setup_logging, _write_json
 from ._options import _integer, _Parser, _port, _print_help, _real
 
@@ -115,7 +116,8 @@ def _cmd_hw_run(args: argparse.Namespace) -> int:
     from ..scenarios import build
     from ..viz.plots import plot_hardware
 
-    sc = get_scenario(args.scenario).with_variant(args.variant)
+    overrides = {} if args.bounds is None else {"bounds": args.bounds}
+    sc = get_scenario(args.scenario).with_variant(args.variant, **overrides)
     _check_hw_run(args, sc)
     _check_png(args.plot)
     _setup_logging(args.quiet)
@@ -185,6 +187,11 @@ def _add_hw_run(hw_sub: argparse._SubParsersAction[_Parser]) -> None:
         type=_TIME_SCALE,
         default=None,
         help=f"with --emulate --real-time: run this many times faster, {_TIME_SCALE.range}",
+    )
+    hwrun.add_argument(
+        "--bounds",
+        choices=BOUNDS,
+        help="how the limits are met ('sns' or 'seed'); default: the scenario's",
     )
     hwrun.add_argument("--json", metavar="FILE|-")
     hwrun.add_argument("--plot", metavar="FILE")
