@@ -55,6 +55,14 @@ def test_fk_table(capsys):
         (["fk", "pmm", "--base", "0,0"], "--base needs X,Y,PHI_DEG"),
         (["fk", "pmm", "--base", "0,nan,0"], "finite"),
         (["frobnicate"], "invalid choice"),
+        (
+            ["run", "wmra-spherical", "--bounds", "qp"],
+            "invalid choice: 'qp' (choose from 'sns', 'seed')",
+        ),
+        (
+            ["hw", "run", "wmra-spherical", "--emulate", "--bounds", "qp"],
+            "choose from 'sns', 'seed'",
+        ),
     ],
 )
 def test_bad_input_one_line_exit_2(capsys, argv, needle):
@@ -454,3 +462,12 @@ def test_odometry_without_its_extra_or_its_system_library(monkeypatch, capsys, e
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert needle in err and err.count("\n") == 1
+
+
+def test_run_takes_the_bounds_policy(capsys):
+    assert main(["run", "pmm-spherical", "--variant", "ee-first-1", "--bounds", "sns",
+                 "--quiet", "--json", "-"]) == 0  # fmt: skip
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["bounds"] == "sns" and doc["complete"]
+    assert main(["run", "pmm-spherical", "--variant", "ee-first-1", "--quiet", "--json", "-"]) == 0
+    assert json.loads(capsys.readouterr().out)["bounds"] == "seed"
