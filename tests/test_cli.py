@@ -464,6 +464,20 @@ def test_odometry_without_its_extra_or_its_system_library(monkeypatch, capsys, e
     assert needle in err and err.count("\n") == 1
 
 
+@pytest.mark.parametrize("module", ["open3d", "filterpy.kalman"])
+def test_odometry_with_one_of_its_packages_missing(monkeypatch, capsys, module):
+    """wmra.odometry imports open3d and filterpy only where it uses them; the command
+    still says in one line which one is missing, before any work."""
+    import sys
+
+    monkeypatch.setitem(sys.modules, module, None)  # an import of it raises ImportError
+    with pytest.raises(SystemExit) as info:
+        main(["odometry", "square", "--loops", "1", "--quiet"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert module.split(".")[0] in err and "wmra[odometry]" in err and err.count("\n") == 1
+
+
 def test_run_takes_the_bounds_policy(capsys):
     assert main(["run", "pmm-spherical", "--variant", "ee-first-1", "--bounds", "sns",
                  "--quiet", "--json", "-"]) == 0  # fmt: skip

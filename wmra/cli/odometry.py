@@ -7,6 +7,7 @@ missing package or system library is reported in one line.
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from typing import Any
 
@@ -53,6 +54,11 @@ def _odometry_missing(exc: ImportError | OSError) -> str:
 def _odometry():
     try:
         from .. import odometry
+
+        # wmra.odometry imports these only where it uses them: load them now, so that a
+        # missing one is the one-line message here and not a traceback mid-run
+        importlib.import_module("open3d")
+        importlib.import_module("filterpy.kalman")
     except (ImportError, OSError) as exc:  # open3d / filterpy, or a system library missing
         raise WmraError(_odometry_missing(exc)) from None
     return odometry

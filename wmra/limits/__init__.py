@@ -15,15 +15,18 @@ from .combine import (
     position_range,
     wheel_cap,
 )
-from .joint_acceleration import JointAccelerationLimit
+from .joint_acceleration import DEFAULT_RAMP, JointAccelerationLimit
 from .joint_position import JointPositionLimit
 from .joint_speed import JointSpeedLimit
 from .limit import Limit, LimitRows
-from .platform_acceleration import PlatformAccelerationLimit
+from .platform_acceleration import DEFAULT_LINEAR, DEFAULT_YAW, PlatformAccelerationLimit
 from .rate_bounds import braking_rate, joint_rate_bounds
 from .wheel_speed import WheelSpeedLimit
 
 __all__ = [
+    "DEFAULT_LINEAR",
+    "DEFAULT_RAMP",
+    "DEFAULT_YAW",
     "JOINT_KINDS",
     "JointAccelerationLimit",
     "JointPositionLimit",
