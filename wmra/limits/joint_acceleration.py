@@ -13,9 +13,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..errors import InvalidValueError
 from ..robot import MobileManipulator, State
-from .limit import Limit, LimitRows
+from .limit import Limit, LimitRows, per_joint, per_joint_spec
 
 __all__ = ["DEFAULT_RAMP", "JointAccelerationLimit"]
 
@@ -36,30 +35,14 @@ class JointAccelerationLimit(Limit):
     soft = True
 
     def __init__(self, accel: float | Sequence[float] | str = "default") -> None:
-        if isinstance(accel, str):
-            if accel != "default":
-                raise InvalidValueError(
-                    f"joint acceleration {accel!r}: a number, n numbers or 'default'"
-                )
-            self._accel: np.ndarray | None = None
-        else:
-            arr = np.atleast_1d(np.asarray(accel, dtype=float))
-            if arr.ndim != 1 or np.any(np.isnan(arr)) or np.any(arr <= 0):
-                raise InvalidValueError(
-                    f"joint accelerations must be > 0 [rad/s²], got {np.asarray(accel).tolist()}"
-                )
-            self._accel = arr
+        self._accel = per_joint_spec(accel, "default", "joint accelerations", "rad/s²")
         self.spec = accel
 
     def accelerations(self, robot: MobileManipulator) -> np.ndarray:
         """The bounds of ``robot``'s arm joints [rad/s²] (inf where none)."""
         if self._accel is None:
             return robot.velocity_limit / DEFAULT_RAMP
-        if self._accel.size not in (1, robot.n):
-            raise InvalidValueError(
-                f"joint accelerations: 1 or {robot.n} values for this robot, got {self._accel.size}"
-            )
-        return np.broadcast_to(self._accel, (robot.n,)).copy()
+        return per_joint(self._accel, robot, "joint accelerations")
 
     def rows(
         self,
@@ -72,10 +55,7 @@ class JointAccelerationLimit(Limit):
             return LimitRows.empty(robot.nv)
         prev = np.zeros(robot.nv) if previous is None else np.asarray(previous, dtype=float)
         a = self.accelerations(robot)
-        keep = np.isfinite(a)
-        names = tuple(np.asarray(robot.arm_joints, dtype=object)[keep])
-        lo, hi = prev[: robot.n] - a * dt, prev[: robot.n] + a * dt
-        return LimitRows(np.eye(robot.n, robot.nv)[keep], lo[keep], hi[keep], names)
+        return LimitRows.arm(robot, prev[: robot.n] - a * dt, prev[: robot.n] + a * dt)
 
     def __repr__(self) -> str:
         return f"JointAccelerationLimit({self.spec!r})"

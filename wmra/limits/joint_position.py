@@ -64,10 +64,7 @@ class JointPositionLimit(Limit):
     ) -> LimitRows:
         if dt is None:
             return LimitRows.empty(robot.nv)
-        lo, hi = self.bounds(robot, state.arm, dt)
-        keep = np.isfinite(lo) | np.isfinite(hi)
-        names = tuple(np.asarray(robot.arm_joints, dtype=object)[keep])
-        return LimitRows(np.eye(robot.n, robot.nv)[keep], lo[keep], hi[keep], names)
+        return LimitRows.arm(robot, *self.bounds(robot, state.arm, dt))
 
     def __repr__(self) -> str:
         own = self.lower is not None or self.upper is not None

@@ -6,9 +6,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..errors import InvalidValueError
 from ..robot import MobileManipulator, State
-from .limit import Limit, LimitRows
+from .limit import Limit, LimitRows, per_joint, per_joint_spec
 
 __all__ = ["JointSpeedLimit"]
 
@@ -24,28 +23,14 @@ class JointSpeedLimit(Limit):
     name = "joint speed"
 
     def __init__(self, caps: float | Sequence[float] | str = "urdf") -> None:
-        if isinstance(caps, str):
-            if caps != "urdf":
-                raise InvalidValueError(f"joint speed caps {caps!r}: a number, n numbers or 'urdf'")
-            self._caps: np.ndarray | None = None
-        else:
-            arr = np.atleast_1d(np.asarray(caps, dtype=float))
-            if arr.ndim != 1 or np.any(np.isnan(arr)) or np.any(arr <= 0):
-                raise InvalidValueError(
-                    f"joint speed caps must be > 0 [rad/s], got {np.asarray(caps).tolist()}"
-                )
-            self._caps = arr
+        self._caps = per_joint_spec(caps, "urdf", "joint speed caps", "rad/s")
         self.spec = caps
 
     def caps(self, robot: MobileManipulator) -> np.ndarray:
         """The caps of ``robot``'s arm joints [rad/s] (inf where none)."""
         if self._caps is None:
             return robot.velocity_limit
-        if self._caps.size not in (1, robot.n):
-            raise InvalidValueError(
-                f"joint speed caps: 1 or {robot.n} values for this robot, got {self._caps.size}"
-            )
-        return np.broadcast_to(self._caps, (robot.n,)).copy()
+        return per_joint(self._caps, robot, "joint speed caps")
 
     def rows(
         self,
@@ -55,10 +40,7 @@ class JointSpeedLimit(Limit):
         previous: np.ndarray | None = None,
     ) -> LimitRows:
         caps = self.caps(robot)
-        keep = np.isfinite(caps)
-        A = np.eye(robot.n, robot.nv)[keep]
-        names = tuple(np.asarray(robot.arm_joints, dtype=object)[keep])
-        return LimitRows(A, -caps[keep], caps[keep], names)
+        return LimitRows.arm(robot, -caps, caps)
 
     def __repr__(self) -> str:
         return f"JointSpeedLimit({self.spec!r})"

@@ -10,13 +10,41 @@ giving way first).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
 
+from ..errors import InvalidValueError
 from ..robot import MobileManipulator, State
 
-__all__ = ["Limit", "LimitRows"]
+__all__ = ["Limit", "LimitRows", "per_joint", "per_joint_spec"]
+
+
+def per_joint_spec(
+    values: float | Sequence[float] | str, keyword: str, what: str, unit: str
+) -> np.ndarray | None:
+    """A per-joint bound as given: None for the ``keyword`` (the robot's own), else the
+    numbers (one, or one per joint; each > 0, inf for none).
+
+    Raises:
+        InvalidValueError: Another word, a NaN or a bound ≤ 0.
+    """
+    if isinstance(values, str):
+        if values != keyword:
+            raise InvalidValueError(f"{what} {values!r}: a number, n numbers or {keyword!r}")
+        return None
+    arr = np.atleast_1d(np.asarray(values, dtype=float))
+    if arr.ndim != 1 or np.any(np.isnan(arr)) or np.any(arr <= 0):
+        raise InvalidValueError(f"{what} must be > 0 [{unit}], got {np.asarray(values).tolist()}")
+    return arr
+
+
+def per_joint(values: np.ndarray, robot: MobileManipulator, what: str) -> np.ndarray:
+    """One value per arm joint of ``robot`` from one or n values (a copy)."""
+    if values.size not in (1, robot.n):
+        raise InvalidValueError(f"{what}: 1 or {robot.n} values for this robot, got {values.size}")
+    return np.broadcast_to(values, (robot.n,)).copy()
 
 
 class LimitRows(NamedTuple):
@@ -33,6 +61,15 @@ class LimitRows(NamedTuple):
     def empty(cls, nv: int) -> LimitRows:
         """No rows."""
         return cls(np.zeros((0, nv)), np.zeros(0), np.zeros(0))
+
+    @classmethod
+    def arm(cls, robot: MobileManipulator, lo: np.ndarray, hi: np.ndarray) -> LimitRows:
+        """lo_i ≤ θ̇_i ≤ hi_i per arm joint, the joints bounded on neither side left out,
+        each row labelled with its joint's name.
+        """
+        keep = np.isfinite(lo) | np.isfinite(hi)
+        names = tuple(j for j, k in zip(robot.arm_joints, keep.tolist(), strict=True) if k)
+        return cls(np.eye(robot.n, robot.nv)[keep], lo[keep], hi[keep], names)
 
     def label(self, i: int, default: str) -> str:
         """Row i's label, or ``default`` when the limit gave none."""

@@ -41,6 +41,7 @@ __all__ = [
     "give_way",
     "joint_limit_weights",
     "level_solve",
+    "level_terms",
     "lower_times",
     "max_step",
     "mv",
@@ -250,6 +251,31 @@ def level_solve(Jh, m, dim, kind, a, b, r, du, P, V):
 
 
 @njit(cache=True)
+def level_terms(J, rdot, r0, r1, isw, u, N, first):
+    """Level rows r0:r1 in the solver's variables: (Ĵ, r) with J_w = J W^(−½) (``isw``),
+    Ĵ = J_w N (J_w itself for the first level, N = I) and the residual r = ṙ − J_w u.
+    """
+    m, dim = r1 - r0, isw.size
+    Jw = np.empty((m, dim))
+    r = np.empty(m)
+    for i in range(m):
+        t = 0.0
+        for j in range(dim):
+            Jw[i, j] = J[r0 + i, j] * isw[j]
+            t += Jw[i, j] * u[j]
+        r[i] = rdot[r0 + i] - t
+    if first:
+        return Jw, r
+    Jh = np.zeros((m, dim))
+    for i in range(m):
+        for q in range(dim):
+            a = Jw[i, q]
+            for j in range(dim):
+                Jh[i, j] += a * N[q, j]
+    return Jh, r
+
+
+@njit(cache=True)
 def prioritised(J, rdot, starts, dkind, da, db, isw, partial, info, u, N):
     """Recursive null-space solution (``solve.prioritised``) into u (dim) and N
     (dim, dim): u_i = u_{i−1} + Ĵ_i* (ṙ_i − J_i u_{i−1}), Ĵ_i = J_i N_{i−1},
@@ -266,23 +292,7 @@ def prioritised(J, rdot, starts, dkind, da, db, isw, partial, info, u, N):
     for lv in range(K):
         r0, r1 = starts[lv], starts[lv + 1]
         m = r1 - r0
-        Jw = np.empty((m, dim))
-        r = np.empty(m)
-        for i in range(m):
-            t = 0.0
-            for j in range(dim):
-                Jw[i, j] = J[r0 + i, j] * isw[j]
-                t += Jw[i, j] * u[j]
-            r[i] = rdot[r0 + i] - t
-        if lv == 0:  # N = I
-            Jh = Jw
-        else:
-            Jh = np.zeros((m, dim))
-            for i in range(m):
-                for q in range(dim):
-                    a = Jw[i, q]
-                    for j in range(dim):
-                        Jh[i, j] += a * N[q, j]
+        Jh, r = level_terms(J, rdot, r0, r1, isw, u, N, lv == 0)
         V = np.empty((m, dim))
         k, w, rank = level_solve(Jh, m, dim, dkind[lv], da[lv], db[lv], r, du, P, V)
         for i in range(dim):

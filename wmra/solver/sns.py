@@ -46,7 +46,16 @@ import numpy as np
 
 from .._jit import drop_stale_cache, njit
 from . import core, feasible, inside
-from .core import aat, cholesky, fits, level_solve, lower_times, mv, tri_inverse
+from .core import (
+    aat,
+    cholesky,
+    fits,
+    level_solve,
+    level_terms,
+    lower_times,
+    mv,
+    tri_inverse,
+)
 from .feasible import (
     CROSSED,
     MET,
@@ -298,18 +307,9 @@ def sns_levels(J, rdot, starts, dkind, da, db, isw, A, lo, hi, soft, partial, in
     for lv in range(K):
         r0, r1 = starts[lv], starts[lv + 1]
         m = r1 - r0
-        Jw = np.empty((m, dim))
-        r = np.empty(m)
-        for i in range(m):
-            t = 0.0
-            for j in range(dim):
-                Jw[i, j] = J[r0 + i, j] * isw[j]
-                t += Jw[i, j] * u[j]
-            r[i] = rdot[r0 + i] - t
-        Jh = Jw if lv == 0 else Jw @ N
+        Jh, r = level_terms(J, rdot, r0, r1, isw, u, N, lv == 0)
         V = np.empty((m, dim))
-        k, w, rank = level_solve(np.ascontiguousarray(Jh), m, dim, dkind[lv], da[lv], db[lv],
-                                 r, du, P, V)  # fmt: skip
+        k, w, rank = level_solve(Jh, m, dim, dkind[lv], da[lv], db[lv], r, du, P, V)
         info[lv, 0], info[lv, 1], info[lv, 2] = k, w, rank
         scales[lv] = 1.0
         for i in range(R):

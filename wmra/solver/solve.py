@@ -202,9 +202,7 @@ def joint_rows(
     joint_rate_bounds(state.arm, np.ascontiguousarray(previous[: robot.n]), caps,
                       np.asarray(q_lo, float), np.asarray(q_hi, float), inner is not None,
                       acc, -1.0 if dt is None else float(dt), lo, hi)  # fmt: skip
-    keep = np.isfinite(lo) | np.isfinite(hi)
-    names = tuple(j for j, k in zip(robot.arm_joints, keep.tolist(), strict=True) if k)
-    return LimitRows(np.eye(robot.n, robot.nv)[keep], lo[keep], hi[keep], names)
+    return LimitRows.arm(robot, lo, hi)
 
 
 def _bound_rows(
