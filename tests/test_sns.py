@@ -303,3 +303,21 @@ def test_no_needless_scaling_over_whole_runs(monkeypatch, name, variant, scaled_
     assert checked > 0.9 * len(steps) > 0
     # measured: 0 of 1200, 0 of 800 and 419 of 1479 steps had level 1 scaled
     assert scaled >= scaled_steps
+
+
+@pytest.mark.parametrize("solver", ["auto", "reference"])
+def test_an_ill_conditioned_level_cannot_leave_the_bounds(solver):
+    """From this start (bench.robustness, wmra spherical, random #15) level 2 saturates
+    nine rows at once near a singular D/α; its least-norm step then had a 1e8 m/s part
+    along the rows' weakest direction, outside the null space of level 1 by round-off,
+    that the projected rows did not see. The step is now kept in that null space and
+    checked against the bounds' own rows."""
+    from wmra.scenarios import run
+
+    arm = (-0.5397428737790194, 50.43925180446387, -6.638910491460769, -45.96909887828079,
+           26.368578493225268, 33.63596024490837, 50.814279751716406)  # fmt: skip
+    r = run("wmra-spherical", "ee-first-all", arm_deg=arm, bounds="sns", accelerations=False,
+            solver=solver)  # fmt: skip
+    robot, a = r.setup.robot, r.log.arrays
+    assert np.abs(a["wheel_speed"]).max() <= robot.drive.max_wheel_speed + 1e-9
+    assert np.abs(a["qdot"][:, robot.n :]).max() < 5.0  # m/s, rad/s

@@ -53,6 +53,7 @@ from .core import (
     level_solve,
     level_terms,
     lower_times,
+    max_step,
     mv,
     tri_inverse,
 )
@@ -370,6 +371,15 @@ def _saturate(A, lo, hi, N, V, rank, du, first, side, u):
     s, _, _ = scale_level(T, tau, G, glo, ghi, side, x)
     if s < 1.0 - 1e-9:  # what the scaled task leaves: the nearest task velocity inside
         closest_inside(T, tau, G, glo, ghi, x, N, first)
+    if not first:
+        # x is in range N but for round-off, which an ill-conditioned set of rows can
+        # amplify: project it, and check it against the bounds' own rows (A, not A N)
+        x = mv(N, x)
+        Ax = mv(A, x)
+        if not _fits_loosely(Au + Ax, lo, hi):
+            c = max_step(Au, Ax, lo, hi)
+            for i in range(dim):
+                x[i] *= c
     for i in range(dim):
         u[i] += x[i]
     return s
