@@ -35,20 +35,21 @@ def rng() -> np.random.Generator:
 
 @pytest.fixture(scope="session")
 def scenario_run():
-    """``scenario_run(name, variant)``: each scenario variant is run once per session."""
+    """``scenario_run(name, variant, **overrides)``: each scenario variant (with its
+    overrides, e.g. ``bounds="seed"``) is run once per session."""
     from wmra.scenarios import get_scenario, run, scenario_robot
 
     robots: dict[tuple[str, str], wmra.MobileManipulator] = {}
-    results: dict[tuple[str, str | None], object] = {}
+    results: dict[tuple[object, ...], object] = {}
 
-    def get(name: str, variant: str | None = None):
-        key = (name, variant)
+    def get(name: str, variant: str | None = None, **overrides: object):
+        key = (name, variant, tuple(sorted(overrides.items())))
         if key not in results:
             sc = get_scenario(name)
             rkey = (sc.robot, sc.joint_limits)
             if rkey not in robots:
                 robots[rkey] = scenario_robot(sc)
-            results[key] = run(sc, variant, robot=robots[rkey])
+            results[key] = run(sc, variant, robot=robots[rkey], **overrides)
         return results[key]
 
     return get

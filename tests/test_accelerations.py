@@ -197,10 +197,10 @@ def test_a_whole_run_keeps_every_bound():
     cap = robot.drive.max_wheel_speed
     assert np.abs(a["wheel_speed"]).max() <= cap + 1e-9
     # the seed policy on the same run lurches: 5.7 m/s² at the platform (issue 16)
-    seed = run("wmra-spherical", "ee-first-all")
+    seed = run("wmra-spherical", "ee-first-all", bounds="seed")
     seed_change = np.abs(np.diff(seed.log.arrays["qdot"], axis=0)) / 0.05
     assert seed_change[:, n].max() > 5.0
-    assert r.metrics["ee_pos_err_max"] < 1.1e-3  # measured 1.01 mm (seed 0.53 mm)
+    assert r.metrics["ee_pos_err_max"] < 1e-3  # measured 0.86 mm (seed 0.53 mm)
 
 
 def test_the_supervisors_slew_limits_agree_with_the_stack(wmra_robot):
@@ -246,3 +246,37 @@ def test_every_scenario_keeps_its_joint_bounds_under_sns(name, variant):
     cap = robot.drive.max_wheel_speed
     if cap is not None:
         assert np.abs(a["wheel_speed"]).max() <= cap + 1e-9
+
+
+def test_ramp_field_resolves_per_policy():
+    from wmra.scenarios import get_scenario
+
+    sc = get_scenario("wmra-spherical")
+    assert sc.with_variant().ramp_steps == 10  # auto: 0.5 s under sns with accelerations
+    assert sc.with_variant(bounds="seed").ramp_steps == 0  # the dissertation's sampling
+    assert sc.with_variant(accelerations=False).ramp_steps == 0
+    assert sc.with_variant(ramp=0.25).ramp_steps == 5
+    assert sc.with_variant(bounds="seed", ramp=1.0).ramp_steps == 20
+    for bad in (-0.1, float("nan"), "slow", True):
+        with pytest.raises(InvalidValueError, match="ramp must be"):
+            sc.with_variant(ramp=bad)
+
+
+def test_the_ramps_let_the_bounded_robot_start_on_its_path():
+    """From rest at the desired 0.1 m/s the accelerations bounds made the tool lag 1.66 mm
+    (wmra-track, ln); with the speed ramps it tracks to microns (measured 4 µm)."""
+    ramped = run("wmra-track", "ln")
+    assert ramped.metrics["ee_pos_err_max"] < 1e-4
+    stepped = run("wmra-track", "ln", ramp=0)
+    assert stepped.metrics["ee_pos_err_max"] > 1e-3  # measured 1.66 mm
+
+
+def test_the_gradient_sets_the_free_motion_instead_of_adding_to_it():
+    """Under the acceleration bounds the last period's gradient motion is left in the
+    freedom of the levels (N u); added to it, the gradient integrated over the periods:
+    pmm-track's platform then ran to 1.9 m/s and its tool 0.92 m off its path. Set,
+    it moves as under the seed policy (measured 2.01 mm, joints ≤ 0.83 rad/s)."""
+    for solver in ("auto", "reference"):
+        r = run("pmm-track", "mm", solver=solver)
+        assert r.metrics["ee_pos_err_max"] < 2.5e-3
+        assert np.abs(r.log["qdot"]).max() < 1.0

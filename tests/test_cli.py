@@ -87,7 +87,8 @@ def test_demo_runs_as_installed_command(tmp_path):
     assert "wmra-spherical / ee-first-all" in proc.stdout
     lines = dict(ln.split(None, 1) for ln in proc.stdout.splitlines()[1:] if ln.startswith("  "))
     assert float(lines["ee_pos_err_max"]) < 2e-3  # the end-effector is on its path
-    assert int(lines["steps"]) == 1200
+    # 1200 periods of path and the 0.5 s speed ramps at both ends (half the steps each)
+    assert int(lines["steps"]) == 1210
     png = tmp_path / "wmra-demo.png"
     assert png.stat().st_size > 20_000 and png.read_bytes()[:4] == b"\x89PNG"
 
@@ -113,9 +114,9 @@ def test_run_json_log_plot(capsys, tmp_path):
     assert code == 0
     doc = json.loads(out)
     assert doc["scenario"] == "pmm-track" and doc["variant"] == "ln" and doc["complete"]
-    assert doc["ee_pos_err_max"] < 5e-3 and doc["steps"] == 1500
+    assert doc["ee_pos_err_max"] < 5e-3 and doc["steps"] == 1510  # with the speed ramps
     back = RunLog.load(log)
-    assert back.complete and back.rows == 1501
+    assert back.complete and back.rows == 1511
     assert plot.stat().st_size > 20_000
 
 
@@ -201,16 +202,16 @@ def test_hw_run_emulated_json_log_and_transcripts(capsys, tmp_path):
     assert code == 0
     doc = json.loads(out)
     # lock-step virtual time: no overruns, and the same result on any machine under any
-    # load (measured: 2.47 mm / 20.5 mm from the pure simulation, as in test_hw)
+    # load (measured: 1.05 mm / 89.9 mm from the pure simulation, as in test_hw)
     assert doc["clock"] == "lock-step" and doc["overruns"] == 0 and doc["time_scale"] == 1.0
-    assert doc["sim_vs_hw_ee_max_m"] < 0.003 and doc["sim_vs_hw_platform_max_m"] < 0.025
-    assert doc["faults"] == [] and doc["commands_sent"] > 4800 and doc["steps"] == 1200
+    assert doc["sim_vs_hw_ee_max_m"] < 0.002 and doc["sim_vs_hw_platform_max_m"] < 0.12
+    assert doc["faults"] == [] and doc["commands_sent"] > 4840 and doc["steps"] == 1210
     assert RunLog.load(log).complete
     arm = (tmp_path / "hw-arm.tsv").read_text().splitlines()
     assert any(line.split("\t")[1].startswith("JG ") for line in arm[1:])
     assert any(line.split("\t")[1] == "TP ABCDEFG" for line in arm[1:])
-    # the transcript's times are the virtual clock's: the last read at 60 s of the run
-    assert float(arm[-2].split("\t")[0]) == pytest.approx(60.0, abs=1e-9)
+    # the transcript's times are the virtual clock's: the last read at 60.5 s of the run
+    assert float(arm[-2].split("\t")[0]) == pytest.approx(60.5, abs=1e-9)
     assert arm[-1].split("\t")[1] == "ST"  # stopped at the end
 
 
@@ -484,4 +485,7 @@ def test_run_takes_the_bounds_policy(capsys):
     doc = json.loads(capsys.readouterr().out)
     assert doc["bounds"] == "sns" and doc["complete"]
     assert main(["run", "pmm-spherical", "--variant", "ee-first-1", "--quiet", "--json", "-"]) == 0
+    assert json.loads(capsys.readouterr().out)["bounds"] == "sns"  # the default
+    assert main(["run", "pmm-spherical", "--variant", "ee-first-1", "--bounds", "seed",
+                 "--quiet", "--json", "-"]) == 0  # fmt: skip
     assert json.loads(capsys.readouterr().out)["bounds"] == "seed"

@@ -313,6 +313,25 @@ def logged_steps(log, every):
     return sorted(ks)
 
 
+def check_steps_against_solve(result, ks):
+    """Steps ``ks`` of a compiled run's log against the general ``solve`` (any policy):
+    step k solved at row k − 1's state, from row k − 1's velocity (the acceleration
+    bounds), toward waypoint k gives row k's q̇ to round-off. Under SNS whole logs of the
+    two loops may part where a run cannot meet a level (the saturated set changes from
+    one period to the next, and round-off decides a near tie), so the step is the unit
+    compared there."""
+    from wmra.solver import solve
+
+    setup, log = result.setup, result.log
+    robot, stack, dt = setup.robot, setup.stack, setup.scenario.dt
+    for k in ks:
+        before = robot.state(log["arm"][k - 1], log["platform"][k - 1])
+        setup.set_targets(k)
+        previous = log["qdot"][k - 1] if k >= 2 else np.zeros(robot.nv)
+        ref, _ = solve(robot, robot.forward(before), stack, dt=dt, previous=previous)
+        assert_velocity(log["qdot"][k], ref, f"step {k}")
+
+
 def check_logged_steps(result, ks):
     """Steps ``ks`` of a run's log against the oracle: step k solved at row k − 1's state
     toward waypoint k gives row k's q̇ and level values, integrating that q̇ over dt gives
@@ -359,23 +378,28 @@ def check_logged_steps(result, ks):
     setup.set_targets(log.rows - 1)  # as the run left them
 
 
+@pytest.mark.parametrize("bounds", ["seed", "sns"])
 @pytest.mark.parametrize("variant", ["ee-first-all", "platform-first-all"])
-def test_scenario_run_fast_equals_reference(tiago, variant):
-    """A spherical run on the compiled loop, some of its steps against the oracle; and its
-    log equal to the reference loop's. The latter is plumbing, not math (both loops call
-    the one core): the compiled loop's precomputed targets, its own kinematics and
-    integration and its bulk log rows give the log the general loop writes."""
+def test_scenario_run_fast_equals_reference(tiago, variant, bounds):
+    """A spherical run on the compiled loop, some of its steps against the oracle (the
+    textbook seed policy); and its log equal to the reference loop's, under either
+    policy. The latter is plumbing, not math (both loops call the one core): the compiled
+    loop's precomputed targets, its own kinematics and integration and its bulk log rows
+    give the log the general loop writes."""
     from wmra.scenarios import run
 
-    fast = run("tiago-spherical", variant, robot=tiago, solver="fast")
-    ref = run("tiago-spherical", variant, robot=tiago, solver="reference")
+    fast = run("tiago-spherical", variant, robot=tiago, solver="fast", bounds=bounds)
+    ref = run("tiago-spherical", variant, robot=tiago, solver="reference", bounds=bounds)
     assert fast.log.meta["solver"] == "fast" and ref.log.meta["solver"] == "reference"
     # the run leaves the tasks at the last waypoint, as the reference loop does
     np.testing.assert_allclose(
         fast.setup.ee_task.target.translation, fast.setup.trajectory.ee_position[-1]
     )
-    check_logged_steps(fast, logged_steps(fast.log, 100))
-    assert fast.log.rows == ref.log.rows == 801
+    if bounds == "seed":
+        check_logged_steps(fast, logged_steps(fast.log, 100))
+    else:
+        check_steps_against_solve(fast, logged_steps(fast.log, 100))
+    assert fast.log.rows == ref.log.rows == (801 if bounds == "seed" else 811)  # ramps
     for field in ref.log.arrays:
         np.testing.assert_allclose(fast.log[field], ref.log[field], atol=1e-9, err_msg=field)
     np.testing.assert_array_equal(fast.log["level_met"], ref.log["level_met"])
@@ -388,19 +412,27 @@ def test_scenario_run_fast_equals_reference(tiago, variant):
     [("tiago-track", "ln"), ("tiago-track", "mm"), ("tiago-track", "predefined"),
      ("wmra-pick-place", "mm")],
 )  # fmt: skip
-def test_track_run_fast_equals_reference(robots, scenario, variant):
-    """A track run on the compiled loop, some of its steps against the oracle; and its log
-    equal to the reference loop's (plumbing, as in test_scenario_run_fast_equals_reference:
-    the compiled loop keeps s and κ(s) itself and integrates along the compiled track)."""
+@pytest.mark.parametrize("bounds", ["seed", "sns"])
+def test_track_run_fast_equals_reference(robots, scenario, variant, bounds):
+    """A track run on the compiled loop, some of its steps against the oracle (seed);
+    and its log equal to the reference loop's under either policy (plumbing, as in
+    test_scenario_run_fast_equals_reference: the compiled loop keeps s and κ(s) itself
+    and integrates along the compiled track)."""
     from wmra.scenarios import get_scenario, run
 
     robot = robots[get_scenario(scenario).robot]
     # every 4th waypoint of the track scenarios' path: a shorter run, the same tracks
-    fast = run(scenario, variant, robot=robot, solver="fast", step=0.02)
-    ref = run(scenario, variant, robot=robot, solver="reference", step=0.02)
+    kw = {"robot": robot, "step": 0.02, "bounds": bounds}
+    fast = run(scenario, variant, solver="fast", **kw)
+    ref = run(scenario, variant, solver="reference", **kw)
     assert fast.log.meta["solver"] == "fast" and ref.log.meta["solver"] == "reference"
     assert fast.log.rows == ref.log.rows > 50
-    check_logged_steps(fast, logged_steps(fast.log, 40))
+    if bounds == "seed":
+        check_logged_steps(fast, logged_steps(fast.log, 40))
+    else:
+        check_steps_against_solve(fast, logged_steps(fast.log, 40))
+        if variant == "predefined":  # fails to track (its claim): the logs part at row 70
+            return
     for field in ref.log.arrays:
         np.testing.assert_allclose(fast.log[field], ref.log[field], atol=1e-9, err_msg=field)
     np.testing.assert_array_equal(fast.log["level_met"], ref.log["level_met"])

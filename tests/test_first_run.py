@@ -22,7 +22,7 @@ pytestmark = pytest.mark.skipif(not K.HAVE_NUMBA, reason="needs numba (the 'fast
 
 COMPILING = "compiling the fast path's kernels (first run only"
 COMPILED = "compiled in "
-BAR = re.compile(r"(\d+)/1200 \[")  # wmra demo: wmra-spherical, 1200 steps
+BAR = re.compile(r"(\d+)/1210 \[")  # wmra demo: wmra-spherical, 1210 steps (with ramps)
 
 
 def _demo(tmp_path, cache):

@@ -430,20 +430,29 @@ def _rig():
 
 
 @pytest.mark.parametrize(
-    ("variant", "ee_bound", "platform_bound"),
-    # measured in lock-step: 2.47 mm / 20.5 mm and 5.44 mm / 1.24 mm
-    [("ee-first-all", 0.003, 0.025), ("platform-first-all", 0.006, 0.0015)],
-)
+    ("variant", "bounds", "ee_bound", "platform_bound"),
+    # measured in lock-step: seed 2.47 mm / 20.5 mm and 5.44 mm / 1.24 mm; sns 1.05 mm /
+    # 89.9 mm and 52.6 mm / 0.12 mm. Under sns the tool tracks better through the
+    # emulators (1.31 mm from its path, seed 2.47 mm), but what the lower level does
+    # where it cannot be met (the platform in ee-first, x ≈ 1-4 m; the tool, 0.25 m off
+    # its path, in platform-first) is sensitive there: the saturated set changes from
+    # one period to the next, and the compiled and the general loop of the pure
+    # simulation differ by 7 cm there too
+    [("ee-first-all", "seed", 0.003, 0.025), ("platform-first-all", "seed", 0.006, 0.0015),
+     ("ee-first-all", "sns", 0.002, 0.12), ("platform-first-all", "sns", 0.07, 0.0005)],
+)  # fmt: skip
 def test_wmra_spherical_through_the_emulators_tracks_the_simulation(
-    scenario_run, variant, ee_bound, platform_bound
+    scenario_run, variant, bounds, ee_bound, platform_bound
 ):
     import numpy as np
 
     from wmra.hw.loop import compare, run_hardware
     from wmra.scenarios import build, get_scenario
 
-    sim = scenario_run("wmra-spherical", variant)
-    sc = get_scenario("wmra-spherical").with_variant(variant)
+    sim = scenario_run("wmra-spherical", variant, bounds=bounds)
+    sc = get_scenario("wmra-spherical").with_variant(variant, bounds=bounds)
+    steps = sim.log.rows - 1  # 1200, and 1210 with the speed ramps of sns
+    assert steps == (1200 if bounds == "seed" else 1210)
     runs = []
     for _ in range(2):
         rig, arm, wheels = _rig()
@@ -452,14 +461,14 @@ def test_wmra_spherical_through_the_emulators_tracks_the_simulation(
         finally:
             arm.close()
             wheels.close()
-        assert rig.clock.now() == pytest.approx(1200 * sc.dt)  # 60 s of lock-step time
+        assert rig.clock.now() == pytest.approx(steps * sc.dt)  # lock-step time
     hw = runs[0]
     assert hw.overruns == 0 and hw.log.meta["overruns"] == 0  # none in lock-step time
     d = compare(hw.log, sim.log)
     assert d["sim_vs_hw_ee_max_m"] < ee_bound
     assert d["sim_vs_hw_platform_max_m"] < platform_bound
-    assert hw.faults == [] and hw.log.complete and hw.log.rows == 1201
-    assert hw.commands_sent > 4 * 1200  # two jogs and two reads per period
+    assert hw.faults == [] and hw.log.complete and hw.log.rows == steps + 1
+    assert hw.commands_sent > 4 * steps  # two jogs and two reads per period
     assert arm.log[-1] == "ST" and wheels.log[-1] == "ST"  # stopped at the end
     # deterministic: the second run read the same encoder counts
     for field in ("arm", "platform", "ee_pos"):

@@ -31,7 +31,7 @@ def short_run():
 
 def test_log_has_the_spec_quantities(short_run):
     log = short_run.log
-    assert log.rows == 21 and log.complete
+    assert log.rows == 31 and log.complete  # 20 steps and the speed ramps' 10
     for key in ("ee_pos_des", "ee_rot", "platform", "spherical", "arm", "qdot", "wheel_speed",
                 "manip_arm", "manip_ee", "manip_stack"):  # fmt: skip
         assert key in log

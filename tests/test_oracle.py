@@ -251,7 +251,7 @@ def test_scenario_stacks_match_the_oracle(scenario):
 
     sc = get_scenario(scenario)
     for variant in sc.variants:
-        setup = build(sc.with_variant(variant))
+        setup = build(sc.with_variant(variant, bounds="seed"))  # the oracle's policy
         robot, stack, state = setup.robot, setup.stack, setup.state0
         # from waypoint 1 (at 0 every task is met and Eq. 4.24's outward test reads
         # round-off); the later, skipped waypoints make large errors, so the caps bind

@@ -237,12 +237,14 @@ def test_both_paths_agree_and_report_the_saturated_rows(robots):
 
 @pytest.mark.parametrize(
     ("name", "variant", "scaled_steps"),
-    [("wmra-spherical", "ee-first-all", 0), ("tiago-track", "mm", 0), ("pmm-track", "mm", 400)],
-)
+    [("wmra-spherical", "ee-first-all", 0), ("pmm-track", "mm", 0),
+     ("tiago-track", "predefined", 700)],
+)  # fmt: skip
 def test_no_needless_scaling_over_whole_runs(monkeypatch, name, variant, scaled_steps):
     """At every step of a run (general path, SNS with acceleration bounds), level 1's scale
     is the linear programme's: 1 whenever HiGHS can reach 1, else the same to 1e-6 (the
-    issue's "no needless scaling"; pmm-track scales level 1 at 419 steps).
+    issue's "no needless scaling"; tiago-track's predefined variant, whose track
+    progress and tool cannot both be met, scales level 1 at most of its steps).
 
     The programme, in the solver's variables u: max s with J₁ u = J₁ u₀ + s J₁ du₁ and
     lo ≤ A u ≤ hi, where u₀ is level 1's start (0, or the bounds' point nearest 0) and
@@ -283,15 +285,19 @@ def test_no_needless_scaling_over_whole_runs(monkeypatch, name, variant, scaled_
         c = np.zeros(dim + 1)
         c[-1] = -1.0
         R = A.shape[0]
-        res = linprog(
-            c,
-            A_ub=np.vstack([np.hstack([A, np.zeros((R, 1))]), np.hstack([-A, np.zeros((R, 1))])]),
-            b_ub=np.concatenate([hi, -lo]),
-            A_eq=np.hstack([J1, -t[:, None]]),
-            b_eq=J1 @ u0,
-            bounds=[(None, None)] * dim + [(0, 1)],
-            method="highs",
-        )
+        A_ub = np.vstack([np.hstack([A, np.zeros((R, 1))]), np.hstack([-A, np.zeros((R, 1))])])
+        for slack in (0.0, 1e-9):  # HiGHS' presolve can call u0 on a bound's corner
+            res = linprog(  # infeasible; 1e-9 of slack on the rows is far below the 1e-6
+                c,
+                A_ub=A_ub,
+                b_ub=np.concatenate([hi, -lo]) + slack,
+                A_eq=np.hstack([J1, -t[:, None]]),
+                b_eq=J1 @ u0,
+                bounds=[(None, None)] * dim + [(0, 1)],
+                method="highs",
+            )  # fmt: skip
+            if res.status == 0:
+                break
         assert res.status == 0, res.message
         s_opt = res.x[-1]
         if s_opt >= 1.0 - 1e-9:
@@ -301,7 +307,7 @@ def test_no_needless_scaling_over_whole_runs(monkeypatch, name, variant, scaled_
             scaled += 1
         checked += 1
     assert checked > 0.9 * len(steps) > 0
-    # measured: 0 of 1200, 0 of 800 and 419 of 1479 steps had level 1 scaled
+    # measured: 0 of 1210, 0 of 1510 and 808 of 810 steps had level 1 scaled
     assert scaled >= scaled_steps
 
 

@@ -17,6 +17,7 @@ from wmra.trajectories import (
     SegmentTrack,
     SinePath,
     SineTrack,
+    ramp_parameters,
     sample_dual,
     spherical_targets,
 )
@@ -165,6 +166,36 @@ def test_sample_dual_x_timing_and_tangent_heading():
         sample_dual(path, seg, 0.005, np.eye(3))
     with pytest.raises(InvalidValueError, match="valid choices"):
         sample_dual(path, track, 0.005, np.eye(3), platform_timing="fast")
+
+
+def test_ramp_parameters_trapezoid():
+    u = SinePath(0.5, 6.0).parameters(0.005)  # 1200 steps of 5 mm
+    assert ramp_parameters(u, 0) is u or np.array_equal(ramp_parameters(u, 0), u)
+    p = ramp_parameters(u, 10)
+    assert p.size == 1211 and p[0] == u[0] and p[-1] == u[-1]  # the ramps cost 10 steps
+    d = np.diff(p)
+    v = 6.0 / 1200  # the cruise step: L / (n − K), exactly the nominal here
+    np.testing.assert_allclose(d[10:-10], v, rtol=1e-12)
+    # constant acceleration over each ramp: the step grows by v / K per period, from v/20
+    np.testing.assert_allclose(np.diff(d[:10]), v / 10, rtol=1e-9)
+    assert d[10] - d[9] == pytest.approx(v / 20, rel=1e-9)  # the ramp ends mid-period
+    np.testing.assert_allclose(d[0], v / 20, rtol=1e-12)
+    np.testing.assert_allclose(d[::-1][:10], d[:10], rtol=1e-9)  # the stop mirrors it
+    assert np.all(d > 0) and d.max() <= 0.005 * (1 + 1e-12)
+    # a path shorter than both ramps: a triangle, still from u[0] to u[-1]
+    short = ramp_parameters(np.array([0.0, 0.005, 0.01, 0.015]), 10)
+    assert short[0] == 0.0 and short[-1] == 0.015 and np.all(np.diff(short) > 0)
+    for bad in (-1, 1.5, True):
+        with pytest.raises(InvalidValueError, match="ramp_steps"):
+            ramp_parameters(u, bad)  # type: ignore[arg-type]
+    with pytest.raises(InvalidValueError, match="increasing"):
+        ramp_parameters(np.array([0.0, 0.0, 1.0]), 3)
+    # sampled: the end-effector's desired speed ramps instead of jumping to 0.1 m/s
+    track = SineTrack(0.0, -0.2, 2.5, 0.0, 6.0)
+    path = SinePath(0.63, 6.0, y=(0.32, 0.7, 5.0))
+    traj = sample_dual(path, track, 0.005, np.eye(3), ramp_steps=10)
+    speed = np.linalg.norm(np.diff(traj.ee_position, axis=0), axis=1) / 0.05
+    assert speed[0] < 0.01 and np.abs(np.diff(speed)).max() / 0.05 < 0.25  # [m/s²]
 
 
 def test_vectorised_forms_equal_the_scalar_ones(s_track):

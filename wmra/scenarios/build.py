@@ -157,7 +157,9 @@ def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
     else:
         axis, angle = sc.ee_turn
         orientation = OrientationProfile(T0.rotation, axis=axis, angle=angle)
-    traj = sample_dual(path, track, sc.step, orientation, platform_timing=timing)
+    traj = sample_dual(
+        path, track, sc.step, orientation, platform_timing=timing, ramp_steps=sc.ramp_steps
+    )
     height = float(kin0.T_world_platform.translation[2])
     d_max = _d_max(sc)
     sph = traj.spherical(height, d_max, sc.planar)

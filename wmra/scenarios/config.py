@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..errors import InvalidValueError, choices
+from ..limits.joint_acceleration import DEFAULT_RAMP
 from ..solver.stack import BOUNDS
 from ..trajectories.segments import Arc, Line
 
@@ -120,6 +121,13 @@ class Scenario:
         accelerations: Under "sns", also bound the joint and platform accelerations
             (:class:`~wmra.limits.JointAccelerationLimit`,
             :class:`~wmra.limits.PlatformAccelerationLimit` with their defaults).
+        ramp: Speed ramp of the sampled trajectories [s]: the desired speed rises from
+            rest over this time at the start and falls back to rest at the end
+            (:func:`wmra.trajectories.ramp_parameters`, rounded to whole periods);
+            0: equal steps throughout, the dissertation's sampling (a velocity step at
+            both ends); ``"auto"``: :data:`wmra.limits.DEFAULT_RAMP` (0.5 s, the time the
+            default joint acceleration bound takes to reach any joint's speed limit)
+            when accelerations are bounded, else 0.
         gains: :class:`Gains`.
         platform_timing: "x" (the platform advances by the end-effector's x step) or
             "uniform" (equal arc-length steps over the whole track).
@@ -150,8 +158,9 @@ class Scenario:
     reach: tuple[float, float] | tuple[float, tuple[float, float, float]] | None = None
     joint_limits: str = "urdf"
     avoid_limits: bool = True
-    bounds: str = "seed"
+    bounds: str = "sns"
     accelerations: bool = True
+    ramp: float | str = "auto"
     gains: Gains = field(default_factory=Gains)
     platform_timing: str = "x"
     variants: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
@@ -173,12 +182,31 @@ class Scenario:
                     f"scenario {self.name!r}: unknown {name} {value!r}; valid choices: "
                     f"{choices(valid)}"
                 )
+        if self.ramp != "auto" and not (
+            isinstance(self.ramp, (int, float))
+            and not isinstance(self.ramp, bool)
+            and math.isfinite(self.ramp)
+            and self.ramp >= 0
+        ):
+            raise InvalidValueError(
+                f"scenario {self.name!r}: ramp must be 'auto' or a time >= 0 [s], got {self.ramp!r}"
+            )
         if self.terms not in (1, 2, None):
             raise InvalidValueError(f"scenario {self.name!r}: terms must be 1, 2 or None")
         for name in ("step", "dt"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise InvalidValueError(f"scenario {self.name!r}: {name} must be > 0, got {v!r}")
+
+    @property
+    def ramp_steps(self) -> int:
+        """Periods of the speed ramp at each end of the trajectories (see ``ramp``)."""
+        if self.ramp == "auto":
+            bounded = self.bounds == "sns" and self.accelerations
+            seconds = DEFAULT_RAMP if bounded else 0.0
+        else:
+            seconds = float(self.ramp)
+        return round(seconds / self.dt)
 
     @property
     def variant_names(self) -> tuple[str, ...]:

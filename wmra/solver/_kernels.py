@@ -283,7 +283,10 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, 
         for i in range(g.size):
             h[i] = obj_gain * isw[i] * g[i]
         h = _mv(N, h)
-        if use_sns:  # the gradient term in the freedom the bounds leave
+        if use_sns:  # the gradient term in the freedom the bounds leave: it sets the
+            Nu = _mv(N, u)  # free part of the velocity to h (solve.py says why)
+            for i in range(dim):
+                h[i] -= Nu[i]
             h, c = _gradient_term(A, lo, hi, u, N, h)
             term_scale[K] = c
             for i in range(dim):

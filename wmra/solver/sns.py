@@ -21,8 +21,16 @@ direction raises s any more and s is the programme's optimum (the multipliers ar
 certificate). At the final set the least-norm increment is taken if it fits. Lower levels
 then see the bounds met and the saturated rows at their bounds.
 
-The gradient-projection term goes into the freedom the levels leave: rows at a bound it
-would push out are taken out of its directions, and what remains is shortened to fit
+The gradient-projection term goes into the freedom the levels leave (range N of the last
+level): it *sets* the velocity there to h = N k ∇w (Eq. 6.8) instead of adding h to
+it, i.e. the step is h − N u. After saturation, and under acceleration bounds that hold
+the velocity near the previous period's, u has a part N u in that freedom (last
+period's gradient motion, kept by the bounds); adding h on top of it would integrate
+the gradient over the periods (measured: a synthetic 7-DoF arm's joint drove to its
+1.7 rad/s cap, the PMM's platform to 1.9 m/s and its tool 0.92 m off the path, where
+the seed policy moves at 0.33 rad/s and tracks within 2 mm). Without saturation and
+without acceleration bounds N u = 0 and the two agree. Rows at a bound the step would
+push out are taken out of its directions, and what remains is shortened to fit
 (:func:`wmra.solver.inside.gradient_term`).
 
 If u = 0 itself breaks a bound (an acceleration bound around a moving joint), level 1
@@ -206,6 +214,40 @@ def _independent(G, j, Vt, rank):
 
 
 @njit(cache=True)
+def _solvable(T, tau, G, rows, nW, dy):
+    """Whether the working set with its newest row still has a direction: the least-norm
+    dy of [T; G[rows[:nW]]] dy = [τ; 0] (into ``dy``) meets those equations to 1e-8 of
+    their scale. A blocking row at the edge of :data:`INDEPENDENT` can pass the
+    independence test yet leave the set numerically singular (its rows' basis
+    orthonormal only to round-off amplified by their conditioning); the least-norm
+    solution of the then inconsistent system would break the task and the saturated
+    rows (measured on a stretched PMM arm: a bound left by 8e-4 and a scale of 6.3e-4
+    reported where the optimum is 0).
+    """
+    _direction(T, tau, G, rows, nW, 1.0, np.zeros(nW), dy)
+    rho, p = T.shape
+    ndy = 0.0
+    for c in range(p):
+        ndy += dy[c] * dy[c]
+    ndy = math.sqrt(ndy)
+    for r in range(rho):
+        t, nt = 0.0, 0.0
+        for c in range(p):
+            t += T[r, c] * dy[c]
+            nt += T[r, c] * T[r, c]
+        if abs(t - tau[r]) > 1e-8 * (abs(tau[r]) + math.sqrt(nt) * ndy + 1e-300):
+            return False
+    for k in range(nW):
+        t, nt = 0.0, 0.0
+        for c in range(p):
+            t += G[rows[k], c] * dy[c]
+            nt += G[rows[k], c] * G[rows[k], c]
+        if abs(t) > 1e-8 * (math.sqrt(nt) * ndy + 1e-300):
+            return False
+    return True
+
+
+@njit(cache=True)
 def _fits_loosely(a, lo, hi):
     """Whether lo ≤ a ≤ hi to 1e-10 (1 + |a|): the least-norm point of the final set is
     taken over the path's point unless it leaves the bounds by more than round-off.
@@ -253,8 +295,11 @@ def scale_level(T, tau, G, glo, ghi, side, y):
         if nW + rho < p and _independent(G, j, Y, rank):
             rows[nW] = j
             nW += 1
-            side[j] = sj
-            continue
+            if _solvable(T, tau, G, rows, nW, dy):
+                side[j] = sj
+                continue
+            nW -= 1  # independent only to round-off: the set cannot hold it, so j is
+            Y, C, rank = _direction(T, tau, G, rows, nW, 1.0, np.zeros(nW), dy)  # dependent
         i = _release(G, j, Y, C, rank, rho, rows, nW, side, sj)
         if i < 0:
             optimal = True

@@ -404,6 +404,10 @@ def solve(
         objective_value, gradient = _objective_gradient(robot, kin, stack, B, np.vstack(Js_full))
         h = N @ (stack.objective.gain * inv_sqrt_w * gradient)
         if use_sns:  # the gradient term in the freedom the bounds leave
+            # it sets the free part of the velocity to h (replacing N u, left there by
+            # saturated and acceleration-bounded rows) rather than adding to it: added,
+            # it would build up over the periods under the acceleration bounds
+            h = h - N @ u
             h, c = sns.gradient_term(A, lo, hi, u, N, h)
             term_scale[K] = c
             h = c * h

@@ -5,6 +5,7 @@ from .orientation import OrientationProfile
 from .path import Path, SinePath
 from .segment_track import SegmentTrack
 from .segments import Arc, Line, SegmentPath
+from .timing import ramp_parameters
 from .track import GraphTrack, SineTrack, Track
 
 __all__ = [
@@ -20,6 +21,7 @@ __all__ = [
     "SinePath",
     "SineTrack",
     "Track",
+    "ramp_parameters",
     "sample_dual",
     "spherical_targets",
 ]

@@ -12,6 +12,7 @@ import pinocchio as pin
 from ..errors import DimensionError, InvalidValueError, choices
 from .orientation import OrientationProfile
 from .path import Path
+from .timing import ramp_parameters
 from .track import GraphTrack, Track
 
 __all__ = ["PLATFORM_TIMING", "DualTrajectory", "sample_dual", "spherical_targets"]
@@ -148,6 +149,7 @@ def sample_dual(
     step: float,
     orientation: OrientationProfile | np.ndarray,
     platform_timing: str = "x",
+    ramp_steps: int = 0,
 ) -> DualTrajectory:
     """Sample both trajectories at equal steps of the end-effector path parameter.
 
@@ -159,6 +161,9 @@ def sample_dual(
         platform_timing: ``"x"``: the platform advances by the same x step as the
             end-effector (needs a :class:`GraphTrack`; SPEC section 8); ``"uniform"``:
             equal arc-length steps spanning the whole track in the same number of steps.
+        ramp_steps: Periods of a speed ramp from rest at the start and back to rest at
+            the end (:func:`wmra.trajectories.timing.ramp_parameters`); 0: equal steps
+            throughout (the dissertation's sampling).
     """
     if platform_timing not in PLATFORM_TIMING:
         raise InvalidValueError(
@@ -167,7 +172,7 @@ def sample_dual(
         )
     if not isinstance(orientation, OrientationProfile):
         orientation = OrientationProfile(orientation)
-    u = ee_path.parameters(step)
+    u = ramp_parameters(ee_path.parameters(step), ramp_steps)
     span = ee_path.end - ee_path.start
     fraction = (u - ee_path.start) / span
     if platform_timing == "x":
