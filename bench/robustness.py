@@ -567,6 +567,13 @@ def summarize(rows: Sequence[dict]) -> list[dict]:
     for r in rows:
         for s in (r["start_set"], "all") if r["start_set"] in POOLED else (r["start_set"],):
             groups.setdefault((r["robot"], r["kind"], s, r["policy"]), []).append(r)
+    # the issue's second bound: within max(1 mm, 2× the nominal start's error), per
+    # robot × kind × policy (the nominal run of the same policy)
+    nominal = {
+        (r["robot"], r["kind"], r["policy"]): r["err_max"]
+        for r in rows
+        if r["start_set"] == "nominal" and not r.get("error")
+    }
     out = []
     order = (*SETS, "all")
     for key in sorted(
@@ -591,6 +598,8 @@ def summarize(rows: Sequence[dict]) -> list[dict]:
             "errors": sum(1 for r in group if r.get("error")),
             "within_1mm": sum(r["within_1mm"] for r in ok),
             "share_within_1mm": (sum(r["within_1mm"] for r in ok) / len(group)) if group else None,
+            "nominal_bound": _nominal_bound(nominal.get((key[0], key[1], key[3]))),
+            "within_nominal_bound": _within_nominal(ok, nominal.get((key[0], key[1], key[3]))),
             "err_median": _median(errs),
             "err_worst": max(errs) if errs else None,
             "runs_with_limit_crossing": sum(r["limit_crossing_rows"] > 0 for r in ok),
@@ -632,6 +641,17 @@ def summarize(rows: Sequence[dict]) -> list[dict]:
     return out
 
 
+def _nominal_bound(nominal_err: float | None) -> float | None:
+    """max(1 mm, 2× the nominal run's worst error) [m], None without a nominal run."""
+    return None if nominal_err is None else max(TOL_MM, 2.0 * nominal_err)
+
+
+def _within_nominal(ok: Sequence[dict], nominal_err: float | None) -> int | None:
+    """Runs whose worst error stays within :func:`_nominal_bound`."""
+    bound = _nominal_bound(nominal_err)
+    return None if bound is None else sum(r["err_max"] <= bound for r in ok)
+
+
 def _f(x: float | None, fmt: str) -> str:
     return "n/a" if x is None else format(x, fmt)
 
@@ -639,7 +659,8 @@ def _f(x: float | None, fmt: str) -> str:
 def summary_table(summary: Sequence[dict]) -> str:
     """The summary as a Markdown table (also the one in docs/robustness.md).
 
-    Columns: runs within 1 mm; median and worst tool error [mm]; runs with a limit
+    Columns: runs within 1 mm; runs within max(1 mm, 2× the same policy's nominal-start
+    error) (the bound, in brackets); median and worst tool error [mm]; runs with a limit
     crossing (and the deepest [rad]); runs over a speed cap (and the largest excess
     [rad/s]); median of the runs'
     median level-1 scale / smallest scale; largest platform linear [m/s²] / yaw
@@ -647,7 +668,8 @@ def summary_table(summary: Sequence[dict]) -> str:
     the same starts, runs worse / better by > 1 mm; failure classes (:func:`classify`).
     """
     head = (
-        "| robot | kind | starts | policy | ≤ 1 mm | err median / worst [mm] | crossings "
+        "| robot | kind | starts | policy | ≤ 1 mm | ≤ max(1 mm, 2× nominal) "
+        "| err median / worst [mm] | crossings "
         "| speed viol. | scale med / min | plat. acc lin / yaw | joint acc | frozen "
         "| vs seed worse / better | failure classes |"
     )
@@ -671,13 +693,20 @@ def summary_table(summary: Sequence[dict]) -> str:
             speed += f" (+{s['speed_excess_max']:.1e})"
         lines.append(
             f"| {s['robot']} | {s['kind']} | {s['start_set']} | {s['policy']} "
-            f"| {s['within_1mm']}/{s['runs']} | {_f(med, '.3g')} / {_f(worst, '.4g')} "
+            f"| {s['within_1mm']}/{s['runs']} | {_nominal_cell(s)} "
+            f"| {_f(med, '.3g')} / {_f(worst, '.4g')} "
             f"| {cross} | {speed} "
             f"| {_f(s['scale_median'], '.3g')} / {_f(s['scale_min'], '.2g')} "
             f"| {_f(s['platform_lin_acc_max'], '.3g')} / {_f(s['platform_yaw_acc_max'], '.3g')} "
             f"| {_f(s['joint_acc_max'], '.3g')} | {s['runs_frozen']} | {vs} | {cls} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def _nominal_cell(s: dict) -> str:
+    if s.get("within_nominal_bound") is None:
+        return "n/a"
+    return f"{s['within_nominal_bound']}/{s['runs']} ({1e3 * s['nominal_bound']:.3g} mm)"
 
 
 # ------------------------------------------------------------------------------------ plot

@@ -280,3 +280,53 @@ def test_the_gradient_sets_the_free_motion_instead_of_adding_to_it():
         r = run("pmm-track", "mm", solver=solver)
         assert r.metrics["ee_pos_err_max"] < 2.5e-3
         assert np.abs(r.log["qdot"]).max() < 1.0
+
+
+def test_a_manipulability_floor_keeps_the_arm_off_the_stretched_elbow():
+    """wmra-spherical ee-first-all under sns stretches the arm to w = 6e-7 (joint 4 at
+    0°); with the floor as a bound (1e-3, the issue's target) it keeps w ≥ 1e-3 within
+    round-off, the tool within 1 mm, the accelerations within their
+    bounds, and the claims of the scenario (the platform falls behind from x ≈ 0.5 m and
+    recovers)."""
+    from wmra.limits import ManipulabilityLimit
+
+    free = run("wmra-spherical", "ee-first-all", manipulability_floor=None)
+    assert free.log["manip_arm"].min() < 1e-5
+    r = run("wmra-spherical", "ee-first-all")  # the scenario's floor: 1e-3
+    assert r.setup.scenario.manipulability_floor == 1e-3
+    assert any(isinstance(lim, ManipulabilityLimit) for lim in r.setup.stack.limits)
+    ref = run("wmra-spherical", "ee-first-all", solver="reference")
+    assert r.log.meta["solver"] == "fast" and ref.log.meta["solver"] == "reference"
+    assert ref.log["manip_arm"].min() >= 1e-3 * (1 - 1e-3)
+    assert ref.metrics["ee_pos_err_max"] < 1e-3  # measured 0.77 mm (fast 0.85 mm)
+    w = r.log["manip_arm"]
+    assert w.min() >= 1e-3 * (1 - 1e-3)  # measured 1.002e-3
+    assert r.metrics["ee_pos_err_max"] < 1e-3  # measured 0.85 mm
+    a, n = r.log.arrays, r.setup.robot.n
+    change = np.abs(np.diff(a["qdot"], axis=0)) / 0.05
+    assert np.all(change[:, :n] <= r.setup.robot.velocity_limit / 0.5 + 1e-7)
+    assert change[:, n].max() <= 1.0 + 1e-7
+    pl = np.linalg.norm(a["platform"][:, :2] - a["platform_des"][:, :2], axis=1)
+    assert pl.max() > 0.2 and pl[-1] < 0.01
+    # not under the seed policy, which assumes q̇ = 0 meets every bound
+    seed = get_scenario_stack_error()
+    assert "bounds='sns'" in seed
+
+
+def get_scenario_stack_error() -> str:
+    from wmra.limits import ManipulabilityLimit
+
+    with pytest.raises(InvalidValueError) as info:
+        Stack([Level(EndEffectorTask(np.eye(4)))], bounds="seed", limits=[ManipulabilityLimit()])
+    return str(info.value)
+
+
+def test_manipulability_limit_rejects_bad_values():
+    from wmra.limits import ManipulabilityLimit
+    from wmra.scenarios import get_scenario
+
+    for kw in ({"minimum": 0.0}, {"minimum": float("nan")}, {"recovery": 0.0}, {"rows": ("q",)}):
+        with pytest.raises(InvalidValueError):
+            ManipulabilityLimit(**kw)
+    with pytest.raises(InvalidValueError, match="manipulability_floor"):
+        get_scenario("wmra-spherical").with_variant(manipulability_floor=-1.0)

@@ -40,9 +40,18 @@ def test_smallest_run_writes_rows_and_a_paired_summary(rb, tmp_path, capsys):
         assert r["limit_crossing_rows"] >= 0 and 0.0 <= r["scale_min"] <= 1.0
     # one group per start set and policy, and one per policy over all sets
     assert len(summary) == (len(rb.SETS) + 1) * len(rb.POLICIES)
+    nominal = {r["policy"]: r["err_max"] for r in rows if r["start_set"] == "nominal"}
     for s in summary:
         assert s["runs"] == (len(rb.POOLED) if s["start_set"] == "all" else 1)
         assert 0 <= s["within_1mm"] <= s["runs"]
+        # the second bound: max(1 mm, 2× the same policy's nominal error)
+        bound = max(1e-3, 2 * nominal[s["policy"]])
+        assert s["nominal_bound"] == pytest.approx(bound, rel=1e-12)
+        group = [r for r in rows if r["policy"] == s["policy"]
+                 and (r["start_set"] == s["start_set"]
+                      or (s["start_set"] == "all" and r["start_set"] in rb.POOLED))]  # fmt: skip
+        assert s["within_nominal_bound"] == sum(r["err_max"] <= bound for r in group)
+        assert s["within_nominal_bound"] >= s["within_1mm"]
         if s["policy"] == "seed":
             assert "paired" not in s
         else:

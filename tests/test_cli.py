@@ -57,7 +57,7 @@ def test_fk_table(capsys):
         (["frobnicate"], "invalid choice"),
         (
             ["run", "wmra-spherical", "--bounds", "qp"],
-            "invalid choice: 'qp' (choose from 'sns', 'seed')",
+            "invalid choice: 'qp' (choose from 'sns', 'seed', 'both')",
         ),
         (
             ["hw", "run", "wmra-spherical", "--emulate", "--bounds", "qp"],
@@ -202,9 +202,9 @@ def test_hw_run_emulated_json_log_and_transcripts(capsys, tmp_path):
     assert code == 0
     doc = json.loads(out)
     # lock-step virtual time: no overruns, and the same result on any machine under any
-    # load (measured: 1.05 mm / 89.9 mm from the pure simulation, as in test_hw)
+    # load (measured: 0.81 mm / 40.9 mm from the pure simulation, as in test_hw)
     assert doc["clock"] == "lock-step" and doc["overruns"] == 0 and doc["time_scale"] == 1.0
-    assert doc["sim_vs_hw_ee_max_m"] < 0.002 and doc["sim_vs_hw_platform_max_m"] < 0.12
+    assert doc["sim_vs_hw_ee_max_m"] < 0.002 and doc["sim_vs_hw_platform_max_m"] < 0.06
     assert doc["faults"] == [] and doc["commands_sent"] > 4840 and doc["steps"] == 1210
     assert RunLog.load(log).complete
     arm = (tmp_path / "hw-arm.tsv").read_text().splitlines()
@@ -489,3 +489,24 @@ def test_run_takes_the_bounds_policy(capsys):
     assert main(["run", "pmm-spherical", "--variant", "ee-first-1", "--bounds", "seed",
                  "--quiet", "--json", "-"]) == 0  # fmt: skip
     assert json.loads(capsys.readouterr().out)["bounds"] == "seed"
+
+
+def test_run_both_policies_side_by_side(capsys, tmp_path):
+    """--bounds both: each variant under seed and sns, both metrics documents, one
+    figure of the two (platform speed and acceleration, joint accelerations,
+    manipulability, joints against their limits, tool error)."""
+    plot = tmp_path / "both.png"
+    code, out, _ = run(
+        capsys, "run", "pmm-spherical", "--variant", "ee-first-12", "--bounds", "both",
+        "--json", "-", "--quiet", "--plot", str(plot),
+    )  # fmt: skip
+    assert code == 0
+    docs = json.loads(out)
+    assert [d["bounds"] for d in docs] == ["seed", "sns"]
+    assert docs[0]["steps"] == 1800 and docs[1]["steps"] == 1810  # sns: the speed ramps
+    # the seed policy lurches (5.3 m/s² at the platform), sns keeps 1 m/s²
+    assert docs[0]["ee_pos_err_max"] < 1e-3 and docs[1]["ee_pos_err_max"] < 1e-3
+    assert plot.stat().st_size > 20_000 and plot.read_bytes()[:4] == b"\x89PNG"
+    code, out, _ = run(capsys, "run", "pmm-spherical", "--variant", "ee-first-12",
+                       "--bounds", "both")  # fmt: skip
+    assert code == 0 and "ee-first-12 seed" in out and "ee-first-12 sns" in out

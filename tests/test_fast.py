@@ -19,6 +19,7 @@ from wmra.bases import TrackConstraint
 from wmra.objectives import ManipulabilityObjective
 from wmra.solver import Level, SRDamping, Stack, solve
 from wmra.solver.fast import FastSolver, UnsupportedStackError
+from wmra.solver.stack import default_limits
 from wmra.tasks import (
     EndEffectorTask,
     PlatformTask,
@@ -793,3 +794,51 @@ def test_the_plan_crosses_into_the_kernel_by_name(wmra_robot):
     for name in Plan._fields:
         a, b = getattr(plan, name), getattr(back, name)
         np.testing.assert_array_equal(np.asarray(b), np.asarray(a), err_msg=name)
+
+
+def test_manipulability_floor_rows_are_the_general_paths(robots):
+    """The kernel's manipulability floor row (``_kernels._bound_rows``) is the general
+    path's (``ManipulabilityLimit.rows`` through ``solve._bound_rows``) to round-off, on
+    random states of each robot, free and on a track; and a floor run on the compiled
+    loop keeps the floor."""
+    import importlib
+
+    from wmra.limits import ManipulabilityLimit
+    from wmra.solver import _kernels
+    from wmra.solver.plan import unpack
+
+    general = importlib.import_module("wmra.solver.solve")
+    rng = np.random.default_rng(41)
+    for name, robot in robots.items():
+        rows = ("x", "y") if name == "pmm" else ("x", "y", "z", "wx", "wy", "wz")
+        for track in (None, TrackConstraint(SineTrack(0.0, 0.6, 2.5, -3.0, 6.0))):
+            ee = EndEffectorTask(np.eye(4), rows=rows)
+            limits = [
+                *default_limits(max_joint_acceleration="default",
+                                max_platform_acceleration=(1.0, 1.5)),
+                ManipulabilityLimit(0.05, rows=rows),
+            ]  # fmt: skip
+            stack = Stack([Level(ee)], bounds="sns", basis=track, limits=limits)
+            fast = FastSolver(robot, stack)
+            p = unpack(fast._ip, fast._fp)
+            for _ in range(3):
+                state = robot.random_state(rng)
+                if track is not None:
+                    state = track.state_at(robot, state.arm, 2.2)
+                kin = robot.forward(state)
+                B = None if track is None else track.basis(kin)
+                dim = robot.nv if B is None else robot.nv - 1
+                isw = rng.uniform(0.5, 1.5, dim)
+                prev = rng.uniform(-0.1, 0.1, robot.nv)
+                A1, lo1, hi1, labels, soft = general._bound_rows(
+                    robot, kin, stack, B, isw, 0.05, prev
+                )
+                kappa = 0.0 if track is None else float(B[-1, -1])
+                J_ee = np.ascontiguousarray(kin.J_world_ee)
+                A2, lo2, hi2 = _kernels._bound_rows(
+                    state.arm.copy(), prev, 0.05, p, isw, dim, kappa, J_ee, fast._anc
+                )
+                assert labels[-1] == "arm manipulability" and soft[-1]
+                np.testing.assert_allclose(A2, A1, rtol=0, atol=1e-10)
+                np.testing.assert_allclose(lo2, lo1, rtol=0, atol=1e-12)
+                assert hi2[-1] == hi1[-1] == np.inf

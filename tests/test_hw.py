@@ -431,15 +431,15 @@ def _rig():
 
 @pytest.mark.parametrize(
     ("variant", "bounds", "ee_bound", "platform_bound"),
-    # measured in lock-step: seed 2.47 mm / 20.5 mm and 5.44 mm / 1.24 mm; sns 1.05 mm /
-    # 89.9 mm and 52.6 mm / 0.12 mm. Under sns the tool tracks better through the
-    # emulators (1.31 mm from its path, seed 2.47 mm), but what the lower level does
-    # where it cannot be met (the platform in ee-first, x ≈ 1-4 m; the tool, 0.25 m off
-    # its path, in platform-first) is sensitive there: the saturated set changes from
-    # one period to the next, and the compiled and the general loop of the pure
-    # simulation differ by 7 cm there too
+    # measured in lock-step: seed 2.47 mm / 20.5 mm and 5.44 mm / 1.24 mm; sns (with the
+    # scenario's manipulability floor) 0.81 mm / 40.9 mm and 207 mm / 0.12 mm. Under sns
+    # the tool tracks better through the emulators (0.99 mm from its path, seed 2.47 mm),
+    # but what the lower level does where it cannot be met (the platform in ee-first,
+    # x ≈ 1-4 m; the tool, 0.25-0.34 m off its path, in platform-first) is sensitive
+    # there: the saturated set changes from one period to the next, and the compiled and
+    # the general loop of the pure simulation part there too
     [("ee-first-all", "seed", 0.003, 0.025), ("platform-first-all", "seed", 0.006, 0.0015),
-     ("ee-first-all", "sns", 0.002, 0.12), ("platform-first-all", "sns", 0.07, 0.0005)],
+     ("ee-first-all", "sns", 0.002, 0.06), ("platform-first-all", "sns", 0.3, 0.0005)],
 )  # fmt: skip
 def test_wmra_spherical_through_the_emulators_tracks_the_simulation(
     scenario_run, variant, bounds, ee_bound, platform_bound

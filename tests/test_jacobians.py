@@ -349,3 +349,40 @@ def test_check_jacobians_reports_a_wrong_jacobian(wmra_robot, monkeypatch):
     assert "MISMATCH" in str(result)
     with pytest.raises(wmra.FrameError, match=r"link frames: .*ee_link"):
         wmra.check_jacobians(wmra_robot, ["no_such_frame"])
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+@pytest.mark.parametrize("rows", [("x", "y", "z", "wx", "wy", "wz"), ("x", "z")])
+def test_manipulability_limit_row_is_the_gradient_of_w(robots, name, rows):
+    """The ManipulabilityLimit's row is ∇w_arm over [θ̇.., Ṡ, φ̇], against central
+    differences of w stepped through the robot's integrate (x without y: the heading
+    column is not zero)."""
+    from wmra.limits import ManipulabilityLimit
+    from wmra.robot import manipulability
+
+    if name == "pmm" and "z" in rows:
+        rows = ("x", "y") if len(rows) == 6 else ("x",)
+    robot = robots[name]
+    rng = np.random.default_rng(31)
+    lim = ManipulabilityLimit(1e-3, rows=rows, recovery=0.5)
+    idx = [("x", "y", "z", "wx", "wy", "wz").index(r) for r in rows]
+    scratch = robot.clone()
+    for _ in range(3):
+        state = robot.random_state(rng)
+        lr = lim.rows(robot, state, 0.05)
+        w0 = manipulability(scratch.forward(state).J_world_ee[idx][:, : robot.n])
+        fd = np.empty(robot.nv)
+        for k in range(robot.nv):
+            e = np.zeros(robot.nv)
+            e[k] = 1.0
+            wp = manipulability(
+                scratch.forward(robot.integrate(state, e, H)).J_world_ee[idx][:, : robot.n]
+            )
+            wm = manipulability(
+                scratch.forward(robot.integrate(state, e, -H)).J_world_ee[idx][:, : robot.n]
+            )
+            fd[k] = (wp - wm) / (2 * H)
+        assert np.linalg.norm(fd[: robot.n]) > 1e-4
+        np.testing.assert_allclose(lr.A[0], fd, atol=2e-6)
+        assert lr.lo[0] == pytest.approx(-(w0 - 1e-3) / 0.5, rel=1e-9)
+        assert lr.hi[0] == math.inf and lr.labels == ("arm manipulability",)

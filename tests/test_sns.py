@@ -284,13 +284,14 @@ def test_no_needless_scaling_over_whole_runs(monkeypatch, name, variant, scaled_
             continue
         c = np.zeros(dim + 1)
         c[-1] = -1.0
-        R = A.shape[0]
-        A_ub = np.vstack([np.hstack([A, np.zeros((R, 1))]), np.hstack([-A, np.zeros((R, 1))])])
+        up, down = np.isfinite(hi), np.isfinite(lo)  # one-sided rows (the floor's)
+        A_ub = np.vstack([np.hstack([A[up], np.zeros((up.sum(), 1))]),
+                          np.hstack([-A[down], np.zeros((down.sum(), 1))])])  # fmt: skip
         for slack in (0.0, 1e-9):  # HiGHS' presolve can call u0 on a bound's corner
             res = linprog(  # infeasible; 1e-9 of slack on the rows is far below the 1e-6
                 c,
                 A_ub=A_ub,
-                b_ub=np.concatenate([hi, -lo]) + slack,
+                b_ub=np.concatenate([hi[up], -lo[down]]) + slack,
                 A_eq=np.hstack([J1, -t[:, None]]),
                 b_eq=J1 @ u0,
                 bounds=[(None, None)] * dim + [(0, 1)],

@@ -15,7 +15,7 @@ from ..errors import WmraError, choices
 from ..scenarios import get_scenario, metrics_table, run, scenario_names
 from ..scenarios.log import LOG_FORMATS
 from ..solver.stack import BOUNDS
-from ..viz.plots import plot_run, plot_variants
+from ..viz.plots import plot_policies, plot_run, plot_variants
 from ._common import _check_png, _setup_logging, _variant_path, _write_json
 from ._options import _Parser
 
@@ -48,29 +48,39 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _check_png(args.plot)
     _setup_logging(args.quiet)
     many = len(variants) > 1
+    both = args.bounds == "both"
+    policies: list[str | None] = ["seed", "sns"] if both else [args.bounds]
     results = []
     for v in variants:
-        overrides: dict[str, Any] = {}
-        if args.bounds is not None:
-            overrides["bounds"] = args.bounds
-        if args.no_accelerations:
-            overrides["accelerations"] = False
-        result = run(
-            sc,
-            v,
-            log_path=_variant_path(args.log, v or "default", many),
-            progress=not args.quiet,
-            **overrides,
-        )
-        results.append(result)
-        if args.plot is not None:
-            plot_run(result.log, _variant_path(args.plot, result.metrics["variant"] or "run", many))
-    if args.json != "-" and not args.quiet:
-        sys.stdout.write(metrics_table([r.metrics for r in results]))
-    if many and args.plot is not None:
-        plot_variants([r.log for r in results], args.plot, measure=_measure(sc))
+        logs = []
+        for bounds in policies:
+            overrides: dict[str, Any] = {}
+            if bounds is not None:
+                overrides["bounds"] = bounds
+            if args.no_accelerations:
+                overrides["accelerations"] = False
+            name = (v or "default") + (f"-{bounds}" if both else "")
+            result = run(
+                sc,
+                v,
+                log_path=_variant_path(args.log, name, many or both),
+                progress=not args.quiet,
+                **overrides,
+            )
+            results.append(result)
+            logs.append(result.log)
+            if args.plot is not None and not both:
+                label = result.metrics["variant"] or "run"
+                plot_run(result.log, _variant_path(args.plot, label, many))
+        if both and args.plot is not None:
+            plot_policies(logs, _variant_path(args.plot, v or "default", many))
     docs = [r.metrics for r in results]
-    _write_json(args.json, docs if many else docs[0])
+    if args.json != "-" and not args.quiet:
+        labelled = [{**d, "variant": f"{d['variant'] or 'default'} {d['bounds']}"} for d in docs]
+        sys.stdout.write(metrics_table(labelled if both else docs))
+    if many and args.plot is not None and not both:
+        plot_variants([r.log for r in results], args.plot, measure=_measure(sc))
+    _write_json(args.json, docs if (many or both) else docs[0])
     return 0
 
 
@@ -106,9 +116,10 @@ def add_run(sub: argparse._SubParsersAction[_Parser]) -> None:
     runp.add_argument("--log", metavar="FILE", help="write the run log (.npz or .csv)")
     runp.add_argument(
         "--bounds",
-        choices=BOUNDS,
-        help="how the limits are met: 'sns' (saturation in the null space) or 'seed' (the "
-        "dissertation's policy); default: the scenario's",
+        choices=(*BOUNDS, "both"),
+        help="how the limits are met: 'sns' (saturation in the null space, the default) or "
+        "'seed' (the dissertation's policy); 'both': each variant under both, the figure "
+        "side by side",
     )
     runp.add_argument(
         "--no-accelerations",

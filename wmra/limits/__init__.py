@@ -19,6 +19,7 @@ from .joint_acceleration import DEFAULT_RAMP, JointAccelerationLimit
 from .joint_position import JointPositionLimit
 from .joint_speed import JointSpeedLimit
 from .limit import Limit, LimitRows
+from .manipulability import ManipulabilityLimit
 from .platform_acceleration import DEFAULT_LINEAR, DEFAULT_YAW, PlatformAccelerationLimit
 from .rate_bounds import braking_rate, joint_rate_bounds
 from .wheel_speed import WheelSpeedLimit
@@ -33,6 +34,7 @@ __all__ = [
     "JointSpeedLimit",
     "Limit",
     "LimitRows",
+    "ManipulabilityLimit",
     "PlatformAccelerationLimit",
     "WheelSpeedLimit",
     "braking_rate",

@@ -8,13 +8,43 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from ..errors import InvalidValueError, choices
-from ..robot import manipulability
+from ..robot import Kinematics, manipulability
 from ..tasks.end_effector import ROWS
 
-__all__ = ["MEASURES", "METHODS", "ManipulabilityObjective"]
+__all__ = ["MEASURES", "METHODS", "ManipulabilityObjective", "arm_jacobian_derivative"]
 
 MEASURES = ("arm", "ee", "stack")
 METHODS = ("analytic", "fd")
+
+
+def arm_jacobian_derivative(
+    kin: Kinematics, row_index: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The arm measure's Jacobian and its derivative along every velocity direction.
+
+    J_A = the arm columns of the world-aligned end-effector Jacobian, rows ``row_index``
+    (m × n); dJ[:, :, k] = ∂J_A/∂q_k over ``[θ̇.., Ṡ, φ̇]`` (m × n × (n + 2)). The arm
+    joints change J_A through Pinocchio's kinematic Hessian; the platform's translation
+    leaves it alone, and its heading turns the world-aligned rows about z
+    (∂J/∂φ = diag(E_z, E_z) J), which changes w only for rows not closed under that turn
+    (x without y, wx without wy).
+
+    Args:
+        kin: Kinematics of the current state.
+        row_index: End-effector rows (0..5: x, y, z, wx, wy, wz).
+    """
+    n = kin.robot.n
+    J6 = kin.J_world_ee[:, :n]
+    dJ = kin.jacobian_derivative(kin.robot.ee_frame_id)[row_index]
+    out = np.zeros((row_index.size, n, n + 2))
+    out[:, :, :n] = dJ[:, :n, :n]
+    rows = set(row_index.tolist())
+    if (0 in rows) != (1 in rows) or (3 in rows) != (4 in rows):
+        turned = np.zeros_like(J6)
+        for a in (0, 3):
+            turned[a], turned[a + 1] = -J6[a + 1], J6[a]
+        out[:, :, n + 1] = turned[row_index]
+    return J6[row_index], out
 
 
 class ManipulabilityObjective:

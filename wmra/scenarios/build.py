@@ -11,10 +11,11 @@ import numpy as np
 
 from ..bases.track import TrackConstraint
 from ..errors import InvalidValueError
+from ..limits import DEFAULT_LINEAR, DEFAULT_YAW, ManipulabilityLimit
 from ..models import load_robot
 from ..objectives.manipulability import ManipulabilityObjective
 from ..robot import MobileManipulator, State
-from ..solver.stack import Level, SRDamping, Stack
+from ..solver.stack import Level, SRDamping, Stack, default_limits
 from ..tasks.end_effector import EndEffectorTask
 from ..tasks.platform import PlatformTask
 from ..tasks.spherical import SphericalTask, reach_limit, reach_sphere
@@ -113,7 +114,16 @@ def _track(spec: SineSpec | SegmentSpec, xy: tuple[float, float], control: str) 
 
 
 def _bounds(sc: Scenario) -> dict[str, Any]:
-    """The stack's bounds policy and whether it bounds accelerations."""
+    """The stack's bounds policy, whether it bounds accelerations, and under "sns" the
+    manipulability floor.
+    """
+    if sc.bounds == "sns" and sc.manipulability_floor is not None:
+        limits = default_limits(
+            max_joint_acceleration="default" if sc.accelerations else None,
+            max_platform_acceleration=(DEFAULT_LINEAR, DEFAULT_YAW) if sc.accelerations else None,
+        )
+        floor = ManipulabilityLimit(sc.manipulability_floor, rows=sc.ee_rows)
+        return {"bounds": sc.bounds, "limits": (*limits, floor)}
     if sc.accelerations:
         return {"bounds": sc.bounds}
     return {"bounds": sc.bounds, "max_joint_acceleration": None, "max_platform_acceleration": None}

@@ -128,6 +128,10 @@ class Scenario:
             both ends); ``"auto"``: :data:`wmra.limits.DEFAULT_RAMP` (0.5 s, the time the
             default joint acceleration bound takes to reach any joint's speed limit)
             when accelerations are bounded, else 0.
+        manipulability_floor: Under "sns": keep the arm's manipulability (the log's
+            ``manip_arm``, rows ``ee_rows``) above this floor as a bound
+            (:class:`~wmra.limits.ManipulabilityLimit`); None: no floor. The general
+            solve runs it (the fast path does not cover it yet).
         gains: :class:`Gains`.
         platform_timing: "x" (the platform advances by the end-effector's x step) or
             "uniform" (equal arc-length steps over the whole track).
@@ -161,6 +165,7 @@ class Scenario:
     bounds: str = "sns"
     accelerations: bool = True
     ramp: float | str = "auto"
+    manipulability_floor: float | None = None
     gains: Gains = field(default_factory=Gains)
     platform_timing: str = "x"
     variants: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
@@ -190,6 +195,13 @@ class Scenario:
         ):
             raise InvalidValueError(
                 f"scenario {self.name!r}: ramp must be 'auto' or a time >= 0 [s], got {self.ramp!r}"
+            )
+        floor = self.manipulability_floor
+        if floor is not None and not (
+            isinstance(floor, (int, float)) and math.isfinite(floor) and floor > 0
+        ):
+            raise InvalidValueError(
+                f"scenario {self.name!r}: manipulability_floor must be None or > 0, got {floor!r}"
             )
         if self.terms not in (1, 2, None):
             raise InvalidValueError(f"scenario {self.name!r}: terms must be 1, 2 or None")

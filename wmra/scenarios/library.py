@@ -76,6 +76,8 @@ SCENARIOS: dict[str, Scenario] = {
             control="spherical",
             spherical=("D", "alpha"),
             d_max=1.5,
+            # under "sns": the arm kept off its stretched elbow (w down to 6e-7 without)
+            manipulability_floor=1e-3,
             gains=Gains(k0=0.1, w0=0.001, w0_lower=0.01, gpm=5.0, measure="arm"),
             variants={
                 **SPHERICAL_VARIANTS,

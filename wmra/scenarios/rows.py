@@ -198,6 +198,7 @@ def run_meta(setup: Setup) -> dict[str, Any]:
         "levels": [lv.name for lv in setup.stack.active_levels],
         "lower": robot.lower.tolist(),
         "upper": robot.upper.tolist(),
+        "velocity_limit": robot.velocity_limit.tolist(),
         "ee_rows": list(sc.ee_rows),
         "control": sc.control,
         "bounds": setup.stack.bounds,

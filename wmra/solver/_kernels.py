@@ -86,13 +86,14 @@ def out_layout(nv: int, K: int, M: int) -> dict[str, slice]:
     them: q̇ (nv), per row e, ṙ and J q̇ (M each), per level (k, w, rank) (3 K), each
     term's scale (K + 1), level 1's uniform scale, the objective's value, the weights
     (the solver's dim, padded to nv), per level the side each bound row was saturated at
-    (K × (n + 4): +1 upper, −1 lower, 0; rows: the arm joints, the left and right wheel,
-    the platform speed and yaw rate), the bounds' relaxation (1: met as given). The one
-    decoder of ``out`` (:meth:`wmra.solver.fast.FastSolver.result`, ``log_values``).
+    (K × (n + 5): +1 upper, −1 lower, 0; rows: the arm joints, the left and right wheel,
+    the platform speed and yaw rate, the manipulability floor), the bounds' relaxation
+    (1: met as given). The one decoder of ``out``
+    (:meth:`wmra.solver.fast.FastSolver.result`, ``log_values``).
     """
     sizes = {"qdot": nv, "error": M, "desired": M, "achieved": M, "info": 3 * K,
              "term_scale": K + 1, "scale": 1, "objective": 1, "weights": nv,
-             "saturated": K * (nv + 2), "relaxation": 1}  # fmt: skip
+             "saturated": K * (nv + 3), "relaxation": 1}  # fmt: skip
     layout, p = {}, 0
     for name, size in sizes.items():
         layout[name] = slice(p, p + size)
@@ -123,15 +124,17 @@ def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip,
 
 
 @njit(cache=True, inline="always")
-def _bound_rows(arm, prev, dt, p, isw, dim, kappa):
+def _bound_rows(arm, prev, dt, p, isw, dim, kappa, J_ee, anc):
     """The plan's limits as lo ≤ A u ≤ hi on the solver's u: one row per arm joint (its
     speed cap, acceleration and, with dt > 0, position limits braking at that
     acceleration: :func:`wmra.limits.joint_rate_bounds`), the left and right wheel, the
-    platform's speed and yaw rate (their acceleration bounds around ``prev``); unbounded
-    rows keep ±inf.
+    platform's speed and yaw rate (their acceleration bounds around ``prev``), and with a
+    manipulability floor its row ∇w · q̇ ≥ −(w − w_min)/τ
+    (:class:`wmra.limits.ManipulabilityLimit`); unbounded rows keep ±inf.
     """
     n = p.n
-    R = n + 4
+    floor = p.manip_floor > 0.0
+    R = n + 5 if floor else n + 4
     A = np.zeros((R, dim))
     lo = np.empty(R)
     hi = np.empty(R)
@@ -156,6 +159,11 @@ def _bound_rows(arm, prev, dt, p, isw, dim, kappa):
     for c in range(2):
         step = p.platform_accel[c] * dt if dt > 0.0 else math.inf
         lo[n + 2 + c], hi[n + 2 + c] = prev[n + c] - step, prev[n + c] + step
+    if floor:
+        w, g = _arm_gradient(J_ee, p.manip_rows, n, anc, dim, p.use_basis, kappa)
+        for j in range(dim):
+            A[n + 4, j] = g[j] * isw[j]
+        lo[n + 4], hi[n + 4] = -(w - p.manip_floor) / p.manip_recovery, math.inf
     return A, lo, hi
 
 
@@ -263,14 +271,16 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, 
             isw[i] = 1.0 / math.sqrt(weights[i])
         if not use_sns:
             _prioritised(Js, rdot, lstart, dkind, da, db, isw, partial, info, u, N)
-    A, lo, hi = _bound_rows(arm, prev, dt, p, isw, dim, kappa)
+    A, lo, hi = _bound_rows(arm, prev, dt, p, isw, dim, kappa, J_ee, anc)
+    R = lo.size
     term_scale = np.ones(K + 1)
-    side = np.zeros((K if use_sns else 0, n + 4), dtype=np.int64)  # sns only
+    side = np.zeros((K if use_sns else 0, R), dtype=np.int64)  # sns only
     relaxation = 1.0
     if use_sns:  # every level saturated in the null space (wmra.solver.sns)
         scales = np.ones(K)
-        soft = np.zeros(n + 4, dtype=np.bool_)
-        soft[n + 2] = soft[n + 3] = True  # the platform's acceleration rows
+        soft = np.zeros(R, dtype=np.bool_)
+        for i in range(n + 2, R):  # the platform's acceleration rows, the floor
+            soft[i] = True
         _, relaxation = _sns_levels(Js, rdot, lstart, dkind, da, db, isw, A, lo, hi, soft,
                                     partial, info, scales, side, u, N)  # fmt: skip
         for lv in range(K):
@@ -327,9 +337,9 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, 
         out[p + i] = weights[i] if i < dim else 1.0
     p += nv
     for lv in range(side.shape[0]):
-        for i in range(n + 4):
-            out[p + lv * (n + 4) + i] = side[lv, i]
-    out[p + K * (n + 4)] = relaxation
+        for i in range(R):
+            out[p + lv * (n + 5) + i] = side[lv, i]
+    out[p + K * (n + 5)] = relaxation
     finite = True
     for i in range(nv):
         if not math.isfinite(qdot[i]):

@@ -20,6 +20,7 @@ from ..limits import (
     JointAccelerationLimit,
     JointPositionLimit,
     JointSpeedLimit,
+    ManipulabilityLimit,
     PlatformAccelerationLimit,
     WheelSpeedLimit,
     joint_accelerations,
@@ -65,12 +66,17 @@ def compiled_limits(
     do in :func:`~wmra.solver.solve`.
     """
     covered = (JointSpeedLimit, JointPositionLimit, JointAccelerationLimit, WheelSpeedLimit,
-               PlatformAccelerationLimit)  # fmt: skip
+               PlatformAccelerationLimit, ManipulabilityLimit)  # fmt: skip
     for lim in stack.limits:
         if not isinstance(lim, covered):
             raise UnsupportedStackError(
                 f"limit {lim!r}: the fast path covers {', '.join(c.__name__ for c in covered)}"
             )
+    floors = [lim for lim in stack.limits if isinstance(lim, ManipulabilityLimit)]
+    if len(floors) > 1:
+        raise UnsupportedStackError("the fast path covers one ManipulabilityLimit per stack")
+    if floors and any(k == "prismatic" for k in robot.joint_kinds):
+        raise UnsupportedStackError("the compiled manipulability floor needs revolute arm joints")
     caps, wheel_cap = stack.joint_caps(robot), stack.wheel_cap(robot)
     inner = position_range(stack.limits, robot)
     positions = inner is not None
@@ -177,6 +183,7 @@ def compile_stack(robot: MobileManipulator, stack: Stack, use_basis: bool) -> Co
         obj_rows = list(rows.gradient_rows)
     else:
         obj_rows = list(obj.row_index)
+    floor = next((lim for lim in stack.limits if isinstance(lim, ManipulabilityLimit)), None)
     d = robot.drive
     W = np.array([d.wheel_rates(1.0, 0.0), d.wheel_rates(0.0, 1.0)]).T
     ints = lambda values: np.asarray(values, dtype=np.int64)  # noqa: E731
@@ -198,6 +205,9 @@ def compile_stack(robot: MobileManipulator, stack: Stack, use_basis: bool) -> Co
         weight_lo=np.asarray(lo, float), weight_hi=np.asarray(hi, float),
         accel=joint_accelerations(stack.limits, robot),
         platform_accel=np.array(platform_accelerations(stack.limits)),
+        manip_floor=floor.minimum if floor is not None else 0.0,
+        manip_recovery=floor.recovery if floor is not None else 1.0,
+        manip_rows=ints(floor.row_index if floor is not None else []),
     )  # fmt: skip
     pairs = lambda b: tuple(itertools.pairwise(b))  # noqa: E731
     return CompiledStack(

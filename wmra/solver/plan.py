@@ -60,6 +60,10 @@ class Plan(NamedTuple):
         weight_hi: The weighting's upper limits [rad], (n,).
         accel: Arm acceleration bounds [rad/s²] (inf: none), (n,).
         platform_accel: Platform (linear [m/s²], yaw [rad/s²]) bounds (inf: none), (2,).
+        manip_floor: The arm manipulability floor
+            (:class:`~wmra.limits.ManipulabilityLimit`; 0: none).
+        manip_recovery: Its recovery time τ [s].
+        manip_rows: Its measure's end-effector rows, (its size,).
     """
 
     nv: int
@@ -96,15 +100,19 @@ class Plan(NamedTuple):
     weight_hi: np.ndarray
     accel: np.ndarray
     platform_accel: np.ndarray
+    manip_floor: float
+    manip_recovery: float
+    manip_rows: np.ndarray
 
 
-#: the integer header: the six sizes, then the five flags and the measure
-_IP_HEADER = 12
+#: the integer header: the six sizes, then the five flags and the measure, then the
+#: manipulability floor's row count
+_IP_HEADER = 13
 #: the float header: weight_max, objective_gain, wheel_cap, wheel_matrix (4)
 _FP_HEADER = 7
 
 _INT_SEGMENTS = ("kinds", "task_rows", "level_rows", "row_param", "damping_kind",
-                 "objective_rows", "target_start", "v_cols", "rot_cols")  # fmt: skip
+                 "objective_rows", "target_start", "v_cols", "rot_cols", "manip_rows")  # fmt: skip
 _FLOAT_SEGMENTS = ("damping_a", "damping_b", "caps", "q_lo", "q_hi", "weight_lo", "weight_hi",
                    "accel", "platform_accel")  # fmt: skip
 
@@ -113,16 +121,18 @@ def pack(plan: Plan) -> tuple[np.ndarray, np.ndarray]:
     """The plan as the kernel's two flat arrays (int64, float64)."""
     head = [plan.nv, plan.n, plan.levels, plan.rows, plan.tasks, plan.objective_size,
             int(plan.use_weighting), int(plan.use_objective), int(plan.use_positions),
-            int(plan.use_basis), int(plan.use_sns), plan.measure]  # fmt: skip
+            int(plan.use_basis), int(plan.use_sns), plan.measure,
+            int(np.asarray(plan.manip_rows).size)]  # fmt: skip
     ints = [np.asarray(head, dtype=np.int64)]
     ints += [np.asarray(getattr(plan, f), dtype=np.int64).reshape(-1) for f in _INT_SEGMENTS]
     floats = [np.array([plan.weight_max, plan.objective_gain, plan.wheel_cap], dtype=float)]
     floats.append(np.asarray(plan.wheel_matrix, dtype=float).reshape(4))
     floats += [np.asarray(getattr(plan, f), dtype=float).reshape(-1) for f in _FLOAT_SEGMENTS]
+    floats.append(np.array([plan.manip_floor, plan.manip_recovery], dtype=float))
     ip, fp = np.concatenate(ints), np.concatenate(floats)
-    nv, n, K, M, T, m = head[:6]
-    if ip.size != _IP_HEADER + 3 * T + 2 * K + M + m + 3 + 2 * nv or fp.size != (
-        _FP_HEADER + 2 * K + 6 * n + 2
+    nv, n, K, M, T, m, mr = *head[:6], head[12]
+    if ip.size != _IP_HEADER + 3 * T + 2 * K + M + m + 3 + 2 * nv + mr or fp.size != (
+        _FP_HEADER + 2 * K + 6 * n + 4
     ):
         raise ValueError("plan arrays do not match the plan's sizes")  # a bug, not input
     return ip, fp
@@ -149,7 +159,9 @@ def unpack(ip, fp):
     o += T + 1
     v_cols = ip[o : o + nv]
     rot_cols = ip[o + nv : o + 2 * nv]
+    manip_rows = ip[o + 2 * nv : o + 2 * nv + ip[12]]
     f = _FP_HEADER
+    g = f + 2 * K + 6 * n + 2  # the manipulability floor's two floats
     return Plan(
         nv, n, K, M, T, m, ip[6] != 0, ip[7] != 0, ip[8] != 0, ip[9] != 0, ip[10] != 0,
         ip[11],
@@ -159,4 +171,5 @@ def unpack(ip, fp):
         fp[f + 2 * K + n : f + 2 * K + 2 * n], fp[f + 2 * K + 2 * n : f + 2 * K + 3 * n],
         fp[f + 2 * K + 3 * n : f + 2 * K + 4 * n], fp[f + 2 * K + 4 * n : f + 2 * K + 5 * n],
         fp[f + 2 * K + 5 * n : f + 2 * K + 6 * n], fp[f + 2 * K + 6 * n : f + 2 * K + 6 * n + 2],
+        fp[g], fp[g + 1], manip_rows,
     )  # fmt: skip

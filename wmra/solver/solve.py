@@ -48,6 +48,7 @@ from ..limits import (
     joint_rate_bounds,
     position_range,
 )
+from ..objectives.manipulability import arm_jacobian_derivative
 from ..robot import Kinematics, MobileManipulator, State
 from . import core, sns
 from .report import LevelReport, SolveReport
@@ -114,24 +115,15 @@ def _measure_derivative(
                 parts.append(d)
         dJ, J = np.concatenate(parts), J_stack
     else:
+        if obj.measure == "arm":
+            _, full = arm_jacobian_derivative(kin, obj.row_index)
+            if basis is None:
+                return full
+            out = full[:, :, : n + 1].copy()  # on a track the last direction is Ṡ,
+            out[:, :, n] = basis[-1, -1] * full[:, :, n + 1]  # which turns φ by κ
+            return out
         dJ = kin.jacobian_derivative(kin.robot._ee_id)[obj.row_index]
         J = kin.J_world_ee[obj.row_index]
-        if obj.measure == "arm":
-            out = np.zeros((dJ.shape[0], n, dJ.shape[2] - (0 if basis is None else 1)))
-            # the arm Jacobian changes with the arm joints and, about z, with the heading
-            # (the platform's translation leaves it alone); on a track the last direction
-            # is Ṡ, which turns the heading by κ
-            out[:, :, :n] = dJ[:, :n, :n]
-            rows = set(obj.row_index.tolist())
-            if (0 in rows) != (1 in rows) or (3 in rows) != (4 in rows):
-                # the heading turns the world-aligned J about z: ∂J/∂φ = diag(E_z, E_z) J
-                J6 = kin.J_world_ee[:, :n]
-                turned = np.zeros_like(J6)
-                for a in (0, 3):
-                    turned[a], turned[a + 1] = -J6[a + 1], J6[a]
-                dphi = turned[obj.row_index]
-                out[:, :, -1] = dphi if basis is None else basis[-1, -1] * dphi
-            return out
     if basis is None:
         return dJ
     dB = stack.basis.basis_derivative(kin)
@@ -178,6 +170,11 @@ def _takes_previous(kind: type) -> bool:
     """Whether a limit class's ``rows`` accepts ``previous`` (older user limits may not)."""
     params = inspect.signature(kind.rows).parameters
     return "previous" in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
+
+
+def _takes_kinematics(kind: type) -> bool:
+    """Whether a limit class's ``rows`` takes the state's kinematics (``kin=``)."""
+    return "kin" in inspect.signature(kind.rows).parameters
 
 
 def joint_rows(
@@ -230,7 +227,9 @@ def _bound_rows(
     for lim in stack.limits:
         if isinstance(lim, JOINT_KINDS):
             continue
-        if _takes_previous(type(lim)):
+        if _takes_kinematics(type(lim)):  # a limit of the kinematics (manipulability)
+            rows.append((lim, lim.rows(robot, state, dt, previous, kin=kin)))
+        elif _takes_previous(type(lim)):
             rows.append((lim, lim.rows(robot, state, dt, previous)))
         else:
             rows.append((lim, lim.rows(robot, state, dt)))

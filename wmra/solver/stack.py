@@ -16,6 +16,7 @@ from ..limits import (
     JointPositionLimit,
     JointSpeedLimit,
     Limit,
+    ManipulabilityLimit,
     PlatformAccelerationLimit,
     WheelSpeedLimit,
     joint_caps,
@@ -242,12 +243,12 @@ class Stack:
             bad = [lim for lim in limits if not isinstance(lim, Limit)]
             if bad:
                 raise InvalidValueError(f"limits must be wmra.limits.Limit objects, got {bad!r}")
-            accel = (JointAccelerationLimit, PlatformAccelerationLimit)
+            accel = (JointAccelerationLimit, PlatformAccelerationLimit, ManipulabilityLimit)
             if bounds == "seed" and any(isinstance(lim, accel) for lim in limits):
                 raise InvalidValueError(
-                    "acceleration limits need bounds='sns' (the seed policy assumes that "
-                    "q̇ = 0 meets every bound); valid choices: bounds='sns', or no "
-                    "acceleration limits"
+                    "acceleration and manipulability limits need bounds='sns' (the seed "
+                    "policy assumes that q̇ = 0 meets every bound); valid choices: "
+                    "bounds='sns', or none of those limits"
                 )
         self.objective = objective
         self.weighting = weighting

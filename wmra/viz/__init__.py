@@ -10,7 +10,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from .plots import plot_hardware, plot_run, plot_variants
+from .plots import plot_hardware, plot_policies, plot_run, plot_variants
 
 __all__ = [
     "Camera",
@@ -18,6 +18,7 @@ __all__ = [
     "SceneRecorder",
     "Viewer",
     "plot_hardware",
+    "plot_policies",
     "plot_run",
     "plot_variants",
 ]

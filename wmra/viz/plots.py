@@ -14,9 +14,10 @@ from typing import Any
 import numpy as np
 
 from ..errors import InvalidValueError, choices
+from ..limits.joint_acceleration import DEFAULT_RAMP
 from ..scenarios.log import RunLog
 
-__all__ = ["MEASURES", "plot_hardware", "plot_run", "plot_variants"]
+__all__ = ["MEASURES", "plot_hardware", "plot_policies", "plot_run", "plot_variants"]
 
 logger = logging.getLogger(__name__)
 
@@ -204,6 +205,53 @@ def plot_variants(logs: Sequence[RunLog], path: str | Path, measure: str = "arm"
     for ax in axes:
         ax.legend(fontsize=8)
     fig.suptitle(str(logs[0].meta.get("scenario", "")))
+    return _save(fig, path)
+
+
+def plot_policies(logs: Sequence[RunLog], path: str | Path) -> Path:
+    """One scenario variant under several bounds policies (issue 16), against time: the
+    platform's speed and acceleration, the joints' accelerations as a share of their
+    bound, the arm's manipulability, the joints against their limits and the tool error.
+
+    Args:
+        logs: One log per policy (their ``meta["bounds"]`` label the curves).
+        path: PNG file to write.
+    """
+    if not logs:
+        raise InvalidValueError("plot_policies needs at least one log")
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, 3, figsize=(18, 9))
+    ax = axes.ravel()
+    for log in logs:
+        label = str(log.meta.get("bounds", "run"))
+        n, dt = int(log.meta["n"]), float(log.meta["dt"])
+        t, qdot = log["t"], log["qdot"]
+        acc = np.diff(qdot, axis=0) / dt
+        vmax = np.asarray(log.meta.get("velocity_limit", np.full(n, np.nan)), dtype=float)
+        lower = np.asarray(log.meta["lower"], dtype=float)
+        upper = np.asarray(log.meta["upper"], dtype=float)
+        ax[0].plot(t[1:], qdot[1:, n], label=label)
+        ax[1].plot(t[1:-1], acc[1:, n], label=label)
+        # the share of each joint's default acceleration bound (v_max / DEFAULT_RAMP)
+        share = np.abs(acc[1:, :n]) / (vmax / DEFAULT_RAMP)
+        ax[2].plot(t[1:-1], share.max(axis=1), label=label)
+        ax[3].plot(t, log["manip_arm"], label=label)
+        # each joint's position as a share of its range (−1, 1: at a limit)
+        mid, half = 0.5 * (upper + lower), 0.5 * (upper - lower)
+        ax[4].plot(t, np.abs((log["arm"] - mid) / half).max(axis=1), label=label)
+        ax[5].plot(t, 1e3 * np.linalg.norm(log["ee_pos"] - log["ee_pos_des"], axis=1), label=label)
+    ax[0].set(ylabel="platform speed [m/s]")
+    ax[1].set(ylabel="platform acceleration [m/s²]")
+    ax[2].set(ylabel="joint acceleration / (v_max / 0.5 s), largest joint")
+    ax[3].set(ylabel="arm manipulability", yscale="log")
+    ax[4].set(ylabel="nearest joint limit (1: at the limit)", ylim=(0.0, 1.05))
+    ax[5].set(ylabel="end-effector error [mm]", yscale="symlog")
+    for a in ax:
+        a.set_xlabel("time [s]")
+        a.legend(fontsize=8)
+    meta = logs[0].meta
+    variant = meta.get("variant") or "default"
+    fig.suptitle(f"{meta.get('scenario', '')} / {variant}: bounds policies")
     return _save(fig, path)
 
 
