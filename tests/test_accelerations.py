@@ -306,6 +306,10 @@ def test_a_manipulability_floor_keeps_the_arm_off_the_stretched_elbow():
     change = np.abs(np.diff(a["qdot"], axis=0)) / 0.05
     assert np.all(change[:, :n] <= r.setup.robot.velocity_limit / 0.5 + 1e-7)
     assert change[:, n].max() <= 1.0 + 1e-7
+    # the metrics' accelerations are these (the seed policy's lurch: 5.7 m/s²)
+    assert r.metrics["platform_acc_max"] == pytest.approx(change[:, n].max(), rel=1e-12)
+    assert r.metrics["platform_yaw_acc_max"] == pytest.approx(change[:, n + 1].max(), rel=1e-12)
+    assert r.metrics["joint_acc_max"] == pytest.approx(change[:, :n].max(), rel=1e-12)
     pl = np.linalg.norm(a["platform"][:, :2] - a["platform_des"][:, :2], axis=1)
     assert pl.max() > 0.2 and pl[-1] < 0.01
     # not under the seed policy, which assumes q̇ = 0 meets every bound

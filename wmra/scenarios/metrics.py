@@ -38,6 +38,9 @@ METRIC_KEYS = (
     "platform_speed_min",
     "platform_speed_max",
     "platform_reversals",
+    "platform_acc_max",
+    "platform_yaw_acc_max",
+    "joint_acc_max",
     "joint_limit_margin_min",
     "singular_steps",
     "steps",
@@ -65,7 +68,8 @@ def _rot_err(R_des: np.ndarray, R: np.ndarray) -> np.ndarray:
 
 
 def compute_metrics(log: RunLog) -> dict[str, Any]:
-    """Metrics of SPEC section 8 / issue 4 from a run log ([m], [rad], [m/s], [s]).
+    """Metrics of SPEC section 8 / issue 4 from a run log ([m], [rad], [m/s], [s]; the
+    accelerations [m/s²], [rad/s²] between consecutive commanded velocities).
 
     Errors are between each waypoint and the state reached by the step aimed at it;
     ``ee_rot_err_max`` is None when the end-effector orientation is not a task (the PMM);
@@ -105,11 +109,17 @@ def compute_metrics(log: RunLog) -> dict[str, Any]:
         w = log["manip_" + m]
         out[f"manip_{m}_min"] = stat(w, np.min)
         out[f"manip_{m}_mean"] = stat(w, np.mean)
+    # accelerations from one commanded velocity to the next (row 0: at rest) [/s²]
+    dt = meta.get("dt")
+    acc = None if dt is None else np.abs(np.diff(log["qdot"], axis=0)) / float(dt)
     out.update(
         {
             "platform_speed_min": stat(speed, np.min),
             "platform_speed_max": stat(speed, np.max),
             "platform_reversals": count_reversals(speed),
+            "platform_acc_max": None if acc is None else stat(acc[:, n], np.max),
+            "platform_yaw_acc_max": None if acc is None else stat(acc[:, n + 1], np.max),
+            "joint_acc_max": None if acc is None else stat(acc[:, :n], np.max),
             "joint_limit_margin_min": stat(log["limit_margin"], np.min),
             "singular_steps": int(np.count_nonzero(log["singular"][rows])),
             "steps": steps,
