@@ -334,3 +334,77 @@ def test_manipulability_limit_rejects_bad_values():
             ManipulabilityLimit(**kw)
     with pytest.raises(InvalidValueError, match="manipulability_floor"):
         get_scenario("wmra-spherical").with_variant(manipulability_floor=-1.0)
+
+
+def test_catch_up_caps_the_feedback_of_a_task_that_fell_behind():
+    """Task.catch_up: |gain e_i| ≤ v_i + √(2 a_i max(|e_i| − v_i dt, 0)); a row one step
+    behind (|e| ≤ v dt) is corrected as before, the whole lag otherwise only as fast as it
+    can be braked from."""
+    from wmra.models import load_robot
+
+    robot = load_robot("wmra")
+    state = robot.random_state(np.random.default_rng(2))
+    kin = robot.forward(state)
+    task = EndEffectorTask(kin.T_world_ee.homogeneous, rows=("x", "y", "z"), gain=1 / DT)
+    v, a = np.array([0.1, 0.05, 0.02]), 0.25
+    task.catch_up = (v, a)
+    e_small = np.array([0.004, -0.0025, 0.001])  # within one step at v
+    np.testing.assert_allclose(task.task_velocity(kin, e_small, DT), e_small / DT, rtol=1e-12)
+    e_big = np.array([0.3, -0.2, 0.0005])
+    expected = np.sign(e_big) * np.minimum(
+        np.abs(e_big) / DT, v + np.sqrt(2 * a * np.maximum(np.abs(e_big) - v * DT, 0))
+    )
+    got = task.task_velocity(kin, e_big, DT)
+    np.testing.assert_allclose(got, expected, rtol=1e-12)
+    assert abs(got[0]) < 0.2 * abs(e_big[0]) / DT  # 6 m/s asked without the cap
+    np.testing.assert_allclose(task.task_velocity(kin, e_big), e_big / DT)  # no period
+    task.catch_up = None
+    np.testing.assert_allclose(task.task_velocity(kin, e_big, DT), e_big / DT)
+    for bad in ((1.0, 0.0), (-1.0, 1.0), ([0.1, 0.1], 1.0), 3.0):
+        with pytest.raises(InvalidValueError, match="catch_up"):
+            task.catch_up = bad
+
+
+def test_catch_up_is_the_same_on_both_paths():
+    """A spherical level 2 far from its target with the cap: the compiled step gives the
+    general solve's velocity and the capped ṙ."""
+    from wmra.models import load_robot
+    from wmra.tasks import SphericalTask
+
+    robot = load_robot("wmra")
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        state = robot.random_state(rng)
+        kin = robot.forward(state)
+        ee = EndEffectorTask(kin.T_world_ee.homogeneous, gain=1 / DT)
+        sph = SphericalTask(("D", "alpha"), gain=1 / DT)
+        sph.set_target(sph.values(kin) + rng.uniform(-0.4, 0.4, 2))
+        sph.catch_up = ([0.1, 0.08], 0.25)
+        stack = Stack([Level(ee, SRDamping(0.1, 0.001)), Level(sph)], bounds="sns")
+        prev = rng.uniform(-0.05, 0.05, robot.nv)
+        q1, rep = solve(robot, kin, stack, dt=DT, previous=prev)
+        q2 = FastSolver(robot, stack).step(state, DT, previous=prev)
+        np.testing.assert_allclose(q2, q1, rtol=1e-9, atol=1e-11)
+        e = rep.levels[1].error
+        cap = np.array([0.1, 0.08]) + np.sqrt(
+            2 * 0.25 * np.maximum(np.abs(e) - np.array([0.1, 0.08]) * DT, 0)
+        )
+        np.testing.assert_allclose(
+            rep.levels[1].desired, np.sign(e) * np.minimum(np.abs(e) / DT, cap), rtol=1e-12
+        )
+
+
+def test_the_wheelchair_does_not_reverse_on_its_way_out_of_the_stretched_arm():
+    """wmra-spherical ee-first-all under sns: as the arm leaves its stretched elbow (t ≈
+    35 s) level 2's D/α error, 1/dt of 0.4 m, made the acceleration-bounded platform swing
+    (0.48 → −0.22 m/s, two reversals); with the catch-up cap on the platform-driving task
+    it slows down and goes on (no reversal, Ṡ ≥ 0.005 m/s), the tool within 1 mm."""
+    capped = run("wmra-spherical", "ee-first-all")
+    assert capped.setup.scenario.catch_up == 0.25
+    assert capped.metrics["platform_reversals"] == 0
+    assert capped.metrics["platform_speed_min"] > 0.0
+    assert capped.metrics["ee_pos_err_max"] < 1e-3  # measured 0.79 mm
+    swinging = run("wmra-spherical", "ee-first-all", gains={"catch_up": None})
+    assert swinging.metrics["platform_reversals"] >= 2
+    assert swinging.metrics["platform_speed_min"] < -0.1
+    assert run("wmra-spherical", "ee-first-all", bounds="seed").setup.scenario.catch_up is None

@@ -202,9 +202,9 @@ def test_hw_run_emulated_json_log_and_transcripts(capsys, tmp_path):
     assert code == 0
     doc = json.loads(out)
     # lock-step virtual time: no overruns, and the same result on any machine under any
-    # load (measured: 0.81 mm / 40.9 mm from the pure simulation, as in test_hw)
+    # load (measured: 0.62 mm / 18.7 mm from the pure simulation, as in test_hw)
     assert doc["clock"] == "lock-step" and doc["overruns"] == 0 and doc["time_scale"] == 1.0
-    assert doc["sim_vs_hw_ee_max_m"] < 0.002 and doc["sim_vs_hw_platform_max_m"] < 0.06
+    assert doc["sim_vs_hw_ee_max_m"] < 0.0015 and doc["sim_vs_hw_platform_max_m"] < 0.03
     assert doc["faults"] == [] and doc["commands_sent"] > 4840 and doc["steps"] == 1210
     assert RunLog.load(log).complete
     arm = (tmp_path / "hw-arm.tsv").read_text().splitlines()

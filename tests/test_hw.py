@@ -432,14 +432,12 @@ def _rig():
 @pytest.mark.parametrize(
     ("variant", "bounds", "ee_bound", "platform_bound"),
     # measured in lock-step: seed 2.47 mm / 20.5 mm and 5.44 mm / 1.24 mm; sns (with the
-    # scenario's manipulability floor) 0.81 mm / 40.9 mm and 207 mm / 0.12 mm. Under sns
-    # the tool tracks better through the emulators (0.99 mm from its path, seed 2.47 mm),
-    # but what the lower level does where it cannot be met (the platform in ee-first,
-    # x ≈ 1-4 m; the tool, 0.25-0.34 m off its path, in platform-first) is sensitive
-    # there: the saturated set changes from one period to the next, and the compiled and
-    # the general loop of the pure simulation part there too
+    # scenario's manipulability floor and the catch-up cap on the platform-driving task)
+    # 0.62 mm / 18.7 mm and 0.81 mm / 0.12 mm. (Before the catch-up cap, sns's
+    # platform-first tool parted from the simulation by 0.21 m: the saturated set changed
+    # from one period to the next where the tool cannot be met.)
     [("ee-first-all", "seed", 0.003, 0.025), ("platform-first-all", "seed", 0.006, 0.0015),
-     ("ee-first-all", "sns", 0.002, 0.06), ("platform-first-all", "sns", 0.3, 0.0005)],
+     ("ee-first-all", "sns", 0.0015, 0.03), ("platform-first-all", "sns", 0.0015, 0.0005)],
 )  # fmt: skip
 def test_wmra_spherical_through_the_emulators_tracks_the_simulation(
     scenario_run, variant, bounds, ee_bound, platform_bound

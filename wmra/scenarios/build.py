@@ -235,5 +235,30 @@ def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
         ee_task=ee_task,
         **setup_kw,
     )
+    _set_catch_up(setup)
     setup.set_targets(0)
     return setup
+
+
+def _set_catch_up(setup: Setup) -> None:
+    """The braking-aware cap (``Gains.catch_up``) on the tasks that drive the platform,
+    each row's speed the largest its waypoints move at (5 % margin) [row units/s].
+    """
+    a = setup.scenario.catch_up
+    if a is None:
+        return
+    dt = setup.scenario.dt
+    sph = setup.spherical_task
+    if sph is not None:
+        idx = [("D", "alpha", "beta").index(c) for c in sph.components]
+        d = np.diff(setup.spherical_targets[:, idx], axis=0)
+        for j, c in enumerate(sph.components):
+            if c != "D":  # angles: the wrapped change
+                d[:, j] = np.remainder(d[:, j] + np.pi, 2 * np.pi) - np.pi
+        sph.catch_up = (1.05 * np.abs(d).max(axis=0) / dt, a)
+    plat = setup.platform_task
+    if plat is not None:
+        pose = setup.trajectory.platform_pose
+        step = np.linalg.norm(np.diff(pose[:, :2], axis=0), axis=1).max()
+        turn = np.abs(np.remainder(np.diff(pose[:, 2]) + np.pi, 2 * np.pi) - np.pi).max()
+        plat.catch_up = (1.05 * np.array([step, turn]) / dt, a)

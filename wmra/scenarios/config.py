@@ -72,6 +72,12 @@ class Gains:
         measure: Manipulability maximised by the gradient term: "arm", "ee" or "stack".
         lookahead: Platform-first: path-following lookahead of the platform task [m]
             (None: the bearing to the next waypoint).
+        catch_up: The braking-aware cap on the tasks that drive the platform (the
+            spherical and the platform task; :attr:`wmra.tasks.Task.catch_up`): the
+            acceleration [m/s² on length rows, rad/s² on angle rows] a row that has
+            fallen behind is brought back at, each row's speed the largest its
+            waypoints move at; None: no cap; ``"auto"``: 0.25 (a quarter of the
+            platform's 1.0 m/s² bound) when accelerations are bounded, else None.
     """
 
     task: float | None = None
@@ -81,6 +87,11 @@ class Gains:
     gpm: float = 1.0
     measure: str = "ee"
     lookahead: float | None = 0.2
+    catch_up: float | str | None = "auto"
+
+
+#: the catch-up acceleration of ``Gains.catch_up="auto"`` under bounded accelerations
+AUTO_CATCH_UP = 0.25
 
 
 @dataclass(frozen=True)
@@ -196,6 +207,14 @@ class Scenario:
             raise InvalidValueError(
                 f"scenario {self.name!r}: ramp must be 'auto' or a time >= 0 [s], got {self.ramp!r}"
             )
+        cu = self.gains.catch_up
+        if cu not in ("auto", None) and not (
+            isinstance(cu, (int, float)) and not isinstance(cu, bool) and math.isfinite(cu)
+            and cu > 0
+        ):  # fmt: skip
+            raise InvalidValueError(
+                f"scenario {self.name!r}: gains.catch_up must be 'auto', None or > 0, got {cu!r}"
+            )
         floor = self.manipulability_floor
         if floor is not None and not (
             isinstance(floor, (int, float)) and math.isfinite(floor) and floor > 0
@@ -209,6 +228,16 @@ class Scenario:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise InvalidValueError(f"scenario {self.name!r}: {name} must be > 0, got {v!r}")
+
+    @property
+    def catch_up(self) -> float | None:
+        """The catch-up acceleration the platform-driving tasks get (``Gains.catch_up``
+        resolved), or None.
+        """
+        value = self.gains.catch_up
+        if value == "auto":
+            return AUTO_CATCH_UP if self.bounds == "sns" and self.accelerations else None
+        return None if value is None else float(value)
 
     @property
     def ramp_steps(self) -> int:

@@ -203,7 +203,9 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, 
         tgt: Every task's target, in task order (``EE_TARGET`` values for an end-effector
             task, one per row for a spherical task, ``PLATFORM_TARGET`` for a platform
             task).
-        gff: (2, M): gain [1/s] and feed-forward [row units / s] per task row.
+        gff: (4, M): per task row the gain [1/s], the feed-forward [row units / s] and
+            the catch-up cap's speed [row units / s] and acceleration (0: no cap)
+            [row units / s²] (:attr:`wmra.tasks.Task.catch_up`).
         dt: Control period [s] (≤ 0: none).
         ip: The plan's integers (:func:`wmra.solver.plan.pack`).
         fp: The plan's floats.
@@ -245,8 +247,16 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, 
             spherical_rows(T_ee, T_p, J_ee, J_p, phi, p_t, tgt[g0 : g0 + m], tgt[g0 + m] != 0.0,
                            tgt[g0 + m + 1], e_t, J_t)  # fmt: skip
     rdot = np.empty(M)
-    for i in range(M):
-        rdot[i] = gff[1, i] + gff[0, i] * e[i]
+    for i in range(M):  # ṙ = feed-forward + gain e, the feedback capped (Task.catch_up)
+        fb = gff[0, i] * e[i]
+        if gff[3, i] > 0.0 and dt > 0.0:
+            lag = abs(e[i]) - gff[2, i] * dt
+            cap = gff[2, i] + (math.sqrt(2.0 * gff[3, i] * lag) if lag > 0.0 else 0.0)
+            if fb > cap:
+                fb = cap
+            elif fb < -cap:
+                fb = -cap
+        rdot[i] = gff[1, i] + fb
     # -- the solver's space: J B on a track (Eq. 6.4) ---------------------------------
     if use_basis:
         Js = np.empty((M, dim))

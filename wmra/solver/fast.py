@@ -129,8 +129,9 @@ class FastSolver:
         self._starts = compiled.level_rows
         self._task_rows = compiled.task_rows
         self._task_tgt = compiled.task_targets
-        self._gff = np.zeros((2, M))  # gain, feed-forward per row
+        self._gff = np.zeros((4, M))  # gain, feed-forward, catch-up speed and accel per row
         self._gain_key = [math.nan] * T
+        self._cap_key: list = [None] * T  # the catch-up arrays last copied into _gff
         self._ff_set = [False] * T
         self._tgt = np.zeros(compiled.task_targets[-1][1] if T else 0)
         self._seen: list = [None] * T  # the target arrays last copied into _tgt
@@ -235,6 +236,11 @@ class FastSolver:
         """Gains and feed-forwards (and, with ``targets``, the targets) from the tasks."""
         gff, key, ff_set, seen = self._gff, self._gain_key, self._ff_set, self._seen
         for i, task in enumerate(self._tasks):
+            cap = task.catch_up_terms()
+            if cap is not self._cap_key[i]:  # a new catch-up (or none): copy it
+                a, b = self._task_rows[i]
+                gff[2, a:b], gff[3, a:b] = (0.0, 0.0) if cap is None else cap
+                self._cap_key[i] = cap
             g, ff = task.rate_terms()
             if g != key[i]:  # rewrite the row gains only when one changed
                 a, b = self._task_rows[i]

@@ -59,7 +59,9 @@ __all__ = ["joint_rows", "saturated_labels", "solve", "stack_jacobian"]
 logger = logging.getLogger(__name__)
 
 
-def _level_terms(level: Level, kin: Kinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _level_terms(
+    level: Level, kin: Kinematics, dt: float | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     errors, jacobians, rdots = [], [], []
     nv = kin.robot.nv
     for task in level.tasks:
@@ -70,7 +72,7 @@ def _level_terms(level: Level, kin: Kinematics) -> tuple[np.ndarray, np.ndarray,
                 f"task {task.name!r} returned error {e.shape} and Jacobian {J.shape}; "
                 f"expected ({task.dim},) and ({task.dim}, {nv})"
             )
-        rdot = task.task_velocity(kin, e)
+        rdot = task.task_velocity(kin, e, dt)
         if not (np.all(np.isfinite(e)) and np.all(np.isfinite(J)) and np.all(np.isfinite(rdot))):
             raise InvalidValueError(f"task {task.name!r} produced a non-finite error or Jacobian")
         errors.append(e)
@@ -355,7 +357,7 @@ def solve(
 
     errors, Js_full, Js, rdots = [], [], [], []
     for level in levels:
-        e, J, rdot = _level_terms(level, kin)
+        e, J, rdot = _level_terms(level, kin, dt)
         errors.append(e)
         Js_full.append(J)
         Js.append(J if B is None else J @ B)

@@ -10,6 +10,16 @@ tasks. The task velocity a solver asks for is
 
 With the feed-forward off and gain = 1/dt this is the dissertation's waypoint-error
 scheme (each step corrects the whole error to the next waypoint, Eq. 9.4).
+
+An optional braking-aware cap (:attr:`Task.catch_up`, the rows' own speed v and an
+acceleration a) limits the feedback term of each row to
+
+    |gain · e_i| ≤ v_i + √(2 a_i max(|e_i| − v_i dt, 0))
+
+so a task whose error is one step of its targets' motion is corrected as before, and one
+that has fallen further behind asks for no more speed than it can brake from at a_i,
+instead of the whole lag in one period: under acceleration bounds that request overshoots
+and swings (the classic deadbeat-with-saturation oscillation).
 """
 
 from __future__ import annotations
@@ -66,6 +76,7 @@ class Task(ABC):
         self.gain = gain
         self.name = name or type(self).__name__
         self._feedforward: np.ndarray | None = None
+        self._catch_up: tuple[np.ndarray, np.ndarray] | None = None
 
     # -- configuration ----------------------------------------------------------------
     @property
@@ -99,6 +110,52 @@ class Task(ABC):
         if not np.all(np.isfinite(v)):
             raise InvalidValueError(f"{self.name}: feed-forward must be finite, got {v.tolist()}")
         self._feedforward = v
+
+    @property
+    def catch_up(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The braking-aware cap's (speed [row units/s], acceleration [row units/s²]) per
+        row (copies), or None (no cap).
+        """
+        if self._catch_up is None:
+            return None
+        return self._catch_up[0].copy(), self._catch_up[1].copy()
+
+    @catch_up.setter
+    def catch_up(
+        self,
+        value: tuple[float | Sequence[float] | np.ndarray, float | Sequence[float] | np.ndarray]
+        | None,
+    ) -> None:
+        if value is None:
+            self._catch_up = None
+            return
+        try:
+            speed, accel = value
+        except (TypeError, ValueError) as exc:
+            raise InvalidValueError(
+                f"{self.name}: catch_up is (speed, acceleration) per row or None, got {value!r}"
+            ) from exc
+        try:
+            v = np.broadcast_to(np.array(speed, dtype=float), (self.dim,)).copy()
+            a = np.broadcast_to(np.array(accel, dtype=float), (self.dim,)).copy()
+        except ValueError as exc:
+            raise InvalidValueError(
+                f"{self.name}: catch_up needs one value or {self.dim} per row "
+                f"({', '.join(self.units)}), got {value!r}"
+            ) from exc
+        if not (np.all(np.isfinite(v)) and np.all(v >= 0) and np.all(np.isfinite(a))
+                and np.all(a > 0)):  # fmt: skip
+            raise InvalidValueError(
+                f"{self.name}: catch_up needs speeds >= 0 and accelerations > 0 per row "
+                f"({', '.join(self.units)}), got {v.tolist()}, {a.tolist()}"
+            )
+        self._catch_up = (v, a)
+
+    def catch_up_terms(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """:attr:`catch_up` as stored (not copied): for a solver that reads it at every
+        step. Do not modify the arrays.
+        """
+        return self._catch_up
 
     def rate_terms(self) -> tuple[float, np.ndarray | None]:
         """(gain [1/s], feed-forward [row units/s] or None) as stored, not copied: for a
@@ -157,15 +214,24 @@ class Task(ABC):
         """
         return None
 
-    def task_velocity(self, kin: Kinematics, error: np.ndarray | None = None) -> np.ndarray:
-        """Desired task velocity ṙ = feed-forward + gain · e.
+    def task_velocity(
+        self, kin: Kinematics, error: np.ndarray | None = None, dt: float | None = None
+    ) -> np.ndarray:
+        """Desired task velocity ṙ = feed-forward + gain · e, the feedback capped by
+        :attr:`catch_up` when one is set and a period is known.
 
         Args:
             kin: Kinematics of the current state.
             error: The task error if already computed.
+            dt: The control period [s] (None: no cap).
         """
         e = self.compute_error(kin) if error is None else error
         rdot = self.gain * e
+        if self._catch_up is not None and dt is not None and dt > 0:
+            v, a = self._catch_up
+            lag = np.maximum(np.abs(e) - v * dt, 0.0)
+            cap = v + np.sqrt(2.0 * a * lag)
+            rdot = np.clip(rdot, -cap, cap)
         if self._feedforward is not None:
             rdot = rdot + self._feedforward
         return rdot
