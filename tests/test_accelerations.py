@@ -296,7 +296,10 @@ def test_a_manipulability_floor_keeps_the_arm_off_the_stretched_elbow():
     assert r.setup.scenario.manipulability_floor == 1e-3
     assert any(isinstance(lim, ManipulabilityLimit) for lim in r.setup.stack.limits)
     ref = run("wmra-spherical", "ee-first-all", solver="reference")
-    assert r.log.meta["solver"] == "fast" and ref.log.meta["solver"] == "reference"
+    from wmra._jit import HAVE_NUMBA
+
+    assert r.log.meta["solver"] == ("fast" if HAVE_NUMBA else "reference")
+    assert ref.log.meta["solver"] == "reference"
     assert ref.log["manip_arm"].min() >= 1e-3 * (1 - 1e-3)
     assert ref.metrics["ee_pos_err_max"] < 1e-3  # measured 0.77 mm (fast 0.85 mm)
     w = r.log["manip_arm"]
