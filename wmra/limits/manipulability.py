@@ -8,10 +8,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..errors import InvalidValueError, choices
+from ..errors import InvalidValueError
 from ..objectives.manipulability import ManipulabilityObjective, arm_jacobian_derivative
 from ..robot import Kinematics, MobileManipulator, State
-from ..tasks.end_effector import ROWS
+from ..tasks.end_effector import ROWS, row_indices
 from .limit import Limit, LimitRows
 
 __all__ = ["ManipulabilityLimit"]
@@ -55,13 +55,10 @@ class ManipulabilityLimit(Limit):
             raise InvalidValueError(f"manipulability minimum must be > 0, got {minimum}")
         if not (math.isfinite(recovery) and recovery > 0):
             raise InvalidValueError(f"manipulability recovery must be > 0 [s], got {recovery}")
-        bad = [r for r in rows if r not in ROWS]
-        if bad or not rows:
-            raise InvalidValueError(f"manipulability rows {list(rows)}: from {choices(ROWS)}")
+        self.row_index = row_indices(tuple(rows), "manipulability")
         self.minimum = minimum
         self.recovery = recovery
         self.rows_used = tuple(rows)
-        self.row_index = np.array([ROWS.index(r) for r in self.rows_used])
         # a scratch copy per robot for rows() called with a state alone (its kinematics
         # would otherwise overwrite the caller's)
         self._scratch: weakref.WeakKeyDictionary[MobileManipulator, MobileManipulator] = (

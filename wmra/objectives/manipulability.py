@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import InvalidValueError, choices
 from ..robot import Kinematics, manipulability
-from ..tasks.end_effector import ROWS
+from ..tasks.end_effector import ROWS, row_indices
 
 __all__ = ["MEASURES", "METHODS", "ManipulabilityObjective", "arm_jacobian_derivative"]
 
@@ -91,14 +91,12 @@ class ManipulabilityObjective:
         gain = float(gain)
         if not math.isfinite(gain) or gain < 0:
             raise InvalidValueError(f"manipulability gain must be finite and >= 0, got {gain}")
-        bad = [r for r in rows if r not in ROWS]
-        if bad or not rows:
-            raise InvalidValueError(f"manipulability rows {list(rows)}: from {choices(ROWS)}")
+        row_index = row_indices(tuple(rows), "manipulability")
         self.measure = measure
         self.gain = gain
         self.method = method
         self.rows = tuple(rows)
-        self.row_index = np.array([ROWS.index(r) for r in self.rows])
+        self.row_index = row_index
         self.step = float(step)
 
     @staticmethod

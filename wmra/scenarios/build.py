@@ -20,7 +20,7 @@ from ..tasks.end_effector import EndEffectorTask
 from ..tasks.platform import PlatformTask
 from ..tasks.spherical import SphericalTask, reach_limit, reach_sphere
 from ..tasks.track_progress import TrackProgressTask
-from ..trajectories.dual import DualTrajectory, sample_dual
+from ..trajectories.dual import DualTrajectory, sample_dual, wrap_angles
 from ..trajectories.orientation import OrientationProfile
 from ..trajectories.path import Path, SinePath
 from ..trajectories.segment_track import SegmentTrack
@@ -254,11 +254,11 @@ def _set_catch_up(setup: Setup) -> None:
         d = np.diff(setup.spherical_targets[:, idx], axis=0)
         for j, c in enumerate(sph.components):
             if c != "D":  # angles: the wrapped change
-                d[:, j] = np.remainder(d[:, j] + np.pi, 2 * np.pi) - np.pi
+                d[:, j] = wrap_angles(d[:, j])
         sph.catch_up = (1.05 * np.abs(d).max(axis=0) / dt, a)
     plat = setup.platform_task
     if plat is not None:
         pose = setup.trajectory.platform_pose
         step = np.linalg.norm(np.diff(pose[:, :2], axis=0), axis=1).max()
-        turn = np.abs(np.remainder(np.diff(pose[:, 2]) + np.pi, 2 * np.pi) - np.pi).max()
+        turn = np.abs(wrap_angles(np.diff(pose[:, 2]))).max()
         plat.catch_up = (1.05 * np.array([step, turn]) / dt, a)

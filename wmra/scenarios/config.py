@@ -230,21 +230,27 @@ class Scenario:
                 raise InvalidValueError(f"scenario {self.name!r}: {name} must be > 0, got {v!r}")
 
     @property
+    def accelerations_bounded(self) -> bool:
+        """Whether the run's accelerations are bounded (``"sns"`` with ``accelerations``):
+        what the ``"auto"`` ramp and catch-up follow.
+        """
+        return self.bounds == "sns" and self.accelerations
+
+    @property
     def catch_up(self) -> float | None:
         """The catch-up acceleration the platform-driving tasks get (``Gains.catch_up``
         resolved), or None.
         """
         value = self.gains.catch_up
         if value == "auto":
-            return AUTO_CATCH_UP if self.bounds == "sns" and self.accelerations else None
+            return AUTO_CATCH_UP if self.accelerations_bounded else None
         return None if value is None else float(value)
 
     @property
     def ramp_steps(self) -> int:
         """Periods of the speed ramp at each end of the trajectories (see ``ramp``)."""
         if self.ramp == "auto":
-            bounded = self.bounds == "sns" and self.accelerations
-            seconds = DEFAULT_RAMP if bounded else 0.0
+            seconds = DEFAULT_RAMP if self.accelerations_bounded else 0.0
         else:
             seconds = float(self.ramp)
         return round(seconds / self.dt)

@@ -18,11 +18,12 @@ import numpy as np
 from .._jit import HAVE_NUMBA, drop_stale_cache, njit
 from ..limits import rate_bounds
 from ..limits.rate_bounds import joint_rate_bounds as _joint_rate_bounds
-from ..tasks import end_effector, platform, pointing, spherical, track_progress
+from ..tasks import end_effector, platform, pointing, spherical, task, track_progress
 from ..tasks.end_effector import end_effector_rows
 from ..tasks.platform import PLATFORM_TARGET, platform_rows
 from ..tasks.pointing import pointing_rows
 from ..tasks.spherical import spherical_rows
+from ..tasks.task import catch_up_feedback as _catch_up_feedback
 from ..tasks.track_progress import progress_rows
 from . import _fk as _fk_mod
 from . import _gradients, _track_eval, core, feasible, inside, plan, sns
@@ -48,7 +49,8 @@ drop_stale_cache(
     [core.__file__, sns.__file__, feasible.__file__, inside.__file__, rate_bounds.__file__,
      __file__, _fk_mod.__file__,
      _gradients.__file__, _track_eval.__file__, end_effector.__file__, platform.__file__,
-     spherical.__file__, track_progress.__file__, pointing.__file__, plan.__file__],
+     spherical.__file__, track_progress.__file__, pointing.__file__, plan.__file__,
+     task.__file__],
 )  # fmt: skip
 
 __all__ = [
@@ -248,15 +250,7 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, 
                            tgt[g0 + m + 1], e_t, J_t)  # fmt: skip
     rdot = np.empty(M)
     for i in range(M):  # ṙ = feed-forward + gain e, the feedback capped (Task.catch_up)
-        fb = gff[0, i] * e[i]
-        if gff[3, i] > 0.0 and dt > 0.0:
-            lag = abs(e[i]) - gff[2, i] * dt
-            cap = gff[2, i] + (math.sqrt(2.0 * gff[3, i] * lag) if lag > 0.0 else 0.0)
-            if fb > cap:
-                fb = cap
-            elif fb < -cap:
-                fb = -cap
-        rdot[i] = gff[1, i] + fb
+        rdot[i] = gff[1, i] + _catch_up_feedback(gff[0, i] * e[i], e[i], gff[2, i], gff[3, i], dt)
     # -- the solver's space: J B on a track (Eq. 6.4) ---------------------------------
     if use_basis:
         Js = np.empty((M, dim))

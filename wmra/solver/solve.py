@@ -174,6 +174,7 @@ def _takes_previous(kind: type) -> bool:
     return "previous" in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
 
 
+@functools.cache
 def _takes_kinematics(kind: type) -> bool:
     """Whether a limit class's ``rows`` takes the state's kinematics (``kin=``)."""
     return "kin" in inspect.signature(kind.rows).parameters

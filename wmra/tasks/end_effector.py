@@ -12,7 +12,7 @@ from ..errors import InvalidValueError, UnsupportedStackError, choices
 from ..robot import Kinematics, MobileManipulator
 from .task import KernelRows, Task
 
-__all__ = ["EndEffectorTask", "end_effector_rows", "orientation_error"]
+__all__ = ["EndEffectorTask", "end_effector_rows", "orientation_error", "row_indices"]
 
 #: the kernel's code for this task kind (its branch in the kernel's task loop)
 KIND = 0
@@ -20,6 +20,18 @@ ROWS = ("x", "y", "z", "wx", "wy", "wz")
 _EYE3 = np.eye(3)
 _UNITS = ("m", "m", "m", "rad", "rad", "rad")
 ORIENTATION_ERRORS = ("luh", "log3")
+
+
+def row_indices(rows: Sequence[str], what: str) -> np.ndarray:
+    """The indices in :data:`ROWS` of end-effector ``rows`` (at least one), for ``what``.
+
+    Raises:
+        InvalidValueError: No rows, or one not in ``ROWS`` (the message lists them).
+    """
+    bad = [r for r in rows if r not in ROWS]
+    if bad or not rows:
+        raise InvalidValueError(f"{what} rows {list(rows)}: from {choices(ROWS)}")
+    return np.array([ROWS.index(r) for r in rows])
 
 
 def orientation_error(R_world_ee: np.ndarray, R_world_target: np.ndarray, kind: str) -> np.ndarray:

@@ -31,13 +31,38 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from .._jit import njit
 from ..errors import DimensionError, InvalidValueError, UnsupportedStackError
 from ..robot import Kinematics, MobileManipulator
 
 if TYPE_CHECKING:
     from ..solver.stack import Stack
 
-__all__ = ["KernelRows", "Task"]
+__all__ = ["KernelRows", "Task", "catch_up_feedback"]
+
+
+@njit(cache=True, inline="always")
+def catch_up_feedback(fb, e, v, a, dt):
+    """One row's feedback ``fb`` = gain · e capped by :attr:`Task.catch_up` (compiled; both
+    paths use it): |fb| ≤ v + √(2 a max(|e| − v dt, 0)) [row units/s]; ``a`` ≤ 0 or
+    ``dt`` ≤ 0: no cap.
+
+    Args:
+        fb: gain · e [row units/s].
+        e: The row's error [row units].
+        v: The row's own speed [row units/s].
+        a: The catch-up acceleration [row units/s²].
+        dt: The control period [s].
+    """
+    if a <= 0.0 or dt <= 0.0:
+        return fb
+    lag = abs(e) - v * dt
+    cap = v + (math.sqrt(2.0 * a * lag) if lag > 0.0 else 0.0)
+    if fb > cap:
+        return cap
+    if fb < -cap:
+        return -cap
+    return fb
 
 
 class KernelRows(NamedTuple):
@@ -229,9 +254,8 @@ class Task(ABC):
         rdot = self.gain * e
         if self._catch_up is not None and dt is not None and dt > 0:
             v, a = self._catch_up
-            lag = np.maximum(np.abs(e) - v * dt, 0.0)
-            cap = v + np.sqrt(2.0 * a * lag)
-            rdot = np.clip(rdot, -cap, cap)
+            rdot = np.array([catch_up_feedback(rdot[i], e[i], v[i], a[i], dt)
+                             for i in range(rdot.size)])  # fmt: skip
         if self._feedforward is not None:
             rdot = rdot + self._feedforward
         return rdot

@@ -15,12 +15,13 @@ from .path import Path
 from .timing import ramp_parameters
 from .track import GraphTrack, Track
 
-__all__ = ["PLATFORM_TIMING", "DualTrajectory", "sample_dual", "spherical_targets"]
+__all__ = ["PLATFORM_TIMING", "DualTrajectory", "sample_dual", "spherical_targets", "wrap_angles"]
 
 PLATFORM_TIMING = ("x", "uniform")
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:
+def wrap_angles(a: np.ndarray) -> np.ndarray:
+    """Angles wrapped to [−π, π) [rad], elementwise."""
     return np.remainder(a + np.pi, 2 * np.pi) - np.pi
 
 
@@ -69,7 +70,7 @@ def spherical_targets(
     delta = E - np.column_stack([P[:, 0], P[:, 1], height])
     rho = np.hypot(delta[:, 0], delta[:, 1])
     D = rho.copy() if planar else np.linalg.norm(delta, axis=1)
-    alpha = _wrap(np.arctan2(delta[:, 1], delta[:, 0]) - P[:, 2])
+    alpha = wrap_angles(np.arctan2(delta[:, 1], delta[:, 0]) - P[:, 2])
     beta = np.zeros(len(E)) if planar else np.arctan2(delta[:, 2], rho)
     if d_max is not None:
         if callable(d_max) and _takes_beta(d_max):
