@@ -401,7 +401,8 @@ def test_watchdog_thread_on_the_wall_clock(guarded, wmra_robot):
     sup.start_watchdog()
     try:
         sup.command(np.zeros(9), wmra_robot.state(wmra_robot.home, [0, 0, 0]), 0.05)
-        assert _wait_until(lambda: sup.state == "faulted")
+        # the state turns "faulted" just before the stop goes out: wait for both
+        assert _wait_until(lambda: sup.state == "faulted" and bool(stops))
         assert "watchdog" in sup.fault_reason and stops
     finally:
         sup.stop_watchdog()

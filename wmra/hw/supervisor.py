@@ -165,7 +165,6 @@ class Supervisor:
             self._prev[:] = 0.0
             # the deadline counts from arming: time spent before is no missed command
             self._last_tick = self.clock.now()
-            self._last_tick = self.clock.now()
 
     def rearm(self) -> None:
         """Clear a latched fault (the state becomes ``disarmed``)."""
