@@ -460,7 +460,13 @@ def test_wmra_spherical_through_the_emulators_tracks_the_simulation(
         finally:
             arm.close()
             wheels.close()
-        assert rig.clock.now() == pytest.approx(steps * sc.dt)  # lock-step time
+        assert runs[-1].loop_time == pytest.approx(steps * sc.dt)  # lock-step time
+        # the heartbeat programs ran the whole time, saw a new beat every period and
+        # never fired; the run halted them at its clean end (after the stop)
+        for emu in (arm, wheels):
+            assert emu.variables["hbstop"] == 0 and not emu.threads
+            assert sum(p.startswith("hbeat=") for p in emu.log) == steps + 2  # +set-up, +0
+            assert emu.log[-2:] == ["ST", "HX1"]
     hw = runs[0]
     assert hw.overruns == 0 and hw.log.meta["overruns"] == 0  # none in lock-step time
     d = compare(hw.log, sim.log)
@@ -468,7 +474,6 @@ def test_wmra_spherical_through_the_emulators_tracks_the_simulation(
     assert d["sim_vs_hw_platform_max_m"] < platform_bound
     assert hw.faults == [] and hw.log.complete and hw.log.rows == steps + 1
     assert hw.commands_sent > 4 * steps  # two jogs and two reads per period
-    assert arm.log[-1] == "ST" and wheels.log[-1] == "ST"  # stopped at the end
     # deterministic: the second run read the same encoder counts
     for field in ("arm", "platform", "ee_pos"):
         np.testing.assert_array_equal(runs[1].log[field], hw.log[field])
@@ -481,7 +486,9 @@ def test_link_lost_mid_run_stops_every_axis():
     rig, arm, wheels = _rig()
     try:
         setup = build(get_scenario("wmra-spherical").with_variant("ee-first-all"))
-        arm.faults.drop_after = 400  # the arm controller's link dies mid-run
+        # the arm controller's link dies mid-run, at period 197 (set-up: 14 command parts,
+        # then 4 per period: the jog, the heartbeat, the read, the program's state)
+        arm.faults.drop_after = 800
         with pytest.raises(LinkBrokenError):
             run_hardware(setup, rig)
         t_fault = rig.clock.now()
@@ -541,16 +548,16 @@ def test_rejected_command_mid_run_stops_and_raises():
     rig, arm, wheels = _rig()
     try:
         setup = build(get_scenario("wmra-spherical").with_variant("ee-first-all"))
-        real = rig.wheels.jog
+        real = rig.wheels.commands
         calls = {"n": 0}
 
-        def jog(speeds):
+        def commands(parts):
             calls["n"] += 1
-            if calls["n"] == 50:
+            if calls["n"] == 100:  # a jog and a read per period: period 50
                 wheels.faults.force_error["JG"] = 7  # the controller refuses
-            return real(speeds)
+            return real(parts)
 
-        rig.wheels.jog = jog
+        rig.wheels.commands = commands
         with pytest.raises(GalilCommandError, match="TC 7"):
             run_hardware(setup, rig)
         assert arm.log[-1] == "ST" and wheels.log[-1] == "ST"
@@ -565,8 +572,9 @@ def test_real_time_emulated_loop_over_tcp_runs_and_stops():
     """The wall-clock loop over sockets: it runs, logs and stops.
 
     Its tracking and its overruns depend on the machine's load, so they are reported by
-    ``python -m bench.hw``, not asserted here; the watchdog deadline and the exchange
-    timeouts are generous (5 s), so a busy machine cannot fault the run either.
+    ``python -m bench.hw``, not asserted here; the watchdog deadline, the exchange timeouts
+    and the heartbeat timeout are generous (5 s), so a busy machine cannot fault the run
+    either.
     """
     from wmra.hw import Wmra2Mapping
     from wmra.hw.loop import HardwareRig, run_hardware
@@ -579,10 +587,14 @@ def test_real_time_emulated_loop_over_tcp_runs_and_stops():
             GalilClient(wheels.host, wheels.port, timeout=5.0),
             Wmra2Mapping(),
         )
-        hw = run_hardware(build(sc), rig, time_scale=20.0, deadline=5.0)  # 3 s of wall time
+        # 3 s of wall time
+        hw = run_hardware(
+            build(sc), rig, time_scale=20.0, deadline=5.0, exchange_timeout=5.0,
+            heartbeat_timeout=5.0,
+        )  # fmt: skip
         assert hw.faults == [] and hw.log.complete
         assert 0 <= hw.overruns <= hw.log.rows - 1 and hw.log.meta["overruns"] == hw.overruns
-        assert arm.log[-1] == "ST" and wheels.log[-1] == "ST"
+        assert arm.log[-2:] == ["ST", "HX1"] and wheels.log[-2:] == ["ST", "HX1"]
         assert _wait_until(lambda: max(abs(v) for v in arm.speeds().values()) < 1.0)
 
 

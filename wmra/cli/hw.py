@@ -1,8 +1,10 @@
-"""``wmra hw emulator`` and ``wmra hw run``: the Galil controllers of the WMRA-II.
+"""``wmra hw emulator``, ``wmra hw check`` and ``wmra hw run``: the WMRA-II's Galil controllers.
 
-``hw run`` drives a WMRA scenario on two controllers (the arm's and the wheels'), real ones
-or emulated (lock-step virtual time, or TCP on the wall clock), and compares the run with
-the simulation. The hardware modules are imported only when a command runs.
+``hw check`` is the bring-up: it identifies the two controllers, verifies that they run
+the heartbeat program, reads their axes and moves nothing. ``hw run`` drives a WMRA
+scenario on two controllers (the arm's and the wheels'), real ones or emulated (lock-step
+virtual time, or TCP on the wall clock), and compares the run with the simulation. The
+hardware modules are imported only when a command runs.
 """
 
 from __future__ import annotations
@@ -27,6 +29,9 @@ _CONNECT_PORT = _port()
 #: through the 19.7:1 gearbox and 2000 counts/rev, must stay within Galil's JG range
 #: (22e6 counts/s): at most 350x (the arm's joints allow 460x)
 _TIME_SCALE = _real(0.0, 350.0, lo_open=True)
+#: the heartbeat timeout (at least 3 periods: checked by the loop) and exchange timeouts
+_HEARTBEAT = _real(0.0, 60.0, lo_open=True, unit="s")
+_EXCHANGE = _real(0.0, 60.0, lo_open=True, unit="s")
 
 
 def _address(text: str, what: str) -> tuple[str, int]:
@@ -60,12 +65,101 @@ def _cmd_hw_emulator(args: argparse.Namespace) -> int:
             return 0
 
 
-def _hw_rig(args: argparse.Namespace, transcripts: tuple[str | None, str | None]):
+def _connect(address: tuple[str, int], name: str, **kwargs: Any) -> Any:
+    """A client to a controller; a failure names the controller and its address."""
+    from ..hw import GalilClient, HardwareError
+
+    try:
+        return GalilClient(*address, **kwargs)
+    except HardwareError as exc:
+        raise WmraError(f"the {name} controller: {exc}") from exc
+
+
+def _cmd_hw_check(args: argparse.Namespace) -> int:
+    from ..hw import Wmra2Mapping
+    from ..hw.bringup import check_controller
+
+    if args.arm is None and args.wheels is None:
+        raise WmraError("hw check needs --arm HOST:PORT, --wheels HOST:PORT, or both")
+    _setup_logging(True)
+    mapping = Wmra2Mapping()
+    reports = []
+    for name, text, axes in (
+        ("arm", args.arm, mapping.arm_axes),
+        ("wheels", args.wheels, mapping.wheel_axes),
+    ):
+        if text is None:
+            continue
+        client = _connect(_address(text, f"--{name}"), name, timeout=args.timeout)
+        try:
+            reports.append(check_controller(client, name, axes, args.heartbeat_timeout))
+        finally:
+            client.close()
+    if args.json is not None:
+        _write_json(args.json, {r.name: r.as_dict() for r in reports})
+    if args.json != "-":
+        sys.stdout.write(_check_table(reports))
+    return 0
+
+
+def _check_table(reports: list[Any]) -> str:
+    """The bring-up reports as text: one block per controller, a row per axis."""
+    out = []
+    for r in reports:
+        out.append(f"{r.name:<7} {r.address}  {r.firmware}\n")
+        out.append(f"        handle {r.handle}, sample time TM {r.sample_time:g} us\n")
+        out.append(
+            f"        heartbeat program: ran in thread {r.heartbeat_thread} (line "
+            f"{r.heartbeat_line:g}), ST after {r.heartbeat_timeout:g} s without a heartbeat "
+            f"({r.heartbeat_samples} samples); halted again\n"
+        )
+        out.append(f"        {'axis':<5} {'position [counts]':>18} {'speed [counts/s]':>17}\n")
+        for axis, position in r.positions.items():
+            out.append(f"        {axis:<5} {position:>18d} {r.speeds[axis]:>17d}\n")
+    out.append("nothing was moved\n")
+    return "".join(out)
+
+
+def _add_hw_check(hw_sub: argparse._SubParsersAction[_Parser]) -> None:
+    check = hw_sub.add_parser(
+        "check",
+        help="bring-up: identify the controllers, verify the heartbeat program, read the "
+        "axes; moves nothing",
+    )
+    check.add_argument(
+        "--arm", type=_host_port, metavar="HOST:PORT", help="the arm controller (axes A-G)"
+    )
+    check.add_argument(
+        "--wheels", type=_host_port, metavar="HOST:PORT", help="the wheel controller (axes A, B)"
+    )
+    check.add_argument(
+        "--heartbeat-timeout",
+        type=_HEARTBEAT,
+        default=0.2,
+        metavar="S",
+        help=f"the program's timeout to verify, {_HEARTBEAT.range} (default 0.2)",
+    )
+    check.add_argument(
+        "--timeout",
+        type=_EXCHANGE,
+        default=1.0,
+        metavar="S",
+        help=f"time allowed to connect and for each exchange, {_EXCHANGE.range} (default 1)",
+    )
+    check.add_argument(
+        "--json", nargs="?", const="-", metavar="FILE|-", help="JSON instead (- or none: stdout)"
+    )
+    check.set_defaults(func=_cmd_hw_check)
+
+
+def _hw_rig(
+    args: argparse.Namespace, transcripts: tuple[str | None, str | None]
+) -> tuple[Any, list[Any], float, str]:
     """The rig of ``hw run``: lock-step emulators, real-time emulators, or the controllers.
 
     Returns (rig, emulators to close, time scale, clock name).
     """
-    from ..hw import GalilClient, GalilEmulator, Wmra2Mapping
+    from ..hw import GalilEmulator, Wmra2Mapping
     from ..hw.loop import HardwareRig
 
     if args.emulate and not args.real_time:
@@ -82,11 +176,13 @@ def _hw_rig(args: argparse.Namespace, transcripts: tuple[str | None, str | None]
         emulators, time_scale = [], 1.0  # real hardware runs in real time
         arm_at, wheels_at = _address(args.arm, "--arm"), _address(args.wheels, "--wheels")
     try:
-        rig = HardwareRig(
-            GalilClient(*arm_at, transcript=transcripts[0]),
-            GalilClient(*wheels_at, transcript=transcripts[1]),
-            Wmra2Mapping(),
-        )
+        arm = _connect(arm_at, "arm", transcript=transcripts[0])
+        try:
+            wheels = _connect(wheels_at, "wheels", transcript=transcripts[1])
+        except BaseException:
+            arm.close()
+            raise
+        rig = HardwareRig(arm, wheels, Wmra2Mapping())
     except BaseException:
         for emu in emulators:
             emu.close()
@@ -131,7 +227,13 @@ def _cmd_hw_run(args: argparse.Namespace) -> int:
     rig, emulators, time_scale, clock = _hw_rig(args, transcripts)
     try:
         hw = run_hardware(
-            build(sc), rig, time_scale=time_scale, log_path=args.log, progress=not args.quiet
+            build(sc),
+            rig,
+            time_scale=time_scale,
+            log_path=args.log,
+            progress=not args.quiet,
+            heartbeat_timeout=args.heartbeat_timeout,
+            exchange_timeout=args.exchange_timeout,
         )
     finally:
         for client in (rig.arm, rig.wheels):
@@ -146,6 +248,8 @@ def _cmd_hw_run(args: argparse.Namespace) -> int:
         "overruns": hw.overruns,
         "time_scale": time_scale,
         "clock": clock,
+        "heartbeat_timeout_s": hw.heartbeat_timeout,
+        "exchange_timeout_s": hw.exchange_timeout,
     }
     if args.plot is not None:
         plot_hardware(hw.log, sim.log, args.plot)
@@ -189,6 +293,22 @@ def _add_hw_run(hw_sub: argparse._SubParsersAction[_Parser]) -> None:
         help=f"with --emulate --real-time: run this many times faster, {_TIME_SCALE.range}",
     )
     hwrun.add_argument(
+        "--heartbeat-timeout",
+        type=_HEARTBEAT,
+        default=0.2,
+        metavar="S",
+        help="the controllers stop every axis this long after the last heartbeat (their own "
+        f"program), {_HEARTBEAT.range}, at least 3 periods (default 0.2)",
+    )
+    hwrun.add_argument(
+        "--exchange-timeout",
+        type=_EXCHANGE,
+        default=None,
+        metavar="S",
+        help=f"time allowed for each exchange, {_EXCHANGE.range} (default: 3 periods, at "
+        "least 50 ms)",
+    )
+    hwrun.add_argument(
         "--bounds",
         choices=BOUNDS,
         help="how the limits are met ('sns' or 'seed'); default: the scenario's",
@@ -207,7 +327,7 @@ def _add_hw_run(hw_sub: argparse._SubParsersAction[_Parser]) -> None:
 
 def add_hw(sub: argparse._SubParsersAction[_Parser]) -> None:
     """Add the ``hw`` command and its subcommands to the top-level parser's commands."""
-    hw = sub.add_parser("hw", help="Galil controllers: emulator and the loop")
+    hw = sub.add_parser("hw", help="Galil controllers: emulator, bring-up check and the loop")
     hw_sub = hw.add_subparsers(dest="hw_command", parser_class=_Parser, metavar="HW_COMMAND")
     hw.set_defaults(func=_print_help(hw))
     emu = hw_sub.add_parser("emulator", help="serve an emulated Galil controller")
@@ -216,4 +336,5 @@ def add_hw(sub: argparse._SubParsersAction[_Parser]) -> None:
     emu.add_argument("--host", default="127.0.0.1")
     emu.add_argument("--port", type=port, default=0, help=f"TCP port, {port.range}")
     emu.set_defaults(func=_cmd_hw_emulator)
+    _add_hw_check(hw_sub)
     _add_hw_run(hw_sub)

@@ -1,12 +1,25 @@
-"""A Galil controller emulator: a TCP server with simulated axes, for tests and demos.
+r"""A Galil controller emulator: a TCP server with simulated axes, for tests and demos.
 
 Axes ramp their speed toward the commanded jog speed at AC (speeding up) or DC (slowing
 down, and after ``ST``), follow that profile through a first-order lag, and report
 integer encoder counts. Unknown or malformed commands answer '?' and set a TC code,
 out-of-range values TC 6. Like the real hazard, a jogging axis keeps jogging when its
 client disappears. Fault hooks: drop the connections after N commands, delay or freeze
-the replies, garble them, split them into single bytes, inject unsolicited high-bit
-bytes, force an error on a command. Every command received is logged.
+the replies, cut the link both ways (partition), garble the replies, split them into
+single bytes, inject unsolicited high-bit bytes, force an error on a command. Every
+command received is logged, with the time it arrived.
+
+Programs: ``DL`` (program lines after it, up to a ``\`` or Ctrl-Z; the controller stays
+silent until then and answers both with ``::``), ``XQ #LABEL,n`` starts thread n (0-7),
+``HX n`` halts it, ``_XQn`` is the line thread n executes (-1 when halted), variables
+are assigned and read (``hbeat=3``, ``MG hbeat``), ``TIME`` counts servo samples. The
+program's statements are those of :mod:`wmra.hw.dmc`; a download with anything else is
+refused with the controller's error code. ``ST`` with no axes stops every axis and halts
+every thread, as on the controller. Threads run in the emulator's time, event by event:
+each statement happens at the instant it would on the controller (a ``WT`` resumes its
+thread exactly when it ends), and the axes are integrated up to that instant first. So a
+program's stop takes effect when it is due even if the machine running the emulator is
+late to look, and a watchdog program stops the axes of a host that has gone silent.
 
 Time comes from a :class:`~wmra.hw.clock.Clock`. On the wall clock (the default) the
 emulator serves TCP like a controller. On a :class:`~wmra.hw.clock.VirtualClock`, with
@@ -28,19 +41,53 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from ..errors import InvalidValueError
-from .clock import Clock, WallClock
+from .clock import Clock, Timer, WallClock
+from .dmc import (
+    Assign,
+    Command,
+    DmcError,
+    Else,
+    End,
+    If,
+    Jump,
+    Program,
+    Wait,
+    parse_expression,
+    parse_program,
+)
 from .galil import AXES, LIMITS
 
-__all__ = ["AxisState", "GalilEmulator", "LockstepLink"]
+__all__ = ["THREADS", "AxisState", "Faults", "GalilEmulator", "LockstepLink"]
 
 logger = logging.getLogger(__name__)
+
+#: Program threads of a DMC-40x0 / DMC-41x3 (0-7)
+THREADS = 8
+#: Default sample time (``TM``) [µs nominal]; one sample lasts TM / 1.024 µs
+DEFAULT_TM = 1000
+#: Statements a thread executes before it yields to the next sample
+_SLICE = 64
+#: The axes' integration step [s]
+_STEP = 0.001
+#: The axis commands a program may contain (executed without output)
+PROGRAM_COMMANDS = ("ST", "JG", "SP", "AC", "DC", "DP", "BG", "AB", "SH", "MO")
+#: Commands that exist only in programs: from a host they are rejected with TC 2
+_PROGRAM_ONLY = ("IF", "EL", "EN", "JP", "WT", "#")
 
 TC_TEXT = {
     0: "No error",
     1: "Unrecognized command",
+    2: "Command only valid from program",
     6: "Number out of range",
     7: "Command not valid while running",
+    10: "Empty program line or undefined label",
+    17: "ED, BN and DL not valid while program running",
+    19: "Application strand already executing",
     20: "Begin not valid with motor off",
+    59: "Mismatched parentheses",
+    60: "Download error - line too long or too many lines",
+    61: "Duplicate or bad label",
+    63: "IF statement without ENDIF",
 }
 
 
@@ -65,11 +112,22 @@ class Faults:
 
     drop_after: int | None = None  # once, close every connection after this many commands
     delay: float = 0.0  # seconds before each reply
-    frozen: bool = False  # read commands, never answer
+    frozen: bool = False  # read and execute commands, never answer
+    partitioned: bool = False  # the link is cut: nothing arrives, nothing is answered
     garble: int = 0  # replace this many next replies by control-character junk
     split: bool = False  # send replies one byte per TCP segment
     unsolicited: bool = False  # high-bit bytes before every reply
     force_error: dict[str, int] = field(default_factory=dict)  # command → TC code
+
+
+@dataclass
+class _Thread:
+    """A running program thread: where it is and when it goes on [s of the clock]."""
+
+    number: int
+    line: int
+    statement: int
+    wake: float
 
 
 class GalilEmulator:
@@ -104,9 +162,16 @@ class GalilEmulator:
         self.clock: Clock = WallClock() if clock is None else clock
         self.faults = Faults()
         self.log: list[str] = []
+        self.log_times: list[float] = []  # when each entry of ``log`` arrived [s of the clock]
+        self.downloads: list[str] = []  # the text of every download received
         self.tc = 0
+        self.tm = DEFAULT_TM
+        self.variables: dict[str, float] = {}
+        self.program: Program | None = None
+        self.threads: dict[int, _Thread] = {}
         self._lock = threading.RLock()
-        self._t = self.clock.now()
+        self._t = self._boot = self.clock.now()
+        self._steps = 0  # integration steps done since _boot
         self._server = socket.create_server((host, port))
         self._server.settimeout(0.1)
         self.host, self.port = self._server.getsockname()[:2]
@@ -114,19 +179,26 @@ class GalilEmulator:
         self._links: list[LockstepLink] = []
         self._running = False
         self._threads: list[threading.Thread] = []
+        self._ticker: Timer | None = None
 
     # -- life cycle ---------------------------------------------------------------------
     def start(self) -> GalilEmulator:
-        """Start serving in background threads."""
+        """Start serving in background threads (and keep the program threads going)."""
         self._running = True
         t = threading.Thread(target=self._accept, name="galil-emulator", daemon=True)
         t.start()
         self._threads.append(t)
+        # the programs' statements happen at their own instants whenever the emulator is
+        # asked; the ticker only makes them happen when nobody asks
+        self._ticker = self.clock.every(0.01, self.advance, "galil-emulator-clock")
         return self
 
     def close(self) -> None:
         """Stop serving and close every socket."""
         self._running = False
+        if self._ticker is not None:
+            self._ticker.cancel()
+            self._ticker = None
         self.drop_connections()
         self._server.close()
         for t in self._threads:
@@ -160,26 +232,55 @@ class GalilEmulator:
         return link
 
     # -- simulation ---------------------------------------------------------------------
+    @property
+    def sample_time(self) -> float:
+        """One servo sample [s]: TM / 1.024 µs (a TM of 1000 gives 976.5625 µs)."""
+        return self.tm / 1.024e6
+
+    def time(self) -> int:
+        """The ``TIME`` operand: servo samples since the emulator started."""
+        return math.floor((self._t - self._boot) / self.sample_time + 1e-9)
+
     def advance(self) -> None:
-        """Integrate every axis up to now (1 ms sub-steps)."""
+        """Bring the axes and the program threads up to now, in the order things happen."""
         with self._lock:
             now = self.clock.now()
-            dt_total, self._t = now - self._t, now
-            steps = max(1, math.ceil(dt_total / 0.001))
-            dt = dt_total / steps
-            k = 1.0 - math.exp(-dt / self.lag) if self.lag > 0 else 1.0
-            for ax in self.axes.values():
-                for _ in range(steps):
-                    target = ax.jog if ax.moving else 0.0
-                    if ax.profile != target:
-                        up = abs(target) > abs(ax.profile) and target * ax.profile >= 0
-                        rate = (ax.ac if up else ax.dc) * dt
-                        diff = target - ax.profile
-                        ax.profile += math.copysign(min(abs(diff), rate), diff)
-                    ax.velocity += (ax.profile - ax.velocity) * k
-                    ax.position += ax.velocity * dt
-                    if not ax.moving and ax.profile == 0.0 and abs(ax.velocity) < 1e-3:
-                        ax.velocity = 0.0
+            while self.threads:
+                thread = min(self.threads.values(), key=lambda th: (th.wake, th.number))
+                if thread.wake > now:
+                    break
+                self._integrate(thread.wake)
+                self._run(thread)
+            self._integrate(now)
+
+    def _integrate(self, until: float) -> None:
+        """Integrate every axis up to ``until`` [s], in whole steps of a fixed 1 ms grid.
+
+        The grid starts when the emulator does, so a run gives the same counts however
+        its time is cut up (commands, program statements, reads); like a controller's
+        servo samples, a command takes effect at the next step and a reading reports the
+        last one.
+        """
+        self._t = max(self._t, until)
+        target = math.floor((until - self._boot) / _STEP + 1e-6)
+        steps = target - self._steps
+        if steps <= 0:
+            return
+        self._steps = target
+        dt = _STEP
+        k = 1.0 - math.exp(-dt / self.lag) if self.lag > 0 else 1.0
+        for ax in self.axes.values():
+            for _ in range(steps):
+                target_speed = ax.jog if ax.moving else 0.0
+                if ax.profile != target_speed:
+                    up = abs(target_speed) > abs(ax.profile) and target_speed * ax.profile >= 0
+                    rate = (ax.ac if up else ax.dc) * dt
+                    diff = target_speed - ax.profile
+                    ax.profile += math.copysign(min(abs(diff), rate), diff)
+                ax.velocity += (ax.profile - ax.velocity) * k
+                ax.position += ax.velocity * dt
+                if not ax.moving and ax.profile == 0.0 and abs(ax.velocity) < 1e-3:
+                    ax.velocity = 0.0
 
     def positions(self) -> dict[str, int]:
         """Integer encoder counts of every axis, now."""
@@ -190,6 +291,134 @@ class GalilEmulator:
         """Actual speeds [counts/s], now."""
         self.advance()
         return {a: ax.velocity for a, ax in self.axes.items()}
+
+    # -- programs -----------------------------------------------------------------------
+    def value(self, name: str) -> float:
+        """A variable or an operand, as an expression reads it (a :class:`~.dmc.Scope`)."""
+        if name in self.variables:
+            return self.variables[name]
+        if name == "TIME":
+            return float(self.time())
+        if name == "_TM":
+            return float(self.tm)
+        if name == "_TC":
+            return float(self.tc)
+        if name.startswith("_XQ") and (name[3:].isdigit() or not name[3:]):
+            thread = self.threads.get(int(name[3:] or 0))
+            return -1.0 if thread is None else float(thread.line)
+        if name[:3] in ("_TP", "_TV") and len(name) == 4 and name[3] in self.names:
+            ax = self.axes[name[3]]
+            return float(round(ax.position if name[2] == "P" else ax.velocity))
+        raise DmcError(1, f"undefined variable or operand {name!r}")
+
+    def _run(self, thread: _Thread) -> None:
+        """Execute thread statements at its wake time until it waits, ends or yields."""
+        program = self.program
+        at = thread.wake
+        for _ in range(_SLICE):
+            if program is None or thread.line >= len(program.lines):
+                self._halt(thread.number, "ran past the last line")
+                return
+            line = program.lines[thread.line]
+            if thread.statement >= len(line):
+                thread.line, thread.statement = thread.line + 1, 0
+                continue
+            s = line[thread.statement]
+            thread.statement += 1
+            try:
+                if isinstance(s, Assign):
+                    self.variables[s.name] = s.value(self)
+                elif isinstance(s, Wait):
+                    thread.wake = at + max(0.0, s.ms(self)) / 1000.0
+                    if thread.wake > at:
+                        return
+                elif isinstance(s, If):
+                    if not s.condition(self):
+                        thread.line, thread.statement = s.skip_to
+                elif isinstance(s, Else):
+                    thread.line, thread.statement = s.skip_to
+                elif isinstance(s, Jump):
+                    if s.condition is None or s.condition(self):
+                        if s.label not in program.labels:
+                            raise DmcError(10, f"undefined label {s.label}")
+                        thread.line, thread.statement = program.labels[s.label], 0
+                elif isinstance(s, End):
+                    self._halt(thread.number, None)
+                    return
+                elif isinstance(s, Command):
+                    logger.info(
+                        "thread %d, line %d: %s %s", thread.number, thread.line, s.name, s.argument
+                    )
+                    self._execute(s.name, s.argument)
+                    if thread.number not in self.threads:
+                        return  # ST halted every thread, this one too
+            except (DmcError, _RejectError) as exc:
+                self.tc = exc.code
+                self._halt(thread.number, f"error TC {exc.code} on line {thread.line}: {exc}")
+                return
+        thread.wake = at + self.sample_time  # a busy thread goes on at the next sample
+
+    def _halt(self, number: int, why: str | None, level: int = logging.WARNING) -> None:
+        if self.threads.pop(number, None) is not None and why is not None:
+            logger.log(level, "program thread %d halted: %s", number, why)
+
+    def _begin_download(self) -> bytes | None:
+        """``DL``: None when accepted (silence until the terminator), else ``?``."""
+        if "DL" in self.faults.force_error:
+            return self._error(self.faults.force_error["DL"])
+        self.advance()
+        with self._lock:
+            if self.threads:
+                return self._error(17)  # not while a program runs
+        return None
+
+    def _download(self, text: str) -> bytes:
+        """The program text after ``DL``: stored if the emulator can run it."""
+        with self._lock:
+            self.downloads.append(text)
+            try:
+                program = parse_program(text, PROGRAM_COMMANDS)
+            except DmcError as exc:
+                logger.warning("download refused (TC %d): %s", exc.code, exc)
+                self.tc = exc.code
+                return b"?::"  # the rejected line, then the terminator's and DL's ':'
+            self.program = program
+            return b"::"
+
+    def _execute_thread(self, arg: str) -> None:
+        """``XQ #LABEL,n``: start thread n (0 by default) at the label (line 0 without)."""
+        label, _, number = arg.replace(" ", "").partition(",")
+        number = number or "0"
+        if not number.isdigit():
+            raise _RejectError(1)
+        n = int(number)
+        if not 0 <= n < THREADS:
+            raise _RejectError(6)
+        if self.program is None or (label and label not in self.program.labels):
+            raise _RejectError(10)
+        if n in self.threads:
+            raise _RejectError(19)
+        line = self.program.labels[label] if label else 0
+        self.threads[n] = _Thread(n, line, 0, self._t)
+
+    def _halt_thread(self, arg: str) -> None:
+        """``HX n``: halt thread n (0 by default); halting a halted thread is no error."""
+        arg = arg.strip() or "0"
+        if not arg.isdigit():
+            raise _RejectError(1)
+        if not 0 <= int(arg) < THREADS:
+            raise _RejectError(6)
+        self._halt(int(arg), None)
+
+    def _message(self, arg: str) -> str:
+        """``MG``: a quoted string, or expressions (4 decimals, space-separated)."""
+        arg = arg.strip()
+        if len(arg) >= 2 and arg[0] == arg[-1] == '"':
+            return arg[1:-1]
+        try:
+            return " ".join(f"{parse_expression(e)(self):.4f}" for e in arg.split(","))
+        except DmcError as exc:
+            raise _RejectError(exc.code) from None
 
     # -- server -------------------------------------------------------------------------
     def _accept(self) -> None:
@@ -207,7 +436,7 @@ class GalilEmulator:
             self._threads.append(t)
 
     def _serve(self, conn: socket.socket) -> None:
-        buf = b""
+        session = _Session(self)
         try:
             while self._running:
                 try:
@@ -216,13 +445,10 @@ class GalilEmulator:
                     return
                 if not chunk:
                     return
-                buf += chunk
-                while b"\r" in buf:
-                    line, buf = buf.split(b"\r", 1)
-                    text = line.decode("ascii", "replace").strip("\n")
-                    reply = self._line(text)
-                    if reply is None:
-                        return  # dropped
+                replies = session.feed(chunk)
+                if replies is None:
+                    return  # dropped
+                for reply in replies:
                     self._send(conn, reply)
         finally:
             with self._lock:
@@ -262,15 +488,22 @@ class GalilEmulator:
         except OSError:
             pass
 
+    def _record(self, part: str) -> bool:
+        """Log a command part; False when the drop fault fires on it."""
+        with self._lock:
+            self.log.append(part)
+            self.log_times.append(self.clock.now())
+            count = len(self.log)
+        if self.faults.drop_after is not None and count > self.faults.drop_after:
+            self.faults.drop_after = None  # one link failure; a new connection works
+            self.drop_connections()
+            return False
+        return True
+
     def _line(self, text: str) -> bytes | None:
         out = b""
         for part in text.split(";"):
-            with self._lock:
-                self.log.append(part)
-                count = len(self.log)
-            if self.faults.drop_after is not None and count > self.faults.drop_after:
-                self.faults.drop_after = None  # one link failure; a new connection works
-                self.drop_connections()
+            if not self._record(part):
                 return None
             out += self._part(part.strip())
         return out
@@ -279,8 +512,10 @@ class GalilEmulator:
         name = part[:2]
         if name in self.faults.force_error:
             return self._error(self.faults.force_error[name])
+        self.advance()
         try:
-            data = self._execute(name, part[2:].strip())
+            with self._lock:
+                data = self._host(part)
         except _RejectError as r:
             return self._error(r.code)
         return b":" if data is None else (" " + data + "\r\n:").encode("ascii")
@@ -288,6 +523,46 @@ class GalilEmulator:
     def _error(self, code: int) -> bytes:
         self.tc = code
         return b"?"
+
+    def _host(self, part: str) -> str | None:
+        """One command part from a host: its data, or None for a bare ':'."""
+        if part == "\x12\x16":  # ^R^V: the firmware revision
+            return f"GalilEmulator {len(self.names)} axes (wmra, DMC-40x0 subset)"
+        compact = part.replace(" ", "")
+        if compact[:1].islower() and "=" in compact:  # a variable assignment
+            try:
+                statement = parse_program(compact, ()).lines[0][0]
+            except DmcError as exc:
+                raise _RejectError(exc.code) from None
+            if not isinstance(statement, Assign):
+                raise _RejectError(1)
+            try:
+                self.variables[statement.name] = statement.value(self)
+            except DmcError as exc:
+                raise _RejectError(exc.code) from None
+            return None
+        name, arg = part[:2], part[2:].strip()
+        if part.startswith(_PROGRAM_ONLY):
+            raise _RejectError(2)
+        if name == "NO":
+            return None
+        if name == "MG":
+            return self._message(arg)
+        if name == "XQ":
+            self._execute_thread(arg)
+            return None
+        if name == "HX":
+            self._halt_thread(arg)
+            return None
+        if name in ("TP", "TV"):
+            axes = self._axes_arg(arg)
+            attr = "position" if name == "TP" else "velocity"
+            return ", ".join(f"{round(getattr(self.axes[a], attr)):d}" for a in axes)
+        if name == "TC" and arg == "1":
+            return f"{self.tc} {TC_TEXT.get(self.tc, 'Error')}"
+        if name == "WH" and not arg:
+            return "IHA"
+        return self._execute(name, arg)
 
     def _axes_arg(self, arg: str) -> str:
         arg = arg.replace(" ", "")
@@ -321,7 +596,7 @@ class GalilEmulator:
         return out
 
     def _execute(self, name: str, arg: str) -> str | None:
-        self.advance()
+        """An axis command (from a host or a program thread); the axes are up to date."""
         with self._lock:
             if name in ("JG", "SP", "AC", "DC", "DP"):
                 attr = {"JG": "jog", "SP": "speed", "AC": "ac", "DC": "dc", "DP": "position"}[name]
@@ -338,6 +613,9 @@ class GalilEmulator:
             if name == "ST":
                 for a in self._axes_arg(arg):
                     self.axes[a].moving = False
+                if not arg.strip():  # ST alone also halts every program thread
+                    for n in list(self.threads):
+                        self._halt(n, "ST", logging.INFO)
                 return None
             if name == "AB" and not arg:
                 for ax in self.axes.values():
@@ -350,42 +628,79 @@ class GalilEmulator:
                     if name == "MO":
                         ax.moving, ax.profile, ax.velocity = False, 0.0, 0.0
                 return None
-            if name == "TP":
-                axes = self._axes_arg(arg)
-                return ", ".join(f"{round(self.axes[a].position):d}" for a in axes)
-            if name == "TC" and arg == "1":
-                return f"{self.tc} {TC_TEXT.get(self.tc, 'Error')}"
-            if name == "WH" and not arg:
-                return "IHA"
         raise _RejectError(1)
+
+
+class _Session:
+    """One connection's framing: command lines up to CR, or a download after ``DL``."""
+
+    def __init__(self, emulator: GalilEmulator) -> None:
+        self.emulator = emulator
+        self.buf = b""
+        self.download: bytes | None = None  # the program text so far, while downloading
+
+    def feed(self, data: bytes) -> list[bytes] | None:
+        """The replies to the bytes received; None when the connection was dropped."""
+        emu = self.emulator
+        if emu.faults.partitioned:
+            return []  # nothing arrives
+        self.buf += data
+        out: list[bytes] = []
+        while True:
+            if self.download is not None:
+                ends = [i for i in (self.buf.find(b"\\"), self.buf.find(b"\x1a")) if i >= 0]
+                if not ends:
+                    self.download += self.buf
+                    self.buf = b""
+                    return out
+                end = min(ends)
+                text = (self.download + self.buf[:end]).decode("ascii", "replace")
+                self.buf, self.download = self.buf[end + 1 :], None
+                out.append(emu._download(text))
+                continue
+            if b"\r" not in self.buf:
+                return out
+            raw, self.buf = self.buf.split(b"\r", 1)
+            line = raw.decode("ascii", "replace").strip("\n")
+            if line.strip() == "DL":
+                if not emu._record("DL"):
+                    return None
+                refused = emu._begin_download()
+                if refused is None:
+                    self.download = b""  # silent until the terminator
+                else:
+                    out.append(refused)
+                continue
+            reply = emu._line(line)
+            if reply is None:
+                return None
+            out.append(reply)
 
 
 class LockstepLink:
     """An in-process connection to an emulator (a :class:`~wmra.hw.link.Link`).
 
-    ``send`` hands each complete line to the emulator at once; its reply becomes
-    readable ``faults.delay`` [s] later on the emulator's clock, or never if the
-    emulator is frozen. ``recv`` lets the clock run until the reply is readable, or for
-    the whole timeout if it will not be — on a virtual clock that is lock-step time.
-    With ``faults.split`` each ``recv`` returns one byte.
+    ``send`` hands the bytes to the emulator at once; each reply becomes readable
+    ``faults.delay`` [s] later on the emulator's clock, or never if the emulator is frozen
+    or partitioned. ``recv`` lets the clock run until the reply is readable, or for the
+    whole timeout if it will not be — on a virtual clock that is lock-step time. With
+    ``faults.split`` each ``recv`` returns one byte.
     """
 
     def __init__(self, emulator: GalilEmulator) -> None:
         self.emulator = emulator
         self.closed = False
-        self._inbox = b""
+        self._session = _Session(emulator)
         self._replies: deque[tuple[float, bytes]] = deque()  # (readable at [s], bytes)
 
     def send(self, data: bytes) -> None:
         if self.closed:
             raise BrokenPipeError("connection closed by the controller")
         emu = self.emulator
-        self._inbox += data
-        while b"\r" in self._inbox:
-            line, self._inbox = self._inbox.split(b"\r", 1)
-            reply = emu._line(line.decode("ascii", "replace").strip("\n"))
-            if reply is None or self.closed:
-                return  # dropped with every other connection
+        replies = self._session.feed(data)
+        if replies is None or self.closed:
+            return  # dropped with every other connection
+        for reply in replies:
             shaped = emu._shape(reply)
             if shaped is not None:
                 self._replies.append((emu.clock.now() + emu.faults.delay, shaped))

@@ -1,4 +1,4 @@
-"""A client for Galil motion controllers' Ethernet ASCII protocol (no vendor library).
+r"""A client for Galil motion controllers' Ethernet ASCII protocol (no vendor library).
 
 Protocol (notes/galil.md): TCP port 23; commands end in CR, several per line separated
 by ';'; each part is answered by ':' (success, possibly after data and CR LF) or '?'
@@ -7,10 +7,18 @@ bytes. After '?' the client asks ``TC1`` for the error code and text. Unsolicite
 with the high bit set (``CW1``) are dropped. Lines are limited to ``line_limit``
 characters.
 
-Safety: one command in flight; every exchange has a timeout; a timeout, a lost link or a
-garbled reply marks the client *broken* — every later call raises
+Safety: one command in flight (a lock: a second thread waits, and
+:meth:`GalilClient.stop_if_idle` does not); every exchange has a timeout; a timeout, a lost
+link or a garbled reply marks the client *broken* — every later call raises
 :class:`LinkBrokenError` until :meth:`reopen` — and nothing resumes motion by itself.
-:meth:`emergency_stop` sends ``ST`` on a fresh connection, for when the link is broken.
+:meth:`emergency_stop` sends ``ST`` on a fresh connection, for when the link is broken or
+busy.
+
+Programs: :meth:`GalilClient.download` sends ``DL``, the program lines and the ``\``
+terminator. A controller that accepts ``DL`` stays silent until the terminator and then
+answers ``::``; one that refuses it answers ``?`` at once, so the client waits
+``dl_probe`` [s] for that answer before it sends the lines (otherwise they would be
+executed as commands).
 
 The bytes travel over a :class:`~wmra.hw.link.Link`: TCP to a controller, or in-process
 into an emulator (:meth:`GalilClient.in_process`), where timeouts are measured on the
@@ -21,8 +29,9 @@ from __future__ import annotations
 
 import logging
 import re
+import threading
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TextIO
 
 from ..errors import InvalidValueError, choices
 from .clock import Clock, WallClock
@@ -32,7 +41,7 @@ from .link import Link, SocketLink
 if TYPE_CHECKING:
     from .emulator import GalilEmulator
 
-__all__ = ["AXES", "LIMITS", "GalilClient"]
+__all__ = ["AXES", "DL_PROBE", "LIMITS", "GalilClient"]
 
 logger = logging.getLogger(__name__)
 
@@ -46,6 +55,10 @@ LIMITS = {
     "DP": (-2_147_483_648, 2_147_483_647),
 }
 _TC = re.compile(r"^\s*(\d+)\s*(.*)$")
+#: How long a refusal of ``DL`` may take to come back [s] (a LAN answers in about 1 ms)
+DL_PROBE = 0.05
+#: Time allowed for the controller to take a downloaded program [s] (at least)
+_DL_TIMEOUT = 2.0
 
 
 def _check_axes(axes: Iterable[str]) -> str:
@@ -69,6 +82,11 @@ class GalilClient:
             (time [s], command, reply), so an interrupted run keeps its record.
         clock: Where timeouts and transcript times are measured (default: the wall clock).
         opener: Opens a new link given the timeout [s] (default: TCP to host:port).
+
+    Attributes:
+        timeout: The exchange timeout [s]; may be changed between exchanges (the loop
+            derives it from its period).
+        dl_probe: How long :meth:`download` waits for a refusal of ``DL`` [s].
     """
 
     def __init__(
@@ -93,11 +111,13 @@ class GalilClient:
         )
         self._link: Link | None = None
         self._buf = b""
+        self._lock = threading.Lock()  # one exchange in flight
+        self.dl_probe = DL_PROBE
         self.broken: str | None = None
         self.commands_sent = 0
         self._t0 = self.clock.now()
         self.transcript = transcript
-        self._fh = None
+        self._fh: TextIO | None = None
         if connect:
             self.reopen()
 
@@ -174,6 +194,17 @@ class GalilClient:
         return LinkBrokenError(f"link to {self.host}:{self.port} broken: {why}")
 
     # -- exchanges ----------------------------------------------------------------------
+    @property
+    def address(self) -> str:
+        """``host:port``."""
+        return f"{self.host}:{self.port}"
+
+    def _check_usable(self) -> None:
+        if self.broken is not None:
+            raise LinkBrokenError(
+                f"link to {self.host}:{self.port} is broken ({self.broken}); reopen() first"
+            )
+
     def command(self, line: str) -> list[str]:
         """Send one line (';'-separated parts); the data of each part.
 
@@ -182,12 +213,51 @@ class GalilClient:
             LinkBrokenError: Timeout, lost link, garbled reply, or already broken.
             InvalidValueError: Line too long or containing CR/LF.
         """
-        if self.broken is not None:
-            raise LinkBrokenError(
-                f"link to {self.host}:{self.port} is broken ({self.broken}); reopen() first"
-            )
+        with self._lock:
+            return self._command(line)
+
+    def commands(self, parts: Sequence[str]) -> list[str]:
+        """Send command parts packed into as few lines as the line limit allows.
+
+        Returns the data of each part, in order (one line per ``line_limit`` characters:
+        each part still gets its own reply).
+        """
+        out: list[str] = []
+        for line in self.pack(parts):
+            out.extend(self.command(line))
+        return out
+
+    def pack(self, parts: Sequence[str]) -> list[str]:
+        """``parts`` joined by ';' into lines of at most ``line_limit`` characters."""
+        lines: list[str] = []
+        for part in parts:
+            if len(part) > self.line_limit:
+                raise InvalidValueError(
+                    f"command {part!r} of {len(part)} characters exceeds the controller's "
+                    f"{self.line_limit}"
+                )
+            if lines and len(lines[-1]) + 1 + len(part) <= self.line_limit:
+                lines[-1] += ";" + part
+            else:
+                lines.append(part)
+        return lines
+
+    def stop_if_idle(self) -> bool:
+        """``ST`` on this link if no exchange is in flight; False if busy (nothing sent)."""
+        if not self._lock.acquire(blocking=False):
+            return False
+        try:
+            self._command("ST")
+        finally:
+            self._lock.release()
+        return True
+
+    def _command(self, line: str) -> list[str]:
+        self._check_usable()
         if "\r" in line or "\n" in line:
             raise InvalidValueError("a Galil command line must not contain CR or LF")
+        if not line.isascii():
+            raise InvalidValueError(f"a Galil command line is ASCII, got {line!r}")
         if len(line) > self.line_limit:
             raise InvalidValueError(
                 f"command line of {len(line)} characters exceeds the controller's {self.line_limit}"
@@ -206,19 +276,42 @@ class GalilClient:
         return [data for _, data in replies]
 
     def _exchange(self, line: str, terminators: int) -> list[tuple[bool, str]]:
+        self._send_raw(line.encode("ascii") + b"\r")
+        self.commands_sent += 1
+        return self._replies(terminators, self.clock.now() + self.timeout)
+
+    def _send_raw(self, data: bytes) -> None:
         if self._link is None:
             raise self._break("not connected")
         try:
-            self._link.send(line.encode("ascii") + b"\r")
-        except (OSError, UnicodeEncodeError) as exc:
+            self._link.send(data)
+        except OSError as exc:
             raise self._break(f"send failed: {exc}") from exc
-        self.commands_sent += 1
-        deadline = self.clock.now() + self.timeout
+
+    def _replies(self, terminators: int, deadline: float) -> list[tuple[bool, str]]:
         out: list[tuple[bool, str]] = []
         while len(out) < terminators:
-            reply = self._next_reply(deadline)
-            out.append(reply)
+            out.append(self._next_reply(deadline))
         return out
+
+    def _drain(self, seconds: float) -> bytes:
+        """Whatever arrives within ``seconds`` [s] (high-bit bytes dropped)."""
+        data, self._buf = self._buf, b""
+        deadline = self.clock.now() + seconds
+        while self._link is not None:
+            remaining = deadline - self.clock.now()
+            if remaining <= 0:
+                break
+            try:
+                chunk = self._link.recv(remaining)
+            except TimeoutError:
+                break
+            except OSError as exc:
+                raise self._break(f"receive failed: {exc}") from exc
+            if not chunk:
+                raise self._break("connection closed by the controller")
+            data += bytes(b for b in chunk if b < 0x80)
+        return data
 
     def _next_reply(self, deadline: float) -> tuple[bool, str]:
         """One part's reply: (True, data) for ':' or (False, '') for '?'."""
@@ -281,9 +374,14 @@ class GalilClient:
                 out.append("")
         return name + " " + ",".join(out).rstrip(",")
 
+    @classmethod
+    def jog_command(cls, speeds: Mapping[str, int]) -> str:
+        """The ``JG`` command for signed jog speeds [counts/s] (range-checked)."""
+        return cls._values("JG", speeds)
+
     def jog(self, speeds: Mapping[str, int]) -> None:
         """``JG``: signed jog speeds [counts/s] per axis (takes effect at once if jogging)."""
-        self.command(self._values("JG", speeds))
+        self.command(self.jog_command(speeds))
 
     def speed(self, speeds: Mapping[str, int]) -> None:
         """``SP``: slew speeds [counts/s]."""
@@ -325,13 +423,79 @@ class GalilClient:
         """``TP``: encoder positions [counts] of the axes."""
         axes = _check_axes(axes)
         (data,) = self.command("TP " + axes)
+        return self.parse_counts("TP", axes, data)
+
+    def tell_velocity(self, axes: Sequence[str] | str) -> dict[str, int]:
+        """``TV``: filtered speeds [counts/s] of the axes."""
+        axes = _check_axes(axes)
+        (data,) = self.command("TV " + axes)
+        return self.parse_counts("TV", axes, data)
+
+    def parse_counts(self, name: str, axes: str, data: str) -> dict[str, int]:
+        """The integers of a ``TP``/``TV`` reply, by axis (a garbled one breaks the link)."""
         try:
             values = [int(v) for v in data.replace(" ", "").split(",")]
         except ValueError:
-            raise self._break(f"garbled TP reply {data!r}") from None
+            raise self._break(f"garbled {name} reply {data!r}") from None
         if len(values) != len(axes):
-            raise self._break(f"TP {axes} returned {len(values)} values: {data!r}")
+            raise self._break(f"{name} {axes} returned {len(values)} values: {data!r}")
         return dict(zip(axes, values, strict=True))
+
+    def parse_value(self, what: str, data: str) -> float:
+        """The number of an ``MG`` reply (a garbled one breaks the link)."""
+        try:
+            return float(data)
+        except ValueError:
+            raise self._break(f"garbled reply {data!r} to MG {what}") from None
+
+    def value(self, expression: str) -> float:
+        """``MG expression``: a variable's or an operand's value (``_XQ1``, ``TIME``)."""
+        (data,) = self.command("MG " + expression)
+        return self.parse_value(expression, data)
+
+    def download(self, program: str) -> None:
+        r"""``DL``: replace the controller's program by ``program``.
+
+        The lines (LF or CR separated) must fit the line limit and hold no ``\`` or
+        Ctrl-Z (the download's terminators). ``DL`` goes alone first: a controller that
+        refuses it (a program running: TC 17) answers at once, and the lines are then not
+        sent, since it would execute them as commands.
+
+        Raises:
+            GalilCommandError: ``DL`` or the program refused, with the TC1 code and text.
+            LinkBrokenError: Timeout, lost link, garbled reply, or already broken.
+            InvalidValueError: A line too long or with a terminator in it.
+        """
+        lines = program.replace("\r\n", "\n").replace("\r", "\n").rstrip("\n").split("\n")
+        for n, line in enumerate(lines):
+            if len(line) > self.line_limit:
+                raise InvalidValueError(
+                    f"program line {n} of {len(line)} characters exceeds the controller's "
+                    f"{self.line_limit}: {line!r}"
+                )
+            if "\\" in line or "\x1a" in line or not line.isascii():
+                raise InvalidValueError(
+                    f"program line {n} holds a terminator or non-ASCII: {line!r}"
+                )
+        with self._lock:
+            self._check_usable()
+            self._buf = b""
+            self._send_raw(b"DL\r")
+            self.commands_sent += 1
+            early = self._drain(self.dl_probe)  # silence means: go on
+            if early:
+                if early.strip() != b"?":
+                    raise self._break(f"unexpected reply {early[:40]!r} to DL")
+                self._record("DL", "?")
+                raise GalilCommandError("DL", *self._tc1())
+            self._send_raw(("\r".join(lines) + "\r\\").encode("ascii"))
+            replies = self._replies(2, self.clock.now() + max(self.timeout, _DL_TIMEOUT))
+            ok = all(good for good, _ in replies)
+            marks = "|".join(":" if good else "?" for good, _ in replies)
+            self._record(f"DL <{len(lines)} lines>", marks)
+            if not ok:
+                self._drain(self.dl_probe)  # a refused line may bring more terminators
+                raise GalilCommandError("DL", *self._tc1())
 
     def emergency_stop(self) -> bool:
         """Send ``ST`` on a fresh link (the link may be broken); True if acknowledged."""

@@ -17,6 +17,24 @@ no overruns, and the run gives the same result on any machine under any load.
 dt/time_scale wall seconds, speeds and accelerations scaled to match), for real-time
 emulated runs (``python -m bench.hw``).
 
+Before the first motion command each controller runs the heartbeat program of
+:mod:`wmra.hw.heartbeat` (downloaded, started, verified: the run refuses to start
+otherwise). Each period's jog line also writes the heartbeat, and each period's position
+read also reads the program's state (``TP ABCDEFG;MG _XQ1``): no extra round trip. A
+program that has stopped the axes, or been halted, faults the run.
+
+Timeouts, all derived from the period so that a fault is detected within a few periods
+(defaults; :func:`exchange_timeout_for`):
+
+- exchange timeout: 3 periods, at least 50 ms (0.15 s at the scenarios' 50 ms). A Galil
+  answers a command in about a millisecond on a LAN; 50 ms is the floor for a real
+  network's hiccups. A frozen controller is then detected within 4 periods (one period
+  to the next exchange, three of waiting), and the other controller is stopped at once;
+  the stop of the frozen one goes on a fresh socket;
+- supervisor watchdog: 4 periods, at least 50 ms (no command);
+- heartbeat: 0.2 s on the controllers' clock (at least 3 periods): the axes stop that
+  long after the last heartbeat even when the host is dead or cut off.
+
 The scenarios' waypoint scheme commands the whole error to the next waypoint in one
 period (gain 1/dt); through axes that ramp at AC/DC it needs fast ramps. Measured on the
 emulator (wmra-spherical, largest end-effector distance from the pure simulation):
@@ -47,12 +65,36 @@ from ..scenarios.runner import stepper_for
 from .clock import Clock, VirtualClock, WallClock
 from .emulator import GalilEmulator
 from .galil import GalilClient
+from .heartbeat import HEARTBEAT_TIMEOUT, Heartbeat
 from .supervisor import Supervisor
 from .wmra2 import Wmra2Mapping
 
-__all__ = ["HardwareResult", "HardwareRig", "compare", "run_hardware"]
+__all__ = [
+    "EXCHANGE_FLOOR",
+    "EXCHANGE_PERIODS",
+    "HardwareResult",
+    "HardwareRig",
+    "compare",
+    "exchange_timeout_for",
+    "run_hardware",
+]
 
 logger = logging.getLogger(__name__)
+
+#: The loop's exchange timeout, in periods
+EXCHANGE_PERIODS = 3.0
+#: ... and at least this [s]: a real network's hiccups (a Galil answers in ~1 ms on a LAN)
+EXCHANGE_FLOOR = 0.05
+
+
+def exchange_timeout_for(
+    period: float, periods: float = EXCHANGE_PERIODS, floor: float = EXCHANGE_FLOOR
+) -> float:
+    """The exchange timeout for a loop period [s]: ``periods`` periods, at least ``floor``."""
+    value = max(float(periods) * float(period), float(floor))
+    if not 0.0 < value < math.inf:
+        raise InvalidValueError(f"the exchange timeout must be a finite number > 0 s, got {value}")
+    return value
 
 
 @dataclass
@@ -80,7 +122,8 @@ class HardwareRig:
             arm: The arm's emulator.
             wheels: The wheels' emulator (on the same clock as ``arm``).
             mapping: Axis mapping (default WMRA-II).
-            timeout: Exchange timeout [s] of the emulators' clock.
+            timeout: Exchange timeout [s] of the emulators' clock (between runs:
+                :func:`run_hardware` sets its own, from the period, for a run).
             transcripts: Transcript files of the arm's and the wheels' client.
         """
         if arm.clock is not wheels.clock:
@@ -106,7 +149,7 @@ class HardwareRig:
 
         Args:
             lag: The emulated motors' lag [s].
-            timeout: Exchange timeout [s] of the virtual clock.
+            timeout: Exchange timeout [s] of the virtual clock (between runs, as above).
             transcripts: Transcript files of the arm's and the wheels' client.
         """
         clock = VirtualClock()
@@ -116,14 +159,19 @@ class HardwareRig:
         return rig, arm, wheels
 
     def stop_all(self, reason: str) -> None:
-        """ST on both controllers, on fresh sockets if a link is broken."""
+        """ST on both controllers: first on every healthy, idle link, then on fresh
+        sockets for the broken or busy ones (a frozen controller's stop waits out its
+        timeout, so it must not delay the other's).
+        """
+        late = []
         for client in (self.arm, self.wheels):
             try:
-                if client.broken is None:
-                    client.stop()
+                if client.broken is None and client.stop_if_idle():
                     continue
             except Exception:
                 logger.exception("ST failed on %s:%d", client.host, client.port)
+            late.append(client)
+        for client in late:
             client.emergency_stop()
 
     @property
@@ -144,12 +192,31 @@ class HardwareResult:
     commands_sent: int
     faults: list[str]
     overruns: int = 0
+    #: time spent in the loop, from the first motion command to the stop [s of the clock]
+    loop_time: float = 0.0
+    #: the exchange timeout used [s], and the heartbeat timeout [s]
+    exchange_timeout: float = 0.0
+    heartbeat_timeout: float = HEARTBEAT_TIMEOUT
 
 
-def _read(rig: HardwareRig) -> tuple[np.ndarray, tuple[float, float]]:
-    arm = rig.mapping.arm_angles(rig.arm.tell_position(rig.mapping.arm_axes))
-    wheels = rig.mapping.wheel_angles(rig.wheels.tell_position(rig.mapping.wheel_axes))
-    return arm, wheels
+def _read(
+    rig: HardwareRig, heartbeats: tuple[Heartbeat, Heartbeat]
+) -> tuple[np.ndarray, tuple[float, float]]:
+    """Every encoder, and the heartbeat programs' state (one line per controller)."""
+    out = []
+    for client, axes, hb in (
+        (rig.arm, rig.mapping.arm_axes, heartbeats[0]),
+        (rig.wheels, rig.mapping.wheel_axes, heartbeats[1]),
+    ):
+        counts, status = client.commands([f"TP {axes}", hb.status_query])
+        out.append(client.parse_counts("TP", axes, counts))
+        hb.check(status)
+    return rig.mapping.arm_angles(out[0]), rig.mapping.wheel_angles(out[1])
+
+
+def _jog(client: GalilClient, speeds: dict[str, int], hb: Heartbeat) -> None:
+    """The period's jog speeds and heartbeat, on one line when they fit."""
+    client.commands([GalilClient.jog_command(speeds), hb.beat()])
 
 
 def compare(hw: RunLog, sim: RunLog) -> dict[str, float]:
@@ -171,6 +238,9 @@ def run_hardware(
     log_path: str | Path | None = None,
     progress: bool = False,
     deadline: float | None = None,
+    heartbeat_timeout: float = HEARTBEAT_TIMEOUT,
+    exchange_timeout: float | None = None,
+    max_steps: int | None = None,
 ) -> HardwareResult:
     """Run a built scenario on the controllers.
 
@@ -188,12 +258,37 @@ def run_hardware(
         progress: Show a tqdm bar.
         deadline: The supervisor's watchdog deadline [s of the rig's clock] (default four
             periods, at least 50 ms).
+        heartbeat_timeout: Time after the last heartbeat at which the controllers' own
+            program stops every axis [s of the controllers' clock] (at least 3 periods).
+        exchange_timeout: Time allowed for each exchange [s of the rig's clock] (default
+            :func:`exchange_timeout_for` the period: 3 periods, at least 50 ms); the
+            clients' own timeouts are restored afterwards.
+        max_steps: Run only this many periods (None: the whole trajectory).
+
+    Raises:
+        HeartbeatError: A controller refused or did not start the heartbeat program
+            (nothing has moved), or its program stopped the axes during the run.
     """
     if not 0.0 < time_scale < float("inf"):
         raise InvalidValueError(f"time_scale must be a finite number > 0, got {time_scale}")
-    robot, sc, traj, m = setup.robot, setup.scenario, setup.trajectory, rig.mapping
-    clock = rig.clock
-    dt, period = sc.dt, sc.dt / time_scale
+    robot, traj = setup.robot, setup.trajectory
+    period = setup.scenario.dt / time_scale
+    if not 3.0 * period <= float(heartbeat_timeout) < math.inf:
+        raise InvalidValueError(
+            f"heartbeat_timeout must be at least 3 periods ({3.0 * period:.4g} s at a "
+            f"{period:.4g} s period), got {heartbeat_timeout}"
+        )
+    if exchange_timeout is None:
+        timeout = exchange_timeout_for(period)
+    else:
+        timeout = float(exchange_timeout)
+        if not 0.0 < timeout < math.inf:
+            raise InvalidValueError(
+                f"exchange_timeout must be a finite number > 0 s, got {exchange_timeout}"
+            )
+    steps = len(traj) - 1 if max_steps is None else int(max_steps)
+    if max_steps is not None and not 1 <= steps <= len(traj) - 1:
+        raise InvalidValueError(f"max_steps must be in [1, {len(traj) - 1}], got {max_steps}")
     faults: list[str] = []
 
     def stop(reason: str) -> None:
@@ -213,33 +308,100 @@ def run_hardware(
         deadline=max(4 * period, 0.05) if deadline is None else float(deadline),
         max_joint_accel=max_joint_accel,
         max_wheel_accel=max_wheel_accel,
-        clock=clock,
+        clock=rig.clock,
     )
-    # the controllers start where the model starts
+    # the run loop's stepper (the fast path when it covers the stack); its kernel loaded
+    # (or, the first time ever, compiled) now, before the controllers are touched: inside
+    # the real-time loop the watchdog would trip over the pause, and once the heartbeat
+    # program runs the controllers stop the axes after heartbeat_timeout without a beat
+    stepper = stepper_for(setup, "auto")
+    stepper.prepare(single=True)
+    saved = (rig.arm.timeout, rig.wheels.timeout)
+    rig.arm.timeout = rig.wheels.timeout = timeout
+    heartbeats = (
+        Heartbeat(rig.arm, "arm", heartbeat_timeout),
+        Heartbeat(rig.wheels, "wheels", heartbeat_timeout),
+    )
+    try:
+        return _run(
+            setup, rig, heartbeats, supervisor, stepper, faults, timeout, time_scale, accel,
+            steps, log_path, progress,
+        )  # fmt: skip
+    finally:
+        rig.arm.timeout, rig.wheels.timeout = saved
+
+
+def _start(
+    rig: HardwareRig,
+    heartbeats: tuple[Heartbeat, Heartbeat],
+    state: State,
+    accel: float,
+    time_scale: float,
+) -> None:
+    """The controllers' set-up: heartbeat programs running, then the axes jogging at 0."""
+    m = rig.mapping
+    began = False
+    try:
+        for hb in heartbeats:  # refuses (HeartbeatError) before any motion command
+            hb.install()
+        # the controllers start where the model starts
+        rig.arm.servo_here(m.arm_axes)
+        rig.wheels.servo_here(m.wheel_axes)
+        rig.arm.define_position(m.arm_counts(state.arm))
+        rig.wheels.define_position({a: 0 for a in m.wheel_axes})
+        controllers = ((rig.arm, m.arm, heartbeats[0]), (rig.wheels, m.wheels, heartbeats[1]))
+        for client, maps, hb in controllers:
+            acc = {
+                a.axis: max(1024, min(67_107_840, round(accel * a.counts_per_rad * time_scale**2)))
+                for a in maps
+            }
+            client.acceleration(acc)
+            client.deceleration(acc)
+            _jog(client, {a.axis: 0 for a in maps}, hb)
+            hb.verify()  # still running: the first motion command follows
+            began = True
+            client.begin("".join(a.axis for a in maps))
+    except BaseException:
+        if began:
+            rig.stop_all("set-up failed")
+        for hb in heartbeats:
+            if hb.installed and hb.client.broken is None:
+                try:
+                    hb.halt()
+                except Exception:
+                    logger.exception("HX failed on %s", hb.client.address)
+        raise
+
+
+def _run(
+    setup: Setup,
+    rig: HardwareRig,
+    heartbeats: tuple[Heartbeat, Heartbeat],
+    supervisor: Supervisor,
+    stepper: Any,
+    faults: list[str],
+    timeout: float,
+    time_scale: float,
+    accel: float,
+    steps: int,
+    log_path: str | Path | None,
+    progress: bool,
+) -> HardwareResult:
+    robot, m, clock = setup.robot, rig.mapping, rig.clock
+    dt, period = setup.scenario.dt, setup.scenario.dt / time_scale
     state = setup.state0
-    rig.arm.servo_here(m.arm_axes)
-    rig.wheels.servo_here(m.wheel_axes)
-    rig.arm.define_position(m.arm_counts(state.arm))
-    rig.wheels.define_position({a: 0 for a in m.wheel_axes})
-    for client, maps in ((rig.arm, m.arm), (rig.wheels, m.wheels)):
-        acc = {
-            a.axis: max(1024, min(67_107_840, round(accel * a.counts_per_rad * time_scale**2)))
-            for a in maps
-        }
-        client.acceleration(acc)
-        client.deceleration(acc)
-        client.jog({a.axis: 0 for a in maps})
-        client.begin("".join(a.axis for a in maps))
-    meta = run_meta(setup) | {"hardware": True, "time_scale": time_scale}
-    writer = LogWriter(log_path, log_fields(robot, len(setup.stack.active_levels)), len(traj), meta)
+    _start(rig, heartbeats, state, accel, time_scale)
+    t_start = clock.now()
+    meta = run_meta(setup) | {
+        "hardware": True,
+        "time_scale": time_scale,
+        "heartbeat_timeout": heartbeats[0].timeout,
+        "exchange_timeout": timeout,
+    }
+    writer = LogWriter(log_path, log_fields(robot, len(setup.stack.active_levels)), steps + 1, meta)
     kin = robot.forward(state)
     writer.append(log_row(setup, 0, state, kin, np.zeros(robot.nv), None))
     wheels_prev = (0.0, 0.0)
-    # the run loop's stepper (the fast path when it covers the stack); its kernel loaded
-    # (or, the first time ever, compiled) now, not inside the real-time loop, where the
-    # supervisor's watchdog would trip over the pause
-    stepper = stepper_for(setup, "auto")
-    stepper.prepare(single=True)
     next_tick = clock.now()
     previous = np.zeros(robot.nv)  # the last commanded velocity, for acceleration bounds
     completed = False
@@ -247,21 +409,21 @@ def run_hardware(
     try:
         with (
             supervisor.session(),
-            tqdm(total=traj.steps, desc="hardware", disable=not progress, leave=False) as bar,
+            tqdm(total=steps, desc="hardware", disable=not progress, leave=False) as bar,
         ):
-            for k in range(1, len(traj)):
+            for k in range(1, steps + 1):
                 setup.set_targets(k)
                 qdot, report, values = stepper.solve(state, kin, dt, previous)
                 previous = qdot
                 arm_rates, wheel_rates = supervisor.command(qdot, state, dt)
-                rig.arm.jog(m.arm_jog(arm_rates * time_scale))
-                rig.wheels.jog(m.wheel_jog(*(wheel_rates * time_scale)))
+                _jog(rig.arm, m.arm_jog(arm_rates * time_scale), heartbeats[0])
+                _jog(rig.wheels, m.wheel_jog(*(wheel_rates * time_scale)), heartbeats[1])
                 next_tick += period
                 slack = next_tick - clock.now()
                 if slack < 0.0:
                     overruns += 1
                 clock.sleep(max(0.0, slack))
-                arm, wheels = _read(rig)
+                arm, wheels = _read(rig, heartbeats)
                 d_left = (wheels[0] - wheels_prev[0]) * robot.drive.wheel_radius
                 d_right = (wheels[1] - wheels_prev[1]) * robot.drive.wheel_radius
                 wheels_prev = wheels
@@ -276,10 +438,16 @@ def run_hardware(
                 writer.append(log_row(setup, k, state, kin, applied, report, values=values))
                 bar.update()
         completed = True
+        loop_time = clock.now() - t_start
+        for hb in heartbeats:  # a clean exit: the axes are stopped, the watchdog ends
+            hb.halt()
     except BaseException as exc:
         writer.close(False, error=f"{type(exc).__name__}: {exc}", faults=faults)
         raise
     log = writer.close(completed, faults=faults, commands_sent=rig.commands_sent, overruns=overruns)
     if overruns:
-        logger.warning("%d of %d periods overran %.4g s", overruns, traj.steps, period)
-    return HardwareResult(log, compute_metrics(log), rig.commands_sent, faults, overruns)
+        logger.warning("%d of %d periods overran %.4g s", overruns, steps, period)
+    return HardwareResult(
+        log, compute_metrics(log), rig.commands_sent, faults, overruns, loop_time, timeout,
+        heartbeats[0].timeout,
+    )  # fmt: skip

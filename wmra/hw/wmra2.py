@@ -73,7 +73,7 @@ def _default_arm() -> tuple[AxisMap, ...]:
     return tuple(AxisMap(a, r, 2000) for a, r in zip("ABCDEFG", ratios, strict=True))
 
 
-def _default_wheels() -> tuple[AxisMap, ...]:
+def _default_wheels() -> tuple[AxisMap, AxisMap]:
     # 19.7:1 gearboxes on the wheel motors, 500-line encoders in quadrature; the right
     # motor is mounted mirrored
     return (AxisMap("A", 19.7, 2000, 1), AxisMap("B", 19.7, 2000, -1))
