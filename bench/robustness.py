@@ -73,6 +73,8 @@ from wmra.limits.joint_acceleration import DEFAULT_RAMP
 from wmra.limits.platform_acceleration import DEFAULT_LINEAR, DEFAULT_YAW
 from wmra.robot import MobileManipulator, manipulability
 from wmra.scenarios import Setup, build, get_scenario, run, scenario_robot
+from wmra.sweep import StartConditions, perturb_start, random_start
+from wmra.sweep.points import MAX_ATTEMPTS
 
 from ._io import write_json
 
@@ -99,11 +101,9 @@ CASES: dict[tuple[str, str], tuple[str, str]] = {
     ("srs7", "track"): ("tiago-track", "mm"),
 }
 PERTURB_DEG = {"perturb-10": 10.0, "perturb-25": 25.0}
-CLIP_INSIDE = 1e-3  # [rad] perturbed starts are clipped this far inside the limits
 RANDOM_MARGIN = 0.30  # share of each joint's range left out at each end
 MIN_TOOL_HEIGHT = 0.35  # [m] above the floor (world z = 0)
 MIN_MANIP = 0.03  # arm manipulability of a random start
-MAX_ATTEMPTS = 2000  # draws per random start
 NO_FLOOR_CHECK = {"pmm": "planar arm: the tool is at a constant 0.32 m"}
 TOL_MM = 1e-3  # [m] the "within 1 mm" bound
 LIMIT_TOL = 1e-9  # [rad], [rad/s] tolerance of a crossing / speed violation
@@ -274,12 +274,13 @@ def _start_probe(robot_name: str, kind: str):
 
 
 def make_start(seed: int, robot_name: str, kind: str, start_set: str, index: int) -> Start:
-    """Start ``index`` of a set (see the module docstring)."""
+    """Start ``index`` of a set (see the module docstring), drawn by the sweeps' own
+    samplers (:func:`wmra.sweep.random_start`, :func:`wmra.sweep.perturb_start`) from
+    this set's generator.
+    """
     scenario = CASES[robot_name, kind][0]
     rng = start_rng(seed, robot_name, scenario, start_set, index)
     robot, base, rows = _start_probe(robot_name, kind)
-    lo, hi = robot.lower.copy(), robot.upper.copy()
-    lo[~np.isfinite(lo)], hi[~np.isfinite(hi)] = -math.pi, math.pi
 
     def probe(arm: np.ndarray) -> tuple[float, float]:
         kin = robot.forward(robot.state(arm, base))
@@ -291,22 +292,19 @@ def make_start(seed: int, robot_name: str, kind: str, start_set: str, index: int
         z, w = probe(arm)
         return Start(tuple(nominal_arm_deg(robot_name, kind)), 1, z, w)
     if start_set in PERTURB_DEG:
-        d = math.radians(PERTURB_DEG[start_set])
         arm0 = np.radians(nominal_arm_deg(robot_name, kind))
-        arm = np.clip(arm0 + rng.uniform(-d, d, robot.n), lo + CLIP_INSIDE, hi - CLIP_INSIDE)
+        arm = perturb_start(rng, robot, arm0, math.radians(PERTURB_DEG[start_set]))
         z, w = probe(arm)
         return Start(tuple(np.degrees(arm).tolist()), 1, z, w)
     if start_set != "random":
         raise ValueError(f"unknown start set {start_set!r}; valid: {', '.join(SETS)}")
-    span = hi - lo
-    a, b = lo + RANDOM_MARGIN * span, hi - RANDOM_MARGIN * span
-    check_floor = robot_name not in NO_FLOOR_CHECK
-    for attempt in range(1, MAX_ATTEMPTS + 1):
-        arm = rng.uniform(a, b)
-        z, w = probe(arm)
-        if (not check_floor or z >= MIN_TOOL_HEIGHT) and w >= MIN_MANIP:
-            return Start(tuple(np.degrees(arm).tolist()), attempt, z, w)
-    return Start(None, MAX_ATTEMPTS, None, None, f"no start found in {MAX_ATTEMPTS} draws")
+    conditions = StartConditions(RANDOM_MARGIN, MIN_MANIP, MIN_TOOL_HEIGHT)
+    got = random_start(rng, robot, base, rows, conditions, robot_name not in NO_FLOOR_CHECK,
+                       MAX_ATTEMPTS)  # fmt: skip
+    if got is None:
+        return Start(None, MAX_ATTEMPTS, None, None, f"no start found in {MAX_ATTEMPTS} draws")
+    arm, attempts, z, w = got
+    return Start(tuple(np.degrees(arm).tolist()), attempts, z, w)
 
 
 # ------------------------------------------------------------------------------------ runs

@@ -209,10 +209,16 @@ def test_hw_run_emulated_json_log_and_transcripts(capsys, tmp_path):
     assert RunLog.load(log).complete
     arm = (tmp_path / "hw-arm.tsv").read_text().splitlines()
     assert any(line.split("\t")[1].startswith("JG ") for line in arm[1:])
-    assert any(line.split("\t")[1] == "TP ABCDEFG" for line in arm[1:])
-    # the transcript's times are the virtual clock's: the last read at 60.5 s of the run
-    assert float(arm[-2].split("\t")[0]) == pytest.approx(60.5, abs=1e-9)
-    assert arm[-1].split("\t")[1] == "ST"  # stopped at the end
+    assert any(line.split("\t")[1] == "TP ABCDEFG;MG _XQ1" for line in arm[1:])
+    # the heartbeat program first: downloaded, started, running before any motion
+    commands = [line.split("\t")[1] for line in arm[1:]]
+    assert commands[:6] == ["MG _XQ1", "MG _TM", "hbeat=0", "DL <18 lines>", "XQ #WMRAHB,1",
+                            "MG _XQ1"]  # fmt: skip
+    assert commands.index("BG ABCDEFG") > commands.index("XQ #WMRAHB,1")
+    # the transcript's times are the virtual clock's: the last read at 60.5 s of the run,
+    # after 0.1 s of set-up (each controller's DL waits 50 ms for a refusal)
+    assert float(arm[-3].split("\t")[0]) == pytest.approx(60.6, abs=1e-9)
+    assert commands[-2:] == ["ST", "HX1"]  # stopped at the end, then the program halted
 
 
 @pytest.mark.parametrize(
@@ -377,7 +383,13 @@ def test_every_numeric_option_is_found():
         ("odometry square", "--seed"), ("odometry obstacle", "--rate"),
         ("odometry obstacle", "--resolution"), ("odometry obstacle", "--seed"),
         ("hw emulator", "--axes"), ("hw emulator", "--port"), ("hw run", "--time-scale"),
+        ("hw run", "--heartbeat-timeout"), ("hw run", "--exchange-timeout"),
+        ("hw check", "--heartbeat-timeout"), ("hw check", "--timeout"),
         ("view", "--fps"), ("view", "--duration"),
+        ("sweep", "--starts"), ("sweep", "--seeds"), ("sweep", "--margin"),
+        ("sweep", "--around"), ("sweep", "--min-manipulability"), ("sweep", "--min-height"),
+        ("sweep", "--seed"), ("sweep", "--loops"), ("sweep", "--side"), ("sweep", "--rate"),
+        ("sweep", "--resolution"), ("sweep", "--workers"), ("sweep", "--tol"),
     }  # fmt: skip
 
 
