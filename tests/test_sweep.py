@@ -41,6 +41,13 @@ def _metrics_close(a: dict, b: dict, tol: float = 1e-12) -> None:
             assert va == vb, k
 
 
+def _same_path(a: dict, b: dict) -> None:
+    """Rows comparable to 1e-12 ran on the same path; a worker process can differ from
+    this one only when numba is hidden from this process alone (the no-numba check)."""
+    if a["solver"] != b["solver"]:
+        pytest.skip(f"this process runs {a['solver']!r}, the workers {b['solver']!r}")
+
+
 def _keys_in_file(path) -> list[str]:
     lines = path.read_text().splitlines()
     return [json.loads(line)["key"] for line in lines[1:]]
@@ -363,6 +370,7 @@ def test_local_cluster_rows_equal_the_sequential_run(tmp_path):
         assert [r["key"] for r in par.rows] == [r["key"] for r in seq.rows]
         for a, b in zip(seq.rows, par.rows, strict=True):
             assert a["params"] == b["params"] and b["status"] == "ok"
+            _same_path(a, b)
             _metrics_close(a["metrics"], b["metrics"])
         assert seq.rows[0]["worker"] not in {r["worker"] for r in par.rows}
 
@@ -388,10 +396,9 @@ def test_a_killed_worker_loses_no_point_and_repeats_none(tmp_path):
     assert sorted(keys) == sorted(p.key for p in sweep.points)  # each point once
     assert all(r["status"] == "ok" for r in result.rows)
     direct = run(sweep.scenario, arm_deg=sweep.points[3].overrides["arm_deg"])
-    _metrics_close(
-        result.rows[3]["metrics"],
-        {k: v for k, v in direct.metrics.items() if k in result.rows[3]["metrics"]},
-    )
+    if direct.log.meta["solver"] == result.rows[3]["solver"]:  # see _same_path
+        expected = {k: v for k, v in direct.metrics.items() if k in result.rows[3]["metrics"]}
+        _metrics_close(result.rows[3]["metrics"], expected)
 
 
 def test_interrupt_on_dask_keeps_rows_and_resume_runs_the_rest(tmp_path):
@@ -474,4 +481,5 @@ def test_a_sweep_on_a_scheduler_given_by_address(tmp_path):
         with distributed.Client(cluster) as client:  # still up: the sweep closed only its own
             assert len(client.scheduler_info()["workers"]) == 2
     for a, b in zip(seq.rows, result.rows, strict=True):
+        _same_path(a, b)
         _metrics_close(a["metrics"], b["metrics"])

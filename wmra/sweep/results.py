@@ -2,9 +2,10 @@
 
 Line 1 is a header naming the sweep (``{"wmra_sweep": 1, "fingerprint": …, "sweep":
 …}``); each further line is one row (:meth:`wmra.sweep.PointRunner.run`): ``key``,
-``params``, ``status`` ("ok" or "error"), ``metrics`` or ``error``, ``wall_s`` and
-``worker``. Each row is flushed when written, so a sweep stopped in any way (Ctrl-C, a
-killed worker, a crash of the client) keeps every row written. A last line cut short by
+``params``, ``status`` ("ok" or "error"), ``metrics`` or ``error``, ``solver`` (the
+path a scenario point ran on), ``wall_s`` and ``worker``. Each row is flushed when
+written, so a sweep stopped in any way (Ctrl-C, a killed worker, a crash of the client)
+keeps every row written. A last line cut short by
 a crash mid-write is dropped when the file is opened again. A re-run of the same sweep
 reads the rows and skips their points; a row for a key seen before replaces it (a
 retried error).

@@ -324,7 +324,7 @@ class PointRunner:
         row: dict[str, Any] = {"key": point.key, "params": point.params(), "status": "ok"}
         try:
             if self.sweep.kind == "scenario":
-                row["metrics"] = self._scenario_metrics(point)
+                row["metrics"], row["solver"] = self._scenario_metrics(point)
             else:
                 row["metrics"] = odometry_metrics(self.sweep, point, calibration)
         except Exception as exc:  # a failing point is a row, never the end of the sweep
@@ -335,15 +335,19 @@ class PointRunner:
         row["worker"] = worker_name()
         return row
 
-    def _scenario_metrics(self, point: Point) -> dict[str, Any]:
+    def _scenario_metrics(self, point: Point) -> tuple[dict[str, Any], str]:
+        """The run's metrics (numbers only) and the path it ran on ("fast" or
+        "reference": a worker without numba runs the general one).
+        """
         assert self.sweep.scenario is not None
         sc = apply_overrides(self.sweep.scenario, point.overrides)
         result = run(sc, robot=self.robot_for(sc))
-        return {
+        metrics = {
             k: v
             for k, v in result.metrics.items()
             if k not in MACHINE_METRICS and (v is None or isinstance(v, (bool, int, float)))
         }
+        return metrics, str(result.log.meta["solver"])
 
 
 def odometry_square(sweep: Sweep, point: Point) -> SquareRun:
