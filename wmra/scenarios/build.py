@@ -11,11 +11,11 @@ import numpy as np
 
 from ..bases.track import TrackConstraint
 from ..errors import InvalidValueError
-from ..limits import DEFAULT_LINEAR, DEFAULT_YAW, ManipulabilityLimit
+from ..limits import ManipulabilityLimit
 from ..models import load_robot
 from ..objectives.manipulability import ManipulabilityObjective
 from ..robot import MobileManipulator, State
-from ..solver.stack import Level, SRDamping, Stack, default_limits
+from ..solver.stack import KEYWORD_DEFAULTS, Level, SRDamping, Stack, default_limits
 from ..tasks.end_effector import EndEffectorTask
 from ..tasks.platform import PlatformTask
 from ..tasks.spherical import SphericalTask, reach_limit, reach_sphere
@@ -117,16 +117,13 @@ def _bounds(sc: Scenario) -> dict[str, Any]:
     """The stack's bounds policy, whether it bounds accelerations, and under "sns" the
     manipulability floor.
     """
+    keywords = dict(KEYWORD_DEFAULTS)
+    if not sc.accelerations:
+        keywords.update(max_joint_acceleration=None, max_platform_acceleration=None)
     if sc.bounds == "sns" and sc.manipulability_floor is not None:
-        limits = default_limits(
-            max_joint_acceleration="default" if sc.accelerations else None,
-            max_platform_acceleration=(DEFAULT_LINEAR, DEFAULT_YAW) if sc.accelerations else None,
-        )
         floor = ManipulabilityLimit(sc.manipulability_floor, rows=sc.ee_rows)
-        return {"bounds": sc.bounds, "limits": (*limits, floor)}
-    if sc.accelerations:
-        return {"bounds": sc.bounds}
-    return {"bounds": sc.bounds, "max_joint_acceleration": None, "max_platform_acceleration": None}
+        return {"bounds": sc.bounds, "limits": (*default_limits(**keywords), floor)}
+    return {"bounds": sc.bounds, **keywords}
 
 
 def _ee_path(spec: SineSpec | SegmentSpec, start: np.ndarray) -> Path:

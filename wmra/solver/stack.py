@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 
@@ -29,7 +31,7 @@ from ..tasks.task import Task
 from ..weightings.joint_limits import JointLimitAvoidance
 from .inverses import sr_damping
 
-__all__ = ["BOUNDS", "Level", "SRDamping", "Stack"]
+__all__ = ["BOUNDS", "KEYWORD_DEFAULTS", "Level", "SRDamping", "Stack", "default_limits"]
 
 #: Values of ``Stack(bounds=...)``: saturation in the null space, or the dissertation's policy.
 BOUNDS = ("sns", "seed")
@@ -103,13 +105,18 @@ class Level:
         return f"Level({self.name!r}, dim={self.dim}, damping={self.damping!r})"
 
 
-_KEYWORD_DEFAULTS = {
-    "max_joint_speed": "urdf",
-    "max_wheel_speed": "urdf",
-    "position_limits": True,
-    "max_joint_acceleration": "default",
-    "max_platform_acceleration": (DEFAULT_LINEAR, DEFAULT_YAW),
-}
+#: The limit keywords of :class:`Stack` and their defaults (under ``bounds="sns"``; the
+#: seed policy leaves the acceleration bounds out): ``default_limits(**KEYWORD_DEFAULTS)``
+#: is the limits a ``Stack(bounds="sns")`` gets.
+KEYWORD_DEFAULTS: Mapping[str, Any] = MappingProxyType(
+    {
+        "max_joint_speed": "urdf",
+        "max_wheel_speed": "urdf",
+        "position_limits": True,
+        "max_joint_acceleration": "default",
+        "max_platform_acceleration": (DEFAULT_LINEAR, DEFAULT_YAW),
+    }
+)
 
 
 def default_limits(
@@ -234,7 +241,7 @@ class Stack:
                 max_platform_acceleration if sns else None,
             )
         else:
-            changed = [k for k, v in keywords.items() if v != _KEYWORD_DEFAULTS[k]]
+            changed = [k for k, v in keywords.items() if v != KEYWORD_DEFAULTS[k]]
             if changed:
                 raise InvalidValueError(
                     f"give limits= or {', '.join(changed)}=, not both (limits replaces them)"
