@@ -270,19 +270,9 @@ def test_cli_unreachable_scheduler_starts_nothing(tmp_path, capsys, monkeypatch)
     out = tmp_path / "r.jsonl"
     with pytest.raises(SystemExit) as info:
         main(
-            [
-                "sweep",
-                "tiago-track",
-                "--starts",
-                "1",
-                "--set",
-                "step=0.02",
-                "--scheduler",
-                "tcp://127.0.0.1:1",
-                "--out",
-                str(out),
-                "--quiet",
-            ]
+            "sweep tiago-track --starts 1 --set step=0.02 --scheduler tcp://127.0.0.1:1 "
+            "--quiet".split()
+            + ["--out", str(out)]
         )
     assert info.value.code == 2
     err = capsys.readouterr().err
@@ -301,46 +291,16 @@ def test_cli_without_the_sweep_extra(tmp_path, capsys, monkeypatch):
     assert info.value.code == 2
     assert "pip install 'wmra[sweep]'" in capsys.readouterr().err
     # in this process, a sweep needs no Dask
-    assert (
-        main(
-            [
-                "sweep",
-                "tiago-track",
-                "--starts",
-                "1",
-                "--set",
-                "step=0.02",
-                "--workers",
-                "0",
-                "--out",
-                str(tmp_path / "r.jsonl"),
-                "--quiet",
-            ]
-        )
-        == 0
-    )
+    argv = "sweep tiago-track --starts 1 --set step=0.02 --workers 0 --quiet".split()
+    assert main([*argv, "--out", str(tmp_path / "r.jsonl")]) == 0
 
 
 def test_cli_sweep_summary_json_and_plot(tmp_path, capsys):
     from wmra.cli import main
 
     out, png = tmp_path / "g.jsonl", tmp_path / "g.png"
-    argv = [
-        "sweep",
-        "tiago-track",
-        "--set",
-        "gains.gpm=0,5",
-        "--set",
-        "step=0.02,0.04",
-        "--workers",
-        "0",
-        "--out",
-        str(out),
-        "--plot",
-        str(png),
-        "--json",
-        "-",
-    ]
+    argv = "sweep tiago-track --set gains.gpm=0,5 --set step=0.02,0.04 --workers 0".split()
+    argv += ["--out", str(out), "--plot", str(png), "--json", "-"]
     assert main(argv) == 0
     doc = json.loads(capsys.readouterr().out)
     assert (doc["points"], doc["ok"], doc["ran"], doc["skipped"]) == (4, 4, 5, 0)
