@@ -164,15 +164,16 @@ def test_closest_inside_meets_its_optimality_conditions():
     for _ in range(200):
         p = int(rng.integers(2, 7))
         rho = int(rng.integers(1, p + 1))
-        T = np.linalg.qr(rng.normal(size=(p, rho)))[0].T  # orthonormal rows
+        T = rng.normal(size=(rho, p)) * rng.uniform(0.05, 2.0, (rho, 1))  # a task's rows
         tau = rng.normal(size=rho) * 3
+        eps = 1e-6 if rng.random() < 0.5 else float(rng.uniform(1e-4, 0.5))  # SR damping
         G = np.vstack([np.eye(p), rng.normal(size=(2, p))])
         glo, ghi = -rng.uniform(0.1, 1, G.shape[0]), rng.uniform(0.1, 1, G.shape[0])
         y = np.zeros(p)
-        closest_inside(T, tau, G, glo, ghi, y, np.eye(p), True)
+        closest_inside(T, tau, G, glo, ghi, y, np.eye(p), True, eps)
         a = G @ y
         assert np.all(a <= ghi + 1e-9) and np.all(a >= glo - 1e-9)
-        grad = T.T @ (T @ y - tau) + 1e-6 * y
+        grad = T.T @ (T @ y - tau) + eps * y
         up, down = a >= ghi - 1e-7, a <= glo + 1e-7
         normals = np.vstack([G[up], -G[down]]).T
         if normals.shape[1] == 0:
@@ -180,6 +181,34 @@ def test_closest_inside_meets_its_optimality_conditions():
             continue
         mu, residual = nnls(np.ascontiguousarray(normals), -grad)
         assert residual <= 1e-6 * (1 + np.linalg.norm(tau))
+
+
+#: wmra-track starts (bench.robustness, seed 16: perturb-25 #0 and random #13) whose arm
+#: passes near its singularity on the track [deg]
+NEAR_SINGULAR_TRACK_STARTS = (
+    (107.66264863415773, -20.599764822218496, -71.47229058655455, -65.88452237274211,
+     46.11913673849425, 90.84646561968444, 8.79758531671886),
+    (-25.90968973282907, 25.110811862869987, -3.8287639082590266, -62.73924223650561,
+     -10.260238143676517, -34.42946661404466, -45.36889789596757),
+)  # fmt: skip
+
+
+@pytest.mark.parametrize("arm_deg", NEAR_SINGULAR_TRACK_STARTS, ids=["perturb-25-0", "random-13"])
+def test_a_scaled_level_gives_way_in_task_space_without_thrashing(arm_deg):
+    """When a level is scaled, the velocity moves on to the task velocity nearest the asked
+    one in the task's space, damped as the level (``closest_inside`` on Ĵ, r and k). In
+    the joint space of the row space (the earlier form) these runs thrashed: joints
+    reversing at speed between periods at their acceleration bounds, the tool 1.4 m and
+    3.5 m off its path where the seed policy loses 0.22 m and 0.86 m.
+    """
+    sns = run("wmra-track", "mm", arm_deg=arm_deg, bounds="sns")
+    seed = run("wmra-track", "mm", arm_deg=arm_deg, bounds="seed")
+    qd = sns.log.arrays["qdot"][:, : sns.setup.robot.n]
+    fast = np.abs(qd) > 0.2
+    reversals = np.sum((qd[1:] * qd[:-1] < 0) & fast[1:] & fast[:-1])
+    assert reversals == 0
+    assert sns.metrics["ee_pos_err_max"] <= seed.metrics["ee_pos_err_max"] + 1e-3
+    assert sns.metrics["joint_acc_max"] <= 3.0 + 1e-6  # its bounds: v_max / 0.5 s
 
 
 def test_a_whole_run_keeps_every_bound():

@@ -238,7 +238,7 @@ def test_both_paths_agree_and_report_the_saturated_rows(robots):
 @pytest.mark.parametrize(
     ("name", "variant", "scaled_steps"),
     [("wmra-spherical", "ee-first-all", 0), ("pmm-track", "mm", 0),
-     ("tiago-track", "predefined", 700)],
+     ("tiago-track", "predefined", 200)],
 )  # fmt: skip
 def test_no_needless_scaling_over_whole_runs(monkeypatch, name, variant, scaled_steps):
     """At every step of a run (general path, SNS with acceleration bounds), level 1's scale
@@ -308,7 +308,8 @@ def test_no_needless_scaling_over_whole_runs(monkeypatch, name, variant, scaled_
             scaled += 1
         checked += 1
     assert checked > 0.9 * len(steps) > 0
-    # measured: 0 of 1210, 0 of 1510 and 808 of 810 steps had level 1 scaled
+    # measured: 0 of 1210, 0 of 1510 and 237 of 810 steps had level 1 scaled (808 before
+    # the scaled level gave way in task space: it now falls behind less, so is scaled less)
     assert scaled >= scaled_steps
 
 

@@ -144,12 +144,14 @@ def _null_basis(M, p):
 
 
 @njit(cache=True)
-def closest_inside(T, tau, G, glo, ghi, y, N, free):
+def closest_inside(T, tau, G, glo, ghi, y, N, free, eps):
     """min ½‖T y − τ‖² + ½ ε‖y‖² subject to glo ≤ G y ≤ ghi, from a feasible y (updated
-    in place); ε = 1e-6 makes the minimiser unique and its reduced Hessian well
-    conditioned (1e-9 left directions the task does not see decided by round-off). A
-    primal active-set method. Unless ``free``, the steps are kept in range N (the null
-    space of the levels above; T's and G's rows lie in it). Per iteration the step is the
+    in place), ε = max(``eps``, 1e-6): the level's SR damping (so that without bounds the
+    minimiser is the level's own damped step), and at least 1e-6, which makes the
+    minimiser unique and its reduced Hessian well conditioned (1e-9 left directions the
+    task does not see decided by round-off). A primal active-set method. Unless
+    ``free``, the steps are kept in range N (the null space of the levels above; T's and
+    G's rows lie in it). Per iteration the step is the
     equality-constrained minimiser on the null space of the active rows; at a zero step
     the multipliers λ of G_Wᵀ λ = −∇ (sign σ_i λ_i ≥ 0 for a row at its upper (σ = +1) or
     lower (σ = −1) bound) either prove optimality or name the row to release; otherwise
@@ -157,7 +159,7 @@ def closest_inside(T, tau, G, glo, ghi, y, N, free):
     """
     p = y.size
     R = G.shape[0]
-    H = T.T @ T + 1e-6 * np.eye(p)
+    H = T.T @ T + max(eps, 1e-6) * np.eye(p)
     g = T.T @ tau
     side = np.zeros(R, dtype=np.int64)
     a = mv(G, y)

@@ -366,7 +366,7 @@ def sns_levels(J, rdot, starts, dkind, da, db, isw, A, lo, hi, soft, partial, in
             for i in range(dim):
                 u[i] = cand[i]
         else:
-            scales[lv] = _saturate(A, lo, hi, N, V, rank, du, lv == 0, side[lv], u)
+            scales[lv] = _saturate(A, lo, hi, N, V, rank, du, lv == 0, side[lv], u, Jh, r, k)
         _mark_at_bound(A, lo, hi, u, side[lv])
         for i in range(dim):
             for j in range(dim):
@@ -389,7 +389,7 @@ def _mark_at_bound(A, lo, hi, u, side):
 
 
 @njit(cache=True)
-def _saturate(A, lo, hi, N, V, rank, du, first, side, u):
+def _saturate(A, lo, hi, N, V, rank, du, first, side, u, Jh, r, k):
     """One level under the bounds: u += x, x from :func:`scale_level` with the task rows
     T = V[:rank] (an orthonormal basis of the level's row space, inside range N),
     τ = T du and the bound rows projected onto range N (G = A N): every direction the
@@ -398,6 +398,32 @@ def _saturate(A, lo, hi, N, V, rank, du, first, side, u):
     had to be scaled, x then moves on to the task velocity nearest the asked one that the
     bounds allow (:func:`closest_inside`): the direction gives way rather than the robot
     freezing where another direction still closes part of the error.
+
+    "Nearest" is measured in the task's own space and damped as the level is:
+    min ‖Ĵ x − r‖² + k ‖x‖² within the bounds (Ĵ = ``Jh``, r the level's residual, k its SR
+    damping), the bounded form of the level's damped step, which is that problem's
+    minimiser without bounds. (It was ‖T x − τ‖², the distance to the damped step in
+    the joint space of the row space: near a singularity the damped step is long along
+    the direction the task barely sees, and chasing it from a box of acceleration
+    bounds drove the arm back and forth at its bounds, the tool metres off its path.
+    Measured on 324 starts of the robustness set, 12 per set and case: runs worse than
+    the seed policy by more than 1 mm went from 66 to 38, better from 27 to 55; the
+    wmra-track worst from 5.8 m to 0.25 m, 9 worse to none.)
+
+    Args:
+        A: The bound rows' matrix (lo ≤ A u ≤ hi, in the solver's variables).
+        lo: Their lower bounds.
+        hi: Their upper bounds.
+        N: The null-space projector of the levels above.
+        V: The level's row-space basis from its solve (first ``rank`` rows).
+        rank: Its rank.
+        du: The level's unbounded (damped) step.
+        first: Level 1 (N = I).
+        side: Out: +1 / −1 for a row saturated at hi / lo.
+        u: The velocity so far (solver variables), updated.
+        Jh: The level's projected Jacobian Ĵ.
+        r: Its residual ṙ − J u.
+        k: Its SR damping (added to Ĵ Ĵᵀ's diagonal).
     """
     dim = u.size
     if rank == 0:
@@ -415,7 +441,7 @@ def _saturate(A, lo, hi, N, V, rank, du, first, side, u):
     x = np.empty(dim)
     s, _, _ = scale_level(T, tau, G, glo, ghi, side, x)
     if s < 1.0 - 1e-9:  # what the scaled task leaves: the nearest task velocity inside
-        closest_inside(T, tau, G, glo, ghi, x, N, first)
+        closest_inside(Jh, r, G, glo, ghi, x, N, first, k)
     if not first:
         # x is in range N but for round-off, which an ill-conditioned set of rows can
         # amplify: project it, and check it against the bounds' own rows (A, not A N)
