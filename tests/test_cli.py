@@ -252,6 +252,7 @@ def no_heavy_command(monkeypatch):
         pytest.fail(f"the command ran: {args}")
 
     for name in ("odometry._cmd_odometry_square", "odometry._cmd_odometry_obstacle",
+                 "odometry._cmd_odometry_replay",
                  "hw._cmd_hw_run", "hw._cmd_hw_emulator", "view._cmd_view"):  # fmt: skip
         monkeypatch.setattr(f"wmra.cli.{name}", reached)
 
@@ -281,6 +282,10 @@ def no_heavy_command(monkeypatch):
         (["odometry", "square", "--resolution", "-0.5"], "--resolution: must be a finite number"),
         (["odometry", "square", "--seed", "-1"], "--seed: must be an integer >= 0, got '-1'"),
         (["odometry", "square", "--seed", "x"], "--seed: must be an integer >= 0, got 'x'"),
+        (["odometry", "replay", "x.mcap", "--counts-per-rev", "0"],
+         "--counts-per-rev: must be an integer >= 1, got '0'"),
+        (["odometry", "replay", "x.mcap", "--counts-per-rev", "1.5"],
+         "--counts-per-rev: must be an integer >= 1, got '1.5'"),
         (["odometry", "obstacle", "--rate", "-inf"], "--rate: must be a finite number in [2, 30]"),
         (["odometry", "obstacle", "--resolution", "2"], "--resolution: must be a finite number in "
                                                         "[0.25, 1]"),
@@ -380,7 +385,8 @@ def test_every_numeric_option_is_found():
     assert {(" ".join(w), o) for w, o in NUMERIC_OPTIONS} == {
         ("odometry square", "--loops"), ("odometry square", "--side"),
         ("odometry square", "--rate"), ("odometry square", "--resolution"),
-        ("odometry square", "--seed"), ("odometry obstacle", "--rate"),
+        ("odometry square", "--seed"), ("odometry replay", "--counts-per-rev"),
+        ("odometry obstacle", "--rate"),
         ("odometry obstacle", "--resolution"), ("odometry obstacle", "--seed"),
         ("hw emulator", "--axes"), ("hw emulator", "--port"), ("hw run", "--time-scale"),
         ("hw run", "--heartbeat-timeout"), ("hw run", "--exchange-timeout"),

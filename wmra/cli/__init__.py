@@ -9,8 +9,8 @@ numeric option is range-checked by its argparse ``type=`` before any work, and n
 numbers are accepted in the natural form (``--base -1.2,2,-30``, ``--seed -1``).
 
 The parser's building blocks are in :mod:`._options`; each command group has its module:
-:mod:`.fk`, :mod:`.run` (``scenarios``, ``run``, ``demo``), :mod:`.odometry`, :mod:`.hw`,
-:mod:`.sweep` and :mod:`.view`.
+:mod:`.fk`, :mod:`.run` (``scenarios``, ``run``, ``export``, ``demo``), :mod:`.odometry`,
+:mod:`.hw`, :mod:`.sweep` and :mod:`.view`.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from ._options import EXIT_USAGE, _attach_negative_values, _Parser
 from .fk import add_fk
 from .hw import add_hw
 from .odometry import add_odometry
-from .run import add_demo, add_run, add_scenarios
+from .run import add_demo, add_export, add_run, add_scenarios
 from .sweep import add_sweep
 from .view import add_view
 
@@ -41,6 +41,7 @@ def _build_parser() -> _Parser:
     add_fk(sub)
     add_scenarios(sub)
     add_run(sub)
+    add_export(sub)
     add_odometry(sub)
     add_hw(sub)
     add_sweep(sub)

@@ -10,7 +10,14 @@ from typing import Any
 
 from ..errors import WmraError
 
-__all__ = ["_check_png", "_setup_logging", "_variant_path", "_write_json"]
+__all__ = [
+    "_bags",
+    "_check_bag",
+    "_check_png",
+    "_setup_logging",
+    "_variant_path",
+    "_write_json",
+]
 
 
 def _write_json(target: str | None, doc: Any) -> None:
@@ -41,3 +48,21 @@ def _setup_logging(quiet: bool) -> None:
         level=logging.WARNING if quiet else logging.INFO,
         format="%(levelname)s %(name)s: %(message)s",
     )
+
+
+def _bags() -> Any:
+    """``wmra.bags``, or the one-line message naming the ``bags`` extra."""
+    try:
+        from .. import bags
+    except ImportError as exc:  # rosbags (or one of its dependencies) missing
+        raise WmraError(
+            f"writing and reading bags needs the 'bags' extra ({exc.name or exc} is "
+            "missing): pip install 'wmra[bags]'"
+        ) from None
+    return bags
+
+
+def _check_bag(path: str | None, option: str = "--bag") -> None:
+    """Before any work: the bag extra is installed and the name is a writable .mcap."""
+    if path is not None:
+        _bags().check_bag_path(path, option)

@@ -18,7 +18,7 @@ from typing import Any
 from ..errors import WmraError
 from ..scenarios import get_scenario, metrics_table, run
 from ..solver.stack import BOUNDS
-from ._common import _check_png, _setup_logging, _write_json
+from ._common import _bags, _check_bag, _check_png, _setup_logging, _write_json
 from ._options import _integer, _Parser, _port, _print_help, _real
 
 __all__ = ["add_hw"]
@@ -216,6 +216,7 @@ def _cmd_hw_run(args: argparse.Namespace) -> int:
     sc = get_scenario(args.scenario).with_variant(args.variant, **overrides)
     _check_hw_run(args, sc)
     _check_png(args.plot)
+    _check_bag(args.bag)
     _setup_logging(args.quiet)
     transcripts: tuple[str | None, str | None] = (None, None)
     if args.log is not None:  # every command and reply, next to the log
@@ -241,6 +242,8 @@ def _cmd_hw_run(args: argparse.Namespace) -> int:
             client.close_transcript()
         for emu in emulators:
             emu.close()
+    if args.bag is not None:
+        _bags().export_log(hw.log, args.bag)
     doc = dict(hw.metrics) | compare(hw.log, sim.log)
     doc |= {
         "commands_sent": hw.commands_sent,
@@ -320,6 +323,11 @@ def _add_hw_run(hw_sub: argparse._SubParsersAction[_Parser]) -> None:
         metavar="FILE",
         help="log of every period (.npz or .csv), plus FILE-arm.tsv / FILE-wheels.tsv of "
         "every command and reply",
+    )
+    hwrun.add_argument(
+        "--bag",
+        metavar="FILE",
+        help="write the hardware run as a ROS 2 bag (.mcap; needs the 'bags' extra)",
     )
     hwrun.add_argument("--quiet", action="store_true")
     hwrun.set_defaults(func=_cmd_hw_run)

@@ -16,10 +16,10 @@ from ..scenarios import get_scenario, metrics_table, run, scenario_names
 from ..scenarios.log import LOG_FORMATS
 from ..solver.stack import BOUNDS
 from ..viz.plots import plot_policies, plot_run, plot_variants
-from ._common import _check_png, _setup_logging, _variant_path, _write_json
+from ._common import _bags, _check_bag, _check_png, _setup_logging, _variant_path, _write_json
 from ._options import _Parser
 
-__all__ = ["add_demo", "add_run", "add_scenarios"]
+__all__ = ["add_demo", "add_export", "add_run", "add_scenarios"]
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
@@ -46,6 +46,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             f"--log {args.log!r}: unknown format; valid choices: {choices(LOG_FORMATS)}"
         )
     _check_png(args.plot)
+    _check_bag(args.bag)
     _setup_logging(args.quiet)
     many = len(variants) > 1
     both = args.bounds == "both"
@@ -69,6 +70,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
             )
             results.append(result)
             logs.append(result.log)
+            if args.bag is not None:
+                target = _variant_path(args.bag, name, many or both)
+                _bags().export_log(result.log, target, robot=result.setup.robot)
             if args.plot is not None and not both:
                 label = result.metrics["variant"] or "run"
                 plot_run(result.log, _variant_path(args.plot, label, many))
@@ -115,6 +119,11 @@ def add_run(sub: argparse._SubParsersAction[_Parser]) -> None:
     runp.add_argument("--plot", metavar="FILE", help="write the figure (PNG)")
     runp.add_argument("--log", metavar="FILE", help="write the run log (.npz or .csv)")
     runp.add_argument(
+        "--bag",
+        metavar="FILE",
+        help="write the run as a ROS 2 bag (.mcap; needs the 'bags' extra), docs/bags.md",
+    )
+    runp.add_argument(
         "--bounds",
         choices=(*BOUNDS, "both"),
         help="how the limits are met: 'sns' (saturation in the null space, the default) or "
@@ -128,6 +137,30 @@ def add_run(sub: argparse._SubParsersAction[_Parser]) -> None:
     )
     runp.add_argument("--quiet", action="store_true", help="no progress bar, no table")
     runp.set_defaults(func=_cmd_run)
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    bags = _bags()
+    from ..scenarios.log import RunLog
+
+    _check_bag(args.bag, "BAG")
+    _setup_logging(args.quiet)
+    log = RunLog.load(args.log)
+    path = bags.export_log(log, args.bag)
+    if not args.quiet:
+        sys.stdout.write(f"{log.rows} rows of {args.log} written to {path}\n")
+    return 0
+
+
+def add_export(sub: argparse._SubParsersAction[_Parser]) -> None:
+    """Add the ``export`` command to the top-level parser's commands."""
+    exp = sub.add_parser(
+        "export", help="write a run log (.npz or .csv) as a ROS 2 bag (.mcap), docs/bags.md"
+    )
+    exp.add_argument("log", metavar="LOG", help="a run log of wmra run or wmra hw run")
+    exp.add_argument("bag", metavar="BAG", help="the bag to write (.mcap)")
+    exp.add_argument("--quiet", action="store_true")
+    exp.set_defaults(func=_cmd_export)
 
 
 def add_demo(sub: argparse._SubParsersAction[_Parser]) -> None:

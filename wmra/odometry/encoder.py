@@ -104,6 +104,11 @@ class SimulatedDrive:
         """The encoder odometry's pose (x, y, φ) [m, m, rad]."""
         return self.odometry.pose
 
+    @property
+    def wheel_angles(self) -> np.ndarray:
+        """The true (left, right) wheel rotations since the start [rad] (a copy)."""
+        return self._wheel.copy()
+
     def step(self, v: float, w: float, dt: float) -> None:
         """Drive at speed v [m/s] and turn rate ω [rad/s] for dt [s]."""
         left, right = self.drive.wheel_rates(v, w)

@@ -20,6 +20,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -28,6 +29,7 @@ from tqdm import tqdm
 
 from ..base import DiffDrive
 from ..errors import InvalidValueError, choices
+from .calibration import Calibration
 from .ekf import increment_vector
 from .encoder import SimulatedDrive, WheelErrorModel
 from .icp import FrameRegistration, planar, se2
@@ -45,18 +47,25 @@ __all__ = [
     "METHODS",
     "MODES",
     "REGISTRATIONS",
+    "FrameHook",
     "PipelineSteps",
     "SquareConfig",
+    "SquarePipelines",
     "SquareRun",
     "calibration_config",
     "estimate",
     "evaluate",
+    "measure_online_stride",
     "platform_lift",
+    "relaxed_registration",
     "rotate_then_translate",
     "run_square",
 ]
 
 logger = logging.getLogger(__name__)
+
+#: ``frame_hook(k, t, depth, true_pose, wheel_angles) -> depth`` of :func:`run_square`.
+FrameHook = Callable[[int, float, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 MODES = ("offline", "online")
 METHODS = ("encoder", "icp", "icp_optimised", "icp_updated")
@@ -262,6 +271,7 @@ def run_square(
     registrations: tuple[str, ...] = REGISTRATIONS,
     progress: bool = False,
     mesh=None,
+    frame_hook: FrameHook | None = None,
 ) -> SquareRun:
     """Drive the square and register its frames.
 
@@ -271,6 +281,10 @@ def run_square(
         registrations: "keyframe" and/or "consecutive".
         progress: Show a tqdm bar.
         mesh: The room (default :func:`build_room`).
+        frame_hook: Called with each frame before it is registered, as
+            ``frame_hook(k, t [s], depth [m], true pose (x, y, φ), wheel angles (left,
+            right) [rad] as the encoders read them)``; the pipelines register the depth
+            image it returns (e.g. a recorder returns the image as the bag holds it).
     """
     for name, values, valid in (
         ("mode", modes, MODES),
@@ -286,64 +300,27 @@ def run_square(
     camera = DepthCamera(
         mesh if mesh is not None else build_room(), Intrinsics().scaled(config.resolution)
     )
-    offline = FrameRegistration(camera.intrinsics, camera.T_PK)
-    relaxed = FrameRegistration(
-        camera.intrinsics, camera.T_PK, stride=16, target_stride=8, iterations=15
-    )
-
-    # the online ICP rate: measured here unless given (time of one relaxed registration)
-    if config.online_rate_hz is not None:
-        online_stride = max(1, math.ceil(config.rate_hz / config.online_rate_hz))
-    else:
-        # what the pipeline must do per frame in real time: prepare the cloud, register
-        depths = [camera.render(se2(0.0, 0.0, a) @ platform_lift(config), rng) for a in (0.0, 0.02)]
-        ref = relaxed.prepare(depths[0])
-        t0 = time.perf_counter()
-        for _ in range(3):
-            relaxed.register(relaxed.prepare(depths[1]), ref, se2(0.0, 0.0, 0.02))
-        per = (time.perf_counter() - t0) / 3
-        online_stride = max(1, math.ceil(per * config.rate_hz))
-        logger.info(
-            "online ICP: %.1f ms per registration -> every %d frames", 1e3 * per, online_stride
+    # the online ICP rate: measured here unless given (time of one relaxed registration);
+    # the two frames rendered for it take their noise from the run's generator
+    depths = (np.zeros((1, 1)),) * 2
+    if config.online_rate_hz is None:
+        depths = tuple(
+            camera.render(se2(0.0, 0.0, a) @ platform_lift(config), rng) for a in (0.0, 0.02)
         )
-
-    pipelines = {(m, r): PipelineSteps() for m in modes for r in registrations}
-    registrars = {
-        (m, r): ReferenceRegistrar(
-            offline if m == "offline" else relaxed,
-            r,
-            config.keyframe_distance,
-            config.keyframe_angle,
-        )
-        for m, r in pipelines
-    }
+    online_stride = measure_online_stride(config, depths, camera.intrinsics, camera.T_PK)
+    pipes = SquarePipelines(config, camera.intrinsics, camera.T_PK, modes, registrations,
+                            online_stride)  # fmt: skip
     robot = SimulatedDrive(drive, config.wheels, rng)
     corners = _corners(config)
     goal_i, phase = 0, "translate"
-    times, truths, odos = [], [], []
-    icp_time = []
     bar = tqdm(desc="square", unit="frame", disable=not progress, leave=False)
     k = 0
     while True:
         frame_depth = camera.render(se2(*robot.true_pose) @ platform_lift(config), rng)
-        times.append(k * config.dt)
-        truths.append(robot.true_pose.copy())
-        odos.append(robot.pose)
-        prepared: dict[str, Any] = {}
-        for (mode, reg_kind), steps in pipelines.items():
-            if mode == "online" and k % online_stride != 0:
-                continue
-            reg = offline if mode == "offline" else relaxed
-            if mode not in prepared:
-                prepared[mode] = reg.prepare(frame_depth)
-            t0 = time.perf_counter()
-            step = registrars[(mode, reg_kind)].step(prepared[mode], k, odos[k])
-            if step is not None:
-                dt_reg = time.perf_counter() - t0
-                steps.record(step, k, truths)
-                steps.seconds.append(dt_reg)
-                if mode == "offline":
-                    icp_time.append(dt_reg)
+        if frame_hook is not None:
+            read = np.asarray(drive.wheel_angle(drive.counts(robot.wheel_angles)))
+            frame_depth = frame_hook(k, k * config.dt, frame_depth, robot.true_pose.copy(), read)
+        pipes.add(k * config.dt, frame_depth, robot.true_pose, robot.pose)
         bar.update()
         # control from the believed pose
         goal = corners[goal_i] if goal_i < len(corners) else None
@@ -360,15 +337,116 @@ def run_square(
         if k > 100_000:
             raise InvalidValueError("the square run did not finish (controller stuck)")
     bar.close()
-    return SquareRun(
-        config=config,
-        t=np.array(times),
-        truth=np.array(truths),
-        encoder=np.array(odos),
-        pipelines=pipelines,
-        online_stride=online_stride,
-        icp_seconds=float(np.mean(icp_time)) if icp_time else 0.0,
-    )
+    return pipes.result(config)
+
+
+class SquarePipelines:
+    """The registrations of one data set, fed frame by frame (simulated or replayed).
+
+    Args:
+        config: The data set's settings (keyframe distance and angle).
+        intrinsics: The depth camera's intrinsics.
+        T_PK: The camera frame in the platform frame P [4 × 4].
+        modes: Pipelines to run: "offline" and/or "online".
+        registrations: "keyframe" and/or "consecutive".
+        online_stride: Frames per online registration.
+    """
+
+    def __init__(
+        self,
+        config: SquareConfig,
+        intrinsics: Intrinsics,
+        T_PK: np.ndarray,
+        modes: tuple[str, ...],
+        registrations: tuple[str, ...],
+        online_stride: int,
+    ) -> None:
+        self.offline = FrameRegistration(intrinsics, T_PK)
+        self.relaxed = relaxed_registration(intrinsics, T_PK)
+        self.online_stride = online_stride
+        self.pipelines = {(m, r): PipelineSteps() for m in modes for r in registrations}
+        self.registrars = {
+            (m, r): ReferenceRegistrar(
+                self.offline if m == "offline" else self.relaxed,
+                r,
+                config.keyframe_distance,
+                config.keyframe_angle,
+            )
+            for m, r in self.pipelines
+        }
+        self.times: list[float] = []
+        self.truths: list[np.ndarray] = []
+        self.odos: list[np.ndarray] = []
+        self.icp_time: list[float] = []
+
+    def add(self, t: float, depth: np.ndarray, truth: np.ndarray, encoder: np.ndarray) -> None:
+        """Register the next frame.
+
+        Args:
+            t: Its time [s].
+            depth: Its depth image [m] (0: no return).
+            truth: The true platform pose (x, y, φ) [m, m, rad] (for the calibration; the
+                encoder's where there is no ground truth).
+            encoder: The encoder odometry's pose.
+        """
+        k = len(self.times)
+        self.times.append(float(t))
+        self.truths.append(np.array(truth, dtype=float))
+        self.odos.append(np.array(encoder, dtype=float))
+        prepared: dict[str, Any] = {}
+        for (mode, reg_kind), steps in self.pipelines.items():
+            if mode == "online" and k % self.online_stride != 0:
+                continue
+            reg = self.offline if mode == "offline" else self.relaxed
+            if mode not in prepared:
+                prepared[mode] = reg.prepare(depth)
+            t0 = time.perf_counter()
+            step = self.registrars[(mode, reg_kind)].step(prepared[mode], k, self.odos[k])
+            if step is not None:
+                dt_reg = time.perf_counter() - t0
+                steps.record(step, k, self.truths)
+                steps.seconds.append(dt_reg)
+                if mode == "offline":
+                    self.icp_time.append(dt_reg)
+
+    def result(self, config: SquareConfig) -> SquareRun:
+        """The data set so far."""
+        return SquareRun(
+            config=config,
+            t=np.array(self.times),
+            truth=np.array(self.truths).reshape(-1, 3),
+            encoder=np.array(self.odos).reshape(-1, 3),
+            pipelines=self.pipelines,
+            online_stride=self.online_stride,
+            icp_seconds=float(np.mean(self.icp_time)) if self.icp_time else 0.0,
+        )
+
+
+def relaxed_registration(intrinsics: Intrinsics, T_PK: np.ndarray) -> FrameRegistration:
+    """The online mode's registration: sparser clouds, fewer iterations."""
+    return FrameRegistration(intrinsics, T_PK, stride=16, target_stride=8, iterations=15)
+
+
+def measure_online_stride(
+    config: SquareConfig,
+    depths: tuple[np.ndarray, ...],
+    intrinsics: Intrinsics,
+    T_PK: np.ndarray,
+) -> int:
+    """Frames per online registration: ``config.online_rate_hz`` if given, else what this
+    machine keeps up with (three relaxed registrations of two frames timed).
+    """
+    if config.online_rate_hz is not None:
+        return max(1, math.ceil(config.rate_hz / config.online_rate_hz))
+    relaxed = relaxed_registration(intrinsics, T_PK)
+    ref = relaxed.prepare(depths[0])
+    t0 = time.perf_counter()
+    for _ in range(3):
+        relaxed.register(relaxed.prepare(depths[1]), ref, se2(0.0, 0.0, 0.02))
+    per = (time.perf_counter() - t0) / 3
+    stride = max(1, math.ceil(per * config.rate_hz))
+    logger.info("online ICP: %.1f ms per registration -> every %d frames", 1e3 * per, stride)
+    return stride
 
 
 def platform_lift(config: SquareConfig) -> np.ndarray:
@@ -410,7 +488,7 @@ def _unwrap_heading(poses: np.ndarray) -> np.ndarray:
 
 
 def estimate(
-    calibration: SquareRun,
+    calibration: SquareRun | Calibration,
     run: SquareRun,
     mode: str = "offline",
     registration: str = "keyframe",
@@ -419,7 +497,8 @@ def estimate(
     """Learn the covariances on ``calibration``; the four estimates of ``run``, per frame.
 
     Args:
-        calibration: The calibration data set (another seed).
+        calibration: The calibration data set (another seed), or what was learned on
+            one (:class:`~wmra.odometry.calibration.Calibration`).
         run: The evaluation data set.
         mode: "offline" or "online".
         registration: "keyframe" or "consecutive".
@@ -429,14 +508,18 @@ def estimate(
         Method name → (N, 3) poses (x, y, φ) [m, m, rad].
     """
     key = (mode, registration)
-    if key not in run.pipelines or key not in calibration.pipelines:
+    learned = isinstance(calibration, Calibration)
+    if key not in run.pipelines or (not learned and key not in calibration.pipelines):
         raise InvalidValueError(
             f"pipeline {mode}/{registration} was not recorded; recorded: "
             f"{choices(['/'.join(k) for k in run.pipelines])}"
         )
-    fusion, growth = calibrate_fusion(
-        calibration.pipelines[key].arrays(), 0.5 * run.config.wheel_separation, bias
-    )
+    if isinstance(calibration, Calibration):
+        fusion, growth = calibration.get(mode, registration, bias)
+    else:
+        fusion, growth = calibrate_fusion(
+            calibration.pipelines[key].arrays(), 0.5 * run.config.wheel_separation, bias
+        )
     steps = run.pipelines[key].arrays()
     frames = np.concatenate([[0], steps["frames"]])
     fused = FusedPose(fusion, growth, run.truth[0])
@@ -476,7 +559,7 @@ def estimate(
 
 
 def evaluate(
-    calibration: SquareRun,
+    calibration: SquareRun | Calibration,
     run: SquareRun,
     mode: str = "offline",
     registration: str = "keyframe",
