@@ -139,8 +139,8 @@ def test_wmra_spherical_ee_first_exact_ee_platform_error_where_infeasible(claim_
 def test_wmra_spherical_all_terms_highest_manipulability(claim_run):
     w = {v: claim_run("wmra-spherical", v).metrics["manip_arm_mean"] for v in
          ("ee-first-1", "ee-first-12", "ee-first-all")}  # fmt: skip
-    # measured 0.0325, 0.0377, 0.0409 (seed); 0.0410, 0.0384, 0.0422 (sns): all terms
-    # still highest, but by 3 % over term 1 alone (which keeps the arm bent) where the
+    # measured 0.0325, 0.0377, 0.0409 (seed); 0.0410, 0.0376, 0.0420 (sns): all terms
+    # still highest, but by 2.4 % over term 1 alone (which keeps the arm bent) where the
     # seed policy gains 26 % (docs/results.md)
     assert w["ee-first-all"] > 1.03 * w["ee-first-12"]
     assert w["ee-first-all"] > {"seed": 1.1, "sns": 1.02}[claim_run.policy] * w["ee-first-1"]
