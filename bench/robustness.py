@@ -71,10 +71,10 @@ from tqdm import tqdm
 import wmra
 from wmra.limits.joint_acceleration import DEFAULT_RAMP
 from wmra.limits.platform_acceleration import DEFAULT_LINEAR, DEFAULT_YAW
-from wmra.robot import MobileManipulator, manipulability
+from wmra.robot import MobileManipulator
 from wmra.scenarios import Setup, build, get_scenario, run, scenario_robot
 from wmra.sweep import StartConditions, perturb_start, random_start
-from wmra.sweep.points import MAX_ATTEMPTS
+from wmra.sweep.points import MAX_ATTEMPTS, start_probe
 
 from ._io import write_json
 
@@ -283,9 +283,7 @@ def make_start(seed: int, robot_name: str, kind: str, start_set: str, index: int
     robot, base, rows = _start_probe(robot_name, kind)
 
     def probe(arm: np.ndarray) -> tuple[float, float]:
-        kin = robot.forward(robot.state(arm, base))
-        z = float(kin.T_world_ee.translation[2])
-        return z, manipulability(kin.J_world_ee[rows][:, : robot.n])
+        return start_probe(robot, base, rows, arm)
 
     if start_set == "nominal":
         arm = np.radians(nominal_arm_deg(robot_name, kind))

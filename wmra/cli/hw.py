@@ -120,18 +120,23 @@ def _check_table(reports: list[Any]) -> str:
     return "".join(out)
 
 
+def _add_controllers(parser: argparse.ArgumentParser) -> None:
+    """--arm and --wheels: the two controllers' addresses."""
+    parser.add_argument(
+        "--arm", type=_host_port, metavar="HOST:PORT", help="the arm controller (axes A-G)"
+    )
+    parser.add_argument(
+        "--wheels", type=_host_port, metavar="HOST:PORT", help="the wheel controller (axes A, B)"
+    )
+
+
 def _add_hw_check(hw_sub: argparse._SubParsersAction[_Parser]) -> None:
     check = hw_sub.add_parser(
         "check",
         help="bring-up: identify the controllers, verify the heartbeat program, read the "
         "axes; moves nothing",
     )
-    check.add_argument(
-        "--arm", type=_host_port, metavar="HOST:PORT", help="the arm controller (axes A-G)"
-    )
-    check.add_argument(
-        "--wheels", type=_host_port, metavar="HOST:PORT", help="the wheel controller (axes A, B)"
-    )
+    _add_controllers(check)
     check.add_argument(
         "--heartbeat-timeout",
         type=_HEARTBEAT,
@@ -272,12 +277,7 @@ def _add_hw_run(hw_sub: argparse._SubParsersAction[_Parser]) -> None:
     hwrun = hw_sub.add_parser("run", help="run a WMRA scenario on the controllers")
     hwrun.add_argument("scenario", metavar="SCENARIO")
     hwrun.add_argument("--variant", metavar="V")
-    hwrun.add_argument(
-        "--arm", type=_host_port, metavar="HOST:PORT", help="the arm controller (axes A-G)"
-    )
-    hwrun.add_argument(
-        "--wheels", type=_host_port, metavar="HOST:PORT", help="the wheel controller (axes A, B)"
-    )
+    _add_controllers(hwrun)
     hwrun.add_argument(
         "--emulate",
         action="store_true",

@@ -14,7 +14,7 @@ import sys
 from typing import Any
 
 from ..errors import WmraError, choices
-from ..scenarios import scenario_names
+from ..scenarios import get_scenario, scenario_names
 from ..sweep import StartConditions, Sweep, parse_grid, run_sweep, summarize, summary_table
 from ._common import _check_png, _setup_logging, _write_json
 from ._options import _integer, _Parser, _positive, _real
@@ -50,7 +50,7 @@ def _sweep_of(args: argparse.Namespace) -> Sweep:
         return Sweep.grid(target, args.grid, variant=args.variant)
     if args.margin is not None and args.around is not None:
         raise WmraError("give --margin (random starts) or --around (perturbed starts), not both")
-    fixed = parse_grid(Sweep._scenario(target, args.variant), args.grid or [])
+    fixed = parse_grid(get_scenario(target).with_variant(args.variant), args.grid or [])
     many = [name for name, values in fixed.items() if len(values) != 1]
     if many:
         raise WmraError(

@@ -32,12 +32,14 @@ __all__ = [
     "StartConditions",
     "apply_overrides",
     "grid_points",
+    "jsonable",
     "parse_grid",
     "perturb_start",
     "perturbed_starts",
     "random_start",
     "random_starts",
     "seed_points",
+    "start_probe",
     "start_rng",
 ]
 
@@ -76,18 +78,29 @@ class Point:
 
     def params(self) -> dict[str, Any]:
         """The point's parameters, JSON-friendly (tuples as lists)."""
-        out: dict[str, Any] = {k: _plain(v) for k, v in self.overrides.items()}
+        out: dict[str, Any] = {k: jsonable(v) for k, v in self.overrides.items()}
         if self.seed is not None:
             out["seed"] = self.seed
         return out
 
 
-def _plain(v: Any) -> Any:
-    if isinstance(v, (tuple, list, np.ndarray)):
-        return [_plain(x) for x in v]
-    if isinstance(v, np.generic):
-        return v.item()
-    return v
+def jsonable(x: Any) -> Any:
+    """``x`` as JSON values: mappings, sequences and arrays as dicts and lists, numpy
+    scalars as Python's, non-finite floats as their names, anything else by ``repr``.
+    """
+    if isinstance(x, Mapping):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return str(x)
+    if x is None or isinstance(x, (bool, int, float, str)):
+        return x
+    return repr(x)
 
 
 @dataclass(frozen=True)
@@ -129,7 +142,7 @@ def _finite_limits(robot: MobileManipulator) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def _probe(
+def start_probe(
     robot: MobileManipulator, base: np.ndarray, rows: np.ndarray, arm: np.ndarray
 ) -> tuple[float, float]:
     """(tool height [m], arm manipulability) at ``arm`` [rad] on platform pose ``base``."""
@@ -166,7 +179,7 @@ def random_start(
     a, b = lo + conditions.margin * span, hi - conditions.margin * span
     for attempt in range(1, max_attempts + 1):
         arm = rng.uniform(a, b)
-        z, w = _probe(robot, base, rows, arm)
+        z, w = start_probe(robot, base, rows, arm)
         if (not check_height or z >= conditions.min_height) and w >= conditions.min_manipulability:
             return arm, attempt, z, w
     return None
@@ -380,7 +393,7 @@ def grid_points(grid: Mapping[str, Sequence[Any]]) -> list[Point]:
     points = []
     for combo in itertools.product(*(grid[n] for n in names)):
         over = dict(zip(names, combo, strict=True))
-        key = "|".join(f"{n}={_plain(v)}" for n, v in over.items())
+        key = "|".join(f"{n}={jsonable(v)}" for n, v in over.items())
         points.append(Point(key, over))
     if len({p.key for p in points}) != len(points):
         raise InvalidValueError("a grid with repeated values")

@@ -13,7 +13,6 @@ import dataclasses
 import hashlib
 import json
 import logging
-import math
 import os
 import socket
 import time
@@ -21,8 +20,6 @@ import traceback
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
-
-import numpy as np
 
 from ..errors import InvalidValueError, choices
 from ..robot import MobileManipulator
@@ -33,6 +30,7 @@ from .points import (
     StartConditions,
     apply_overrides,
     grid_points,
+    jsonable,
     parse_grid,
     perturbed_starts,
     random_starts,
@@ -144,7 +142,7 @@ class Sweep:
             conditions = conditions or StartConditions()
             pts = random_starts(sc, n, seed=seed, conditions=conditions, robot=robot)
             origin = {"starts": "random", "seed": seed, **dataclasses.asdict(conditions)}
-        origin["overrides"] = {k: _jsonable(v) for k, v in (overrides or {}).items()}
+        origin["overrides"] = {k: jsonable(v) for k, v in (overrides or {}).items()}
         return cls((Point(NOMINAL), *pts), scenario=sc, robot=robot, origin=origin)
 
     @classmethod
@@ -179,7 +177,7 @@ class Sweep:
         for name, vs in values.items():  # each value built once, before any run
             for v in vs:
                 build(apply_overrides(sc, {name: v}), robot)
-        origin = {"grid": {k: [_jsonable(v) for v in vs] for k, vs in values.items()}}
+        origin = {"grid": {k: [jsonable(v) for v in vs] for k, vs in values.items()}}
         return cls((Point(NOMINAL), *grid_points(values)), scenario=sc, robot=robot, origin=origin)
 
     @classmethod
@@ -231,7 +229,7 @@ class Sweep:
         """What makes two sweeps the same (the points aside: a sweep can be extended)."""
         doc: dict[str, Any] = {"kind": self.kind}
         if self.scenario is not None:
-            doc["scenario"] = _jsonable(self.scenario.describe())
+            doc["scenario"] = jsonable(self.scenario.describe())
         if self.robot is not None:
             doc["robot"] = {
                 "name": self.robot.name,
@@ -242,13 +240,13 @@ class Sweep:
         if self.odometry is not None:
             o = self.odometry
             doc["odometry"] = {
-                "config": _jsonable(dataclasses.asdict(o.config)),
+                "config": jsonable(dataclasses.asdict(o.config)),
                 "mode": o.mode,
                 "registration": o.registration,
                 "bias": o.bias,
             }
         origin = {k: v for k, v in self.origin.items() if k not in ("seeds",)}
-        doc["origin"] = _jsonable(origin)
+        doc["origin"] = jsonable(origin)
         return doc
 
     def fingerprint(self) -> str:
@@ -262,22 +260,6 @@ class Sweep:
             return "odometry-square"
         v = self.scenario.variant
         return self.scenario.name + (f"/{v}" if v else "")
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, Mapping):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return str(x)
-    if x is None or isinstance(x, (bool, int, float, str)):
-        return x
-    return repr(x)
 
 
 def worker_name() -> str:
