@@ -1,6 +1,8 @@
 """Per-frame cost of the odometry pipeline at 640 × 480: render, prepare, register.
 
-Usage: ``python -m bench.odometry [--repeat 5] [--json FILE|-]``. For each pair of pixel
+Usage: ``python -m bench.odometry [--repeat 5] [--json FILE|-]``. Rendering is timed for
+the rooms' boxes cast in numpy, whole and at the pipelines' pixel stride 4, beside the
+same room as a mesh cast by Open3D (Embree), interleaved. For each pair of pixel
 strides (source / target cloud) it times the three stages over a fixed set of frame
 pairs with known motion (2 cm, 1.5°), reports min and median per stage, the registration
 error, and the frame rate the pipeline (prepare + register, the part a robot runs)
@@ -20,13 +22,50 @@ import time
 
 import numpy as np
 
-from wmra.odometry import DepthCamera, FrameRegistration, build_room, planar, se2
+from wmra.odometry import (
+    BoxScene,
+    DepthCamera,
+    FrameRegistration,
+    build_room,
+    frame_rng,
+    planar,
+    se2,
+)
 
 from ._io import write_json
 
 STRIDES = ((4, 2), (8, 4), (8, 8), (16, 8))
 VOXELS = (0.02, 0.04, 0.08)
 STARTS = ((0.3, 0.2, 0.4), (1.5, 0.5, 2.0), (1.0, 1.6, -1.0), (2.0, 2.0, -2.5), (1.0, 0.0, 0.0))
+
+
+#: the ray casters timed: the rooms' boxes in numpy (what the experiments use) at every
+#: pixel and at the pipelines' stride 4, and the same room as a mesh through Embree
+RENDERS = (("boxes (numpy)", 1), ("boxes (numpy)", 4), ("mesh (Open3D Embree)", 1))
+
+
+def _render_rows(room: BoxScene, repeat: int) -> list[dict[str, object]]:
+    """Median and min time of one noisy frame per caster and stride, interleaved."""
+    cameras = {"boxes (numpy)": DepthCamera(room), "mesh (Open3D Embree)": DepthCamera(room.mesh())}
+    times: dict[tuple[str, int], list[float]] = {key: [] for key in RENDERS}
+    for r in range(repeat):
+        for i, (x, y, a) in enumerate(STARTS):
+            A = se2(x, y, a)
+            A[2, 3] = 0.17
+            for scene, stride in RENDERS:
+                t0 = time.perf_counter()
+                cameras[scene].render(A, frame_rng(0, i + r * len(STARTS)), stride)
+                times[(scene, stride)].append(time.perf_counter() - t0)
+    return [
+        {
+            "stage": "render",
+            "scene": scene,
+            "stride": stride,
+            "min_ms": 1e3 * min(ts),
+            "median_ms": 1e3 * statistics.median(ts),
+        }
+        for (scene, stride), ts in times.items()
+    ]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -37,26 +76,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--json", metavar="FILE|-")
     args = parser.parse_args(argv)
-    camera = DepthCamera(build_room())
-    rng = np.random.default_rng(0)
+    room = build_room()
+    camera = DepthCamera(room)
     step = se2(0.02, 0.003, math.radians(1.5))
     guess = se2(0.016, 0.0, math.radians(1.2))
-    pairs, render_times = [], []
-    for x, y, a in STARTS:
+    pairs = []
+    for i, (x, y, a) in enumerate(STARTS):
         A = se2(x, y, a)
         A[2, 3] = 0.17
-        t0 = time.perf_counter()
-        d0 = camera.render(A, rng)
-        render_times.append(time.perf_counter() - t0)
-        pairs.append((d0, camera.render(A @ step, rng)))
-    rows = [
-        {
-            "stage": "render",
-            "strides": None,
-            "min_ms": 1e3 * min(render_times),
-            "median_ms": 1e3 * statistics.median(render_times),
-        }
-    ]
+        pairs.append((camera.render(A, frame_rng(0, 2 * i)),
+                      camera.render(A @ step, frame_rng(0, 2 * i + 1))))  # fmt: skip
+    rows = _render_rows(room, max(1, args.repeat))
     configs = [({"stride": s, "target_stride": t}, [s, t], None) for s, t in STRIDES]
     configs += [({"voxel": v}, None, v) for v in VOXELS]
     for kwargs, strides, voxel in configs:

@@ -290,6 +290,10 @@ WALL = ("icp_ms_per_frame",)  # the registrations' wall time: the only field tha
 
 
 def assert_docs_equal(a, b, tol=1e-9):
+    if "nees" in a and "nees" in b:  # the consistency on a calibration run needs the run
+        a, b = dict(a), dict(b)
+        for d in (a, b):
+            d["nees"] = {"evaluation": d["nees"]["evaluation"]}
     assert set(a) == set(b)
     for k in a:
         if k in WALL:

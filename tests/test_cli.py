@@ -191,6 +191,57 @@ def test_odometry_square_json_document(capsys, tmp_path):
     assert plot.stat().st_size > 20_000
 
 
+def test_odometry_square_graph_online_at_a_given_rate(capsys):
+    pytest.importorskip("open3d")
+    code, out, _ = run(
+        capsys, "odometry", "square", "--loops", "1", "--side", "0.4", "--rate", "5",
+        "--resolution", "0.5", "--quiet", "--json", "-", "--mode", "online",
+        "--registration", "graph", "--online-rate", "2.5",
+    )  # fmt: skip
+    assert code == 0
+    doc = json.loads(out)
+    assert doc["registration"] == "graph" and doc["mode"] == "online"
+    assert doc["icp_rate_hz"] == 2.5 and doc["icp_rate"] == "given"
+    assert set(doc["nees"]) == {"calibration", "evaluation"}
+    assert set(doc["nees"]["calibration"]) == {"encoder", "icp", "fused"}
+
+
+def test_odometry_checksum_is_the_committed_manifest(capsys):
+    pytest.importorskip("open3d")
+    code, out, _ = run(capsys, "odometry", "checksum", "--json", "-")
+    assert code == 0
+    committed = Path(__file__).resolve().parents[1] / "docs/results/odometry-dataset.json"
+    assert json.loads(out) == json.loads(committed.read_text())
+
+
+def test_odometry_obstacle_over_seeds_summarises_them(capsys, monkeypatch):
+    pytest.importorskip("open3d")
+    import wmra.odometry.obstacle as obstacle
+
+    calls = []
+
+    def fake_run(config, fusion, progress=False):
+        seed = config.motion.seed
+        calls.append((seed, fusion is not None))
+        err = 0.01 * (seed + 1) if fusion is not None else 0.5
+        return {"control": "icp_updated" if fusion is not None else "encoder",
+                "obstacle_placement_err_m": err, "final_pos_err_m": 2 * err,
+                "final_heading_err_deg": 1.0, "obstacle_clearance_m": 0.4, "waypoints": 4,
+                "frames": 10, "truth": [], "estimate": [], "grid": None}  # fmt: skip
+
+    monkeypatch.setattr(obstacle, "calibrate_for", lambda config, progress=False: "fusion")
+    monkeypatch.setattr(obstacle, "run_obstacle", fake_run)
+    code, out, _ = run(capsys, "odometry", "obstacle", "--seeds", "3", "--seed", "4", "--json", "-")
+    assert code == 0
+    doc = json.loads(out)
+    assert calls == [(4, False), (4, True), (5, False), (5, True), (6, False), (6, True)]
+    assert [s["seed"] for s in doc["seeds"]] == [4, 5, 6]
+    st = doc["summary"]["icp_updated"]["obstacle_placement_err_m"]
+    assert st["mean"] == pytest.approx(0.06) and st["sd"] == pytest.approx(0.01)
+    assert st["min"] == pytest.approx(0.05) and st["max"] == pytest.approx(0.07)
+    assert "truth" not in doc["seeds"][0]["runs"][0]
+
+
 def test_hw_run_emulated_json_log_and_transcripts(capsys, tmp_path):
     from wmra.scenarios import RunLog
 
@@ -385,9 +436,11 @@ def test_every_numeric_option_is_found():
     assert {(" ".join(w), o) for w, o in NUMERIC_OPTIONS} == {
         ("odometry square", "--loops"), ("odometry square", "--side"),
         ("odometry square", "--rate"), ("odometry square", "--resolution"),
-        ("odometry square", "--seed"), ("odometry replay", "--counts-per-rev"),
+        ("odometry square", "--seed"), ("odometry square", "--online-rate"),
+        ("odometry replay", "--counts-per-rev"),
         ("odometry obstacle", "--rate"),
         ("odometry obstacle", "--resolution"), ("odometry obstacle", "--seed"),
+        ("odometry obstacle", "--seeds"),
         ("hw emulator", "--axes"), ("hw emulator", "--port"), ("hw run", "--time-scale"),
         ("hw run", "--heartbeat-timeout"), ("hw run", "--exchange-timeout"),
         ("hw check", "--heartbeat-timeout"), ("hw check", "--timeout"),
@@ -395,7 +448,8 @@ def test_every_numeric_option_is_found():
         ("sweep", "--starts"), ("sweep", "--seeds"), ("sweep", "--margin"),
         ("sweep", "--around"), ("sweep", "--min-manipulability"), ("sweep", "--min-height"),
         ("sweep", "--seed"), ("sweep", "--loops"), ("sweep", "--side"), ("sweep", "--rate"),
-        ("sweep", "--resolution"), ("sweep", "--workers"), ("sweep", "--tol"),
+        ("sweep", "--resolution"), ("sweep", "--online-rate"), ("sweep", "--workers"),
+        ("sweep", "--tol"),
     }  # fmt: skip
 
 

@@ -27,6 +27,7 @@ from wmra.odometry import (
     camera_increment,
     camera_mount,
     evaluate,
+    frame_rng,
     increment_matrix,
     increment_vector,
     planar,
@@ -121,17 +122,20 @@ def test_depth_of_a_wall_and_its_noise(room):
 def test_icp_recovers_a_known_motion(room):
     camera = DepthCamera(room)
     reg = FrameRegistration(camera.intrinsics, camera.T_PK)
-    rng = np.random.default_rng(4)
     step = se2(0.02, 0.003, math.radians(1.5))
     guess = se2(0.016, 0.0, math.radians(1.2))  # the encoder, 20 % short
-    for start in ((0.3, 0.2, 0.4), (1.5, 0.5, 2.0), (1.0, 1.6, -1.0)):
+    errs = []
+    for i, start in enumerate(((0.3, 0.2, 0.4), (1.5, 0.5, 2.0), (1.0, 1.6, -1.0))):
         A = _lifted(*start)
-        a, b = reg.prepare(camera.render(A, rng)), reg.prepare(camera.render(A @ step, rng))
+        a = reg.prepare(camera.render(A, frame_rng(4, 2 * i)))
+        b = reg.prepare(camera.render(A @ step, frame_rng(4, 2 * i + 1)))
         result = reg.register(b, a, guess)
         assert result.accepted
         err = planar(result.T_P) - planar(step)
-        assert np.hypot(*err[:2]) < 0.006  # measured 0.8-5 mm
+        errs.append(np.hypot(*err[:2]))
         assert abs(math.degrees(err[2])) < 0.25  # measured 0.01-0.16 deg
+    # over 6 seeds x 3 starts: 0.6-8.4 mm, mean 2.9 (the encoder guess is 5 mm off)
+    assert max(errs) < 0.010 and np.mean(errs) < 0.005
 
 
 def test_featureless_wall_falls_back_to_the_encoder():

@@ -422,6 +422,45 @@ def test_odometry_seeds_share_one_calibration_and_match_direct_runs(tmp_path, mo
         Sweep.seeds(2, config=tiny, mode="online")
 
 
+def test_odometry_seeds_with_several_pipelines_name_their_metrics(tmp_path):
+    pytest.importorskip("open3d")
+    from wmra.odometry import SquareConfig, calibration_config, evaluate, run_square
+
+    tiny = SquareConfig(side=0.5, speed=0.3, turn_rate=0.8, rate_hz=5, resolution=0.25,
+                        online_rate_hz=2.5)  # fmt: skip
+    sweep = Sweep.seeds(1, seed=2, config=tiny, mode=("offline", "online"),
+                        registration=("keyframe", "graph"))  # fmt: skip
+    row = run_sweep(sweep, tmp_path / "odo.jsonl", workers=0).rows[0]
+    assert row["status"] == "ok", row.get("error")
+    keep = {"modes": ("offline", "online"), "registrations": ("keyframe", "graph")}
+    calibration = run_square(calibration_config(sweep.odometry.config), **keep)
+    square = run_square(replace_seed(tiny, 2), **keep)
+    m = row["metrics"]
+    for mode, reg in sweep.odometry.pipelines:
+        doc = evaluate(calibration, square, mode, reg)
+        for method, values in doc["methods"].items():
+            key = f"{mode}/{reg}/{method}.final_pos_err_m"
+            if method == "encoder" or (mode, method) == ("offline", "icp_updated"):
+                assert key not in m
+                continue
+            assert m[key] == pytest.approx(values["final_pos_err_m"], rel=1e-9, abs=1e-12)
+        assert m[f"{mode}/{reg}/nees_calibration_fused_mean"] == pytest.approx(
+            doc["nees"]["calibration"]["fused"]["mean"], rel=1e-9
+        )
+    assert m["encoder.final_pos_err_m"] == pytest.approx(
+        doc["methods"]["encoder"]["final_pos_err_m"], rel=1e-12
+    )
+    paths = m["paths"]
+    assert set(paths) == {"truth", "encoder", "offline/keyframe", "offline/graph",
+                          "online/keyframe", "online/graph"}  # fmt: skip
+    assert len(paths["truth"]) == len({*range(0, len(square.t), 10), len(square.t) - 1})
+    assert paths["truth"][-1] == pytest.approx(square.truth[-1, :2].tolist(), abs=1e-4)
+    s = summarize(sweep, [row])
+    assert "offline/graph/icp_optimised" in s["methods"] and "encoder" in s["methods"]
+    with pytest.raises(InvalidValueError, match="valid choices"):
+        Sweep.seeds(1, config=tiny, registration=("keyframe", "loops"))
+
+
 def replace_seed(config, seed):
     import dataclasses
 

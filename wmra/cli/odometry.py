@@ -1,4 +1,5 @@
-"""``wmra odometry square``, ``replay`` and ``obstacle``: the pose-estimation experiments.
+"""``wmra odometry square``, ``replay``, ``obstacle`` and ``checksum``: the pose-estimation
+experiments and the checksums of their data sets.
 
 They need the ``odometry`` extra (Open3D, filterpy), imported only when a command runs: a
 missing package or system library is reported in one line. Recording (``square --bag``)
@@ -39,6 +40,15 @@ _LOOPS = _integer(1, 40)
 _SEED = _integer(0)  # numpy's generators take seeds >= 0 (the calibration run: seed + 1000)
 #: encoder counts per wheel revolution: DiffDrive takes any positive integer
 _COUNTS = _integer(1)
+#: obstacle runs over seeds: each is a calibration square and two runs (about a minute)
+_SEEDS = _integer(1, 100)
+#: the online registration rate: at most the camera's (one registration per frame)
+_ONLINE_RATE = _real(0.0, 30.0, lo_open=True, unit="Hz")
+_REGISTRATION_CHOICES = ("keyframe", "consecutive", "graph", "both", "all")
+_REGISTRATION_HELP = (
+    "against keyframes, each previous frame, or keyframes in a pose graph with loop "
+    "closure ('both': keyframe and consecutive, 'all': the three; a list of documents)"
+)
 
 
 def _odometry_missing(exc: ImportError | OSError) -> str:
@@ -70,6 +80,13 @@ def _odometry():
     return odometry
 
 
+def _registrations(odo: Any, name: str) -> tuple[str, ...]:
+    """--registration: one, "both" (keyframe and consecutive) or "all"."""
+    if name == "all":
+        return tuple(odo.REGISTRATIONS)
+    return ("keyframe", "consecutive") if name == "both" else (name,)
+
+
 def _check_outputs(args: argparse.Namespace, bags: tuple[str, ...] = ()) -> None:
     """The output names, before any work (``bags``: the options that write a bag)."""
     _check_png(args.plot)
@@ -87,7 +104,7 @@ def _report(
     from ..viz.odometry_plots import plot_square
 
     modes = tuple(odo.MODES) if args.mode == "both" else (args.mode,)
-    regs = tuple(odo.REGISTRATIONS) if args.registration == "both" else (args.registration,)
+    regs = _registrations(odo, args.registration)
     pairs = [(m, r) for m in modes for r in regs]
     if truth:
         docs = [odo.evaluate(calibration, run_, m, r, bias=args.encoder_bias) for m, r in pairs]
@@ -166,9 +183,10 @@ def _cmd_odometry_square(args: argparse.Namespace) -> int:
         resolution=args.resolution,
         seed=args.seed,
         clockwise=args.clockwise,
+        online_rate_hz=args.online_rate,
     )
     modes = tuple(odo.MODES) if args.mode == "both" else (args.mode,)
-    regs = tuple(odo.REGISTRATIONS) if args.registration == "both" else (args.registration,)
+    regs = _registrations(odo, args.registration)
     runs = []
     with ExitStack() as stack:
         # the bags are complete (renamed into place) only when both runs have finished
@@ -220,7 +238,7 @@ def _cmd_odometry_replay(args: argparse.Namespace) -> int:
 
         drive = replay.drive_from_urdf(load_description(args.urdf), wheels, args.counts_per_rev)
     modes = tuple(odo.MODES) if args.mode == "both" else (args.mode,)
-    regs = tuple(odo.REGISTRATIONS) if args.registration == "both" else (args.registration,)
+    regs = _registrations(odo, args.registration)
     options = replay.ReplayOptions(
         depth=args.depth,
         info=args.camera_info,
@@ -262,22 +280,77 @@ def _cmd_odometry_obstacle(args: argparse.Namespace) -> int:
 
     _check_png(args.plot)
     _setup_logging(args.quiet)
-    config = ObstacleConfig(
-        motion=odo.SquareConfig(rate_hz=args.rate, resolution=args.resolution, seed=args.seed)
-    )
-    fusion = calibrate_for(config, progress=not args.quiet)
-    runs = [run_obstacle(config, f, progress=not args.quiet) for f in (None, fusion)]
-    docs = [{k: v for k, v in r.items() if k not in ("truth", "estimate", "grid")} for r in runs]
-    doc = {"goal": list(config.goal), "obstacle": list(config.obstacle), "runs": docs}
+    per_seed, first = [], None
+    for seed in range(args.seed, args.seed + args.seeds):
+        config = ObstacleConfig(
+            motion=odo.SquareConfig(rate_hz=args.rate, resolution=args.resolution, seed=seed)
+        )
+        fusion = calibrate_for(config, progress=not args.quiet)
+        runs = [run_obstacle(config, f, progress=not args.quiet) for f in (None, fusion)]
+        first = first or (config, runs)
+        docs = [{k: v for k, v in r.items() if k not in ("truth", "estimate", "grid")}
+                for r in runs]  # fmt: skip
+        per_seed.append({"seed": seed, "runs": docs})
+        if args.json != "-" and not args.quiet:
+            for d in docs:
+                sys.stdout.write(
+                    f"seed {seed} {d['control']:<12} map error "
+                    f"{d['obstacle_placement_err_m']:.3f} m, final position error "
+                    f"{d['final_pos_err_m']:.3f} m, heading {d['final_heading_err_deg']:.2f} deg, "
+                    f"clearance {d['obstacle_clearance_m']:.3f} m\n"
+                )
+    assert first is not None
+    config, runs = first
+    doc: dict[str, Any] = {"goal": list(config.goal), "obstacle": list(config.obstacle)}
+    if args.seeds == 1:
+        doc["runs"] = per_seed[0]["runs"]
+    else:
+        doc["seeds"] = per_seed
+        doc["summary"] = _obstacle_summary(per_seed)
     if args.plot is not None:
         plot_obstacle(runs, config.obstacle, config.obstacle_size[:2], config.goal, args.plot)
+    _write_json(args.json, doc)
+    return 0
+
+
+#: the obstacle run's metrics summarised over seeds
+_OBSTACLE_METRICS = (
+    "obstacle_placement_err_m",
+    "final_pos_err_m",
+    "final_heading_err_deg",
+    "obstacle_clearance_m",
+)
+
+
+def _obstacle_summary(per_seed: list[dict[str, Any]]) -> dict[str, Any]:
+    """Mean, sample sd, min and max of each metric per control over the seeds."""
+    import statistics
+
+    out: dict[str, Any] = {}
+    for control in [d["control"] for d in per_seed[0]["runs"]]:
+        entry = {}
+        for name in _OBSTACLE_METRICS:
+            xs = [float(d[name]) for s in per_seed for d in s["runs"] if d["control"] == control]
+            entry[name] = {"mean": statistics.fmean(xs), "sd": statistics.stdev(xs),
+                           "min": min(xs), "max": max(xs)}  # fmt: skip
+        out[control] = entry
+    return out
+
+
+def _cmd_odometry_checksum(args: argparse.Namespace) -> int:
+    odo = _odometry()
+    _setup_logging(args.quiet)
+    doc = odo.dataset_manifest()
     if args.json != "-" and not args.quiet:
-        for d in docs:
+        small = doc["small"]
+        sys.stdout.write(
+            f"small square ({small['frames']} frames): truth {small['truth'][:16]}, counts "
+            f"{small['counts'][:16]}, depth {small['depth'][:16]}\n"
+        )
+        for seed, c in doc["full"]["seeds"].items():
             sys.stdout.write(
-                f"{d['control']:<12} map error {d['obstacle_placement_err_m']:.3f} m, final "
-                f"position error {d['final_pos_err_m']:.3f} m, heading "
-                f"{d['final_heading_err_deg']:.2f} deg, "
-                f"clearance {d['obstacle_clearance_m']:.3f} m\n"
+                f"full square, seed {seed} ({c['frames']} frames): truth {c['truth'][:16]}, "
+                f"counts {c['counts'][:16]}\n"
             )
     _write_json(args.json, doc)
     return 0
@@ -397,7 +470,7 @@ def _add_replay(odo_sub: argparse._SubParsersAction[_Parser]) -> None:
     rp.add_argument("--fusion-out", metavar="FILE", help="write the covariances used (JSON)")
     rp.add_argument("--mode", choices=("offline", "online", "both"), default="offline")
     rp.add_argument(
-        "--registration", choices=("keyframe", "consecutive", "both"), default="keyframe"
+        "--registration", choices=_REGISTRATION_CHOICES, default="keyframe", help=_REGISTRATION_HELP
     )
     rp.add_argument(
         "--encoder-bias",
@@ -421,12 +494,19 @@ def add_odometry(sub: argparse._SubParsersAction[_Parser]) -> None:
     sq.add_argument("--mode", choices=("offline", "online", "both"), default="offline")
     sq.add_argument(
         "--registration",
-        choices=("keyframe", "consecutive", "both"),
+        choices=_REGISTRATION_CHOICES,
         default="keyframe",
-        help="against keyframes or each previous frame ('both': a list of documents)",
+        help=_REGISTRATION_HELP,
     )
     _add_camera_options(sq)
     sq.add_argument("--clockwise", action="store_true")
+    sq.add_argument(
+        "--online-rate",
+        type=_ONLINE_RATE,
+        metavar="HZ",
+        help=f"online ICP rate, {_ONLINE_RATE.range} (default: what this machine keeps up "
+        "with, measured at start-up; give it to reproduce a run)",
+    )
     sq.add_argument(
         "--encoder-bias",
         action="store_true",
@@ -455,7 +535,18 @@ def add_odometry(sub: argparse._SubParsersAction[_Parser]) -> None:
     _add_replay(odo_sub)
     ob = odo_sub.add_parser("obstacle", help="map, plan and drive around an obstacle")
     _add_camera_options(ob)
+    ob.add_argument(
+        "--seeds", type=_SEEDS, default=1, metavar="N",
+        help=f"run seeds SEED ... SEED+N-1 and summarise them, {_SEEDS.range} (default 1)",
+    )  # fmt: skip
     ob.add_argument("--json", metavar="FILE|-")
     ob.add_argument("--plot", metavar="FILE")
     ob.add_argument("--quiet", action="store_true")
     ob.set_defaults(func=_cmd_odometry_obstacle)
+    ck = odo_sub.add_parser(
+        "checksum",
+        help="checksums of the simulated data sets (docs/results/odometry-dataset.json)",
+    )
+    ck.add_argument("--json", metavar="FILE|-")
+    ck.add_argument("--quiet", action="store_true")
+    ck.set_defaults(func=_cmd_odometry_checksum)

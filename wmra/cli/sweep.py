@@ -78,12 +78,19 @@ def _odometry_sweep(args: argparse.Namespace) -> Sweep:
     from .odometry import _odometry
 
     odo: Any = _odometry()  # type: ignore[no-untyped-call]  # one line when the extra is missing
+    from .odometry import _registrations
+
     config = odo.SquareConfig(
-        side=args.side, loops=args.loops, rate_hz=args.rate, resolution=args.resolution
-    )
-    return Sweep.seeds(
-        args.seeds, seed=args.seed, config=config, mode="offline", registration=args.registration
-    )
+        side=args.side, loops=args.loops, rate_hz=args.rate, resolution=args.resolution,
+        online_rate_hz=args.online_rate,
+    )  # fmt: skip
+    modes = tuple(odo.MODES) if args.mode == "both" else (args.mode,)
+    if "online" in modes and args.online_rate is None:
+        raise WmraError(
+            "--mode online needs --online-rate HZ (a rate measured by each worker would differ)"
+        )
+    regs = _registrations(odo, args.registration)
+    return Sweep.seeds(args.seeds, seed=args.seed, config=config, mode=modes, registration=regs)
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -132,7 +139,16 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 def add_sweep(sub: argparse._SubParsersAction[_Parser]) -> None:
     """Add the ``sweep`` command to the top-level parser's commands."""
-    from .odometry import _LOOPS, _RATE, _RESOLUTION, _SEED, _SIDE
+    from .odometry import (
+        _LOOPS,
+        _ONLINE_RATE,
+        _RATE,
+        _REGISTRATION_CHOICES,
+        _REGISTRATION_HELP,
+        _RESOLUTION,
+        _SEED,
+        _SIDE,
+    )
 
     sw = sub.add_parser(
         "sweep",
@@ -205,7 +221,19 @@ def add_sweep(sub: argparse._SubParsersAction[_Parser]) -> None:
         default=1.0,
         help=f"of the camera's 640x480, {_RESOLUTION.range} (default 1)",
     )
-    odo.add_argument("--registration", choices=("keyframe", "consecutive"), default="keyframe")
+    odo.add_argument(
+        "--mode", choices=("offline", "online", "both"), default="offline", help="ICP offline "
+        "(every frame), online (needs --online-rate) or both, evaluated on the same squares"
+    )  # fmt: skip
+    odo.add_argument(
+        "--registration", choices=_REGISTRATION_CHOICES, default="keyframe",
+        help=_REGISTRATION_HELP,
+    )  # fmt: skip
+    odo.add_argument(
+        "--online-rate", type=_ONLINE_RATE, metavar="HZ",
+        help=f"the online ICP rate, {_ONLINE_RATE.range} (a sweep fixes it: a measured rate "
+        "would differ between workers)",
+    )  # fmt: skip
     where = sw.add_argument_group("where")
     where.add_argument(
         "--workers",

@@ -14,6 +14,7 @@ from .icp import (
     platform_increment,
     se2,
 )
+from .scene import BoxScene
 from .sensor import DepthCamera, Intrinsics, build_room, camera_mount
 from .square import (
     METHODS,
@@ -22,10 +23,13 @@ from .square import (
     SquareConfig,
     SquareRun,
     calibration_config,
+    dataset_checksum,
+    dataset_manifest,
     estimate,
     evaluate,
     run_square,
 )
+from .streams import drive_rng, frame_rng
 from .tracker import (
     REGISTRATIONS,
     FusedPose,
@@ -39,6 +43,7 @@ __all__ = [
     "METHODS",
     "MODES",
     "REGISTRATIONS",
+    "BoxScene",
     "DepthCamera",
     "EncoderOdometry",
     "Frame",
@@ -58,8 +63,12 @@ __all__ = [
     "calibration_config",
     "camera_increment",
     "camera_mount",
+    "dataset_checksum",
+    "dataset_manifest",
+    "drive_rng",
     "estimate",
     "evaluate",
+    "frame_rng",
     "increment_matrix",
     "increment_vector",
     "planar",

@@ -93,6 +93,8 @@ class Calibration:
                     if fusion.M is None
                     else {c: fusion.M[c].tolist() for c in fusion.CLASSES},
                     "growth": {c: list(v) for c, v in growth.items()},
+                    "R_scale": fusion.R_scale,
+                    "online_bias": fusion.online_bias,
                 }
             )
         return {"wmra_calibration": _VERSION, "pipelines": items}
@@ -127,6 +129,10 @@ class Calibration:
                     float(it["half_base_m"]),
                     None if it["M"] is None else mats(it["M"]),
                     bool(it["planar"]),
+                    None
+                    if it.get("R_scale") is None
+                    else {c: float(v) for c, v in it["R_scale"].items()},
+                    bool(it.get("online_bias", False)),
                 )
                 growth = {c: (float(a), float(b)) for c, (a, b) in it["growth"].items()}
                 out.fusions[(it["mode"], it["registration"], bool(it["bias"]))] = (fusion, growth)

@@ -29,7 +29,13 @@ import pinocchio as pin
 
 from ..errors import InvalidValueError
 
-__all__ = ["IncrementFusion", "increment_matrix", "increment_vector"]
+__all__ = [
+    "IncrementFusion",
+    "increment_matrix",
+    "increment_vector",
+    "nees",
+    "registration_covariance",
+]
 
 _FLOOR = 1e-12
 #: indices of Δx, Δy, Δyaw in the 6-vector
@@ -50,6 +56,34 @@ def increment_matrix(v: Sequence[float] | np.ndarray) -> np.ndarray:
     return T
 
 
+def registration_covariance(information: np.ndarray) -> np.ndarray:
+    """Λ⁻¹ of a registration's information matrix (ω, t ordering), as the covariance of the
+    6-vector [Δx, Δy, Δz, Δroll, Δpitch, Δyaw] (small angles: roll, pitch, yaw ≈ ω) up to
+    the noise variance. A direction the scene does not constrain gets a variance of
+    1 / (1e-9 tr Λ), not infinity.
+    """
+    info = np.asarray(information, dtype=float)
+    reg = 1e-9 * max(float(np.trace(info)), _FLOOR) * np.eye(6)
+    cov = np.linalg.inv(info + reg)
+    order = np.array([3, 4, 5, 0, 1, 2])  # (ω, t) -> (t, ω)
+    return cov[np.ix_(order, order)]
+
+
+def nees(errors: np.ndarray, covariances: np.ndarray) -> np.ndarray:
+    """Normalised estimation error squared eᵢᵀ Pᵢ⁻¹ eᵢ of each row.
+
+    Args:
+        errors: (N, m) estimation errors.
+        covariances: (N, m, m) the covariances the estimator claimed.
+
+    Returns:
+        (N,) NEES; a consistent estimator's mean is m (χ² with m degrees of freedom).
+    """
+    e = np.asarray(errors, dtype=float)
+    P = np.asarray(covariances, dtype=float)
+    return np.einsum("ni,ni->n", e, np.linalg.solve(P, e[..., None])[..., 0])
+
+
 @dataclass
 class IncrementFusion:
     """The four covariances and the per-step fusion.
@@ -63,6 +97,14 @@ class IncrementFusion:
             encoder's zeros). The full 6-D filter lets ICP's z and roll residuals, which
             carry no information about a planar platform, pull the heading through their
             correlations (measured: fused heading error 1.28 % vs 0.54 % for ICP alone).
+        R_scale: Per class, the noise variance s² of ICP's residuals: a registration
+            with an information matrix Λ (:func:`registration_covariance`) is fused with
+            R = s² Λ⁻¹, its own covariance, instead of the class's constant R. Learned
+            so that ICP's normalised estimation error squared is its 3 degrees of
+            freedom on the calibration run (:meth:`calibrate`).
+        online_bias: Remove the encoder's systematic error, learned online from ICP,
+            from the prediction (:class:`~wmra.odometry.bias.EncoderBias`; applied by
+            :class:`~wmra.odometry.tracker.FusedPose`).
     """
 
     Q: dict[str, np.ndarray]
@@ -70,6 +112,8 @@ class IncrementFusion:
     half_base: float
     M: dict[str, np.ndarray] | None = None
     planar: bool = True
+    R_scale: dict[str, float] | None = None
+    online_bias: bool = False
 
     CLASSES = ("translation", "rotation")
 
@@ -90,8 +134,19 @@ class IncrementFusion:
             else "translation"
         )
 
+    def measurement_covariance(self, c: str, information: np.ndarray | None) -> np.ndarray:
+        """R of one registration: s² Λ⁻¹ if R_scale and Λ are given, else the class's R."""
+        if self.R_scale is None or information is None or not np.any(information):
+            return self.R[c]
+        return self.R_scale[c] * registration_covariance(information)
+
     def fuse(
-        self, enc: np.ndarray, icp: np.ndarray | None, q_scale: float = 1.0
+        self,
+        enc: np.ndarray,
+        icp: np.ndarray | None,
+        q_scale: float = 1.0,
+        information: np.ndarray | None = None,
+        extra_q: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Fused increment and its covariance (ICP None: the encoder's, with Q).
 
@@ -99,6 +154,9 @@ class IncrementFusion:
             enc: Encoder increment (6-vector).
             icp: ICP increment (6-vector) or None.
             q_scale: Steps the encoder increment spans (Q grows with it, a random walk).
+            information: The registration's information matrix (ω, t ordering), if any.
+            extra_q: A 6 × 6 covariance added to the prediction's (e.g. the uncertainty
+                of a bias removed from ``enc``).
         """
         from filterpy.kalman import KalmanFilter
 
@@ -111,9 +169,10 @@ class IncrementFusion:
         kf = KalmanFilter(dim_x=m, dim_z=m)
         kf.F = np.zeros((m, m))
         kf.B = np.eye(m)
-        kf.Q = self.Q[c][np.ix_(idx, idx)] * float(q_scale)
+        Q = self.Q[c] * float(q_scale) + (0.0 if extra_q is None else extra_q)
+        kf.Q = Q[np.ix_(idx, idx)]
         kf.H = np.eye(m)
-        kf.R = self.R[c][np.ix_(idx, idx)]
+        kf.R = self.measurement_covariance(c, information)[np.ix_(idx, idx)]
         kf.predict(u=enc[idx].reshape(m, 1))  # x = u, P = Q
         if icp is not None:
             kf.update(np.asarray(icp, dtype=float).reshape(6)[idx].reshape(m, 1))
@@ -132,6 +191,7 @@ class IncrementFusion:
         accepted: np.ndarray,
         half_base: float,
         bias: bool = False,
+        information: np.ndarray | None = None,
     ) -> IncrementFusion:
         """Learn Q, R (and the encoder bias M) from a calibration run.
 
@@ -142,13 +202,15 @@ class IncrementFusion:
             accepted: (N,) whether each ICP increment was accepted.
             half_base: b/2 [m].
             bias: Fit the encoder bias model M (see the module docstring).
+            information: (N, 6, 6) the registrations' information matrices: also learn
+                R_scale, the s² that makes ICP's mean NEES in (Δx, Δy, Δyaw) 3.
         """
         encoder, icp, truth = (np.asarray(a, dtype=float) for a in (encoder, icp, truth))
         probe = cls(
             {c: np.eye(6) for c in cls.CLASSES}, {c: np.eye(6) for c in cls.CLASSES}, half_base
         )
         classes = np.array([probe.motion_class(e) for e in encoder])
-        Q, R, M = {}, {}, {}
+        Q, R, M, S = {}, {}, {}, {}
         for c in cls.CLASSES:
             sel = classes == c
             if np.count_nonzero(sel) < 10:
@@ -164,4 +226,17 @@ class IncrementFusion:
             e_icp = icp[ok] - truth[ok] if np.count_nonzero(ok) >= 10 else e_enc * 10.0
             Q[c] = e_enc.T @ e_enc / len(e_enc) + _FLOOR * np.eye(6)
             R[c] = e_icp.T @ e_icp / len(e_icp) + _FLOOR * np.eye(6)
-        return cls(Q, R, half_base, M if bias else None)
+            if information is not None:
+                S[c] = _noise_variance(icp[ok] - truth[ok], np.asarray(information)[ok])
+        return cls(Q, R, half_base, M if bias else None, R_scale=S or None)
+
+
+def _noise_variance(errors: np.ndarray, information: np.ndarray) -> float:
+    """s² with mean NEES of the planar errors under s² Λ⁻¹ equal to 3 (1.0 if none)."""
+    keep = np.array([np.any(info) for info in information], dtype=bool)
+    if np.count_nonzero(keep) < 10:
+        return 1.0
+    P = np.array(
+        [registration_covariance(info)[np.ix_(PLANAR, PLANAR)] for info in information[keep]]
+    )
+    return float(np.mean(nees(errors[keep][:, PLANAR], P)) / len(PLANAR))

@@ -20,7 +20,7 @@ eigenvalue is below ``min_constraint`` the translation is taken from the encoder
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -33,6 +33,7 @@ __all__ = [
     "camera_increment",
     "planar",
     "platform_increment",
+    "platform_information",
     "se2",
 ]
 
@@ -51,6 +52,23 @@ def camera_increment(T_PK: np.ndarray, T_P: np.ndarray) -> np.ndarray:
 def platform_increment(T_PK: np.ndarray, T_K: np.ndarray) -> np.ndarray:
     """Eq. 7.5: a camera-frame increment as a platform-frame increment."""
     return T_PK @ T_K @ np.linalg.inv(T_PK)
+
+
+def platform_information(T_PK: np.ndarray, info_K: np.ndarray) -> np.ndarray:
+    """A camera-frame information matrix (ω, t ordering) in the platform frame.
+
+    A left perturbation δ_K of the camera-frame motion is δ_P = Ad(T_PK) δ_K of the
+    platform-frame one, Ad = [[R, 0], [p̂ R, R]] for T_PK = (R, p); so
+    Λ_P = Ad⁻ᵀ Λ_K Ad⁻¹.
+    """
+    R, p = T_PK[:3, :3], T_PK[:3, 3]
+    hat = np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
+    Ad = np.zeros((6, 6))
+    Ad[:3, :3] = R
+    Ad[3:, 3:] = R
+    Ad[3:, :3] = hat @ R
+    Ad_inv = np.linalg.inv(Ad)
+    return Ad_inv.T @ info_K @ Ad_inv
 
 
 def se2(x: float, y: float, yaw: float) -> np.ndarray:
@@ -91,6 +109,9 @@ class RegistrationResult:
         rmse: Inlier RMSE [m].
         constraint: Smallest eigenvalue of the planar translation constraint C.
         partial: The encoder supplied the translation along an unconstrained direction.
+        information: Point-to-plane information matrix of T_P_icp, 6 × 6, in the older
+            platform frame, ordered (ω_x, ω_y, ω_z, t_x, t_y, t_z) [1/rad², 1/m²] up to
+            the noise variance: Σ JᵀJ over the correspondences (zero if rejected early).
     """
 
     T_P: np.ndarray
@@ -101,6 +122,7 @@ class RegistrationResult:
     rmse: float
     constraint: float
     partial: bool = False
+    information: np.ndarray = field(default_factory=lambda: np.zeros((6, 6)))
 
 
 class FrameRegistration:
@@ -159,6 +181,11 @@ class FrameRegistration:
         self.gate_rot = float(gate_rot)
         self.gate_frac = float(gate_frac)
         self._grids = {k: self._grid(intrinsics, k) for k in {self.stride, self.target_stride, 2}}
+
+    @property
+    def pixel_stride(self) -> int:
+        """The stride of the pixel grid this registration reads (both clouds on it)."""
+        return 2 if self.voxel else math.gcd(self.stride, self.target_stride)
 
     @staticmethod
     def _grid(intr: Intrinsics, stride: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -237,6 +264,7 @@ class FrameRegistration:
             T_P = T_P_icp.copy()
             T_P[:2, 3] = t
             reason = "partial: encoder along the unconstrained direction"
+        info_K = self._information(source, target, result)
         return RegistrationResult(
             T_P,
             T_P_icp,
@@ -246,7 +274,23 @@ class FrameRegistration:
             float(result.inlier_rmse),
             constraint,
             partial,
+            platform_information(self.T_PK, np.asarray(info_K)),
         )
+
+    @staticmethod
+    def _information(source: Frame, target: Frame, result) -> np.ndarray:
+        """Σ JᵀJ of the point-to-plane residuals nᵀ(T s − q) at the solution, J = [p × n, n]
+        (p = T s in the target camera frame; ω, t ordering).
+        """
+        corr = np.asarray(result.correspondence_set)
+        if corr.size == 0:
+            return np.zeros((6, 6))
+        T = np.asarray(result.transformation)
+        s_pts = np.asarray(source.source.points)[corr[:, 0]]
+        p = s_pts @ T[:3, :3].T + T[:3, 3]
+        n = np.asarray(target.target.normals)[corr[:, 1]]
+        J = np.hstack([np.cross(p, n), n])
+        return J.T @ J
 
     def _constraint(self, target: Frame, corr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Eigenvalues (ascending) and eigenvectors of C (platform x, y)."""

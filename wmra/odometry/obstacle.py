@@ -27,8 +27,10 @@ from .ekf import IncrementFusion
 from .encoder import SimulatedDrive
 from .grid import OccupancyGrid
 from .icp import FrameRegistration, se2
+from .scene import BoxScene
 from .sensor import DepthCamera, Intrinsics, build_room, camera_mount
 from .square import SquareConfig, platform_lift, rotate_then_translate
+from .streams import drive_rng, frame_rng
 from .tracker import FusedPose, ReferenceRegistrar, calibrate_fusion, vectors
 
 __all__ = ["ObstacleConfig", "calibrate_for", "obstacle_room", "run_obstacle"]
@@ -58,17 +60,11 @@ class ObstacleConfig:
     motion: SquareConfig = field(default_factory=SquareConfig)
 
 
-def obstacle_room(config: ObstacleConfig):
+def obstacle_room(config: ObstacleConfig) -> BoxScene:
     """The room of the experiment: 6 m × 6 m around the path, furniture, the obstacle."""
-    import open3d as o3d
-
-    mesh = build_room(size=(6.0, 6.0), center=(-1.0, 1.0))
+    scene = build_room(size=(6.0, 6.0), center=(-1.0, 1.0))
     w, d, h = config.obstacle_size
-    box = o3d.geometry.TriangleMesh.create_box(w, d, h)
-    box.translate([config.obstacle[0] - w / 2, config.obstacle[1] - d / 2, 0.0])
-    mesh += box
-    mesh.compute_triangle_normals()
-    return mesh
+    return scene.add_box((w, d, h), (config.obstacle[0] - w / 2, config.obstacle[1] - d / 2, 0.0))
 
 
 class _IcpUpdated:
@@ -90,9 +86,9 @@ class _IcpUpdated:
         self.k += 1
         if step is not None:
             rel_enc, rel_icp = vectors(step)
-            self.fused.update(
-                rel_enc, rel_icp if step.result.accepted else None, step.since, step.new_ref
-            )
+            ok = step.result.accepted
+            self.fused.update(rel_enc, rel_icp if ok else None, step.since, step.new_ref,
+                              step.result.information if ok else None)  # fmt: skip
         return self.pose
 
 
@@ -112,7 +108,6 @@ def run_obstacle(
     waypoints, and the true and estimated paths.
     """
     m = config.motion
-    rng = np.random.default_rng(m.seed)
     drive = DiffDrive(m.wheel_radius, m.wheel_separation, m.counts_per_rev)
     mesh = obstacle_room(config)
     intr = Intrinsics().scaled(m.resolution)
@@ -123,8 +118,14 @@ def run_obstacle(
     tracker = None
     if fusion is not None:
         tracker = _IcpUpdated(FrameRegistration(intr, odo_cam.T_PK), *fusion, m)
-    robot = SimulatedDrive(drive, m.wheels, rng)
+    robot = SimulatedDrive(drive, m.wheels, drive_rng(m.seed))
     lift = platform_lift(m)
+    frames = [0]  # the odometry camera's next frame index
+
+    def odo_frame() -> np.ndarray:
+        k = frames[0]
+        frames[0] += 1
+        return odo_cam.render(se2(*robot.true_pose) @ lift, frame_rng(m.seed, k))
 
     def control_pose() -> np.ndarray:
         return robot.pose if tracker is None else tracker.pose
@@ -140,7 +141,7 @@ def run_obstacle(
     def tick(v: float, w: float) -> None:
         robot.step(v, w, m.dt)
         if tracker is not None:
-            tracker.update(odo_cam.render(se2(*robot.true_pose) @ lift, rng), robot.pose)
+            tracker.update(odo_frame(), robot.pose)
         truths.append(robot.true_pose.copy())
         estimates.append(control_pose())
         bar.update()
@@ -155,12 +156,12 @@ def run_obstacle(
         raise InvalidValueError("the obstacle run did not finish (controller stuck)")
 
     if tracker is not None:  # the first keyframe at the start
-        tracker.update(odo_cam.render(se2(*robot.true_pose) @ lift, rng), robot.pose)
+        tracker.update(odo_frame(), robot.pose)
     goal = np.asarray(config.goal, dtype=float)
     drive_to(None, math.atan2(goal[1], goal[0]))  # face the goal
     # map from one frame of the second camera, placed with the estimated pose
     true_pose = robot.true_pose
-    depth = map_cam.render(se2(*true_pose) @ lift, rng)
+    depth = map_cam.render(se2(*true_pose) @ lift, frame_rng(m.seed, 0, "map"))
     grid = OccupancyGrid((-4.0, -2.0), (6.0, 6.0), config.grid_resolution)
     est = _points(depth, intr, se2(*control_pose()) @ lift @ map_cam.T_PK)
     true = _points(depth, intr, se2(*true_pose) @ lift @ map_cam.T_PK)

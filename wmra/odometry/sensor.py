@@ -19,8 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InvalidValueError
+from .scene import BoxScene
 
-__all__ = ["DepthCamera", "Intrinsics", "build_room", "camera_mount"]
+__all__ = ["BoxScene", "DepthCamera", "Intrinsics", "build_room", "camera_mount"]
 
 _BASELINE = 0.075  # Kinect v1 projector-camera baseline [m]
 
@@ -93,7 +94,7 @@ def build_room(
     height: float = 2.6,
     furniture: bool = True,
 ):
-    """An indoor room as one Open3D triangle mesh: floor, four walls and furniture.
+    """An indoor room of boxes (:class:`BoxScene`): floor, four walls and furniture.
 
     Args:
         size: Inner size (x, y) [m]. In a 7 m room the far walls are 4 m away, where the
@@ -103,23 +104,20 @@ def build_room(
         height: Wall height [m].
         furniture: Add tables, shelves, cabinets and columns along the walls.
     """
-    o3d = _o3d()
     sx, sy = size
     cx, cy = center
     x0, y0 = cx - sx / 2, cy - sy / 2
-    mesh = o3d.geometry.TriangleMesh()
+    scene = BoxScene()
 
     def box(w, d, h, x, y, z=0.0):
-        b = o3d.geometry.TriangleMesh.create_box(w, d, h)
-        b.translate([x, y, z])
-        return b
+        scene.add_box((w, d, h), (x, y, z))
 
     t = 0.1
-    mesh += box(sx + 2 * t, sy + 2 * t, t, x0 - t, y0 - t, -t)  # floor
-    mesh += box(sx + 2 * t, t, height, x0 - t, y0 - t)  # walls
-    mesh += box(sx + 2 * t, t, height, x0 - t, y0 + sy)
-    mesh += box(t, sy, height, x0 - t, y0)
-    mesh += box(t, sy, height, x0 + sx, y0)
+    box(sx + 2 * t, sy + 2 * t, t, x0 - t, y0 - t, -t)  # floor
+    box(sx + 2 * t, t, height, x0 - t, y0 - t)  # walls
+    box(sx + 2 * t, t, height, x0 - t, y0 + sy)
+    box(t, sy, height, x0 - t, y0)
+    box(t, sy, height, x0 + sx, y0)
     if furniture:
         # (w, d, h, x, y) in a 5 m room from its south-west corner, along the walls and
         # clear of the square path's strip; positions scale with the room's size
@@ -139,16 +137,24 @@ def build_room(
             )
         ]
         for w, d, h, x, y in items:
-            mesh += box(w, d, h, x, y)
-    mesh.compute_triangle_normals()
-    return mesh
+            box(w, d, h, x, y)
+    return scene
+
+
+def _compose(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """A B of two 4 × 4 transforms in Python floats (the same bits on every machine)."""
+    a, b = A.tolist(), B.tolist()
+    rows = [[sum(a[i][k] * b[k][j] for k in range(4)) for j in range(4)] for i in range(4)]
+    return np.array(rows)
 
 
 class DepthCamera:
     """A depth camera ray-casting a static scene.
 
     Args:
-        mesh: The scene (Open3D legacy triangle mesh, e.g. :func:`build_room`).
+        mesh: The scene: a :class:`BoxScene` (e.g. :func:`build_room`; cast in numpy, the
+            same on every machine) or any Open3D legacy triangle mesh (cast by Embree,
+            whose last bits may depend on the CPU).
         intrinsics: Pinhole intrinsics.
         T_PK: Camera frame in the platform frame (:func:`camera_mount`).
         z_range: Valid depths [m].
@@ -168,7 +174,6 @@ class DepthCamera:
         dropout: float = 0.01,
         max_incidence_deg: float = 75.0,
     ) -> None:
-        o3d = _o3d()
         self.intrinsics = intrinsics or Intrinsics()
         self.T_PK = camera_mount() if T_PK is None else np.asarray(T_PK, dtype=float).copy()
         if self.T_PK.shape != (4, 4):
@@ -179,35 +184,85 @@ class DepthCamera:
         self.noise = bool(noise)
         self.dropout = float(dropout)
         self.cos_incidence = math.cos(math.radians(max_incidence_deg))
-        self._scene = o3d.t.geometry.RaycastingScene()
-        self._scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
+        self._boxes = mesh if isinstance(mesh, BoxScene) else None
+        if self._boxes is None:
+            o3d = _o3d()
+            self._scene = o3d.t.geometry.RaycastingScene()
+            self._scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
         intr = self.intrinsics
-        u, v = np.meshgrid(np.arange(intr.width), np.arange(intr.height))
-        pix = np.stack([u.ravel(), v.ravel(), np.ones(u.size)])
-        self._dirs_cam = (np.linalg.inv(intr.K) @ pix).T  # z-component 1: t_hit = depth
+        u, v = np.meshgrid(np.arange(intr.width, dtype=float), np.arange(intr.height, dtype=float))
+        # K⁻¹ [u, v, 1] elementwise (z-component 1: the hit parameter is the depth)
+        self._dirs_cam = np.stack(
+            [(u.ravel() - intr.cx) / intr.fx, (v.ravel() - intr.cy) / intr.fy, np.ones(u.size)],
+            axis=1,
+        )
+        self._dir_norms = np.linalg.norm(self._dirs_cam, axis=1)  # rotations keep them
+        self._grids: dict[int, np.ndarray] = {}
 
-    def render(self, T_world_P: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
-        """Depth image (height, width) [m] from the platform pose T_world_P; 0 = no return."""
-        o3d = _o3d()
-        T = np.asarray(T_world_P, dtype=float) @ self.T_PK
-        dirs = self._dirs_cam @ T[:3, :3].T
-        rays = np.hstack([np.broadcast_to(T[:3, 3], dirs.shape), dirs]).astype(np.float32)
-        ans = self._scene.cast_rays(o3d.core.Tensor(rays))
-        z = ans["t_hit"].numpy().astype(float)
-        normals = ans["primitive_normals"].numpy().astype(float)
+    def render(
+        self,
+        T_world_P: np.ndarray,
+        rng: np.random.Generator | None = None,
+        stride: int = 1,
+    ) -> np.ndarray:
+        """Depth image (height, width) [m] from the platform pose; 0 = no return.
+
+        Args:
+            T_world_P: The platform frame in the world [4 × 4].
+            rng: The frame's noise stream (:func:`~wmra.odometry.streams.frame_rng`);
+                None: no random noise (the quantisation still applies). It draws one
+                normal and one uniform number per pixel of the whole image whatever the
+                stride, so a pixel's noise does not depend on which others are rendered.
+            stride: Ray-cast only the pixels (v, u) with v and u multiples of it, the
+                others 0: what a registration subsampling at multiples of this stride
+                reads. Those pixels equal the full image's.
+        """
+        stride = int(stride)
+        if stride < 1:
+            raise InvalidValueError(f"render stride must be an integer >= 1, got {stride}")
+        pix = self._pixels(stride)
+        T = _compose(np.asarray(T_world_P, dtype=float), self.T_PK)
+        d = self._dirs_cam[pix]
+        # R d elementwise: no BLAS, whose kernels (and fused multiply-adds) vary by CPU
+        dirs = np.stack([T[i, 0] * d[:, 0] + T[i, 1] * d[:, 1] + T[i, 2] * d[:, 2]
+                         for i in range(3)], axis=1)  # fmt: skip
+        z, normals = self._cast(T[:3, 3], dirs)
         z[~np.isfinite(z)] = 0.0
         if self.noise:
-            d = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
-            grazing = np.abs(np.sum(d * normals, axis=1)) < self.cos_incidence
-            z[grazing] = 0.0
+            dot = dirs[:, 0] * normals[:, 0] + dirs[:, 1] * normals[:, 1]
+            cos = np.abs(dot + dirs[:, 2] * normals[:, 2]) / self._dir_norms[pix]
+            z[cos < self.cos_incidence] = 0.0
             if rng is not None:
+                n_all = self.intrinsics.width * self.intrinsics.height
+                gauss = rng.standard_normal(n_all)[pix]
+                drop = rng.random(n_all)[pix] < self.dropout
                 hit = z > 0
-                sigma = 0.0012 + 0.0019 * np.square(z[hit] - 0.4)
-                z[hit] = z[hit] + rng.normal(0.0, 1.0, sigma.size) * sigma
-                z[rng.random(z.size) < self.dropout] = 0.0
+                z[hit] += gauss[hit] * (0.0012 + 0.0019 * np.square(z[hit] - 0.4))
+                z[drop] = 0.0
             fb = self.intrinsics.fx * _BASELINE
             hit = z > 0
             disparity = np.round(8.0 * fb / z[hit]) / 8.0
             z[hit] = fb / disparity
         z[(z < self.z_range[0]) | (z > self.z_range[1])] = 0.0
-        return z.reshape(self.intrinsics.height, self.intrinsics.width).astype(np.float32)
+        out = np.zeros(self.intrinsics.height * self.intrinsics.width, dtype=np.float32)
+        out[pix] = z
+        return out.reshape(self.intrinsics.height, self.intrinsics.width)
+
+    def _cast(self, origin: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Hit depths [m] (inf: none) and face normals of rays from the camera."""
+        if self._boxes is not None:
+            return self._boxes.cast(origin, dirs)
+        o3d = _o3d()
+        rays = np.empty((len(dirs), 6), dtype=np.float32)
+        rays[:, :3] = origin
+        rays[:, 3:] = dirs
+        ans = self._scene.cast_rays(o3d.core.Tensor(rays))
+        return ans["t_hit"].numpy().astype(float), ans["primitive_normals"].numpy().astype(float)
+
+    def _pixels(self, stride: int) -> np.ndarray:
+        """Flat indices of the pixels on the grid of a stride (cached)."""
+        if stride not in self._grids:
+            intr = self.intrinsics
+            v, u = np.mgrid[0 : intr.height : stride, 0 : intr.width : stride]
+            self._grids[stride] = (v * intr.width + u).ravel()
+        return self._grids[stride]

@@ -17,10 +17,11 @@ covariances on one run and scores four estimates on another (a different seed):
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -30,29 +31,37 @@ from tqdm import tqdm
 from ..base import DiffDrive
 from ..errors import InvalidValueError, choices
 from .calibration import Calibration
-from .ekf import increment_vector
+from .ekf import PLANAR, IncrementFusion, increment_vector
 from .encoder import SimulatedDrive, WheelErrorModel
+from .graph import GraphEdge, LoopCloser, LoopEdge, optimise, planar_information
 from .icp import FrameRegistration, planar, se2
 from .sensor import DepthCamera, Intrinsics, build_room
+from .streams import drive_rng, frame_rng
 from .tracker import (
     REGISTRATIONS,
     FusedPose,
     ReferenceRegistrar,
     RegistrationStep,
     calibrate_fusion,
+    consistency,
     relative,
 )
 
 __all__ = [
+    "CHECKSUM_CONFIG",
+    "CHECKSUM_SEEDS",
     "METHODS",
     "MODES",
     "REGISTRATIONS",
     "FrameHook",
     "PipelineSteps",
     "SquareConfig",
+    "SquareFrame",
     "SquarePipelines",
     "SquareRun",
     "calibration_config",
+    "dataset_checksum",
+    "dataset_manifest",
     "estimate",
     "evaluate",
     "measure_online_stride",
@@ -60,6 +69,7 @@ __all__ = [
     "relaxed_registration",
     "rotate_then_translate",
     "run_square",
+    "square_frames",
 ]
 
 logger = logging.getLogger(__name__)
@@ -138,6 +148,10 @@ class PipelineSteps:
             where rejected); truth: (M, 6) true increments.
         accepted: (M,) whether ICP was used; reasons: why not.
         seconds: (M,) registration wall time [s].
+        information: (M, 6, 6) the registration's information matrix (against the
+            reference; zeros where rejected), :attr:`RegistrationResult.information`.
+        keyframes: The frames that became keyframes, the first frame first ("graph").
+        loops: The loop closures found ("graph"), :class:`~wmra.odometry.graph.LoopEdge`.
     """
 
     frames: list[int] = field(default_factory=list)
@@ -153,6 +167,9 @@ class PipelineSteps:
     accepted: list[bool] = field(default_factory=list)
     reasons: list[str] = field(default_factory=list)
     seconds: list[float] = field(default_factory=list)
+    information: list[np.ndarray] = field(default_factory=list)
+    keyframes: list[int] = field(default_factory=list)
+    loops: list[LoopEdge] = field(default_factory=list)
 
     def record(self, step: RegistrationStep, k: int, truths: list[np.ndarray]) -> None:
         """Append a registration of frame k (with the true poses for the calibration)."""
@@ -169,6 +186,9 @@ class PipelineSteps:
         self.truth.append(increment_vector(relative(truths[prev], truths[k])))
         self.accepted.append(bool(step.result.accepted))
         self.reasons.append(step.result.reason)
+        self.information.append(
+            step.result.information if step.result.accepted else np.zeros((6, 6))
+        )
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The steps as arrays."""
@@ -184,6 +204,7 @@ class PipelineSteps:
             "icp": np.array(self.icp).reshape(-1, 6),
             "truth": np.array(self.truth).reshape(-1, 6),
             "accepted": np.array(self.accepted, dtype=bool),
+            "information": np.array(self.information).reshape(-1, 6, 6),
         }
 
 
@@ -295,33 +316,83 @@ def run_square(
             raise InvalidValueError(
                 f"unknown {name} {bad or values!r}; valid choices: {choices(valid)}"
             )
-    rng = np.random.default_rng(config.seed)
-    drive = DiffDrive(config.wheel_radius, config.wheel_separation, config.counts_per_rev)
     camera = DepthCamera(
         mesh if mesh is not None else build_room(), Intrinsics().scaled(config.resolution)
     )
-    # the online ICP rate: measured here unless given (time of one relaxed registration);
-    # the two frames rendered for it take their noise from the run's generator
-    depths = (np.zeros((1, 1)),) * 2
-    if config.online_rate_hz is None:
-        depths = tuple(
-            camera.render(se2(0.0, 0.0, a) @ platform_lift(config), rng) for a in (0.0, 0.02)
-        )
-    online_stride = measure_online_stride(config, depths, camera.intrinsics, camera.T_PK)
+    online_stride = 1
+    if "online" in modes:  # timed on two noise-free frames: the data set draws nothing
+        probe = tuple(camera.render(se2(0.0, 0.0, a) @ platform_lift(config)) for a in (0.0, 0.02))
+        online_stride = measure_online_stride(config, probe, camera.intrinsics, camera.T_PK)
     pipes = SquarePipelines(config, camera.intrinsics, camera.T_PK, modes, registrations,
                             online_stride)  # fmt: skip
-    robot = SimulatedDrive(drive, config.wheels, rng)
+    # the hook (a recorder) gets whole images; the pipelines only the pixels they read
+    wants = (lambda k: True) if frame_hook is not None else pipes.wants
+    stride = 1 if frame_hook is not None else pipes.pixel_stride
+    bar = tqdm(desc="square", unit="frame", disable=not progress, leave=False)
+    for f in square_frames(config, camera, wants, stride):
+        depth = f.depth
+        if frame_hook is not None:
+            assert depth is not None
+            depth = frame_hook(f.k, f.t, depth, f.truth.copy(), f.wheel_angles)
+        pipes.add(f.t, depth, f.truth, f.encoder)
+        bar.update()
+    bar.close()
+    return pipes.result(config)
+
+
+@dataclass(frozen=True)
+class SquareFrame:
+    """One control tick of a square data set.
+
+    Attributes:
+        k: Frame index; t: its time [s].
+        depth: The depth image [m] (None where not rendered).
+        truth: The true platform pose (x, y, φ) [m, m, rad].
+        encoder: The encoder odometry's pose.
+        counts: The encoder counts (left, right).
+        wheel_angles: The wheel angles as the encoders read them (left, right) [rad].
+    """
+
+    k: int
+    t: float
+    depth: np.ndarray | None
+    truth: np.ndarray
+    encoder: np.ndarray
+    counts: tuple[int, int]
+    wheel_angles: np.ndarray
+
+
+def square_frames(
+    config: SquareConfig,
+    camera: DepthCamera,
+    wants: Callable[[int], bool] = lambda k: True,
+    stride: int = 1,
+) -> Iterator[SquareFrame]:
+    """The data set of a square: drive it on the encoder odometry, one frame per tick.
+
+    The path and the counts depend only on the seed (the slip's stream); frame k's
+    noise only on (seed, k): skipping frames (``wants``) or rendering at a pixel stride
+    changes no other number (:mod:`wmra.odometry.streams`).
+
+    Args:
+        config: The data set.
+        camera: The depth camera in its room.
+        wants: Whether to render frame k.
+        stride: Render at this pixel stride (:meth:`DepthCamera.render`).
+    """
+    drive = DiffDrive(config.wheel_radius, config.wheel_separation, config.counts_per_rev)
+    robot = SimulatedDrive(drive, config.wheels, drive_rng(config.seed))
     corners = _corners(config)
     goal_i, phase = 0, "translate"
-    bar = tqdm(desc="square", unit="frame", disable=not progress, leave=False)
-    k = 0
-    while True:
-        frame_depth = camera.render(se2(*robot.true_pose) @ platform_lift(config), rng)
-        if frame_hook is not None:
-            read = np.asarray(drive.wheel_angle(drive.counts(robot.wheel_angles)))
-            frame_depth = frame_hook(k, k * config.dt, frame_depth, robot.true_pose.copy(), read)
-        pipes.add(k * config.dt, frame_depth, robot.true_pose, robot.pose)
-        bar.update()
+    for k in range(100_001):
+        depth = None
+        if wants(k):
+            T_world_P = se2(*robot.true_pose) @ platform_lift(config)
+            depth = camera.render(T_world_P, frame_rng(config.seed, k), stride)
+        counts = drive.counts(robot.wheel_angles)
+        read = np.asarray(drive.wheel_angle(counts))
+        yield SquareFrame(k, k * config.dt, depth, robot.true_pose.copy(), robot.pose.copy(),
+                          (int(counts[0]), int(counts[1])), read)  # fmt: skip
         # control from the believed pose
         goal = corners[goal_i] if goal_i < len(corners) else None
         v, w, phase = rotate_then_translate(config, robot.pose, goal, 0.0, phase)
@@ -331,13 +402,72 @@ def run_square(
             goal = corners[goal_i] if goal_i < len(corners) else None
             v, w, phase = rotate_then_translate(config, robot.pose, goal, 0.0, phase)
         if phase == "done":
-            break
+            return
         robot.step(v, w, config.dt)
-        k += 1
-        if k > 100_000:
-            raise InvalidValueError("the square run did not finish (controller stuck)")
-    bar.close()
-    return pipes.result(config)
+    raise InvalidValueError("the square run did not finish (controller stuck)")
+
+
+def dataset_checksum(config: SquareConfig, mesh=None, depth: bool = True) -> dict[str, Any]:
+    """Checksums of a square's data set: what a seed must reproduce on any machine.
+
+    SHA-256 over the true poses (rounded to 1e-9 m and rad, below any libm difference),
+    the encoder counts and every whole depth image (float32; the 1/8-px disparity
+    quantisation makes them discrete). Separately, so a change says where it is.
+
+    Args:
+        config: The data set.
+        mesh: The room (default :func:`build_room`).
+        depth: Render and hash the depth images (the costly part).
+
+    Returns:
+        {"frames": N, "truth": hex, "counts": hex, "depth": hex (if depth)}.
+    """
+    camera = DepthCamera(
+        mesh if mesh is not None else build_room(), Intrinsics().scaled(config.resolution)
+    )
+    h = {name: hashlib.sha256() for name in ("truth", "counts", "depth")[: 3 if depth else 2]}
+    n = 0
+    for f in square_frames(config, camera, lambda k: depth):
+        h["truth"].update(np.round(f.truth, 9).tobytes())
+        h["counts"].update(np.array(f.counts, dtype=np.int64).tobytes())
+        if f.depth is not None:
+            h["depth"].update(np.ascontiguousarray(f.depth, dtype=np.float32).tobytes())
+        n += 1
+    return {"frames": n, **{name: v.hexdigest() for name, v in h.items()}}
+
+
+#: The small data set whose depth images the checksum manifest hashes (160 × 120, 10 Hz).
+CHECKSUM_CONFIG = SquareConfig(
+    side=0.5, speed=0.3, turn_rate=0.8, rate_hz=10, resolution=0.25, seed=1
+)
+#: The full-scale seeds of docs/results (evaluation 0-4, calibration 1000).
+CHECKSUM_SEEDS = (0, 1, 2, 3, 4, 1000)
+
+
+def dataset_manifest() -> dict[str, Any]:
+    """The checksums docs/results/odometry-dataset.json holds (``wmra odometry checksum``).
+
+    The whole data set of :data:`CHECKSUM_CONFIG`, and the path and encoder counts of the
+    default full-scale square for each of :data:`CHECKSUM_SEEDS` (their depth images cost
+    minutes; their noise streams are those of the small set's, per seed and frame).
+    """
+    full = SquareConfig()
+    return {
+        "small": {"config": _config_doc(CHECKSUM_CONFIG), **dataset_checksum(CHECKSUM_CONFIG)},
+        "full": {
+            "config": {k: v for k, v in _config_doc(full).items() if k != "seed"},
+            "seeds": {
+                str(seed): dataset_checksum(replace(full, seed=seed), depth=False)
+                for seed in CHECKSUM_SEEDS
+            },
+        },
+    }
+
+
+def _config_doc(config: SquareConfig) -> dict[str, Any]:
+    doc = {k: v for k, v in vars(config).items() if k != "wheels"}
+    doc["wheels"] = dict(vars(config.wheels))
+    return doc
 
 
 class SquarePipelines:
@@ -364,7 +494,9 @@ class SquarePipelines:
         self.offline = FrameRegistration(intrinsics, T_PK)
         self.relaxed = relaxed_registration(intrinsics, T_PK)
         self.online_stride = online_stride
-        self.pipelines = {(m, r): PipelineSteps() for m in modes for r in registrations}
+        # "graph" registers as "keyframe": with both, they share one registrar and steps
+        own = [r for r in registrations if r != "graph" or "keyframe" not in registrations]
+        self.pipelines = {(m, r): PipelineSteps() for m in modes for r in own}
         self.registrars = {
             (m, r): ReferenceRegistrar(
                 self.offline if m == "offline" else self.relaxed,
@@ -374,17 +506,37 @@ class SquarePipelines:
             )
             for m, r in self.pipelines
         }
+        self.closers: dict[tuple[str, str], LoopCloser] = {}
+        if "graph" in registrations:
+            feeds = "keyframe" if "keyframe" in registrations else "graph"
+            for m in modes:
+                self.pipelines[(m, "graph")] = self.pipelines[(m, feeds)]
+                # the full registration: loop closures are few, and far apart in pose
+                self.closers[(m, feeds)] = LoopCloser(self.offline)
         self.times: list[float] = []
         self.truths: list[np.ndarray] = []
         self.odos: list[np.ndarray] = []
         self.icp_time: list[float] = []
 
-    def add(self, t: float, depth: np.ndarray, truth: np.ndarray, encoder: np.ndarray) -> None:
+    @property
+    def pixel_stride(self) -> int:
+        """The pixel stride of which every registration's subsampling is a multiple."""
+        regs = [r.reg for r in self.registrars.values()] + [c.reg for c in self.closers.values()]
+        return math.gcd(*(r.pixel_stride for r in regs))
+
+    def wants(self, k: int) -> bool:
+        """Whether some pipeline registers frame k (the next is ``len(self.times)``)."""
+        return any(m == "offline" or k % self.online_stride == 0 for m, _ in self.pipelines)
+
+    def add(
+        self, t: float, depth: np.ndarray | None, truth: np.ndarray, encoder: np.ndarray
+    ) -> None:
         """Register the next frame.
 
         Args:
             t: Its time [s].
-            depth: Its depth image [m] (0: no return).
+            depth: Its depth image [m] (0: no return); None if no pipeline wants it
+                (:meth:`wants`).
             truth: The true platform pose (x, y, φ) [m, m, rad] (for the calibration; the
                 encoder's where there is no ground truth).
             encoder: The encoder odometry's pose.
@@ -394,20 +546,30 @@ class SquarePipelines:
         self.truths.append(np.array(truth, dtype=float))
         self.odos.append(np.array(encoder, dtype=float))
         prepared: dict[str, Any] = {}
-        for (mode, reg_kind), steps in self.pipelines.items():
+        for (mode, reg_kind), registrar in self.registrars.items():
+            steps = self.pipelines[(mode, reg_kind)]
             if mode == "online" and k % self.online_stride != 0:
                 continue
+            if depth is None:
+                raise InvalidValueError(f"frame {k} is registered by {mode} but has no depth")
             reg = self.offline if mode == "offline" else self.relaxed
             if mode not in prepared:
                 prepared[mode] = reg.prepare(depth)
             t0 = time.perf_counter()
-            step = self.registrars[(mode, reg_kind)].step(prepared[mode], k, self.odos[k])
+            step = registrar.step(prepared[mode], k, self.odos[k])
             if step is not None:
                 dt_reg = time.perf_counter() - t0
                 steps.record(step, k, self.truths)
                 steps.seconds.append(dt_reg)
                 if mode == "offline":
                     self.icp_time.append(dt_reg)
+            closer = self.closers.get((mode, reg_kind))
+            if closer is not None and (step is None or step.new_ref):
+                steps.keyframes.append(k)
+                rel = None if step is None else step.rel_icp
+                if "offline" not in prepared:
+                    prepared["offline"] = self.offline.prepare(depth)
+                steps.loops.extend(closer.add(k, prepared["offline"], rel))
 
     def result(self, config: SquareConfig) -> SquareRun:
         """The data set so far."""
@@ -434,10 +596,14 @@ def measure_online_stride(
     T_PK: np.ndarray,
 ) -> int:
     """Frames per online registration: ``config.online_rate_hz`` if given, else what this
-    machine keeps up with (three relaxed registrations of two frames timed).
+    machine keeps up with (three relaxed registrations of the two ``depths`` timed).
+
+    Only which frames the online pipeline registers depends on it, never the data set.
+    Reported as ``online_stride`` and ``icp_rate_hz``; give ``online_rate_hz``
+    (``--online-rate``) to reproduce a run.
     """
     if config.online_rate_hz is not None:
-        return max(1, math.ceil(config.rate_hz / config.online_rate_hz))
+        return max(1, math.ceil(config.rate_hz / config.online_rate_hz - 1e-9))
     relaxed = relaxed_registration(intrinsics, T_PK)
     ref = relaxed.prepare(depths[0])
     t0 = time.perf_counter()
@@ -514,26 +680,33 @@ def estimate(
             f"pipeline {mode}/{registration} was not recorded; recorded: "
             f"{choices(['/'.join(k) for k in run.pipelines])}"
         )
-    if isinstance(calibration, Calibration):
-        fusion, growth = calibration.get(mode, registration, bias)
-    else:
-        fusion, growth = calibrate_fusion(
-            calibration.pipelines[key].arrays(), 0.5 * run.config.wheel_separation, bias
-        )
+    fusion, growth = _fusion(calibration, run, mode, registration, bias)
     steps = run.pipelines[key].arrays()
     frames = np.concatenate([[0], steps["frames"]])
     fused = FusedPose(fusion, growth, run.truth[0])
     opt = [run.truth[0].copy()]
-    for enc, icp, ok, n, new in zip(
+    rels, covs = [], []
+    for enc, icp, ok, n, new, info in zip(
         steps["rel_encoder"], steps["rel_icp"], steps["accepted"], steps["since"],
-        steps["new_ref"], strict=True,
+        steps["new_ref"], steps["information"], strict=True,
     ):  # fmt: skip
-        opt.append(fused.update(enc, icp if ok else None, n, new))
+        opt.append(fused.update(enc, icp if ok else None, n, new, info if ok else None))
+        rels.append(fused.fused.copy())
+        covs.append(fused.covariance[np.ix_(PLANAR, PLANAR)].copy())
     start = run.truth[0]
     at_frames = {
         "icp": _chain(start, steps["icp"]),
         "icp_optimised": np.array(opt),
     }
+    if registration == "graph":
+        pipe = run.pipelines[key]
+        edges = _GraphInputs(fusion, growth, steps, pipe.keyframes, pipe.loops)
+        offline = mode == "offline"
+        icp_covs = [edges.icp_covariance(i) for i in range(len(rels))]
+        at_frames = {
+            "icp": edges.rows(start, steps["rel_icp"], icp_covs, offline),
+            "icp_optimised": edges.rows(start, np.array(rels).reshape(-1, 6), covs, offline),
+        }
     n = len(run.t)
     latency = 0 if mode == "offline" else run.online_stride
 
@@ -556,6 +729,87 @@ def estimate(
         "icp_updated": fill(at_frames["icp_optimised"], latency),
     }
     return estimates
+
+
+def _fusion(
+    calibration: SquareRun | Calibration, run: SquareRun, mode: str, registration: str, bias: bool
+) -> tuple[IncrementFusion, dict[str, tuple[float, float]]]:
+    """The EKF of a pipeline: given, or learned on the calibration run."""
+    if isinstance(calibration, Calibration):
+        return calibration.get(mode, registration, bias)
+    steps = calibration.pipelines[(mode, registration)].arrays()
+    return calibrate_fusion(steps, 0.5 * run.config.wheel_separation, bias)
+
+
+class _GraphInputs:
+    """The keyframe graph of a "graph" pipeline's steps, and its per-step poses."""
+
+    def __init__(
+        self,
+        fusion: IncrementFusion,
+        growth: dict[str, tuple[float, float]],
+        steps: dict[str, np.ndarray],
+        keyframes: list[int],
+        loops: list[LoopEdge],
+    ) -> None:
+        self.fusion, self.growth, self.steps = fusion, growth, steps
+        self.node = {k: i for i, k in enumerate(keyframes)}
+        self.loops = sorted(loops, key=lambda e: e.newer)
+
+    def icp_covariance(self, i: int) -> np.ndarray:
+        """(Δx, Δy, Δyaw) covariance of step i's motion from its reference by ICP (the
+        encoder's Q(n) where ICP was rejected).
+        """
+        st = self.steps
+        c = self.fusion.motion_class(st["rel_encoder"][i])
+        if st["accepted"][i]:
+            return self.fusion.measurement_covariance(c, st["information"][i])[
+                np.ix_(PLANAR, PLANAR)
+            ]
+        a, b = self.growth[c]
+        n = max(1, int(st["since"][i]))
+        return self.fusion.Q[c][np.ix_(PLANAR, PLANAR)] * (a * n + b * n * n)
+
+    def _loop_edge(self, e: LoopEdge) -> GraphEdge:
+        rel = increment_vector(e.T)
+        c = self.fusion.motion_class(rel)
+        cov = self.fusion.measurement_covariance(c, e.information)[np.ix_(PLANAR, PLANAR)]
+        T = se2(rel[0], rel[1], rel[5])
+        return GraphEdge(self.node[e.older], self.node[e.newer], T, planar_information(cov), True)
+
+    def rows(
+        self, start: np.ndarray, rel: np.ndarray, covs: list[np.ndarray], offline: bool
+    ) -> np.ndarray:
+        """Per step (first frame first) the pose from the graph of the motions ``rel``
+        (6-vectors from each step's reference) with covariances ``covs``: offline the
+        whole graph optimised once; online each step sees the loops found up to it.
+        """
+        st = self.steps
+        poses, edges = [se2(*start)], []
+        for i in np.nonzero(st["new_ref"])[0]:
+            a, b = self.node[int(st["ref"][i])], self.node[int(st["frames"][i])]
+            T = se2(rel[i][0], rel[i][1], rel[i][5])
+            assert b == len(poses)
+            poses.append(poses[a] @ T)
+            edges.append(GraphEdge(a, b, T, planar_information(covs[i])))
+        loops = [self._loop_edge(e) for e in self.loops]
+        solved: dict[int, list[np.ndarray]] = {}  # loops used -> node poses
+
+        def nodes(n_loops: int) -> list[np.ndarray]:
+            if n_loops not in solved:
+                last = loops[n_loops - 1].j if n_loops else 0
+                sub = [e for e in edges if e.j <= last] + loops[:n_loops]
+                opt = optimise(poses[: last + 1], sub)
+                fix = opt[last] @ np.linalg.inv(poses[last])  # chain on from the last node
+                solved[n_loops] = opt + [fix @ T for T in poses[last + 1 :]]
+            return solved[n_loops]
+
+        out = [planar(poses[0])]
+        for i, k in enumerate(st["frames"]):
+            used = len(self.loops) if offline else sum(e.newer <= k for e in self.loops)
+            T_ref = nodes(used)[self.node[int(st["ref"][i])]]
+            out.append(planar(T_ref @ se2(rel[i][0], rel[i][1], rel[i][5])))
+        return np.array(out)
 
 
 def evaluate(
@@ -590,6 +844,10 @@ def evaluate(
             "rpe_rmse_m": _rpe(truth, est, max(1, round(run.config.rate_hz))),
         }
     acc = steps["accepted"]
+    fusion, growth = _fusion(calibration, run, mode, registration, bias)
+    nees_doc = {"evaluation": consistency(fusion, growth, steps)}
+    if not isinstance(calibration, Calibration):
+        nees_doc["calibration"] = consistency(fusion, growth, calibration.pipelines[key].arrays())
     return {
         "mode": mode,
         "registration": registration,
@@ -598,11 +856,16 @@ def evaluate(
         "rotation_deg": math.degrees(rotation),
         "frames": len(run.t),
         "icp_rate_hz": run.config.rate_hz / (1 if mode == "offline" else run.online_stride),
+        "icp_rate": "every frame"
+        if mode == "offline"
+        else ("given" if run.config.online_rate_hz is not None else "measured at start-up"),
         "icp_ms_per_frame": 1e3 * float(np.mean(run.pipelines[key].seconds))
         if run.pipelines[key].seconds
         else 0.0,
         "icp_accepted_fraction": float(acc.mean()) if acc.size else 0.0,
         "methods": methods,
+        "loop_closures": len(run.pipelines[key].loops) if registration == "graph" else 0,
+        "nees": nees_doc,
     }
 
 

@@ -15,25 +15,28 @@ grow like n, systematic ones (a wheelbase error) like n²; :func:`calibrate_fusi
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..errors import InvalidValueError, choices
-from .ekf import PLANAR, IncrementFusion, increment_vector
+from .bias import EncoderBias
+from .ekf import PLANAR, IncrementFusion, increment_vector, nees
 from .icp import Frame, FrameRegistration, RegistrationResult, planar, se2
 
 __all__ = [
+    "CHI2_3_95",
     "REGISTRATIONS",
     "FusedPose",
     "ReferenceRegistrar",
     "RegistrationStep",
     "calibrate_fusion",
+    "consistency",
     "relative",
     "vectors",
 ]
 
-REGISTRATIONS = ("keyframe", "consecutive")
+REGISTRATIONS = ("keyframe", "consecutive", "graph")
 
 
 def relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -71,7 +74,8 @@ class ReferenceRegistrar:
 
     Args:
         reg: The frame registration.
-        kind: "keyframe" or "consecutive".
+        kind: "keyframe", "consecutive" or "graph" (registers as "keyframe"; the graph
+            over its keyframes is :mod:`wmra.odometry.graph`'s).
         keyframe_distance: New keyframe after this much motion [m] ...
         keyframe_angle: ... or this much turning [rad].
     """
@@ -148,16 +152,50 @@ class FusedPose:
         start: np.ndarray,
     ) -> None:
         self.fusion, self.growth = fusion, growth
+        self.bias = EncoderBias() if fusion.online_bias else None
         self._T_ref = se2(*start)
         self.pose = np.asarray(start, dtype=float).copy()
+        self.fused = np.zeros(6)
+        self.covariance = np.zeros((6, 6))
 
-    def update(
-        self, rel_enc: np.ndarray, rel_icp: np.ndarray | None, since: int, new_ref: bool
-    ) -> np.ndarray:
-        """Fuse one step's motions from the reference (6-vectors); the new pose."""
+    def predict(self, rel_enc: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """The encoder's motion with the learned bias removed, and the covariance that
+        adds (None without the online bias).
+        """
+        if self.bias is None:
+            return np.asarray(rel_enc, dtype=float), None
+        enc = np.array(rel_enc, dtype=float)
+        enc[PLANAR], cov = self.bias.correct(enc[PLANAR])
+        extra = np.zeros((6, 6))
+        extra[np.ix_(PLANAR, PLANAR)] = cov
+        return enc, extra
+
+    def q_scale(self, rel_enc: np.ndarray, since: int) -> float:
+        """α n + β n² of the step's motion class, n = max(1, since)."""
         a, b = self.growth[self.fusion.motion_class(rel_enc)]
         n = max(1, int(since))
-        fused, _ = self.fusion.fuse(rel_enc, rel_icp, q_scale=a * n + b * n * n)
+        return a * n + b * n * n
+
+    def update(
+        self,
+        rel_enc: np.ndarray,
+        rel_icp: np.ndarray | None,
+        since: int,
+        new_ref: bool,
+        information: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Fuse one step's motions from the reference (6-vectors; the registration's
+        information matrix if any); the new pose.
+        """
+        q = self.q_scale(rel_enc, since)
+        enc, extra = self.predict(rel_enc)
+        fused, self.covariance = self.fusion.fuse(enc, rel_icp, q, information, extra)
+        self.fused = fused
+        if self.bias is not None and rel_icp is not None and new_ref:
+            c = self.fusion.motion_class(rel_enc)
+            R = self.fusion.measurement_covariance(c, information)[np.ix_(PLANAR, PLANAR)]
+            Q = self.fusion.Q[c][np.ix_(PLANAR, PLANAR)] * q
+            self.bias.observe(np.asarray(rel_enc)[PLANAR], np.asarray(rel_icp)[PLANAR], R + Q)
         T = self._T_ref @ se2(fused[0], fused[1], fused[5])  # planar: Δz, roll, pitch dropped
         self.pose = planar(T)
         if new_ref:
@@ -166,7 +204,11 @@ class FusedPose:
 
 
 def calibrate_fusion(
-    steps: dict[str, np.ndarray], half_base: float, bias: bool = False
+    steps: dict[str, np.ndarray],
+    half_base: float,
+    bias: bool = False,
+    per_registration: bool = True,
+    online_bias: bool = True,
 ) -> tuple[IncrementFusion, dict[str, tuple[float, float]]]:
     """The EKF and its error growth from a calibration run's registration steps.
 
@@ -180,19 +222,107 @@ def calibrate_fusion(
         steps: :meth:`PipelineSteps.arrays` of the calibration run.
         half_base: b/2 [m].
         bias: Also fit the encoder bias model (an encoder calibration).
+        per_registration: Fuse each registration with its own covariance s² Λ⁻¹ (from
+            its information matrix, s² learned here) rather than one R per class.
+        online_bias: Remove the encoder's systematic error learned online from ICP
+            (:mod:`wmra.odometry.bias`); α, β are then fitted to what it leaves.
     """
     per_step = IncrementFusion.calibrate(
         steps["encoder"], steps["icp"], steps["truth"], steps["accepted"], half_base, bias=bias
     )
+    info = steps.get("information") if per_registration else None
     rel = IncrementFusion.calibrate(
-        steps["rel_encoder"], steps["rel_icp"], steps["rel_truth"], steps["accepted"], half_base
-    )
-    fusion = IncrementFusion(per_step.Q, rel.R, half_base, per_step.M)
+        steps["rel_encoder"], steps["rel_icp"], steps["rel_truth"], steps["accepted"],
+        half_base, information=info,
+    )  # fmt: skip
+    fusion = IncrementFusion(per_step.Q, rel.R, half_base, per_step.M, R_scale=rel.R_scale)
+    growth = _growth(fusion, steps, steps["rel_encoder"])
+    if online_bias:
+        # the same filter on the calibration run: growth of what the bias leaves
+        fusion = replace(fusion, online_bias=True)
+        growth = _growth(fusion, steps, _debiased(fusion, growth, steps))
+    return fusion, growth
+
+
+#: χ² with 3 degrees of freedom: 95 % of a consistent estimator's NEES lie below it
+CHI2_3_95 = 7.814727903251178
+
+
+def consistency(
+    fusion: IncrementFusion, growth: dict[str, tuple[float, float]], steps: dict[str, np.ndarray]
+) -> dict[str, dict[str, float]]:
+    """Normalised estimation error squared of the filter's inputs and output on a run
+    with ground truth, per step, in (Δx, Δy, Δyaw) from the reference.
+
+    - ``encoder``: the prediction (bias removed if online) against Q(n) (+ the bias's
+      uncertainty);
+    - ``icp``: the accepted registrations against their R;
+    - ``fused``: the EKF's estimate against its covariance P.
+
+    A consistent estimate has a mean NEES of 3 and 95 % of its steps below
+    :data:`CHI2_3_95`; larger means the covariance claims too much.
+
+    Returns:
+        Per input: ``mean``, ``median``, ``within_95`` (fraction below the bound), ``n``.
+    """
+    fused = FusedPose(fusion, growth, np.zeros(3))
+    rows: dict[str, list[float]] = {"encoder": [], "icp": [], "fused": []}
+    for enc, icp, ok, n, new, info, truth in zip(
+        steps["rel_encoder"], steps["rel_icp"], steps["accepted"], steps["since"],
+        steps["new_ref"], steps["information"], steps["rel_truth"], strict=True,
+    ):  # fmt: skip
+        c = fusion.motion_class(enc)
+        pred, extra = fused.predict(enc)
+        Q = fusion.Q[c] * fused.q_scale(enc, n) + (0.0 if extra is None else extra)
+        rows["encoder"].append(_nees1(pred - truth, Q))
+        if ok:
+            rows["icp"].append(_nees1(icp - truth, fusion.measurement_covariance(c, info)))
+        fused.update(enc, icp if ok else None, n, new, info if ok else None)
+        rows["fused"].append(_nees1(fused.fused - truth, fused.covariance))
+    out = {}
+    for name, v in rows.items():
+        a = np.array(v)
+        out[name] = {
+            "mean": float(a.mean()) if a.size else 0.0,
+            "median": float(np.median(a)) if a.size else 0.0,
+            "within_95": float(np.mean(a < CHI2_3_95)) if a.size else 0.0,
+            "n": int(a.size),
+        }
+    return out
+
+
+def _nees1(e6: np.ndarray, P6: np.ndarray) -> float:
+    e = np.asarray(e6, dtype=float)[PLANAR]
+    e[2] = math.remainder(e[2], 2 * math.pi)
+    return float(nees(e[None], np.asarray(P6)[np.ix_(PLANAR, PLANAR)][None])[0])
+
+
+def _debiased(
+    fusion: IncrementFusion, growth: dict[str, tuple[float, float]], steps: dict[str, np.ndarray]
+) -> np.ndarray:
+    """The encoder motions from the reference with the online bias removed, causally."""
+    fused = FusedPose(fusion, growth, np.zeros(3))
+    out = []
+    for enc, icp, ok, n, new, info in zip(
+        steps["rel_encoder"], steps["rel_icp"], steps["accepted"], steps["since"],
+        steps["new_ref"], steps["information"], strict=True,
+    ):  # fmt: skip
+        out.append(fused.predict(enc)[0])
+        fused.update(enc, icp if ok else None, n, new, info if ok else None)
+    return np.array(out).reshape(-1, 6)
+
+
+def _growth(
+    fusion: IncrementFusion, steps: dict[str, np.ndarray], rel_encoder: np.ndarray
+) -> dict[str, tuple[float, float]]:
+    """α, β per motion class: eᵀ Q_step⁻¹ e / 3 ≈ α n + β n² on the errors of
+    ``rel_encoder`` against the truth.
+    """
     growth = {}
     for c in IncrementFusion.CLASSES:
         sel = np.array([fusion.motion_class(e) == c for e in steps["rel_encoder"]])
         n = steps["since"][sel].astype(float)
-        e = (steps["rel_encoder"][sel] - steps["rel_truth"][sel])[:, PLANAR]
+        e = (rel_encoder[sel] - steps["rel_truth"][sel])[:, PLANAR]
         Qi = np.linalg.inv(fusion.Q[c][np.ix_(PLANAR, PLANAR)])
         r = np.einsum("ij,jk,ik->i", e, Qi, e) / len(PLANAR)
         coef = (
@@ -202,7 +332,7 @@ def calibrate_fusion(
         )
         a, b = (max(0.0, float(v)) for v in coef)
         growth[c] = (a, b) if a + b > 0 else (1.0, 0.0)
-    return fusion, growth
+    return growth
 
 
 def vectors(step: RegistrationStep) -> tuple[np.ndarray, np.ndarray]:

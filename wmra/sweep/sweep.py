@@ -58,15 +58,27 @@ class OdometrySpec:
         config: The square; its ``seed`` is the calibration run's base (the calibration
             data set is :func:`wmra.odometry.calibration_config` of it, seed + 1000),
             and each point replaces the seed by its own.
-        mode: "offline" or "online".
-        registration: "keyframe" or "consecutive".
+        modes: "offline" and/or "online".
+        registrations: "keyframe", "consecutive" and/or "graph".
         bias: Also fit the encoder's systematic error on the calibration run.
     """
 
     config: SquareConfig
-    mode: str = "offline"
-    registration: str = "keyframe"
+    modes: tuple[str, ...] = ("offline",)
+    registrations: tuple[str, ...] = ("keyframe",)
     bias: bool = False
+
+    @property
+    def pipelines(self) -> list[tuple[str, str]]:
+        """(mode, registration) of every pipeline evaluated."""
+        return [(m, r) for m in self.modes for r in self.registrations]
+
+    @property
+    def single(self) -> bool:
+        """One pipeline: its metrics are named ``method.metric`` (else
+        ``mode/registration/method.metric``, the encoder once as ``encoder.metric``).
+        """
+        return len(self.pipelines) == 1
 
 
 @dataclass(frozen=True)
@@ -187,8 +199,8 @@ class Sweep:
         *,
         seed: int = 0,
         config: SquareConfig | None = None,
-        mode: str = "offline",
-        registration: str = "keyframe",
+        mode: str | Sequence[str] = "offline",
+        registration: str | Sequence[str] = "keyframe",
         bias: bool = False,
     ) -> Sweep:
         """The odometry square over seeds ``seed`` … ``seed + n − 1``, one calibration run.
@@ -199,27 +211,28 @@ class Sweep:
                 (:func:`wmra.odometry.calibration_config`, seed + 1000), shared by all.
             config: The square (default ``SquareConfig()``: 2 m, one loop, 640 × 480 at
                 30 Hz); its seed is replaced.
-            mode: "offline" (the default; "online" needs ``config.online_rate_hz``).
-            registration: "keyframe" or "consecutive".
+            mode: "offline" (the default) and/or "online" ("online" needs
+                ``config.online_rate_hz``); several are evaluated on the same squares.
+            registration: "keyframe", "consecutive" and/or "graph".
             bias: Also fit the encoder's systematic error on the calibration run.
         """
         from ..odometry import MODES, REGISTRATIONS, SquareConfig
 
-        for name, value, valid in (
-            ("mode", mode, MODES),
-            ("registration", registration, REGISTRATIONS),
-        ):
-            if value not in valid:
+        modes = (mode,) if isinstance(mode, str) else tuple(mode)
+        regs = (registration,) if isinstance(registration, str) else tuple(registration)
+        for name, values, valid in (("mode", modes, MODES), ("registration", regs, REGISTRATIONS)):
+            bad = [v for v in values if v not in valid]
+            if bad or not values:
                 raise InvalidValueError(
-                    f"unknown {name} {value!r}; valid choices: {choices(valid)}"
+                    f"unknown {name} {bad[0] if bad else values!r}; valid choices: {choices(valid)}"
                 )
         base = dataclasses.replace(config or SquareConfig(), seed=seed)
-        if base.online_rate_hz is None and mode == "online":
+        if base.online_rate_hz is None and "online" in modes:
             raise InvalidValueError(
                 "an online odometry sweep needs a fixed online_rate_hz (a measured rate "
                 "differs between workers and machines)"
             )
-        spec = OdometrySpec(base, mode, registration, bias)
+        spec = OdometrySpec(base, modes, regs, bias)
         origin = {"seeds": n, "first_seed": seed}
         return cls(tuple(seed_points(n, seed)), odometry=spec, origin=origin)
 
@@ -241,8 +254,8 @@ class Sweep:
             o = self.odometry
             doc["odometry"] = {
                 "config": jsonable(dataclasses.asdict(o.config)),
-                "mode": o.mode,
-                "registration": o.registration,
+                "modes": list(o.modes),
+                "registrations": list(o.registrations),
                 "bias": o.bias,
             }
         origin = {k: v for k, v in self.origin.items() if k not in ("seeds",)}
@@ -339,7 +352,7 @@ def odometry_square(sweep: Sweep, point: Point) -> SquareRun:
     o = sweep.odometry
     assert o is not None and point.seed is not None
     config = dataclasses.replace(o.config, seed=point.seed)
-    return run_square(config, modes=(o.mode,), registrations=(o.registration,))
+    return run_square(config, modes=o.modes, registrations=o.registrations)
 
 
 def odometry_calibration(sweep: Sweep) -> SquareRun:
@@ -348,28 +361,64 @@ def odometry_calibration(sweep: Sweep) -> SquareRun:
 
     o = sweep.odometry
     assert o is not None
-    return run_square(
-        calibration_config(o.config), modes=(o.mode,), registrations=(o.registration,)
-    )
+    return run_square(calibration_config(o.config), modes=o.modes, registrations=o.registrations)
 
 
 def odometry_evaluate(sweep: Sweep, calibration: SquareRun, square: SquareRun) -> dict[str, Any]:
-    """The metrics of a square against the calibration: ``evaluate``'s document,
-    flattened (``encoder.final_pos_err_m``, …), the per-frame ICP time left out.
+    """The metrics of a square against the calibration: ``evaluate``'s documents,
+    flattened (``encoder.final_pos_err_m``, ``offline/graph/icp_optimised.…`` with several
+    pipelines), the per-frame ICP time left out; the consistency as ``nees_…``.
     """
     from ..odometry import evaluate
 
     o = sweep.odometry
     assert o is not None
-    doc = evaluate(calibration, square, o.mode, o.registration, bias=o.bias)
     out: dict[str, Any] = {}
-    for k, v in doc.items():
-        if k == "methods":
-            for method, values in v.items():
-                for name, x in values.items():
-                    out[f"{method}.{name}"] = x
-        elif isinstance(v, (int, float)) and not isinstance(v, bool) and k != "icp_ms_per_frame":
-            out[k] = v
+    for mode, reg in o.pipelines:
+        doc = evaluate(calibration, square, mode, reg, bias=o.bias)
+        prefix = "" if o.single else f"{mode}/{reg}/"
+        for method, values in doc["methods"].items():
+            if not o.single and (
+                method == "encoder" or (method, mode) == ("icp_updated", "offline")
+            ):
+                if method == "encoder":  # the same for every pipeline: once
+                    out.update({f"encoder.{k}": x for k, x in values.items()})
+                continue  # offline, icp_updated is icp_optimised
+            out.update({f"{prefix}{method}.{k}": x for k, x in values.items()})
+        for k, v in doc.items():
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and k != "icp_ms_per_frame":
+                out[prefix + k] = v
+        for run_name, per in doc["nees"].items():
+            for what, st in per.items():
+                out[f"{prefix}nees_{run_name}_{what}_mean"] = st["mean"]
+                out[f"{prefix}nees_{run_name}_{what}_within_95"] = st["within_95"]
+    out["paths"] = odometry_paths(sweep, calibration, square)
+    return out
+
+
+#: every how many frames a path is kept in a row (and its last frame)
+PATH_EVERY = 10
+
+
+def odometry_paths(
+    sweep: Sweep, calibration: SquareRun, square: SquareRun
+) -> dict[str, list[list[float]]]:
+    """The paths of a point, every :data:`PATH_EVERY` frames, (x, y) [m] rounded to 0.1
+    mm: the truth, the encoder and each pipeline's EKF-fused estimate.
+    """
+    from ..odometry import estimate
+
+    o = sweep.odometry
+    assert o is not None
+    keep = sorted({*range(0, len(square.t), PATH_EVERY), len(square.t) - 1})
+
+    def rows(poses: Any) -> list[list[float]]:
+        return [[round(float(poses[k][0]), 4), round(float(poses[k][1]), 4)] for k in keep]
+
+    out = {"truth": rows(square.truth), "encoder": rows(square.encoder)}
+    for mode, reg in o.pipelines:
+        est = estimate(calibration, square, mode, reg, bias=o.bias)
+        out[f"{mode}/{reg}"] = rows(est["icp_optimised"])
     return out
 
 

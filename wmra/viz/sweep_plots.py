@@ -156,10 +156,15 @@ def _heat_map(plt: Any, sweep: Sweep, rows: Sequence[dict[str, Any]]) -> Any:
 
 
 def _odometry(plt: Any, rows: Sequence[dict[str, Any]], summary: dict[str, Any]) -> Any:
+    """Per-seed errors with their mean ± sd (top) and each seed's paths (bottom)."""
     ok = [r for r in rows if r["status"] == "ok"]
     methods = list(summary.get("methods", {}))
-    fig, axes = plt.subplots(1, len(PANELS), figsize=(4 * len(PANELS), 4))
-    for ax, (name, unit) in zip(axes, PANELS, strict=True):
+    with_paths = [r for r in ok if isinstance(r.get("metrics", {}).get("paths"), dict)][:5]
+    cols = max(len(PANELS), len(with_paths))
+    fig = plt.figure(figsize=(4.2 * cols, 9.0 if with_paths else 4.5))
+    grid = fig.add_gridspec(2 if with_paths else 1, cols)
+    for c, (name, unit) in enumerate(PANELS):
+        ax = fig.add_subplot(grid[0, c])
         for i, m in enumerate(methods):
             xs = [r["metrics"].get(f"{m}.{name}") for r in ok]
             xs = [x for x in xs if isinstance(x, (int, float))]
@@ -167,9 +172,30 @@ def _odometry(plt: Any, rows: Sequence[dict[str, Any]], summary: dict[str, Any])
             st = summary["methods"][m][name]
             if st["mean"] is not None:
                 ax.errorbar(i + 0.15, st["mean"], yerr=st["sd"] or 0.0, fmt="k_", capsize=4)
-        ax.set_xticks(range(len(methods)), methods, rotation=20, fontsize=8)
+        ax.set_xticks(range(len(methods)), methods, rotation=75 if len(methods) > 5 else 20,
+                      fontsize=7 if len(methods) > 5 else 8)  # fmt: skip
         ax.set_ylabel(f"{name} [{unit}]")
         ax.set_yscale("log")
         ax.grid(True, alpha=0.3, axis="y")
-    fig.suptitle(f"odometry square: {len(ok)} seeds, mean ± sd")
+    for c, r in enumerate(with_paths):
+        _paths(fig.add_subplot(grid[1, c]), r)
+    fig.suptitle(
+        f"odometry square: {len(ok)} seeds, mean ± sd" + (", and their paths" if with_paths else "")
+    )
     return fig
+
+
+def _paths(ax: Any, row: dict[str, Any]) -> None:
+    """One seed's true path, the encoder's and each pipeline's fused estimate [m]."""
+    paths = row["metrics"]["paths"]
+    for name, xy in paths.items():
+        a = np.asarray(xy, dtype=float)
+        style = {"truth": ("k", "-", 2.0), "encoder": ("0.5", "--", 1.0)}.get(name)
+        color, ls, lw = style if style is not None else (None, "-", 0.9)
+        ax.plot(a[:, 0], a[:, 1], color=color, ls=ls, lw=lw, label=name)
+    ax.set_aspect("equal")
+    ax.set_title(f"seed {row['params'].get('seed')}", fontsize=9)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=6, loc="center")
