@@ -45,7 +45,8 @@ for k in range(20):
     times.append(time.perf_counter() - t0)
 t0 = time.perf_counter()
 run = run_square(config, modes=("offline",), registrations=("keyframe",))
-print(json.dumps({"square_s": time.perf_counter() - t0, "frames": len(run.t),
+import wmra
+print(json.dumps({"square_s": time.perf_counter() - t0, "frames": len(run.t), "wmra": wmra.__file__,
                   "registration_ms": 1e3 * run.icp_seconds,
                   "render_ms": 1e3 * statistics.median(times)}))
 """
@@ -53,9 +54,11 @@ print(json.dumps({"square_s": time.perf_counter() - t0, "frames": len(run.t),
 
 def _run(tree: Path) -> dict[str, float]:
     env = dict(os.environ, PYTHONPATH=str(tree))
+    # in the tree: `python -c` puts the working directory first on the path
     out = subprocess.run(
-        [sys.executable, "-c", _PROBE], capture_output=True, text=True, env=env, check=True
-    )
+        [sys.executable, "-c", _PROBE], capture_output=True, text=True, env=env, check=True,
+        cwd=tree,
+    )  # fmt: skip
     result: dict[str, float] = json.loads(out.stdout.strip().splitlines()[-1])
     return result
 

@@ -125,7 +125,9 @@ def run_obstacle(
     def odo_frame() -> np.ndarray:
         k = frames[0]
         frames[0] += 1
-        return odo_cam.render(se2(*robot.true_pose) @ lift, frame_rng(m.seed, k))
+        # only the pixels the registration reads: those equal the whole image's
+        stride = tracker.registrar.reg.pixel_stride if tracker is not None else 1
+        return odo_cam.render(se2(*robot.true_pose) @ lift, frame_rng(m.seed, k), stride)
 
     def control_pose() -> np.ndarray:
         return robot.pose if tracker is None else tracker.pose
