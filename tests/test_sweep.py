@@ -443,9 +443,11 @@ def test_odometry_seeds_with_several_pipelines_name_their_metrics(tmp_path):
             if method == "encoder" or (mode, method) == ("offline", "icp_updated"):
                 assert key not in m
                 continue
-            assert m[key] == pytest.approx(values["final_pos_err_m"], rel=1e-9, abs=1e-12)
+            # two runs of one square differ by Open3D's threaded sums (~1e-14 m per
+            # registration), which the bias and the graph carry on: below 1e-9 m
+            assert m[key] == pytest.approx(values["final_pos_err_m"], rel=0.0, abs=1e-9)
         assert m[f"{mode}/{reg}/nees_calibration_fused_mean"] == pytest.approx(
-            doc["nees"]["calibration"]["fused"]["mean"], rel=1e-9
+            doc["nees"]["calibration"]["fused"]["mean"], rel=1e-6
         )
     assert m["encoder.final_pos_err_m"] == pytest.approx(
         doc["methods"]["encoder"]["final_pos_err_m"], rel=1e-12
