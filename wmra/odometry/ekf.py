@@ -140,6 +140,14 @@ class IncrementFusion:
             return self.R[c]
         return self.R_scale[c] * registration_covariance(information)
 
+    def prediction_covariance(
+        self, c: str, q_scale: float = 1.0, extra_q: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Q of an encoder increment of class c spanning ``q_scale`` steps' growth, plus
+        ``extra_q`` (6 × 6) if given.
+        """
+        return self.Q[c] * float(q_scale) + (0.0 if extra_q is None else extra_q)
+
     def fuse(
         self,
         enc: np.ndarray,
@@ -169,8 +177,7 @@ class IncrementFusion:
         kf = KalmanFilter(dim_x=m, dim_z=m)
         kf.F = np.zeros((m, m))
         kf.B = np.eye(m)
-        Q = self.Q[c] * float(q_scale) + (0.0 if extra_q is None else extra_q)
-        kf.Q = Q[np.ix_(idx, idx)]
+        kf.Q = self.prediction_covariance(c, q_scale, extra_q)[np.ix_(idx, idx)]
         kf.H = np.eye(m)
         kf.R = self.measurement_covariance(c, information)[np.ix_(idx, idx)]
         kf.predict(u=enc[idx].reshape(m, 1))  # x = u, P = Q

@@ -44,6 +44,8 @@ from .tracker import (
     RegistrationStep,
     calibrate_fusion,
     consistency,
+    fusion_inputs,
+    q_scale,
     relative,
 )
 
@@ -686,11 +688,8 @@ def estimate(
     fused = FusedPose(fusion, growth, run.truth[0])
     opt = [run.truth[0].copy()]
     rels, covs = [], []
-    for enc, icp, ok, n, new, info in zip(
-        steps["rel_encoder"], steps["rel_icp"], steps["accepted"], steps["since"],
-        steps["new_ref"], steps["information"], strict=True,
-    ):  # fmt: skip
-        opt.append(fused.update(enc, icp if ok else None, n, new, info if ok else None))
+    for enc, icp, n, new, info in fusion_inputs(steps):
+        opt.append(fused.update(enc, icp, n, new, info))
         rels.append(fused.fused.copy())
         covs.append(fused.covariance[np.ix_(PLANAR, PLANAR)].copy())
     start = run.truth[0]
@@ -766,9 +765,8 @@ class _GraphInputs:
             return self.fusion.measurement_covariance(c, st["information"][i])[
                 np.ix_(PLANAR, PLANAR)
             ]
-        a, b = self.growth[c]
-        n = max(1, int(st["since"][i]))
-        return self.fusion.Q[c][np.ix_(PLANAR, PLANAR)] * (a * n + b * n * n)
+        q = q_scale(self.fusion, self.growth, st["rel_encoder"][i], st["since"][i])
+        return self.fusion.prediction_covariance(c, q)[np.ix_(PLANAR, PLANAR)]
 
     def _loop_edge(self, e: LoopEdge) -> GraphEdge:
         rel = increment_vector(e.T)

@@ -15,6 +15,7 @@ grow like n, systematic ones (a wheelbase error) like n²; :func:`calibrate_fusi
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -32,6 +33,8 @@ __all__ = [
     "RegistrationStep",
     "calibrate_fusion",
     "consistency",
+    "fusion_inputs",
+    "q_scale",
     "relative",
     "vectors",
 ]
@@ -136,6 +139,33 @@ class ReferenceRegistrar:
         self._since, self._T_ref_last = 0, np.eye(4)
 
 
+def q_scale(
+    fusion: IncrementFusion,
+    growth: dict[str, tuple[float, float]],
+    rel_enc: np.ndarray,
+    since: int,
+) -> float:
+    """α n + β n² of the motion class of ``rel_enc``, n = max(1, since): how much the
+    encoder's per-step covariance has grown over the steps since the reference.
+    """
+    a, b = growth[fusion.motion_class(rel_enc)]
+    n = max(1, int(since))
+    return a * n + b * n * n
+
+
+def fusion_inputs(
+    steps: dict[str, np.ndarray],
+) -> Iterator[tuple[np.ndarray, np.ndarray | None, int, bool, np.ndarray | None]]:
+    """Per step of :meth:`PipelineSteps.arrays`, what :meth:`FusedPose.update` takes:
+    (rel_enc, rel_icp or None if rejected, since, new_ref, information or None).
+    """
+    for enc, icp, ok, n, new, info in zip(
+        steps["rel_encoder"], steps["rel_icp"], steps["accepted"], steps["since"],
+        steps["new_ref"], steps["information"], strict=True,
+    ):  # fmt: skip
+        yield enc, (icp if ok else None), int(n), bool(new), (info if ok else None)
+
+
 class FusedPose:
     """The pose from fused motions relative to the reference, chained at each new one.
 
@@ -171,10 +201,8 @@ class FusedPose:
         return enc, extra
 
     def q_scale(self, rel_enc: np.ndarray, since: int) -> float:
-        """α n + β n² of the step's motion class, n = max(1, since)."""
-        a, b = self.growth[self.fusion.motion_class(rel_enc)]
-        n = max(1, int(since))
-        return a * n + b * n * n
+        """α n + β n² of the step's motion class (:func:`q_scale`)."""
+        return q_scale(self.fusion, self.growth, rel_enc, since)
 
     def update(
         self,
@@ -194,7 +222,7 @@ class FusedPose:
         if self.bias is not None and rel_icp is not None and new_ref:
             c = self.fusion.motion_class(rel_enc)
             R = self.fusion.measurement_covariance(c, information)[np.ix_(PLANAR, PLANAR)]
-            Q = self.fusion.Q[c][np.ix_(PLANAR, PLANAR)] * q
+            Q = self.fusion.prediction_covariance(c, q)[np.ix_(PLANAR, PLANAR)]
             self.bias.observe(np.asarray(rel_enc)[PLANAR], np.asarray(rel_icp)[PLANAR], R + Q)
         T = self._T_ref @ se2(fused[0], fused[1], fused[5])  # planar: Δz, roll, pitch dropped
         self.pose = planar(T)
@@ -267,17 +295,16 @@ def consistency(
     """
     fused = FusedPose(fusion, growth, np.zeros(3))
     rows: dict[str, list[float]] = {"encoder": [], "icp": [], "fused": []}
-    for enc, icp, ok, n, new, info, truth in zip(
-        steps["rel_encoder"], steps["rel_icp"], steps["accepted"], steps["since"],
-        steps["new_ref"], steps["information"], steps["rel_truth"], strict=True,
-    ):  # fmt: skip
+    for (enc, icp, n, new, info), truth in zip(
+        fusion_inputs(steps), steps["rel_truth"], strict=True
+    ):
         c = fusion.motion_class(enc)
         pred, extra = fused.predict(enc)
-        Q = fusion.Q[c] * fused.q_scale(enc, n) + (0.0 if extra is None else extra)
+        Q = fusion.prediction_covariance(c, fused.q_scale(enc, n), extra)
         rows["encoder"].append(_nees1(pred - truth, Q))
-        if ok:
+        if icp is not None:
             rows["icp"].append(_nees1(icp - truth, fusion.measurement_covariance(c, info)))
-        fused.update(enc, icp if ok else None, n, new, info if ok else None)
+        fused.update(enc, icp, n, new, info)
         rows["fused"].append(_nees1(fused.fused - truth, fused.covariance))
     out = {}
     for name, v in rows.items():
@@ -303,12 +330,9 @@ def _debiased(
     """The encoder motions from the reference with the online bias removed, causally."""
     fused = FusedPose(fusion, growth, np.zeros(3))
     out = []
-    for enc, icp, ok, n, new, info in zip(
-        steps["rel_encoder"], steps["rel_icp"], steps["accepted"], steps["since"],
-        steps["new_ref"], steps["information"], strict=True,
-    ):  # fmt: skip
+    for enc, icp, n, new, info in fusion_inputs(steps):
         out.append(fused.predict(enc)[0])
-        fused.update(enc, icp if ok else None, n, new, info if ok else None)
+        fused.update(enc, icp, n, new, info)
     return np.array(out).reshape(-1, 6)
 
 
