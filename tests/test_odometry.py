@@ -138,6 +138,60 @@ def test_icp_recovers_a_known_motion(room):
     assert max(errs) < 0.010 and np.mean(errs) < 0.005
 
 
+def _open3d_threads_now():
+    """The thread count Open3D would use here (oneTBB's limit, or this thread's OpenMP)."""
+    import open3d as o3d
+
+    if hasattr(o3d.utility, "set_max_threads"):
+        return o3d.utility.get_max_threads()
+    import threadpoolctl
+
+    return max(i["num_threads"] for i in threadpoolctl.threadpool_info()
+               if i["user_api"] == "openmp")  # fmt: skip
+
+
+@pytest.mark.parametrize("threads", [1, 2, None])
+def test_icp_runs_on_the_threads_asked_for(room, monkeypatch, threads):
+    import open3d as o3d
+
+    reg_module = o3d.pipelines.registration
+    default = _open3d_threads_now()
+    seen = []
+    icp = reg_module.registration_icp
+
+    def spy(*args, **kwargs):
+        seen.append(_open3d_threads_now())
+        return icp(*args, **kwargs)
+
+    monkeypatch.setattr(reg_module, "registration_icp", spy)
+    camera = DepthCamera(room)
+    reg = FrameRegistration(camera.intrinsics, camera.T_PK, threads=threads)
+    A = _lifted(0.3, 0.2, 0.4)
+    a = reg.prepare(camera.render(A, frame_rng(4, 0)))
+    b = reg.prepare(camera.render(A @ se2(0.02, 0.0, 0.01), frame_rng(4, 1)))
+    assert reg.register(b, a, se2(0.02, 0.0, 0.01)).accepted
+    assert seen == [default if threads is None else threads]
+    assert _open3d_threads_now() == default  # and restored after
+
+
+def test_icp_is_bitwise_repeatable(room):
+    camera = DepthCamera(room)
+    reg = FrameRegistration(camera.intrinsics, camera.T_PK)  # one thread by default
+    A = _lifted(1.5, 0.5, 2.0)
+    a = reg.prepare(camera.render(A, frame_rng(5, 0)))
+    b = reg.prepare(camera.render(A @ se2(0.03, 0.004, 0.02), frame_rng(5, 1)))
+    runs = [reg.register(b, a, se2(0.025, 0.0, 0.015)) for _ in range(6)]
+    for r in runs[1:]:
+        assert np.array_equal(r.T_P, runs[0].T_P)
+        assert np.array_equal(r.information, runs[0].information)
+
+
+@pytest.mark.parametrize("threads", [0, -1, 1.5, True, "2"])
+def test_icp_threads_must_be_a_positive_integer(threads):
+    with pytest.raises(InvalidValueError, match="positive integer or None"):
+        FrameRegistration(DepthCamera(build_room()).intrinsics, np.eye(4), threads=threads)
+
+
 def test_featureless_wall_falls_back_to_the_encoder():
     camera = DepthCamera(build_room(furniture=False))
     reg = FrameRegistration(camera.intrinsics, camera.T_PK)

@@ -88,8 +88,8 @@ def test_the_online_rate_changes_no_data():
     assert np.array_equal(offline.encoder, both.encoder)
     a = offline.pipelines[("offline", "keyframe")].arrays()
     b = both.pipelines[("offline", "keyframe")].arrays()
-    # the same frames, the same ICP (Open3D's threaded sums differ below 1e-12)
-    assert np.allclose(a["rel_icp"], b["rel_icp"], rtol=0.0, atol=1e-9)
+    # the same frames, the same ICP (its sums on one thread: bitwise)
+    assert np.array_equal(a["rel_icp"], b["rel_icp"])
     assert list(both.pipelines[("online", "keyframe")].frames) == list(range(2, len(both.t), 2))
 
 

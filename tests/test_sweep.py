@@ -405,7 +405,7 @@ def test_odometry_seeds_share_one_calibration_and_match_direct_runs(tmp_path, mo
         for method, values in doc["methods"].items():
             for name, x in values.items():
                 got = row["metrics"][f"{method}.{name}"]
-                assert abs(got - x) <= 1e-12 * max(1.0, abs(x)), (method, name)
+                assert got == x, (method, name)  # bitwise, across processes
     s = summarize(sweep, result.rows)
     enc = [r["metrics"]["encoder.final_pos_err_m"] for r in result.rows]
     assert s["methods"]["encoder"]["final_pos_err_m"]["mean"] == pytest.approx(np.mean(enc))
@@ -443,12 +443,10 @@ def test_odometry_seeds_with_several_pipelines_name_their_metrics(tmp_path):
             if method == "encoder" or (mode, method) == ("offline", "icp_updated"):
                 assert key not in m
                 continue
-            # two runs of one square differ by Open3D's threaded sums (~1e-14 m per
-            # registration), which the bias and the graph carry on: below 1e-9 m
-            assert m[key] == pytest.approx(values["final_pos_err_m"], rel=0.0, abs=1e-9)
-        assert m[f"{mode}/{reg}/nees_calibration_fused_mean"] == pytest.approx(
-            doc["nees"]["calibration"]["fused"]["mean"], rel=1e-6
-        )
+            # the ICP's sums run on one thread (wmra.odometry.threads): bitwise the same
+            assert m[key] == values["final_pos_err_m"], key
+        nees = doc["nees"]["calibration"]["fused"]["mean"]
+        assert m[f"{mode}/{reg}/nees_calibration_fused_mean"] == nees
     assert m["encoder.final_pos_err_m"] == pytest.approx(
         doc["methods"]["encoder"]["final_pos_err_m"], rel=1e-12
     )

@@ -33,6 +33,7 @@ import numpy as np
 
 from ..errors import InvalidValueError
 from .icp import Frame, FrameRegistration, planar
+from .threads import open3d, open3d_threads
 
 __all__ = ["GraphEdge", "LoopCloser", "LoopEdge", "optimise", "planar_information"]
 
@@ -167,8 +168,7 @@ def optimise(
     """
     if not any(e.loop for e in edges):
         return [np.array(p, dtype=float) for p in poses]
-    import open3d as o3d
-
+    o3d = open3d()
     reg = o3d.pipelines.registration
     graph = reg.PoseGraph()
     for p in poses:
@@ -184,7 +184,8 @@ def optimise(
         preference_loop_closure=preference_loop_closure,
         reference_node=0,
     )
-    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+    # one thread: its normal equations are summed in parallel (.threads)
+    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error), open3d_threads(1):
         reg.global_optimization(
             graph,
             reg.GlobalOptimizationLevenbergMarquardt(),

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .sensor import Intrinsics
+from .threads import open3d, open3d_threads
 
 __all__ = [
     "Frame",
@@ -36,12 +37,6 @@ __all__ = [
     "platform_information",
     "se2",
 ]
-
-
-def _o3d():
-    import open3d as o3d
-
-    return o3d
 
 
 def camera_increment(T_PK: np.ndarray, T_P: np.ndarray) -> np.ndarray:
@@ -148,6 +143,10 @@ class FrameRegistration:
         gate_trans: Translation gate against the encoder [m].
         gate_rot: Rotation gate against the encoder [rad].
         gate_frac: Relative part of both gates.
+        threads: Threads of the ICP itself (its sums): 1 gives the same result on any
+            machine and core count; None leaves Open3D's default (every core, a third
+            faster, the last bits vary and can flip a gate: :mod:`.threads`). Preparing
+            the clouds (normals) always uses every core.
     """
 
     def __init__(
@@ -166,6 +165,7 @@ class FrameRegistration:
         gate_trans: float = 0.05,
         gate_rot: float = math.radians(2.0),
         gate_frac: float = 0.25,
+        threads: int | None = 1,
     ) -> None:
         self.intrinsics = intrinsics
         self.T_PK = np.asarray(T_PK, dtype=float).copy()
@@ -180,6 +180,8 @@ class FrameRegistration:
         self.gate_trans = float(gate_trans)
         self.gate_rot = float(gate_rot)
         self.gate_frac = float(gate_frac)
+        with open3d_threads(threads):  # checks it
+            self.threads = threads
         self._grids = {k: self._grid(intrinsics, k) for k in {self.stride, self.target_stride, 2}}
 
     @property
@@ -195,7 +197,7 @@ class FrameRegistration:
         return u, v, rays
 
     def _cloud(self, depth: np.ndarray, stride: int, normals: bool):
-        o3d = _o3d()
+        o3d = open3d()
         u, v, rays = self._grids[2 if self.voxel else stride]
         z = depth[v, u]
         ok = z > 0
@@ -225,20 +227,21 @@ class FrameRegistration:
             target: The older frame (or keyframe).
             T_P_enc: The encoder's platform increment between them [4 × 4].
         """
-        o3d = _o3d()
+        o3d = open3d()
         reg = o3d.pipelines.registration
         T_P_enc = np.asarray(T_P_enc, dtype=float)
         if source.points < 50 or target.points < 50:
             return RegistrationResult(T_P_enc, T_P_enc, False, "too few points", 0.0, 0.0, 0.0)
         init = camera_increment(self.T_PK, T_P_enc)
-        result = reg.registration_icp(
-            source.source,
-            target.target,
-            self.max_distance,
-            init,
-            reg.TransformationEstimationPointToPlane(),
-            reg.ICPConvergenceCriteria(max_iteration=self.iterations),
-        )
+        with open3d_threads(self.threads):
+            result = reg.registration_icp(
+                source.source,
+                target.target,
+                self.max_distance,
+                init,
+                reg.TransformationEstimationPointToPlane(),
+                reg.ICPConvergenceCriteria(max_iteration=self.iterations),
+            )
         T_P_icp = platform_increment(self.T_PK, np.asarray(result.transformation))
         evals, evecs = self._constraint(target, np.asarray(result.correspondence_set))
         constraint = float(evals[0])

@@ -119,8 +119,9 @@ class BoxScene:
 
     def mesh(self) -> Any:
         """The scene as one Open3D triangle mesh (needs open3d)."""
-        import open3d as o3d
+        from .threads import open3d
 
+        o3d = open3d()
         mesh = o3d.geometry.TriangleMesh()
         for lo, hi in zip(self._lo, self._hi, strict=True):
             b = o3d.geometry.TriangleMesh.create_box(*(hi - lo))

@@ -20,16 +20,11 @@ import numpy as np
 
 from ..errors import InvalidValueError
 from .scene import BoxScene
+from .threads import open3d
 
 __all__ = ["BoxScene", "DepthCamera", "Intrinsics", "build_room", "camera_mount"]
 
 _BASELINE = 0.075  # Kinect v1 projector-camera baseline [m]
-
-
-def _o3d():
-    import open3d as o3d
-
-    return o3d
 
 
 @dataclass(frozen=True)
@@ -186,7 +181,7 @@ class DepthCamera:
         self.cos_incidence = math.cos(math.radians(max_incidence_deg))
         self._boxes = mesh if isinstance(mesh, BoxScene) else None
         if self._boxes is None:
-            o3d = _o3d()
+            o3d = open3d()
             self._scene = o3d.t.geometry.RaycastingScene()
             self._scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
         intr = self.intrinsics
@@ -252,7 +247,7 @@ class DepthCamera:
         """Hit depths [m] (inf: none) and face normals of rays from the camera."""
         if self._boxes is not None:
             return self._boxes.cast(origin, dirs)
-        o3d = _o3d()
+        o3d = open3d()
         rays = np.empty((len(dirs), 6), dtype=np.float32)
         rays[:, :3] = origin
         rays[:, 3:] = dirs
