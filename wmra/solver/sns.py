@@ -133,10 +133,8 @@ def _row_basis(M):
 
 
 @njit(cache=True)
-def _direction(T, tau, G, rows, nW, s_target, bvals, dy):
-    """Least-norm dy of [T; G[rows[:nW]]] dy = [s_target τ; bvals], into ``dy``; returns
-    that matrix's :func:`_row_basis` for the independence test and the multipliers.
-    """
+def _system(T, tau, G, rows, nW, s_target, bvals):
+    """(M, b) of the working set's equations [T; G[rows[:nW]]] dy = [s_target τ; bvals]."""
     rho, p = T.shape
     q = rho + nW
     M = np.empty((q, p))
@@ -149,15 +147,30 @@ def _direction(T, tau, G, rows, nW, s_target, bvals, dy):
         for j in range(p):
             M[rho + k, j] = G[rows[k], j]
         b[rho + k] = bvals[k]
-    Y, C, rank = _row_basis(M)
-    for j in range(p):
+    return M, b
+
+
+@njit(cache=True)
+def _least_norm(Y, C, rank, b, dy):
+    """dy = Yᵀ Cᵀ b, the least-norm solution of M dy = b from M's :func:`_row_basis`."""
+    for j in range(dy.size):
         dy[j] = 0.0
     for r in range(rank):
         t = 0.0
-        for i in range(q):
+        for i in range(b.size):
             t += C[i, r] * b[i]
-        for j in range(p):
+        for j in range(dy.size):
             dy[j] += Y[r, j] * t
+
+
+@njit(cache=True)
+def _direction(T, tau, G, rows, nW, s_target, bvals, dy):
+    """Least-norm dy of [T; G[rows[:nW]]] dy = [s_target τ; bvals], into ``dy``; returns
+    that matrix's :func:`_row_basis` for the independence test and the multipliers.
+    """
+    M, b = _system(T, tau, G, rows, nW, s_target, bvals)
+    Y, C, rank = _row_basis(M)
+    _least_norm(Y, C, rank, b, dy)
     return Y, C, rank
 
 
@@ -217,14 +230,15 @@ def _independent(G, j, Vt, rank):
 def _solvable(T, tau, G, rows, nW, dy):
     """Whether the working set with its newest row still has a direction: the least-norm
     dy of [T; G[rows[:nW]]] dy = [τ; 0] (into ``dy``) meets those equations to 1e-8 of
-    their scale. A blocking row at the edge of :data:`INDEPENDENT` can pass the
+    their scale. Returns (that, the set's :func:`_row_basis`): the next pivot's direction
+    is this one. A blocking row at the edge of :data:`INDEPENDENT` can pass the
     independence test yet leave the set numerically singular (its rows' basis
     orthonormal only to round-off amplified by their conditioning); the least-norm
     solution of the then inconsistent system would break the task and the saturated
     rows (measured on a stretched PMM arm: a bound left by 8e-4 and a scale of 6.3e-4
     reported where the optimum is 0).
     """
-    _direction(T, tau, G, rows, nW, 1.0, np.zeros(nW), dy)
+    Y, C, rank = _direction(T, tau, G, rows, nW, 1.0, np.zeros(nW), dy)
     rho, p = T.shape
     ndy = 0.0
     for c in range(p):
@@ -236,15 +250,15 @@ def _solvable(T, tau, G, rows, nW, dy):
             t += T[r, c] * dy[c]
             nt += T[r, c] * T[r, c]
         if abs(t - tau[r]) > 1e-8 * (abs(tau[r]) + math.sqrt(nt) * ndy + 1e-300):
-            return False
+            return False, Y, C, rank
     for k in range(nW):
         t, nt = 0.0, 0.0
         for c in range(p):
             t += G[rows[k], c] * dy[c]
             nt += G[rows[k], c] * G[rows[k], c]
         if abs(t) > 1e-8 * (math.sqrt(nt) * ndy + 1e-300):
-            return False
-    return True
+            return False, Y, C, rank
+    return True, Y, C, rank
 
 
 @njit(cache=True)
@@ -281,9 +295,17 @@ def scale_level(T, tau, G, glo, ghi, side, y):
     optimal = False
     budget = 4 * (R + p) + 10
     it = 0
+    # (Y, C, rank) is the basis of the current working set and dy its direction: a row
+    # that joins is factorised once (its solvability test's basis is the next pivot's),
+    # a row that cannot join leaves the set's basis as it was
+    dy_next = np.empty(p)
+    Y, C, rank = _direction(T, tau, G, rows, nW, 1.0, np.zeros(nW), dy)
+    current = True
     while it < budget:
         it += 1
-        Y, C, rank = _direction(T, tau, G, rows, nW, 1.0, np.zeros(nW), dy)
+        if not current:
+            Y, C, rank = _direction(T, tau, G, rows, nW, 1.0, np.zeros(nW), dy)
+            current = True
         step, j, sj = ratio_test(G, glo, ghi, side, y, dy, 1.0 - s)
         for c in range(p):
             y[c] += step * dy[c]
@@ -295,11 +317,15 @@ def scale_level(T, tau, G, glo, ghi, side, y):
         if nW + rho < p and _independent(G, j, Y, rank):
             rows[nW] = j
             nW += 1
-            if _solvable(T, tau, G, rows, nW, dy):
+            ok, Y2, C2, rank2 = _solvable(T, tau, G, rows, nW, dy_next)
+            if ok:
                 side[j] = sj
+                Y, C, rank = Y2, C2, rank2
+                for c in range(p):
+                    dy[c] = dy_next[c]
                 continue
             nW -= 1  # independent only to round-off: the set cannot hold it, so j is
-            Y, C, rank = _direction(T, tau, G, rows, nW, 1.0, np.zeros(nW), dy)  # dependent
+            # dependent, on the set's own basis
         i = _release(G, j, Y, C, rank, rho, rows, nW, side, sj)
         if i < 0:
             optimal = True
@@ -309,11 +335,15 @@ def scale_level(T, tau, G, glo, ghi, side, y):
                 rows[k] = j
         side[i] = 0
         side[j] = sj
+        current = False
     # the least-norm y at the final saturated set, if it fits
     for k in range(nW):
         bvals[k] = ghi[rows[k]] if side[rows[k]] > 0 else glo[rows[k]]
     y2 = np.empty(p)
-    _direction(T, tau, G, rows, nW, s, bvals[:nW], y2)
+    if current:
+        _least_norm(Y, C, rank, _system(T, tau, G, rows, nW, s, bvals[:nW])[1], y2)
+    else:
+        _direction(T, tau, G, rows, nW, s, bvals[:nW], y2)
     if _fits_loosely(mv(G, y2), glo, ghi):
         ok = True
         for r in range(rho):
