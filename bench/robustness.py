@@ -116,6 +116,8 @@ TRANSIENT_ROWS = 5  # a failure with at most this many rows over 1 mm is transie
 CHASE_ROWS = 20  # rows over 1 mm after the first one, most of them scaled: a chase
 JSON_DIGITS = 4  # significant digits of the floats in the JSON …
 FULL_PRECISION = ("arm_deg",)  # … except the starts
+START_PERIODS = 5  # a run's start from rest, left out of "within the acceleration bounds"
+WORSE_MM = (5e-3, 5e-2)  # [m] the larger margins "worse than seed" is also counted by
 TRACK_END = 0.01  # [m] the platform this close to a track's end is at it
 KAPPA_JUMP = 0.05  # [1/m] a jump of the track's curvature within one period
 CLASSES = (
@@ -333,6 +335,13 @@ def run_record(log: dict[str, np.ndarray], setup: Setup) -> dict:
         | (acc[:, n] > DEFAULT_LINEAR * (1.0 + ACC_TOL))
         | (acc[:, n + 1] > DEFAULT_YAW * (1.0 + ACC_TOL))
     )
+    # the largest acceleration as a multiple of sns's default bounds, after the start
+    later_acc = acc[START_PERIODS:]
+    bound_ratio = max(
+        _max(acc_ratio[START_PERIODS:]),
+        _max(later_acc[:, n]) / DEFAULT_LINEAR,
+        _max(later_acc[:, n + 1]) / DEFAULT_YAW,
+    )
     s, e = scale[1:], err[1:]
     frozen = (s < FROZEN_SCALE) & (e > FROZEN_ERR)
     over = np.flatnonzero(e > TOL_MM) + 1
@@ -358,6 +367,7 @@ def run_record(log: dict[str, np.ndarray], setup: Setup) -> dict:
         "platform_lin_acc_max": _max(acc[:, n]),
         "platform_yaw_acc_max": _max(acc[:, n + 1]),
         "acc_over_default_rows": int(np.count_nonzero(over_acc)),
+        "acc_bound_ratio_after_start": bound_ratio,
         "scale_min": float(np.min(s)) if s.size else 1.0,
         "scale_median": float(np.median(s)) if s.size else 1.0,
         "scale_below_1_rows": int(np.count_nonzero(s < 1.0 - 1e-9)),
@@ -629,6 +639,17 @@ def summarize(rows: Sequence[dict]) -> list[dict]:
             s["worse_than_seed_by_1mm"] = sum(
                 a["err_max"] > b["err_max"] + TOL_MM for a, b in pairs
             )
+            for margin in WORSE_MM:
+                s[f"worse_than_seed_by_{1e3 * margin:g}mm"] = sum(
+                    a["err_max"] > b["err_max"] + margin for a, b in pairs
+                )
+            # worse where the seed run itself kept to sns's acceleration bounds (after its
+            # start): the other worse runs are where seed moved faster than they allow
+            s["worse_than_seed_in_bounds"] = sum(
+                a["err_max"] > b["err_max"] + TOL_MM
+                and b["acc_bound_ratio_after_start"] <= 1.0 + ACC_TOL
+                for a, b in pairs
+            )
             s["better_than_seed_by_1mm"] = sum(
                 b["err_max"] > a["err_max"] + TOL_MM for a, b in pairs
             )
@@ -661,24 +682,30 @@ def summary_table(summary: Sequence[dict]) -> str:
     [rad/s]); median of the runs'
     median level-1 scale / smallest scale; largest platform linear [m/s²] / yaw
     [rad/s²] and joint [rad/s²] acceleration; runs with a frozen row; against ``seed`` on
-    the same starts, runs worse / better by > 1 mm; failure classes (:func:`classify`).
+    the same starts, runs worse / better by > 1 mm, and worse by > 5 mm / > 5 cm / by
+    > 1 mm where the seed run kept to sns's acceleration bounds after its start;
+    failure classes (:func:`classify`).
     """
     head = (
         "| robot | kind | starts | policy | ≤ 1 mm | ≤ max(1 mm, 2× nominal) "
         "| err median / worst [mm] | crossings "
         "| speed viol. | scale med / min | plat. acc lin / yaw | joint acc | frozen "
-        "| vs seed worse / better | failure classes |"
+        "| vs seed worse / better | worse > 5 mm / > 5 cm / seed in bounds "
+        "| failure classes |"
     )
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for s in summary:
         cls = ", ".join(f"{c} {k}" for c, k in s["classes"].items()) or "-"
         if s["runs_chase"]:
             cls += f" (chase {s['runs_chase']})"
-        vs = (
-            "-"
-            if s["policy"] == "seed"
-            else f"{s['worse_than_seed_by_1mm']} / {s['better_than_seed_by_1mm']}"
-        )
+        vs, margins = "-", "-"
+        if s["policy"] != "seed":
+            vs = f"{s['worse_than_seed_by_1mm']} / {s['better_than_seed_by_1mm']}"
+            margins = " / ".join(
+                str(s[k])
+                for k in ("worse_than_seed_by_5mm", "worse_than_seed_by_50mm",
+                          "worse_than_seed_in_bounds")
+            )  # fmt: skip
         med = None if s["err_median"] is None else 1e3 * s["err_median"]
         worst = None if s["err_worst"] is None else 1e3 * s["err_worst"]
         cross = str(s["runs_with_limit_crossing"])
@@ -694,7 +721,8 @@ def summary_table(summary: Sequence[dict]) -> str:
             f"| {cross} | {speed} "
             f"| {_f(s['scale_median'], '.3g')} / {_f(s['scale_min'], '.2g')} "
             f"| {_f(s['platform_lin_acc_max'], '.3g')} / {_f(s['platform_yaw_acc_max'], '.3g')} "
-            f"| {_f(s['joint_acc_max'], '.3g')} | {s['runs_frozen']} | {vs} | {cls} |"
+            f"| {_f(s['joint_acc_max'], '.3g')} | {s['runs_frozen']} | {vs} | {margins} "
+            f"| {cls} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -84,3 +84,27 @@ def test_a_run_that_raises_is_a_row(rb):
     assert row["class"] == "error" and row["error"]
     none = rb.Start(None, rb.MAX_ATTEMPTS, None, None, "no start found")
     assert rb.run_job(rb.Job("pmm", "spherical", "random", 0, "sns", none))["class"] == "error"
+
+
+def test_worse_than_seed_is_split_by_margin_and_by_the_seed_runs_accelerations(rb, tmp_path):
+    out = tmp_path / "r.json"
+    argv = ["--n", "1", "--robots", "pmm", "--kinds", "spherical", "--policies", "seed,sns",
+            "--json", str(out)]  # fmt: skip
+    assert rb.main(argv) == 0
+    rows = json.loads(out.read_text(encoding="utf-8"))["rows"]
+    for r in rows:  # the seed policy bounds no acceleration: its start from rest is left out
+        assert r["acc_bound_ratio_after_start"] >= 0.0
+    seed = {r["start_set"]: r for r in rows if r["policy"] == "seed"}
+    sns = {r["start_set"]: r for r in rows if r["policy"] == "sns"}
+    # perturb-10: 2 mm worse, seed within the bounds; perturb-25: 6 cm worse, seed at 3x
+    # them; random: 2 mm better
+    for name, delta, ratio in (("perturb-10", 2e-3, 0.5), ("perturb-25", 0.06, 3.0),
+                               ("random", -2e-3, 0.5)):  # fmt: skip
+        seed[name]["err_max"] = 0.01
+        seed[name]["acc_bound_ratio_after_start"] = ratio
+        sns[name]["err_max"] = 0.01 + delta
+    pooled = next(s for s in rb.summarize(rows) if (s["start_set"], s["policy"]) == ("all", "sns"))
+    assert (pooled["worse_than_seed_by_1mm"], pooled["better_than_seed_by_1mm"]) == (2, 1)
+    assert (pooled["worse_than_seed_by_5mm"], pooled["worse_than_seed_by_50mm"]) == (1, 1)
+    assert pooled["worse_than_seed_in_bounds"] == 1
+    assert "| 2 / 1 | 1 / 1 / 1 |" in rb.summary_table([pooled])
