@@ -826,6 +826,21 @@ def _csv(text: str, valid: Sequence[str], what: str) -> list[str]:
     return items
 
 
+def _blas() -> list[dict[str, Any]] | None:
+    """The BLAS libraries loaded here and the kernels they chose (threadpoolctl)."""
+    try:
+        import threadpoolctl
+    except ImportError:
+        return None
+    import scipy.linalg  # noqa: F401  (its own OpenBLAS, which numba's LAPACK calls use)
+
+    return [
+        {k: i.get(k) for k in ("prefix", "version", "architecture")}
+        for i in threadpoolctl.threadpool_info()
+        if i.get("user_api") == "blas"
+    ]
+
+
 def _git_state() -> dict[str, Any] | None:
     """The checkout's commit, its uncommitted library files and a hash of their diff
     (read-only git calls), to tell which library the rows measured.
@@ -991,6 +1006,10 @@ def main(argv: list[str] | None = None) -> int:
             "numpy": np.__version__,
             "pinocchio": pin.__version__,
             "wmra": wmra.__version__,
+            # OpenBLAS picks its kernels by the CPU, and their last bits differ: the rows
+            # are bitwise reproducible with the same kernels (OPENBLAS_CORETYPE)
+            "blas": _blas(),
+            "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE"),
             "git": git_start,
             # the tree changed while the runs ran: the rows may mix library versions
             "git_changed_during_run": _library(_git_state()) != _library(git_start),
