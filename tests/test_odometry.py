@@ -170,7 +170,12 @@ def test_icp_runs_on_the_threads_asked_for(room, monkeypatch, threads):
     a = reg.prepare(camera.render(A, frame_rng(4, 0)))
     b = reg.prepare(camera.render(A @ se2(0.02, 0.0, 0.01), frame_rng(4, 1)))
     assert reg.register(b, a, se2(0.02, 0.0, 0.01)).accepted
-    assert seen == [default if threads is None else threads]
+    from wmra.odometry.threads import open3d_threads
+
+    with open3d_threads(threads):  # what the library reports for that limit (≤ the cores)
+        expected = _open3d_threads_now()
+    assert expected == (default if threads is None else min(threads, expected))
+    assert seen == [expected] and (threads != 1 or seen == [1])
     assert _open3d_threads_now() == default  # and restored after
 
 
