@@ -18,7 +18,7 @@ import numpy as np
 
 from .._jit import drop_stale_cache, njit
 from . import core, feasible
-from .core import mv
+from .core import aat, cholesky, mv, tri_inverse
 from .feasible import SV_TOL, vector_norm
 
 __all__ = ["closest_inside", "gradient_term", "ratio_test"]
@@ -143,6 +143,173 @@ def _null_basis(M, p):
     return np.ascontiguousarray(Vt[rank:].T)
 
 
+#: a Cholesky factor is used when it proves its matrix's condition number below this
+CONDITION = 1e12
+
+
+@njit(cache=True)
+def _chol_solve(L, b, out):
+    """out = (L Lᵀ)⁻¹ b for lower-triangular L (forward, then backward substitution)."""
+    n = b.size
+    for i in range(n):
+        t = b[i]
+        for k in range(i):
+            t -= L[i, k] * out[k]
+        out[i] = t / L[i, i]
+    for i in range(n - 1, -1, -1):
+        t = out[i]
+        for k in range(i + 1, n):
+            t -= L[k, i] * out[k]
+        out[i] = t / L[i, i]
+
+
+@njit(cache=True)
+def _well_factored(A, L):
+    """Cholesky of the SPD matrix A into L, True only when it proves cond(A) ≤ CONDITION
+    (λ_max ≤ trace, λ_min ≥ 1/‖L⁻¹‖²_F, as :func:`wmra.solver.sns._row_basis`).
+    """
+    m = A.shape[0]
+    if not cholesky(A, m, L):
+        return False
+    trace = 0.0
+    for i in range(m):
+        trace += A[i, i]
+    Li = np.empty((m, m))
+    bound = tri_inverse(L, m, Li)
+    return math.isfinite(bound) and bound * trace <= CONDITION
+
+
+#: rows this close to parallel (|cos| ≥ 1 − PARALLEL) are one constraint
+PARALLEL = 1e-12
+
+
+@njit(cache=True)
+def _row_groups(M):
+    """The distinct constraints among M's rows: (Mk, group, coef) with Mk the first row
+    of each direction, and row k = coef[k] · Mk[group[k]]. Rows the projection onto
+    range N emptied (norm ≤ SV_TOL · max(largest, 1)) constrain nothing: group −1.
+    A joint's position, speed and acceleration rows are parallel: at most one of them
+    is a constraint of the step.
+    """
+    nW, p = M.shape
+    norms = np.empty(nW)
+    top = 1.0
+    for k in range(nW):
+        t = 0.0
+        for c in range(p):
+            t += M[k, c] * M[k, c]
+        norms[k] = math.sqrt(t)
+        top = max(top, norms[k])
+    group = np.full(nW, -1, dtype=np.int64)
+    coef = np.zeros(nW)
+    reps = np.empty(nW, dtype=np.int64)
+    n = 0
+    for k in range(nW):
+        if norms[k] <= SV_TOL * top:
+            continue
+        for g in range(n):
+            r = reps[g]
+            dot = 0.0
+            for c in range(p):
+                dot += M[k, c] * M[r, c]
+            if abs(dot) >= (1.0 - PARALLEL) * norms[k] * norms[r]:
+                group[k] = g
+                coef[k] = dot / (norms[r] * norms[r])
+                break
+        if group[k] < 0:
+            reps[n] = k
+            group[k] = n
+            coef[k] = 1.0
+            n += 1
+    Mk = np.empty((n, p))
+    for g in range(n):
+        for c in range(p):
+            Mk[g, c] = M[reps[g], c]
+    return Mk, group, coef
+
+
+@njit(cache=True)
+def _range_step(Lh, M, q, step, dim):
+    """The equality-constrained step of :func:`closest_inside` by the range-space
+    method: min ½ sᵀHs + qᵀs subject to M s = 0, H = Lh Lhᵀ, is s = −H⁻¹(q + Mᵀλ) with
+    (M H⁻¹ Mᵀ) λ = −M H⁻¹ q. Into ``step``; False (nothing written) when the active
+    rows are too close to dependent for that system, or at least ``dim`` of them (the
+    dimension of the space they lie in: the variables', or range N's below level 1).
+    """
+    M = _row_groups(M)[0]
+    nW, p = M.shape
+    if nW >= dim:
+        return False
+    w = np.empty(p)
+    _chol_solve(Lh, q, w)
+    if nW == 0:
+        for c in range(p):
+            step[c] = -w[c]
+        return True
+    X = np.empty((nW, p))  # rows: H⁻¹ M_kᵀ
+    for k in range(nW):
+        _chol_solve(Lh, np.ascontiguousarray(M[k]), X[k])
+    S = np.empty((nW, nW))
+    rhs = np.empty(nW)
+    for i in range(nW):
+        t = 0.0
+        for c in range(p):
+            t += M[i, c] * w[c]
+        rhs[i] = -t
+        for j in range(nW):
+            t = 0.0
+            for c in range(p):
+                t += M[i, c] * X[j, c]
+            S[i, j] = t
+    Ls = np.empty((nW, nW))
+    if not _well_factored(S, Ls):
+        return False
+    lam = np.empty(nW)
+    _chol_solve(Ls, rhs, lam)
+    for c in range(p):
+        t = w[c]
+        for k in range(nW):
+            t += X[k, c] * lam[k]
+        step[c] = -t
+    # one refinement: the active rows must hold to round-off (M s = 0), which the
+    # normal equations meet only to their condition number
+    res = mv(M, step)
+    dl = np.empty(nW)
+    _chol_solve(Ls, res, dl)
+    for c in range(p):
+        t = 0.0
+        for k in range(nW):
+            t += X[k, c] * dl[k]
+        step[c] -= t
+    return True
+
+
+@njit(cache=True)
+def _multipliers(M, q):
+    """λ with Mᵀλ = −q in the least-squares sense, the least-norm one: on the distinct
+    constraints (:func:`_row_groups`) Λ = (Mk Mkᵀ)⁻¹(−Mk q) when they are well
+    conditioned, shared among a constraint's parallel rows as λ_k = c_k Λ / Σ c_j²;
+    else numpy's least squares.
+    """
+    Mk, group, coef = _row_groups(M)
+    n = Mk.shape[0]
+    L = np.empty((n, n))
+    if not _well_factored(aat(Mk), L):
+        return np.linalg.lstsq(M.T, -q)[0]
+    rhs = -mv(Mk, q)
+    big = np.empty(n)
+    _chol_solve(L, rhs, big)
+    c2 = np.zeros(n)
+    for k in range(group.size):
+        if group[k] >= 0:
+            c2[group[k]] += coef[k] * coef[k]
+    lam = np.zeros(group.size)
+    for k in range(group.size):
+        if group[k] >= 0:
+            lam[k] = coef[k] * big[group[k]] / c2[group[k]]
+    return lam
+
+
 @njit(cache=True)
 def closest_inside(T, tau, G, glo, ghi, y, N, free, eps):
     """min ½‖T y − τ‖² + ½ ε‖y‖² subject to glo ≤ G y ≤ ghi, from a feasible y (updated
@@ -152,7 +319,9 @@ def closest_inside(T, tau, G, glo, ghi, y, N, free, eps):
     task does not see decided by round-off). A primal active-set method. Unless
     ``free``, the steps are kept in range N (the null space of the levels above; T's and
     G's rows lie in it). Per iteration the step is the
-    equality-constrained minimiser on the null space of the active rows; at a zero step
+    equality-constrained minimiser on the null space of the active rows (range-space
+    method: H's Cholesky factor once, M H⁻¹ Mᵀ per active set; an SVD's basis of that
+    null space when the active rows are nearly dependent); at a zero step
     the multipliers λ of G_Wᵀ λ = −∇ (sign σ_i λ_i ≥ 0 for a row at its upper (σ = +1) or
     lower (σ = −1) bound) either prove optimality or name the row to release; otherwise
     a ratio test adds the row that blocks. Returns the iterations used.
@@ -161,6 +330,14 @@ def closest_inside(T, tau, G, glo, ghi, y, N, free, eps):
     R = G.shape[0]
     H = T.T @ T + max(eps, 1e-6) * np.eye(p)
     g = T.T @ tau
+    Lh = np.empty((p, p))
+    range_space = _well_factored(H, Lh)  # the steps by the range-space method
+    dim = p  # the rows lie in range N: more than its dimension are dependent
+    if not free:
+        trace = 0.0
+        for i in range(p):
+            trace += N[i, i]
+        dim = round(trace)
     side = np.zeros(R, dtype=np.int64)
     a = mv(G, y)
     for i in range(R):
@@ -186,17 +363,19 @@ def closest_inside(T, tau, G, glo, ghi, y, N, free, eps):
         q = H @ y - g
         step = np.zeros(p)
         if not stationary:
-            Zw = _null_basis(M, p)
-            if Zw.shape[1] > 0:
-                Hr = Zw.T @ H @ Zw
-                step = -(Zw @ np.linalg.solve(Hr, Zw.T @ q))
-                if not free:
-                    step = mv(N, step)
+            if not (range_space and _range_step(Lh, M, q, step, dim)):
+                # dependent active rows: the null-space method on an SVD's basis
+                Zw = _null_basis(M, p)
+                if Zw.shape[1] > 0:
+                    Hr = Zw.T @ H @ Zw
+                    step = -(Zw @ np.linalg.solve(Hr, Zw.T @ q))
+            if not free:
+                step = mv(N, step)
         if stationary or vector_norm(step) <= 1e-9 * (1.0 + vector_norm(y)):
             stationary = False
             if nW == 0:
                 return it
-            lam = np.linalg.lstsq(M.T, -q)[0]
+            lam = _multipliers(M, q)
             worst, drop = -1e-9 * (1.0 + vector_norm(q)), -1
             for kk in range(nW):
                 v = side[rows[kk]] * lam[kk]

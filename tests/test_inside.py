@@ -1,0 +1,98 @@
+"""The nearest task velocity inside the bounds (``wmra.solver.inside.closest_inside``):
+its range-space steps and multipliers against textbook numpy, and its optimality with
+the rows a robot's bounds have (a joint's position, speed and acceleration rows are
+parallel; rows that a projection onto the levels' freedom empties)."""
+
+import numpy as np
+import pytest
+from scipy.linalg import null_space
+from scipy.optimize import nnls
+
+from wmra.solver import inside
+from wmra.solver.inside import closest_inside
+
+
+def bound_rows(rng, p, n_extra):
+    """A box (each variable's rows three times, scaled, as position/speed/acceleration
+    bounds on one joint give), some general rows and a zero row."""
+    eye = np.eye(p)
+    rows = [eye, 2.0 * eye, -0.5 * eye, rng.normal(size=(n_extra, p)), np.zeros((1, p))]
+    G = np.vstack(rows)
+    return G[rng.permutation(G.shape[0])]
+
+
+def test_the_multipliers_are_the_least_norm_least_squares_ones():
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        p = int(rng.integers(2, 9))
+        k = int(rng.integers(1, p))
+        base = rng.normal(size=(k, p))
+        picks = rng.integers(0, k, size=int(rng.integers(1, 2 * k + 2)))
+        M = base[picks] * rng.choice([-2.0, -1.0, 0.5, 1.0, 3.0], size=(picks.size, 1))
+        if rng.random() < 0.3:
+            M = np.vstack([M, np.zeros((1, p))])
+        q = rng.normal(size=p)
+        expected = np.linalg.lstsq(M.T, -q, rcond=None)[0]
+        np.testing.assert_allclose(inside._multipliers(M, q), expected, rtol=1e-8, atol=1e-9)
+
+
+def test_the_range_space_step_is_the_null_space_one():
+    rng = np.random.default_rng(6)
+    done = 0
+    for _ in range(300):
+        p = int(rng.integers(2, 9))
+        B = rng.normal(size=(p, p))
+        H = B @ B.T + rng.uniform(1e-3, 1.0) * np.eye(p)
+        L = np.linalg.cholesky(H)
+        k = int(rng.integers(0, p))
+        base = rng.normal(size=(k, p))
+        M = np.vstack([base, 2.0 * base[: k // 2], np.zeros((int(rng.integers(0, 2)), p))])
+        q = rng.normal(size=p)
+        step = np.full(p, np.nan)
+        assert inside._range_step(L, M, q, step, p)
+        Z = null_space(M) if M.shape[0] else np.eye(p)
+        expected = -Z @ np.linalg.solve(Z.T @ H @ Z, Z.T @ q)
+        np.testing.assert_allclose(step, expected, rtol=1e-8, atol=1e-10)
+        if M.shape[0]:
+            assert np.abs(M @ step).max() <= 1e-12 * (1 + np.abs(M).max() * np.abs(step).max())
+        done += 1
+    assert done == 300
+    # dependent rows that are not parallel, or as many constraints as the dimension: no
+    H, q = np.eye(3), np.ones(3)
+    dependent = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0]])
+    step = np.full(3, np.nan)
+    assert not inside._range_step(np.linalg.cholesky(H), dependent, q, step, 3)
+    assert not inside._range_step(np.eye(3), np.eye(3)[:2], q, step, 2)
+    assert np.all(np.isnan(step))  # nothing written
+
+
+@pytest.mark.parametrize("free", [True, False])
+def test_closest_inside_is_optimal_with_parallel_and_emptied_rows(free):
+    rng = np.random.default_rng(7 + free)
+    for _ in range(200):
+        p = int(rng.integers(2, 8))
+        if free:
+            N = np.eye(p)
+        else:  # the freedom a level above leaves: a projector of rank 1..p-1
+            Q = np.linalg.qr(rng.normal(size=(p, p)))[0][:, : int(rng.integers(1, p))]
+            N = Q @ Q.T
+        rho = int(rng.integers(1, p + 1))
+        T = rng.normal(size=(rho, p)) @ N  # the level's rows lie in range N
+        tau = rng.normal(size=rho) * 3
+        eps = 1e-6 if rng.random() < 0.5 else float(rng.uniform(1e-4, 0.5))
+        G = bound_rows(rng, p, 2) @ N
+        R = G.shape[0]
+        glo, ghi = -rng.uniform(0.05, 1, R), rng.uniform(0.05, 1, R)
+        y = np.zeros(p)
+        closest_inside(T, tau, G, glo, ghi, y, N, free, eps)
+        a = G @ y
+        assert np.all(a <= ghi + 1e-9) and np.all(a >= glo - 1e-9)
+        assert np.abs(y - N @ y).max() <= 1e-9  # it stays in the levels' freedom
+        grad = N @ (T.T @ (T @ y - tau) + max(eps, 1e-6) * y)
+        up, down = a >= ghi - 1e-7, a <= glo + 1e-7
+        normals = np.vstack([G[up], -G[down]]).T
+        if normals.shape[1] == 0:
+            assert np.linalg.norm(grad) <= 1e-7 * (1 + np.linalg.norm(tau))
+            continue
+        _, residual = nnls(np.ascontiguousarray(normals), -grad)
+        assert residual <= 1e-6 * (1 + np.linalg.norm(tau))
