@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .sensor import Intrinsics
-from .threads import open3d, open3d_threads
+from .threads import check_threads, open3d, open3d_threads
 
 __all__ = [
     "Frame",
@@ -144,8 +144,9 @@ class FrameRegistration:
         gate_rot: Rotation gate against the encoder [rad].
         gate_frac: Relative part of both gates.
         threads: Threads of the ICP itself (its sums): 1 gives the same result on any
-            machine and core count; None leaves Open3D's default (every core, a third
-            faster, the last bits vary and can flip a gate: :mod:`.threads`). Preparing
+            machine and core count; None leaves Open3D's default (every core: 12 against
+            20 ms per full registration on 2 cores; the last bits vary and can flip a
+            gate: :mod:`.threads`). Preparing
             the clouds (normals) always uses every core.
     """
 
@@ -180,8 +181,7 @@ class FrameRegistration:
         self.gate_trans = float(gate_trans)
         self.gate_rot = float(gate_rot)
         self.gate_frac = float(gate_frac)
-        with open3d_threads(threads):  # checks it
-            self.threads = threads
+        self.threads = check_threads(threads)
         self._grids = {k: self._grid(intrinsics, k) for k in {self.stride, self.target_stride, 2}}
 
     @property

@@ -21,7 +21,7 @@ from typing import Any
 
 from ..errors import InvalidValueError
 
-__all__ = ["open3d", "open3d_threads"]
+__all__ = ["check_threads", "open3d", "open3d_threads"]
 
 
 def open3d() -> Any:
@@ -40,6 +40,21 @@ def _openmp_controller() -> Any:
     return threadpoolctl.ThreadpoolController()
 
 
+def check_threads(threads: int | None) -> int | None:
+    """``threads`` if it is a positive integer or None (Open3D's default).
+
+    Raises:
+        InvalidValueError: Anything else.
+    """
+    if threads is not None and (
+        isinstance(threads, bool) or not isinstance(threads, int) or threads < 1
+    ):
+        raise InvalidValueError(
+            f"threads must be a positive integer or None (Open3D's default), got {threads!r}"
+        )
+    return threads
+
+
 @contextmanager
 def open3d_threads(threads: int | None) -> Iterator[None]:
     """Run the enclosed Open3D calls on at most ``threads`` threads.
@@ -51,13 +66,9 @@ def open3d_threads(threads: int | None) -> Iterator[None]:
     Raises:
         InvalidValueError: ``threads`` is not a positive integer or None.
     """
-    if threads is None:
+    if check_threads(threads) is None:
         yield
         return
-    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
-        raise InvalidValueError(
-            f"threads must be a positive integer or None (Open3D's default), got {threads!r}"
-        )
     utility = open3d().utility
     if hasattr(utility, "set_max_threads"):  # oneTBB, process-wide
         before = utility.get_max_threads()
