@@ -57,13 +57,20 @@ def test_the_range_space_step_is_the_null_space_one():
             assert np.abs(M @ step).max() <= 1e-12 * (1 + np.abs(M).max() * np.abs(step).max())
         done += 1
     assert done == 300
-    # dependent rows that are not parallel, or as many constraints as the dimension: no
-    H, q = np.eye(3), np.ones(3)
+    # dependent rows that are not parallel: the step of their span's constraints
+    H, q = np.diag([1.0, 2.0, 4.0]), np.ones(3)
     dependent = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0]])
     step = np.full(3, np.nan)
-    assert not inside._range_step(np.linalg.cholesky(H), dependent, q, step, 3)
-    assert not inside._range_step(np.eye(3), np.eye(3)[:2], q, step, 2)
-    assert np.all(np.isnan(step))  # nothing written
+    assert inside._range_step(np.linalg.cholesky(H), dependent, q, step, 3)
+    np.testing.assert_allclose(step, [0.0, 0.0, -0.25], atol=1e-15)
+    # as many independent constraints as the dimension they lie in: no step
+    step = np.full(3, np.nan)
+    assert inside._range_step(np.eye(3), np.eye(3)[:2], q, step, 2)
+    assert not step.any()
+    # a system that is not provably well conditioned: nothing written
+    step = np.full(3, np.nan)
+    assert not inside._range_step(np.diag([1.0, 1e-7, 1.0]), np.eye(3)[:2], q, step, 3)
+    assert np.all(np.isnan(step))
 
 
 @pytest.mark.parametrize("free", [True, False])

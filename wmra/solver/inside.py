@@ -18,7 +18,7 @@ import numpy as np
 
 from .._jit import drop_stale_cache, njit
 from . import core, feasible
-from .core import aat, cholesky, mv, tri_inverse
+from .core import cholesky, mv, tri_inverse
 from .feasible import SV_TOL, vector_norm
 
 __all__ = ["closest_inside", "gradient_term", "ratio_test"]
@@ -80,6 +80,11 @@ def gradient_term(A, lo, hi, u, N, h):
     inside range N, repeated while another is pushed), then shortened by the largest
     c ∈ [0, 1] that fits (rates below 1e-10 of the largest ignored as round-off).
 
+    The held rows' projections A_i N are orthonormalised as they come (modified
+    Gram–Schmidt, twice), and h loses its part along each new direction; a row whose
+    projection lies in the span of the earlier ones (within SV_TOL of the largest
+    projection, or 1) adds none.
+
     Returns:
         (h', c): the term to add is c h'.
     """
@@ -91,27 +96,42 @@ def gradient_term(A, lo, hi, u, N, h):
     hp = h.copy()
     if _at_bound_pushed(A, lo, hi, a0, hp, held) > 0:
         dim = h.size
+        Q = np.empty((dim, dim))  # orthonormal rows: the held rows' directions in range N
+        nq = 0
+        done = np.zeros(R, dtype=np.bool_)
+        top = 1.0
+        g = np.empty(dim)
         for _ in range(R):
-            nh = 0
             for i in range(R):
-                nh += held[i]
-            Ah = np.empty((nh, dim))
-            r = 0
-            for i in range(R):
-                if held[i]:
-                    Ah[r] = A[i]
-                    r += 1
-            G = Ah @ N  # the held rows inside range N, where h lives
-            hp = h.copy()
-            _, S, Vt = np.linalg.svd(G, full_matrices=False)
-            smax = S[0] if S.size > 0 else 0.0
-            for k in range(S.size):  # h minus its part in the held rows' row space
-                if S[k] > SV_TOL * max(smax, 1.0):
+                if not held[i] or done[i]:
+                    continue
+                done[i] = True
+                for c in range(dim):  # g = (A_i N)ᵀ
                     t = 0.0
-                    for c in range(dim):
-                        t += Vt[k, c] * hp[c]
-                    for c in range(dim):
-                        hp[c] -= Vt[k, c] * t
+                    for k in range(dim):
+                        t += A[i, k] * N[k, c]
+                    g[c] = t
+                gn = vector_norm(g)
+                top = max(top, gn)
+                if nq >= dim:
+                    continue
+                for _pass in range(2):
+                    for r in range(nq):
+                        t = 0.0
+                        for c in range(dim):
+                            t += Q[r, c] * g[c]
+                        for c in range(dim):
+                            g[c] -= t * Q[r, c]
+                d = vector_norm(g)
+                if d <= SV_TOL * top:
+                    continue
+                t = 0.0
+                for c in range(dim):
+                    Q[nq, c] = g[c] / d
+                    t += Q[nq, c] * hp[c]
+                for c in range(dim):
+                    hp[c] -= t * Q[nq, c]
+                nq += 1
             if _at_bound_pushed(A, lo, hi, a0, hp, held) == 0:
                 break
     a1 = mv(A, hp)
@@ -179,88 +199,80 @@ def _well_factored(A, L):
     return math.isfinite(bound) and bound * trace <= CONDITION
 
 
-#: rows this close to parallel (|cos| ≥ 1 − PARALLEL) are one constraint
-PARALLEL = 1e-12
-
-
 @njit(cache=True)
-def _row_groups(M):
-    """The distinct constraints among M's rows: (Mk, group, coef) with Mk the first row
-    of each direction, and row k = coef[k] · Mk[group[k]]. Rows the projection onto
-    range N emptied (norm ≤ SV_TOL · max(largest, 1)) constrain nothing: group −1.
-    A joint's position, speed and acceleration rows are parallel: at most one of them
-    is a constraint of the step.
+def _row_space(M):
+    """(Q, C, r): an orthonormal basis Q (r × p) of the span of M's rows and the
+    coefficients C (rows × r) with M = C Q, by modified Gram–Schmidt run twice. A row
+    whose part outside the earlier rows' span is at most SV_TOL · max(largest row, 1)
+    adds no direction: a joint's position, speed and acceleration rows are parallel
+    (one constraint), and rows the projection onto range N emptied constrain nothing.
     """
     nW, p = M.shape
-    norms = np.empty(nW)
     top = 1.0
     for k in range(nW):
-        t = 0.0
-        for c in range(p):
-            t += M[k, c] * M[k, c]
-        norms[k] = math.sqrt(t)
-        top = max(top, norms[k])
-    group = np.full(nW, -1, dtype=np.int64)
-    coef = np.zeros(nW)
-    reps = np.empty(nW, dtype=np.int64)
-    n = 0
+        top = max(top, vector_norm(M[k]))
+    Q = np.empty((min(nW, p), p))
+    C = np.zeros((nW, min(nW, p)))
+    g = np.empty(p)
+    r = 0
     for k in range(nW):
-        if norms[k] <= SV_TOL * top:
-            continue
-        for g in range(n):
-            r = reps[g]
-            dot = 0.0
-            for c in range(p):
-                dot += M[k, c] * M[r, c]
-            if abs(dot) >= (1.0 - PARALLEL) * norms[k] * norms[r]:
-                group[k] = g
-                coef[k] = dot / (norms[r] * norms[r])
-                break
-        if group[k] < 0:
-            reps[n] = k
-            group[k] = n
-            coef[k] = 1.0
-            n += 1
-    Mk = np.empty((n, p))
-    for g in range(n):
         for c in range(p):
-            Mk[g, c] = M[reps[g], c]
-    return Mk, group, coef
+            g[c] = M[k, c]
+        for _ in range(2):
+            for i in range(r):
+                t = 0.0
+                for c in range(p):
+                    t += Q[i, c] * g[c]
+                C[k, i] += t
+                for c in range(p):
+                    g[c] -= t * Q[i, c]
+        d = vector_norm(g)
+        if d <= SV_TOL * top or r == Q.shape[0]:
+            continue
+        for c in range(p):
+            Q[r, c] = g[c] / d
+        C[k, r] = d
+        r += 1
+    return Q[:r], np.ascontiguousarray(C[:, :r]), r
 
 
 @njit(cache=True)
 def _range_step(Lh, M, q, step, dim):
     """The equality-constrained step of :func:`closest_inside` by the range-space
-    method: min ½ sᵀHs + qᵀs subject to M s = 0, H = Lh Lhᵀ, is s = −H⁻¹(q + Mᵀλ) with
-    (M H⁻¹ Mᵀ) λ = −M H⁻¹ q. Into ``step``; False (nothing written) when the active
-    rows are too close to dependent for that system, or at least ``dim`` of them (the
-    dimension of the space they lie in: the variables', or range N's below level 1).
+    method: min ½ sᵀHs + qᵀs subject to M s = 0, H = Lh Lhᵀ. With Q an orthonormal basis
+    of M's row space (:func:`_row_space`; the same constraints), s = −H⁻¹(q + Qᵀλ) with
+    (Q H⁻¹ Qᵀ) λ = −Q H⁻¹ q; s = 0 when the rows span the ``dim`` dimensions they lie in
+    (the variables', or range N's below level 1). Into ``step``; False (nothing
+    written) when Q H⁻¹ Qᵀ is not provably well conditioned.
     """
-    M = _row_groups(M)[0]
-    nW, p = M.shape
+    Qa, _, nW = _row_space(M)
+    p = q.size
     if nW >= dim:
-        return False
+        for c in range(p):
+            step[c] = 0.0
+        return True
     w = np.empty(p)
     _chol_solve(Lh, q, w)
     if nW == 0:
         for c in range(p):
             step[c] = -w[c]
         return True
-    X = np.empty((nW, p))  # rows: H⁻¹ M_kᵀ
+    X = np.empty((nW, p))  # rows: H⁻¹ Q_kᵀ
     for k in range(nW):
-        _chol_solve(Lh, np.ascontiguousarray(M[k]), X[k])
+        _chol_solve(Lh, np.ascontiguousarray(Qa[k]), X[k])
     S = np.empty((nW, nW))
     rhs = np.empty(nW)
     for i in range(nW):
         t = 0.0
         for c in range(p):
-            t += M[i, c] * w[c]
+            t += Qa[i, c] * w[c]
         rhs[i] = -t
-        for j in range(nW):
+        for j in range(i + 1):
             t = 0.0
             for c in range(p):
-                t += M[i, c] * X[j, c]
+                t += Qa[i, c] * X[j, c]
             S[i, j] = t
+            S[j, i] = t
     Ls = np.empty((nW, nW))
     if not _well_factored(S, Ls):
         return False
@@ -271,9 +283,9 @@ def _range_step(Lh, M, q, step, dim):
         for k in range(nW):
             t += X[k, c] * lam[k]
         step[c] = -t
-    # one refinement: the active rows must hold to round-off (M s = 0), which the
+    # one refinement: the active rows must hold to round-off (Q s = 0), which the
     # normal equations meet only to their condition number
-    res = mv(M, step)
+    res = mv(Qa, step)
     dl = np.empty(nW)
     _chol_solve(Ls, res, dl)
     for c in range(p):
@@ -286,27 +298,28 @@ def _range_step(Lh, M, q, step, dim):
 
 @njit(cache=True)
 def _multipliers(M, q):
-    """λ with Mᵀλ = −q in the least-squares sense, the least-norm one: on the distinct
-    constraints (:func:`_row_groups`) Λ = (Mk Mkᵀ)⁻¹(−Mk q) when they are well
-    conditioned, shared among a constraint's parallel rows as λ_k = c_k Λ / Σ c_j²;
-    else numpy's least squares.
+    """λ with Mᵀλ = −q in the least-squares sense, the least-norm one. With M = C Q
+    (:func:`_row_space`) that is Cᵀλ = −Q q, whose least-norm solution is
+    λ = C (CᵀC)⁻¹(−Q q) (a constraint's parallel rows share its multiplier in
+    proportion to their scale); numpy's least squares when CᵀC is not provably well
+    conditioned.
     """
-    Mk, group, coef = _row_groups(M)
-    n = Mk.shape[0]
-    L = np.empty((n, n))
-    if not _well_factored(aat(Mk), L):
+    Qa, C, r = _row_space(M)
+    nW = M.shape[0]
+    lam = np.zeros(nW)
+    if r == 0:
+        return lam
+    L = np.empty((r, r))
+    if not _well_factored(np.ascontiguousarray(C.T @ C), L):
         return np.linalg.lstsq(M.T, -q)[0]
-    rhs = -mv(Mk, q)
-    big = np.empty(n)
-    _chol_solve(L, rhs, big)
-    c2 = np.zeros(n)
-    for k in range(group.size):
-        if group[k] >= 0:
-            c2[group[k]] += coef[k] * coef[k]
-    lam = np.zeros(group.size)
-    for k in range(group.size):
-        if group[k] >= 0:
-            lam[k] = coef[k] * big[group[k]] / c2[group[k]]
+    rhs = -mv(Qa, q)
+    z = np.empty(r)
+    _chol_solve(L, rhs, z)
+    for k in range(nW):
+        t = 0.0
+        for i in range(r):
+            t += C[k, i] * z[i]
+        lam[k] = t
     return lam
 
 
@@ -320,8 +333,10 @@ def closest_inside(T, tau, G, glo, ghi, y, N, free, eps):
     ``free``, the steps are kept in range N (the null space of the levels above; T's and
     G's rows lie in it). Per iteration the step is the
     equality-constrained minimiser on the null space of the active rows (range-space
-    method: H's Cholesky factor once, M H⁻¹ Mᵀ per active set; an SVD's basis of that
-    null space when the active rows are nearly dependent); at a zero step
+    method: H's Cholesky factor once, Q H⁻¹ Qᵀ per active set with Q an orthonormal
+    basis of the active rows' span, so parallel and dependent rows count once; an SVD's
+    basis of that null space when those systems are not provably well conditioned); at
+    a zero step
     the multipliers λ of G_Wᵀ λ = −∇ (sign σ_i λ_i ≥ 0 for a row at its upper (σ = +1) or
     lower (σ = −1) bound) either prove optimality or name the row to release; otherwise
     a ratio test adds the row that blocks. Returns the iterations used.
@@ -364,7 +379,8 @@ def closest_inside(T, tau, G, glo, ghi, y, N, free, eps):
         step = np.zeros(p)
         if not stationary:
             if not (range_space and _range_step(Lh, M, q, step, dim)):
-                # dependent active rows: the null-space method on an SVD's basis
+                # H or the active rows' system not provably well conditioned: the
+                # null-space method on an SVD's basis
                 Zw = _null_basis(M, p)
                 if Zw.shape[1] > 0:
                     Hr = Zw.T @ H @ Zw

@@ -55,21 +55,16 @@ import numpy as np
 from .._jit import drop_stale_cache, njit
 from . import core, feasible, inside
 from .core import (
-    aat,
-    cholesky,
     fits,
     level_solve,
     level_terms,
-    lower_times,
     max_step,
     mv,
-    tri_inverse,
 )
 from .feasible import (
     CROSSED,
     MET,
     RELAXED,
-    SV_TOL,
     clamp_box_rows,
     feasible_start,
     nearest_feasible,
@@ -97,149 +92,141 @@ INDEPENDENT = 1e-9
 
 
 @njit(cache=True)
-def _row_basis(M):
-    """(Y, C, rank) with Y (rank × p) an orthonormal basis of M's row space and C
-    (q × rank) such that M⁺ b = Yᵀ Cᵀ b and G = Σ λ_k M_k has λ = C Y Gᵀ for G in that
-    space: Y = L⁻¹ M, C = L⁻ᵀ from the Cholesky factor of M Mᵀ when it proves M well
-    conditioned (as :func:`wmra.solver.core.level_solve`), else Y = Vᵀ[:rank],
-    C = U[:, :rank] S⁻¹ of M's SVD.
+def _lq_append(Y, L, q, g):
+    """Put row g after the q rows of the working set's factors M = L Y (L lower triangular,
+    Y orthonormal rows): g = Σ L[q, i] Y[i] + L[q, q] Y[q] by modified Gram–Schmidt, run
+    twice so that Y stays orthonormal to round-off whatever the conditioning (Giraud et
+    al., "twice is enough"). Writes row q of Y and of L; returns L[q, q], g's distance
+    from the span of Y[:q]. Only a caller that then counts q + 1 rows keeps it.
     """
-    q, p = M.shape
-    if q == 0:
-        return np.zeros((0, p)), np.zeros((0, 0)), 0
-    A = aat(M)
-    L = np.zeros((q, q))
-    Li = np.empty((q, q))
-    trace = 0.0
-    for i in range(q):
-        trace += A[i, i]
-    if q <= p and cholesky(A, q, L):
-        bound = tri_inverse(L, q, Li)  # λ_min ≥ 1/‖L⁻¹‖²_F
-        if math.isfinite(bound) and bound * 1e-12 * max(trace, 1.0) <= 1.0:
-            Y = np.empty((q, p))
-            lower_times(Li, q, M, Y)
-            return Y, np.ascontiguousarray(Li.T), q
-    U, S, Vt = np.linalg.svd(M, full_matrices=False)
-    smax = S[0] if S.size > 0 else 0.0
-    rank = 0
-    for i in range(S.size):
-        if S[i] > SV_TOL * max(smax, 1.0):
-            rank += 1
-    C = np.empty((q, rank))
-    for i in range(q):
-        for r in range(rank):
-            C[i, r] = U[i, r] / S[r]
-    return np.ascontiguousarray(Vt[:rank]), C, rank
+    p = g.size
+    for c in range(p):
+        Y[q, c] = g[c]
+    for i in range(L.shape[1]):
+        L[q, i] = 0.0
+    for _ in range(2):
+        for i in range(q):
+            t = 0.0
+            for c in range(p):
+                t += Y[i, c] * Y[q, c]
+            L[q, i] += t
+            for c in range(p):
+                Y[q, c] -= t * Y[i, c]
+    d = 0.0
+    for c in range(p):
+        d += Y[q, c] * Y[q, c]
+    d = math.sqrt(d)
+    L[q, q] = d
+    if d > 0.0:
+        for c in range(p):
+            Y[q, c] /= d
+    return d
 
 
 @njit(cache=True)
-def _system(T, tau, G, rows, nW, s_target, bvals):
-    """(M, b) of the working set's equations [T; G[rows[:nW]]] dy = [s_target τ; bvals]."""
-    rho, p = T.shape
-    q = rho + nW
-    M = np.empty((q, p))
-    b = np.empty(q)
-    for i in range(rho):
-        for j in range(p):
-            M[i, j] = T[i, j]
-        b[i] = s_target * tau[i]
-    for k in range(nW):
-        for j in range(p):
-            M[rho + k, j] = G[rows[k], j]
-        b[rho + k] = bvals[k]
-    return M, b
+def _lq_delete(Y, L, q, k):
+    """Take row k out of the q-row factors M = L Y: L's rows below k move up one, and
+    Givens rotations of column pairs (i, i + 1) of L (rows i, i + 1 of Y alike) make it
+    lower triangular again; O(q (q + p)) instead of a new factorisation.
+    """
+    n = L.shape[1]
+    p = Y.shape[1]
+    for i in range(k, q - 1):
+        for c in range(n):
+            L[i, c] = L[i + 1, c]
+    for i in range(k, q - 1):
+        a, b = L[i, i], L[i, i + 1]
+        r = math.hypot(a, b)
+        if r == 0.0:
+            continue
+        cs, sn = a / r, b / r
+        for m in range(i, q - 1):
+            x, z = L[m, i], L[m, i + 1]
+            L[m, i] = cs * x + sn * z
+            L[m, i + 1] = -sn * x + cs * z
+        for c in range(p):
+            x, z = Y[i, c], Y[i + 1, c]
+            Y[i, c] = cs * x + sn * z
+            Y[i + 1, c] = -sn * x + cs * z
+        L[i, i + 1] = 0.0
 
 
 @njit(cache=True)
-def _least_norm(Y, C, rank, b, dy):
-    """dy = Yᵀ Cᵀ b, the least-norm solution of M dy = b from M's :func:`_row_basis`."""
+def _least_norm(Y, L, q, b, dy):
+    """dy = Yᵀ L⁻¹ b, the least-norm solution of M dy = b for the working set's q rows
+    M = L Y (forward substitution, then the combination of Y's rows).
+    """
+    c = np.empty(q)
+    for i in range(q):
+        t = b[i]
+        for k in range(i):
+            t -= L[i, k] * c[k]
+        c[i] = t / L[i, i]
     for j in range(dy.size):
         dy[j] = 0.0
-    for r in range(rank):
-        t = 0.0
-        for i in range(b.size):
-            t += C[i, r] * b[i]
+    for i in range(q):
         for j in range(dy.size):
-            dy[j] += Y[r, j] * t
+            dy[j] += Y[i, j] * c[i]
 
 
 @njit(cache=True)
-def _direction(T, tau, G, rows, nW, s_target, bvals, dy):
-    """Least-norm dy of [T; G[rows[:nW]]] dy = [s_target τ; bvals], into ``dy``; returns
-    that matrix's :func:`_row_basis` for the independence test and the multipliers.
-    """
-    M, b = _system(T, tau, G, rows, nW, s_target, bvals)
-    Y, C, rank = _row_basis(M)
-    _least_norm(Y, C, rank, b, dy)
-    return Y, C, rank
+def _rhs(tau, q, s_target, bvals):
+    """The working set's right-hand side [s_target τ; bvals[:q − ρ]]."""
+    rho = tau.size
+    b = np.empty(q)
+    for i in range(rho):
+        b[i] = s_target * tau[i]
+    for k in range(q - rho):
+        b[rho + k] = bvals[k]
+    return b
 
 
 @njit(cache=True)
-def _release(G, j, Y, C, rank, rho, rows, nW, side, sj):
-    """The saturated row to swap for the dependent blocking row j, or −1 (s is optimal).
+def _release(Y, L, q, g, rho, rows, side, sj):
+    """The saturated row to swap for the dependent blocking row g (on side sj), or −1 (s
+    is optimal).
 
-    With G_j = λ_Tᵀ T + Σ λ_i G_i over the matrix's rows (λ = C Y G_jᵀ), row i may move
-    back inside while j holds its bound iff sign(λ_i) = side_i · side_j (λ_i ≠ 0); the
-    lowest row index wins (Bland's rule).
+    With g = λ_Tᵀ T + Σ λ_i G_i over the working set's rows (Lᵀ λ = Y g), row i may move
+    back inside while g holds its bound iff sign(λ_i) = side_i · sj (λ_i ≠ 0); the lowest
+    row index wins (Bland's rule).
     """
-    q, p = rho + nW, G.shape[1]
-    c = np.zeros(rank)
-    for r in range(rank):
+    p = g.size
+    lam = np.empty(q)
+    for i in range(q):
         t = 0.0
-        for k in range(p):
-            t += Y[r, k] * G[j, k]
-        c[r] = t
-    best = -1
+        for c in range(p):
+            t += Y[i, c] * g[c]
+        lam[i] = t
+    for i in range(q - 1, -1, -1):  # back substitution with Lᵀ
+        t = lam[i]
+        for k in range(i + 1, q):
+            t -= L[k, i] * lam[k]
+        lam[i] = t / L[i, i]
     scale = 0.0
-    for k in range(q):
-        lam = 0.0
-        for r in range(rank):
-            lam += C[k, r] * c[r]
-        if k < rho:
-            scale = max(scale, abs(lam))
-    for k in range(nW):
-        lam = 0.0
-        for r in range(rank):
-            lam += C[rho + k, r] * c[r]
+    for k in range(rho):
+        scale = max(scale, abs(lam[k]))
+    best = -1
+    for k in range(q - rho):
         i = rows[k]
-        if abs(lam) > 1e-9 * max(scale, 1.0) and lam * side[i] * sj > 0.0:
+        v = lam[rho + k]
+        if abs(v) > 1e-9 * max(scale, 1.0) and v * side[i] * sj > 0.0:
             if best < 0 or i < best:
                 best = i
     return best
 
 
 @njit(cache=True)
-def _independent(G, j, Vt, rank):
-    """Whether row j of G is outside the row space spanned by Vt[:rank]."""
-    p = G.shape[1]
-    proj = np.zeros(p)
-    for r in range(rank):
-        t = 0.0
-        for k in range(p):
-            t += Vt[r, k] * G[j, k]
-        for k in range(p):
-            proj[k] += Vt[r, k] * t
-    res, nrm = 0.0, 0.0
-    for k in range(p):
-        res += (G[j, k] - proj[k]) ** 2
-        nrm += G[j, k] ** 2
-    return math.sqrt(res) > INDEPENDENT * max(math.sqrt(nrm), 1e-300)
-
-
-@njit(cache=True)
-def _solvable(T, tau, G, rows, nW, dy):
-    """Whether the working set with its newest row still has a direction: the least-norm
-    dy of [T; G[rows[:nW]]] dy = [τ; 0] (into ``dy``) meets those equations to 1e-8 of
-    their scale. Returns (that, the set's :func:`_row_basis`): the next pivot's direction
-    is this one. A blocking row at the edge of :data:`INDEPENDENT` can pass the
-    independence test yet leave the set numerically singular (its rows' basis
-    orthonormal only to round-off amplified by their conditioning); the least-norm
-    solution of the then inconsistent system would break the task and the saturated
-    rows (measured on a stretched PMM arm: a bound left by 8e-4 and a scale of 6.3e-4
+def _solvable(Y, L, q, T, tau, G, rows, dy):
+    """Whether the working set of q rows (T's, then G[rows]) still has a direction: the
+    least-norm dy of [T; G[rows]] dy = [τ; 0] (into ``dy``) meets those equations to
+    1e-8 of their scale. A blocking row at the edge of :data:`INDEPENDENT` can pass the
+    independence test yet leave the set numerically singular; the least-norm solution
+    of the then inconsistent system would break the task and the saturated rows
+    (measured on a stretched PMM arm: a bound left by 8e-4 and a scale of 6.3e-4
     reported where the optimum is 0).
     """
-    Y, C, rank = _direction(T, tau, G, rows, nW, 1.0, np.zeros(nW), dy)
     rho, p = T.shape
+    _least_norm(Y, L, q, _rhs(tau, q, 1.0, np.zeros(q)), dy)
     ndy = 0.0
     for c in range(p):
         ndy += dy[c] * dy[c]
@@ -250,15 +237,15 @@ def _solvable(T, tau, G, rows, nW, dy):
             t += T[r, c] * dy[c]
             nt += T[r, c] * T[r, c]
         if abs(t - tau[r]) > 1e-8 * (abs(tau[r]) + math.sqrt(nt) * ndy + 1e-300):
-            return False, Y, C, rank
-    for k in range(nW):
+            return False
+    for k in range(q - rho):
         t, nt = 0.0, 0.0
         for c in range(p):
             t += G[rows[k], c] * dy[c]
             nt += G[rows[k], c] * G[rows[k], c]
         if abs(t) > 1e-8 * (math.sqrt(nt) * ndy + 1e-300):
-            return False, Y, C, rank
-    return True, Y, C, rank
+            return False
+    return True
 
 
 @njit(cache=True)
@@ -278,8 +265,12 @@ def scale_level(T, tau, G, glo, ghi, side, y):
     """The largest s ∈ [0, 1] with T y = s τ and glo ≤ G y ≤ ghi (glo ≤ 0 ≤ ghi), and a y
     reaching it, into ``y``; ``side[i]`` ends +1 / −1 for a row saturated at ghi / glo.
 
-    T (ρ × p) has orthonormal rows. Returns (s, pivots, optimal): ``optimal`` False only
-    if the pivot budget ran out (then s is feasible, maybe not the largest).
+    T (ρ × p) has independent (here orthonormal) rows. The working set [T; G_W] is kept
+    factorised as L Y (L lower triangular, Y orthonormal rows): a row that joins is
+    appended by Gram–Schmidt (which is also its independence test), a row released is
+    taken out by Givens rotations, so a pivot costs O(q (q + p)) where refactorising
+    cost O(q² p). Returns (s, pivots, optimal): ``optimal`` False only if the pivot
+    budget ran out (then s is feasible, maybe not the largest).
     """
     rho, p = T.shape
     R = G.shape[0]
@@ -289,23 +280,20 @@ def scale_level(T, tau, G, glo, ghi, side, y):
         y[i] = 0.0
     rows = np.empty(max(R, 1), dtype=np.int64)
     bvals = np.zeros(max(R, 1))
-    nW = 0
+    Y = np.empty((p + 1, p))  # the factors' rows: at most p, and one tentative
+    L = np.zeros((p + 1, p + 1))
+    for r in range(rho):
+        _lq_append(Y, L, r, T[r])
+    q = rho
     s = 0.0
     dy = np.empty(p)
+    dy_next = np.empty(p)
     optimal = False
     budget = 4 * (R + p) + 10
     it = 0
-    # (Y, C, rank) is the basis of the current working set and dy its direction: a row
-    # that joins is factorised once (its solvability test's basis is the next pivot's),
-    # a row that cannot join leaves the set's basis as it was
-    dy_next = np.empty(p)
-    Y, C, rank = _direction(T, tau, G, rows, nW, 1.0, np.zeros(nW), dy)
-    current = True
+    _least_norm(Y, L, q, _rhs(tau, q, 1.0, bvals), dy)
     while it < budget:
         it += 1
-        if not current:
-            Y, C, rank = _direction(T, tau, G, rows, nW, 1.0, np.zeros(nW), dy)
-            current = True
         step, j, sj = ratio_test(G, glo, ghi, side, y, dy, 1.0 - s)
         for c in range(p):
             y[c] += step * dy[c]
@@ -314,36 +302,43 @@ def scale_level(T, tau, G, glo, ghi, side, y):
             s = 1.0
             optimal = True
             break
-        if nW + rho < p and _independent(G, j, Y, rank):
-            rows[nW] = j
-            nW += 1
-            ok, Y2, C2, rank2 = _solvable(T, tau, G, rows, nW, dy_next)
-            if ok:
-                side[j] = sj
-                Y, C, rank = Y2, C2, rank2
-                for c in range(p):
-                    dy[c] = dy_next[c]
-                continue
-            nW -= 1  # independent only to round-off: the set cannot hold it, so j is
-            # dependent, on the set's own basis
-        i = _release(G, j, Y, C, rank, rho, rows, nW, side, sj)
+        g = G[j]
+        if q < p:
+            gn = 0.0
+            for c in range(p):
+                gn += g[c] * g[c]
+            d = _lq_append(Y, L, q, g)  # tentative: kept only if independent and solvable
+            if d > INDEPENDENT * max(math.sqrt(gn), 1e-300):
+                rows[q - rho] = j
+                if _solvable(Y, L, q + 1, T, tau, G, rows, dy_next):
+                    q += 1
+                    side[j] = sj
+                    for c in range(p):
+                        dy[c] = dy_next[c]
+                    continue
+            # dependent on the set (or independent only to round-off)
+        i = _release(Y, L, q, g, rho, rows, side, sj)
         if i < 0:
             optimal = True
             break
-        for k in range(nW):
-            if rows[k] == i:
-                rows[k] = j
+        k = 0
+        while rows[k] != i:
+            k += 1
+        _lq_delete(Y, L, q, rho + k)
+        for m in range(k, q - rho - 1):
+            rows[m] = rows[m + 1]
+        q -= 1
+        _lq_append(Y, L, q, g)
+        rows[q - rho] = j
+        q += 1
         side[i] = 0
         side[j] = sj
-        current = False
+        _least_norm(Y, L, q, _rhs(tau, q, 1.0, np.zeros(q)), dy)
     # the least-norm y at the final saturated set, if it fits
-    for k in range(nW):
+    for k in range(q - rho):
         bvals[k] = ghi[rows[k]] if side[rows[k]] > 0 else glo[rows[k]]
     y2 = np.empty(p)
-    if current:
-        _least_norm(Y, C, rank, _system(T, tau, G, rows, nW, s, bvals[:nW])[1], y2)
-    else:
-        _direction(T, tau, G, rows, nW, s, bvals[:nW], y2)
+    _least_norm(Y, L, q, _rhs(tau, q, s, bvals), y2)
     if _fits_loosely(mv(G, y2), glo, ghi):
         ok = True
         for r in range(rho):
