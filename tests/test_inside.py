@@ -103,3 +103,82 @@ def test_closest_inside_is_optimal_with_parallel_and_emptied_rows(free):
             continue
         _, residual = nnls(np.ascontiguousarray(normals), -grad)
         assert residual <= 1e-6 * (1 + np.linalg.norm(tau))
+
+
+def test_the_row_space_is_orthonormal_and_rebuilds_the_rows():
+    """``_row_space``: M = C Q with Q orthonormal; a row counts as a direction unless its
+    part outside the earlier rows' span is below SV_TOL (parallel and emptied rows)."""
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        p = int(rng.integers(2, 9))
+        k = int(rng.integers(1, p + 1))
+        base = rng.normal(size=(k, p))
+        M = np.vstack([base, 2.0 * base[: k // 2], np.zeros((int(rng.integers(0, 2)), p))])
+        M = M[rng.permutation(M.shape[0])]
+        Q, C, r = inside._row_space(M)
+        assert r == np.linalg.matrix_rank(M)
+        np.testing.assert_allclose(Q @ Q.T, np.eye(r), atol=1e-12)
+        np.testing.assert_allclose(C @ Q, M, atol=1e-12)
+    # two rows 1e-6 apart in angle are two constraints, 1e-12 apart one
+    for gap, rank in ((1e-6, 2), (1e-12, 1)):
+        M = np.array([[1.0, 0.0, 0.0], [1.0, gap, 0.0]])
+        assert inside._row_space(M)[2] == rank
+
+
+def _textbook_gradient_term(A, lo, hi, u, N, h):
+    """The term as its docstring says, in numpy: hold the rows at a bound that the term
+    pushes out, project h onto the null space of the held rows inside range N, repeat
+    while a new row is pushed; then the largest c in [0, 1] that fits."""
+    a0 = A @ u
+    held = np.zeros(A.shape[0], dtype=bool)
+    hp = h.copy()
+    while True:
+        a1 = A @ hp
+        top = np.abs(a1).max()
+        tol = 1e-9 * (1.0 + np.abs(a0))
+        pushed = (np.abs(a1) > 1e-10 * top) & (
+            ((a1 > 0) & (a0 >= hi - tol)) | ((a1 < 0) & (a0 <= lo + tol))
+        )
+        new = pushed & ~held
+        if not new.any():
+            break
+        held |= new
+        G = A[held] @ N
+        hp = h - np.linalg.pinv(G, rcond=1e-10) @ (G @ h)
+    a1 = A @ hp
+    top = np.abs(a1).max()
+    c = 1.0
+    for i in np.flatnonzero(np.abs(a1) > 1e-10 * top):
+        c = min(c, ((hi[i] if a1[i] > 0 else lo[i]) - a0[i]) / a1[i])
+    return hp, max(0.0, c)
+
+
+def test_the_gradient_term_leaves_the_held_rows_and_keeps_the_rest():
+    """Rows at a bound that the gradient term would push out are taken out of its
+    directions (not the whole term shortened to nothing), with parallel rows and rows
+    a level above has used up, against the numpy textbook form."""
+    rng = np.random.default_rng(12)
+    moving = 0
+    for _ in range(300):
+        p = int(rng.integers(2, 8))
+        N = np.eye(p)
+        if rng.random() < 0.5:
+            Qn = np.linalg.qr(rng.normal(size=(p, p)))[0][:, : int(rng.integers(1, p + 1))]
+            N = Qn @ Qn.T
+        A = bound_rows(rng, p, 2)
+        R = A.shape[0]
+        u = rng.normal(size=p) * 0.3
+        a0 = A @ u
+        lo, hi = a0 - rng.uniform(0.05, 1, R), a0 + rng.uniform(0.05, 1, R)
+        at, upper = rng.random(R) < 0.3, rng.random(R) < 0.5  # some rows sit at a bound
+        hi[at & upper] = a0[at & upper]
+        lo[at & ~upper] = a0[at & ~upper]
+        h = N @ rng.normal(size=p)
+        hp, c = inside.gradient_term(A, lo, hi, u, N, h)
+        hp_ref, c_ref = _textbook_gradient_term(A, lo, hi, u, N, h)
+        np.testing.assert_allclose(hp, hp_ref, atol=1e-10)
+        np.testing.assert_allclose(c * hp, c_ref * hp_ref, atol=1e-10)  # c: only where hp ≠ 0
+        a = A @ (u + c * hp)
+        assert np.all(a <= hi + 1e-9) and np.all(a >= lo - 1e-9)
+        moving += c * np.linalg.norm(hp) > 1e-3
+    assert moving > 100  # most terms still move something
