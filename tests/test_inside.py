@@ -8,7 +8,7 @@ import pytest
 from scipy.linalg import null_space
 from scipy.optimize import nnls
 
-from wmra.solver import inside
+from wmra.solver import core, inside
 from wmra.solver.inside import closest_inside
 
 
@@ -106,8 +106,9 @@ def test_closest_inside_is_optimal_with_parallel_and_emptied_rows(free):
 
 
 def test_the_row_space_is_orthonormal_and_rebuilds_the_rows():
-    """``_row_space``: M = C Q with Q orthonormal; a row counts as a direction unless its
-    part outside the earlier rows' span is below SV_TOL (parallel and emptied rows)."""
+    """``wmra.solver.core.row_space``: M = C Q with Q orthonormal; a row counts as a
+    direction unless its part outside the earlier rows' span is below RANK_TOL (parallel
+    and emptied rows)."""
     rng = np.random.default_rng(11)
     for _ in range(300):
         p = int(rng.integers(2, 9))
@@ -115,14 +116,14 @@ def test_the_row_space_is_orthonormal_and_rebuilds_the_rows():
         base = rng.normal(size=(k, p))
         M = np.vstack([base, 2.0 * base[: k // 2], np.zeros((int(rng.integers(0, 2)), p))])
         M = M[rng.permutation(M.shape[0])]
-        Q, C, r = inside._row_space(M)
+        Q, C, r = core.row_space(M)
         assert r == np.linalg.matrix_rank(M)
         np.testing.assert_allclose(Q @ Q.T, np.eye(r), atol=1e-12)
         np.testing.assert_allclose(C @ Q, M, atol=1e-12)
     # two rows 1e-6 apart in angle are two constraints, 1e-12 apart one
     for gap, rank in ((1e-6, 2), (1e-12, 1)):
         M = np.array([[1.0, 0.0, 0.0], [1.0, gap, 0.0]])
-        assert inside._row_space(M)[2] == rank
+        assert core.row_space(M)[2] == rank
 
 
 def _textbook_gradient_term(A, lo, hi, u, N, h):

@@ -30,11 +30,14 @@ import numpy as np
 from .._jit import njit
 
 __all__ = [
+    "CONDITION",
     "CONST",
     "NONE",
     "RANK_TOL",
     "SR",
     "aat",
+    "ata",
+    "chol_solve",
     "cholesky",
     "damping",
     "fits",
@@ -44,9 +47,13 @@ __all__ = [
     "level_terms",
     "lower_times",
     "max_step",
+    "mtv",
     "mv",
     "prioritised",
+    "row_space",
+    "times",
     "tri_inverse",
+    "well_factored",
 ]
 
 #: singular values below RANK_TOL σ_max (σ_max at least 1) count as zero
@@ -119,6 +126,46 @@ def aat(A):
 
 
 @njit(cache=True)
+def ata(A):
+    """Aᵀ A by loops (symmetric)."""
+    m, k = A.shape
+    out = np.empty((k, k))
+    for i in range(k):
+        for j in range(i + 1):
+            t = 0.0
+            for r in range(m):
+                t += A[r, i] * A[r, j]
+            out[i, j] = t
+            out[j, i] = t
+    return out
+
+
+@njit(cache=True)
+def mtv(A, x):
+    """Aᵀ x by loops."""
+    m, k = A.shape
+    out = np.zeros(k)
+    for r in range(m):
+        for j in range(k):
+            out[j] += A[r, j] * x[r]
+    return out
+
+
+@njit(cache=True)
+def times(A, B):
+    """A B by loops."""
+    m, k = A.shape
+    n = B.shape[1]
+    out = np.zeros((m, n))
+    for i in range(m):
+        for r in range(k):
+            a = A[i, r]
+            for j in range(n):
+                out[i, j] += a * B[r, j]
+    return out
+
+
+@njit(cache=True)
 def tri_inverse(L, m, Li):
     """Li = L⁻¹ for lower-triangular L (m × m), row by row; returns ‖L⁻¹‖²_F."""
     frob = 0.0
@@ -148,6 +195,85 @@ def lower_times(Li, m, B, Y):
             a = Li[i, k]
             for j in range(c):
                 Y[i, j] += a * B[k, j]
+
+
+#: a Cholesky factor is used when it proves its matrix's condition number below this
+CONDITION = 1e12
+
+
+@njit(cache=True)
+def chol_solve(L, b, out):
+    """out = (L Lᵀ)⁻¹ b for lower-triangular L (forward, then backward substitution)."""
+    n = b.size
+    for i in range(n):
+        t = b[i]
+        for k in range(i):
+            t -= L[i, k] * out[k]
+        out[i] = t / L[i, i]
+    for i in range(n - 1, -1, -1):
+        t = out[i]
+        for k in range(i + 1, n):
+            t -= L[k, i] * out[k]
+        out[i] = t / L[i, i]
+
+
+@njit(cache=True)
+def well_factored(A, L):
+    """Cholesky of the SPD matrix A into L, True only when it proves cond(A) ≤ CONDITION
+    (λ_max ≤ trace, λ_min ≥ 1/‖L⁻¹‖²_F, the test :func:`level_solve` makes).
+    """
+    m = A.shape[0]
+    if not cholesky(A, m, L):
+        return False
+    trace = 0.0
+    for i in range(m):
+        trace += A[i, i]
+    Li = np.empty((m, m))
+    bound = tri_inverse(L, m, Li)
+    return math.isfinite(bound) and bound * trace <= CONDITION
+
+
+@njit(cache=True)
+def row_space(M):
+    """(Q, C, r): an orthonormal basis Q (r × p) of the span of M's rows and the
+    coefficients C (rows × r) with M = C Q, by modified Gram–Schmidt run twice. A row
+    whose part outside the earlier rows' span is at most RANK_TOL · max(largest row, 1)
+    adds no direction: a joint's position, speed and acceleration rows are parallel
+    (one constraint), and rows the projection onto range N emptied constrain nothing.
+    """
+    nW, p = M.shape
+    top = 1.0
+    for k in range(nW):
+        t = 0.0
+        for c in range(p):
+            t += M[k, c] * M[k, c]
+        top = max(top, math.sqrt(t))
+    Q = np.empty((min(nW, p), p))
+    C = np.zeros((nW, min(nW, p)))
+    g = np.empty(p)
+    r = 0
+    for k in range(nW):
+        for c in range(p):
+            g[c] = M[k, c]
+        for _ in range(2):
+            for i in range(r):
+                t = 0.0
+                for c in range(p):
+                    t += Q[i, c] * g[c]
+                C[k, i] += t
+                for c in range(p):
+                    g[c] -= t * Q[i, c]
+        d = 0.0
+        for c in range(p):
+            d += g[c] * g[c]
+        d = math.sqrt(d)
+        if d <= RANK_TOL * top or r == Q.shape[0]:
+            continue
+        for c in range(p):
+            Q[r, c] = g[c] / d
+        C[k, r] = d
+        r += 1
+    return Q[:r], np.ascontiguousarray(C[:, :r]), r
 
 
 @njit(cache=True)

@@ -8,7 +8,8 @@ saturation in the null space (:mod:`wmra.solver.sns`) starts level 1: 0 when it 
 the bounds (no acceleration bound excludes it), else that nearest point; bounds that
 cannot all be met are widened, the soft (acceleration) rows first, by the least factor
 that makes them meetable (bisection), else every row just enough to hold the
-projections' point. Plain loops and small SVDs, compiled by numba when it is installed.
+projections' point. Plain loops (an SVD only for nearly dependent rows), compiled by
+numba when it is installed.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 
 from .._jit import drop_stale_cache, njit
 from . import core
-from .core import fits, mv
+from .core import ata, chol_solve, fits, mv, row_space, well_factored
 
 __all__ = ["CROSSED", "MET", "NEAREST_SWEEPS", "RELAXED", "SV_TOL", "clamp_box_rows",
            "feasible_start", "nearest_feasible", "vector_norm"]  # fmt: skip
@@ -113,6 +114,54 @@ def _dykstra(A, lo, hi, x):
 
 
 @njit(cache=True)
+def _least_norm_on(M, b, y, lam):
+    """y = M⁺ b, the least-norm least-squares solution of M y = b, and λ = (M Mᵀ)⁺ b (so
+    y = Mᵀ λ), into ``y`` and ``lam``. With M = C Q (:func:`wmra.solver.core.row_space`,
+    C of full column rank): z = (CᵀC)⁻¹ Cᵀ b, y = Qᵀ z, λ = C (CᵀC)⁻¹ z. The SVD when
+    CᵀC is not provably well conditioned.
+    """
+    nW, d = M.shape
+    Q, C, r = row_space(M)
+    L = np.empty((r, r))
+    if well_factored(ata(C), L):
+        ctb = np.zeros(r)
+        for i in range(r):
+            for q in range(nW):
+                ctb[i] += C[q, i] * b[q]
+        z = np.empty(r)
+        chol_solve(L, ctb, z)
+        w = np.empty(r)
+        chol_solve(L, z, w)
+        for j in range(d):
+            t = 0.0
+            for i in range(r):
+                t += Q[i, j] * z[i]
+            y[j] = t
+        for q in range(nW):
+            t = 0.0
+            for i in range(r):
+                t += C[q, i] * w[i]
+            lam[q] = t
+        return
+    U, S, Vt = np.linalg.svd(M, full_matrices=False)
+    smax = S[0]
+    for j in range(d):
+        y[j] = 0.0
+    for q in range(nW):
+        lam[q] = 0.0
+    for k in range(S.size):
+        if S[k] <= SV_TOL * max(smax, 1.0):
+            continue
+        t = 0.0
+        for q in range(nW):
+            t += U[q, k] * b[q]
+        for j in range(d):
+            y[j] += Vt[k, j] * t / S[k]
+        for q in range(nW):
+            lam[q] += U[q, k] * t / (S[k] * S[k])
+
+
+@njit(cache=True)
 def _polish(A, lo, hi, x):
     """The exact nearest point from Dykstra's estimate ``x`` (active set on the touched
     rows); True, with x replaced, when it met the bounds and the KKT signs.
@@ -143,21 +192,8 @@ def _polish(A, lo, hi, x):
                 k += 1
         if nW == 0:
             return False
-        U, S, Vt = np.linalg.svd(M, full_matrices=False)
-        smax = S[0]
-        for j in range(d):
-            y[j] = 0.0
-        lam = np.zeros(nW)  # y = Mᵀ λ, λ = U S⁻² Uᵀ b
-        for r in range(S.size):
-            if S[r] <= SV_TOL * max(smax, 1.0):
-                continue
-            t = 0.0
-            for q in range(nW):
-                t += U[q, r] * b[q]
-            for j in range(d):
-                y[j] += Vt[r, j] * t / S[r]
-            for q in range(nW):
-                lam[q] += U[q, r] * t / (S[r] * S[r])
+        lam = np.empty(nW)  # y = Mᵀ λ, the least-norm point on the active rows
+        _least_norm_on(M, b, y, lam)
         worst, drop = 0.0, -1
         for q in range(nW):
             v = side[rows[q]] * lam[q]

@@ -18,7 +18,7 @@ import numpy as np
 
 from .._jit import drop_stale_cache, njit
 from . import core, feasible
-from .core import cholesky, mv, tri_inverse
+from .core import ata, chol_solve, mtv, mv, row_space, well_factored
 from .feasible import SV_TOL, vector_norm
 
 __all__ = ["closest_inside", "gradient_term", "ratio_test"]
@@ -163,103 +163,30 @@ def _null_basis(M, p):
     return np.ascontiguousarray(Vt[rank:].T)
 
 
-#: a Cholesky factor is used when it proves its matrix's condition number below this
-CONDITION = 1e12
-
-
-@njit(cache=True)
-def _chol_solve(L, b, out):
-    """out = (L Lᵀ)⁻¹ b for lower-triangular L (forward, then backward substitution)."""
-    n = b.size
-    for i in range(n):
-        t = b[i]
-        for k in range(i):
-            t -= L[i, k] * out[k]
-        out[i] = t / L[i, i]
-    for i in range(n - 1, -1, -1):
-        t = out[i]
-        for k in range(i + 1, n):
-            t -= L[k, i] * out[k]
-        out[i] = t / L[i, i]
-
-
-@njit(cache=True)
-def _well_factored(A, L):
-    """Cholesky of the SPD matrix A into L, True only when it proves cond(A) ≤ CONDITION
-    (λ_max ≤ trace, λ_min ≥ 1/‖L⁻¹‖²_F, as :func:`wmra.solver.sns._row_basis`).
-    """
-    m = A.shape[0]
-    if not cholesky(A, m, L):
-        return False
-    trace = 0.0
-    for i in range(m):
-        trace += A[i, i]
-    Li = np.empty((m, m))
-    bound = tri_inverse(L, m, Li)
-    return math.isfinite(bound) and bound * trace <= CONDITION
-
-
-@njit(cache=True)
-def _row_space(M):
-    """(Q, C, r): an orthonormal basis Q (r × p) of the span of M's rows and the
-    coefficients C (rows × r) with M = C Q, by modified Gram–Schmidt run twice. A row
-    whose part outside the earlier rows' span is at most SV_TOL · max(largest row, 1)
-    adds no direction: a joint's position, speed and acceleration rows are parallel
-    (one constraint), and rows the projection onto range N emptied constrain nothing.
-    """
-    nW, p = M.shape
-    top = 1.0
-    for k in range(nW):
-        top = max(top, vector_norm(M[k]))
-    Q = np.empty((min(nW, p), p))
-    C = np.zeros((nW, min(nW, p)))
-    g = np.empty(p)
-    r = 0
-    for k in range(nW):
-        for c in range(p):
-            g[c] = M[k, c]
-        for _ in range(2):
-            for i in range(r):
-                t = 0.0
-                for c in range(p):
-                    t += Q[i, c] * g[c]
-                C[k, i] += t
-                for c in range(p):
-                    g[c] -= t * Q[i, c]
-        d = vector_norm(g)
-        if d <= SV_TOL * top or r == Q.shape[0]:
-            continue
-        for c in range(p):
-            Q[r, c] = g[c] / d
-        C[k, r] = d
-        r += 1
-    return Q[:r], np.ascontiguousarray(C[:, :r]), r
-
-
 @njit(cache=True)
 def _range_step(Lh, M, q, step, dim):
     """The equality-constrained step of :func:`closest_inside` by the range-space
-    method: min ½ sᵀHs + qᵀs subject to M s = 0, H = Lh Lhᵀ. With Q an orthonormal basis
-    of M's row space (:func:`_row_space`; the same constraints), s = −H⁻¹(q + Qᵀλ) with
-    (Q H⁻¹ Qᵀ) λ = −Q H⁻¹ q; s = 0 when the rows span the ``dim`` dimensions they lie in
-    (the variables', or range N's below level 1). Into ``step``; False (nothing
-    written) when Q H⁻¹ Qᵀ is not provably well conditioned.
+    method: min ½ sᵀHs + qᵀs subject to M s = 0, H = Lh Lhᵀ. With Q an orthonormal
+    basis of M's row space (:func:`wmra.solver.core.row_space`; the same constraints),
+    s = −H⁻¹(q + Qᵀλ) with (Q H⁻¹ Qᵀ) λ = −Q H⁻¹ q; s = 0 when the rows span the
+    ``dim`` dimensions they lie in (the variables', or range N's below level 1). Into
+    ``step``; False (nothing written) when Q H⁻¹ Qᵀ is not provably well conditioned.
     """
-    Qa, _, nW = _row_space(M)
+    Qa, _, nW = row_space(M)
     p = q.size
     if nW >= dim:
         for c in range(p):
             step[c] = 0.0
         return True
     w = np.empty(p)
-    _chol_solve(Lh, q, w)
+    chol_solve(Lh, q, w)
     if nW == 0:
         for c in range(p):
             step[c] = -w[c]
         return True
     X = np.empty((nW, p))  # rows: H⁻¹ Q_kᵀ
     for k in range(nW):
-        _chol_solve(Lh, np.ascontiguousarray(Qa[k]), X[k])
+        chol_solve(Lh, np.ascontiguousarray(Qa[k]), X[k])
     S = np.empty((nW, nW))
     rhs = np.empty(nW)
     for i in range(nW):
@@ -274,10 +201,10 @@ def _range_step(Lh, M, q, step, dim):
             S[i, j] = t
             S[j, i] = t
     Ls = np.empty((nW, nW))
-    if not _well_factored(S, Ls):
+    if not well_factored(S, Ls):
         return False
     lam = np.empty(nW)
-    _chol_solve(Ls, rhs, lam)
+    chol_solve(Ls, rhs, lam)
     for c in range(p):
         t = w[c]
         for k in range(nW):
@@ -287,7 +214,7 @@ def _range_step(Lh, M, q, step, dim):
     # normal equations meet only to their condition number
     res = mv(Qa, step)
     dl = np.empty(nW)
-    _chol_solve(Ls, res, dl)
+    chol_solve(Ls, res, dl)
     for c in range(p):
         t = 0.0
         for k in range(nW):
@@ -299,22 +226,22 @@ def _range_step(Lh, M, q, step, dim):
 @njit(cache=True)
 def _multipliers(M, q):
     """λ with Mᵀλ = −q in the least-squares sense, the least-norm one. With M = C Q
-    (:func:`_row_space`) that is Cᵀλ = −Q q, whose least-norm solution is
+    (:func:`wmra.solver.core.row_space`) that is Cᵀλ = −Q q, whose least-norm solution is
     λ = C (CᵀC)⁻¹(−Q q) (a constraint's parallel rows share its multiplier in
     proportion to their scale); numpy's least squares when CᵀC is not provably well
     conditioned.
     """
-    Qa, C, r = _row_space(M)
+    Qa, C, r = row_space(M)
     nW = M.shape[0]
     lam = np.zeros(nW)
     if r == 0:
         return lam
     L = np.empty((r, r))
-    if not _well_factored(np.ascontiguousarray(C.T @ C), L):
+    if not well_factored(ata(C), L):
         return np.linalg.lstsq(M.T, -q)[0]
     rhs = -mv(Qa, q)
     z = np.empty(r)
-    _chol_solve(L, rhs, z)
+    chol_solve(L, rhs, z)
     for k in range(nW):
         t = 0.0
         for i in range(r):
@@ -343,10 +270,12 @@ def closest_inside(T, tau, G, glo, ghi, y, N, free, eps):
     """
     p = y.size
     R = G.shape[0]
-    H = T.T @ T + max(eps, 1e-6) * np.eye(p)
-    g = T.T @ tau
+    H = ata(T)
+    for i in range(p):
+        H[i, i] += max(eps, 1e-6)
+    g = mtv(T, tau)
     Lh = np.empty((p, p))
-    range_space = _well_factored(H, Lh)  # the steps by the range-space method
+    range_space = well_factored(H, Lh)  # the steps by the range-space method
     dim = p  # the rows lie in range N: more than its dimension are dependent
     if not free:
         trace = 0.0
@@ -375,7 +304,7 @@ def closest_inside(T, tau, G, glo, ghi, y, N, free, eps):
                 rows[k] = i
                 M[k] = G[i]
                 k += 1
-        q = H @ y - g
+        q = mv(H, y) - g
         step = np.zeros(p)
         if not stationary:
             if not (range_space and _range_step(Lh, M, q, step, dim)):

@@ -60,6 +60,7 @@ from .core import (
     level_terms,
     max_step,
     mv,
+    times,
 )
 from .feasible import (
     CROSSED,
@@ -455,7 +456,7 @@ def _saturate(A, lo, hi, N, V, rank, du, first, side, u, Jh, r, k):
         return 0.0
     T = np.ascontiguousarray(V[:rank])
     tau = mv(T, du)
-    G = A if first else np.ascontiguousarray(A @ N)
+    G = A if first else times(A, N)
     Au = mv(A, u)
     R = A.shape[0]
     glo = np.empty(R)
