@@ -36,41 +36,41 @@ def test_the_multipliers_are_the_least_norm_least_squares_ones():
         np.testing.assert_allclose(inside._multipliers(M, q), expected, rtol=1e-8, atol=1e-9)
 
 
+def _step(L, M, q, dim):
+    """inside._constrained_step on the rows M: their basis in w = Lᵀ s (B = M L⁻ᵀ)."""
+    B = np.linalg.solve(L, M.T).T if M.shape[0] else np.zeros((0, q.size))
+    Q, _, r = core.row_space(np.ascontiguousarray(B))
+    Qf = np.zeros((q.size, q.size))
+    Qf[:r] = Q
+    step = np.full(q.size, np.nan)
+    inside._constrained_step(L, Qf, r, q, dim, step)
+    return step
+
+
 def test_the_range_space_step_is_the_null_space_one():
     rng = np.random.default_rng(6)
-    done = 0
     for _ in range(300):
         p = int(rng.integers(2, 9))
-        B = rng.normal(size=(p, p))
-        H = B @ B.T + rng.uniform(1e-3, 1.0) * np.eye(p)
+        Bm = rng.normal(size=(p, p))
+        H = Bm @ Bm.T + rng.uniform(1e-3, 1.0) * np.eye(p)
         L = np.linalg.cholesky(H)
         k = int(rng.integers(0, p))
         base = rng.normal(size=(k, p))
         M = np.vstack([base, 2.0 * base[: k // 2], np.zeros((int(rng.integers(0, 2)), p))])
         q = rng.normal(size=p)
-        step = np.full(p, np.nan)
-        assert inside._range_step(L, M, q, step, p)
+        step = _step(L, M, q, p)
         Z = null_space(M) if M.shape[0] else np.eye(p)
         expected = -Z @ np.linalg.solve(Z.T @ H @ Z, Z.T @ q)
         np.testing.assert_allclose(step, expected, rtol=1e-8, atol=1e-10)
         if M.shape[0]:
             assert np.abs(M @ step).max() <= 1e-12 * (1 + np.abs(M).max() * np.abs(step).max())
-        done += 1
-    assert done == 300
     # dependent rows that are not parallel: the step of their span's constraints
     H, q = np.diag([1.0, 2.0, 4.0]), np.ones(3)
     dependent = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0]])
-    step = np.full(3, np.nan)
-    assert inside._range_step(np.linalg.cholesky(H), dependent, q, step, 3)
-    np.testing.assert_allclose(step, [0.0, 0.0, -0.25], atol=1e-15)
+    np.testing.assert_allclose(_step(np.linalg.cholesky(H), dependent, q, 3), [0, 0, -0.25],
+                               atol=1e-15)  # fmt: skip
     # as many independent constraints as the dimension they lie in: no step
-    step = np.full(3, np.nan)
-    assert inside._range_step(np.eye(3), np.eye(3)[:2], q, step, 2)
-    assert not step.any()
-    # a system that is not provably well conditioned: nothing written
-    step = np.full(3, np.nan)
-    assert not inside._range_step(np.diag([1.0, 1e-7, 1.0]), np.eye(3)[:2], q, step, 3)
-    assert np.all(np.isnan(step))
+    assert not _step(np.eye(3), np.eye(3)[:2], q, 2).any()
 
 
 @pytest.mark.parametrize("free", [True, False])

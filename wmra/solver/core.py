@@ -37,10 +37,12 @@ __all__ = [
     "SR",
     "aat",
     "ata",
+    "backward_solve",
     "chol_solve",
     "cholesky",
     "damping",
     "fits",
+    "forward_solve",
     "give_way",
     "joint_limit_weights",
     "level_solve",
@@ -49,6 +51,7 @@ __all__ = [
     "max_step",
     "mtv",
     "mv",
+    "orthogonalise",
     "prioritised",
     "row_space",
     "times",
@@ -202,19 +205,32 @@ CONDITION = 1e12
 
 
 @njit(cache=True)
-def chol_solve(L, b, out):
-    """out = (L Lᵀ)⁻¹ b for lower-triangular L (forward, then backward substitution)."""
+def forward_solve(L, b, out):
+    """out = L⁻¹ b for lower-triangular L (forward substitution; out may be b)."""
     n = b.size
     for i in range(n):
         t = b[i]
         for k in range(i):
             t -= L[i, k] * out[k]
         out[i] = t / L[i, i]
+
+
+@njit(cache=True)
+def backward_solve(L, b, out):
+    """out = L⁻ᵀ b for lower-triangular L (backward substitution; out may be b)."""
+    n = b.size
     for i in range(n - 1, -1, -1):
-        t = out[i]
+        t = b[i]
         for k in range(i + 1, n):
             t -= L[k, i] * out[k]
         out[i] = t / L[i, i]
+
+
+@njit(cache=True)
+def chol_solve(L, b, out):
+    """out = (L Lᵀ)⁻¹ b for lower-triangular L (forward, then backward substitution)."""
+    forward_solve(L, b, out)
+    backward_solve(L, out, out)
 
 
 @njit(cache=True)
@@ -231,6 +247,28 @@ def well_factored(A, L):
     Li = np.empty((m, m))
     bound = tri_inverse(L, m, Li)
     return math.isfinite(bound) and bound * trace <= CONDITION
+
+
+@njit(cache=True)
+def orthogonalise(Q, r, g, coef):
+    """g minus its part in the span of the orthonormal rows Q[:r], in place, by modified
+    Gram–Schmidt run twice ("twice is enough": orthogonal to round-off whatever the
+    conditioning); the components are added to coef[:r]. Returns the norm of what is
+    left of g.
+    """
+    p = g.size
+    for _ in range(2):
+        for i in range(r):
+            t = 0.0
+            for c in range(p):
+                t += Q[i, c] * g[c]
+            coef[i] += t
+            for c in range(p):
+                g[c] -= t * Q[i, c]
+    d = 0.0
+    for c in range(p):
+        d += g[c] * g[c]
+    return math.sqrt(d)
 
 
 @njit(cache=True)
@@ -255,18 +293,7 @@ def row_space(M):
     for k in range(nW):
         for c in range(p):
             g[c] = M[k, c]
-        for _ in range(2):
-            for i in range(r):
-                t = 0.0
-                for c in range(p):
-                    t += Q[i, c] * g[c]
-                C[k, i] += t
-                for c in range(p):
-                    g[c] -= t * Q[i, c]
-        d = 0.0
-        for c in range(p):
-            d += g[c] * g[c]
-        d = math.sqrt(d)
+        d = orthogonalise(Q, r, g, C[k])
         if d <= RANK_TOL * top or r == Q.shape[0]:
             continue
         for c in range(p):

@@ -18,7 +18,18 @@ import numpy as np
 
 from .._jit import drop_stale_cache, njit
 from . import core, feasible
-from .core import ata, chol_solve, mtv, mv, row_space, well_factored
+from .core import (
+    RANK_TOL,
+    ata,
+    backward_solve,
+    chol_solve,
+    forward_solve,
+    mtv,
+    mv,
+    orthogonalise,
+    row_space,
+    well_factored,
+)
 from .feasible import SV_TOL, vector_norm
 
 __all__ = ["closest_inside", "gradient_term", "ratio_test"]
@@ -101,6 +112,7 @@ def gradient_term(A, lo, hi, u, N, h):
         done = np.zeros(R, dtype=np.bool_)
         top = 1.0
         g = np.empty(dim)
+        coef = np.zeros(dim)  # (the components are not needed)
         for _ in range(R):
             for i in range(R):
                 if not held[i] or done[i]:
@@ -115,14 +127,7 @@ def gradient_term(A, lo, hi, u, N, h):
                 top = max(top, gn)
                 if nq >= dim:
                     continue
-                for _pass in range(2):
-                    for r in range(nq):
-                        t = 0.0
-                        for c in range(dim):
-                            t += Q[r, c] * g[c]
-                        for c in range(dim):
-                            g[c] -= t * Q[r, c]
-                d = vector_norm(g)
+                d = orthogonalise(Q, nq, g, coef)
                 if d <= SV_TOL * top:
                     continue
                 t = 0.0
@@ -164,90 +169,96 @@ def _null_basis(M, p):
 
 
 @njit(cache=True)
-def _range_step(Lh, M, q, step, dim):
-    """The equality-constrained step of :func:`closest_inside` by the range-space
-    method: min ½ sᵀHs + qᵀs subject to M s = 0, H = Lh Lhᵀ. With Q an orthonormal
-    basis of M's row space (:func:`wmra.solver.core.row_space`; the same constraints),
-    s = −H⁻¹(q + Qᵀλ) with (Q H⁻¹ Qᵀ) λ = −Q H⁻¹ q; s = 0 when the rows span the
-    ``dim`` dimensions they lie in (the variables', or range N's below level 1). Into
-    ``step``; False (nothing written) when Q H⁻¹ Qᵀ is not provably well conditioned.
+def _constrained_step(Lh, Q, r, q, dim, step):
+    """The equality-constrained step of :func:`closest_inside` by the range-space method:
+    min ½ sᵀHs + qᵀs subject to M s = 0, H = Lh Lhᵀ. In w = Lhᵀ s the rows are
+    B = M Lh⁻ᵀ, and with Q[:r] an orthonormal basis of B's row space the minimiser is
+    w = −(I − QᵀQ) Lh⁻¹ q, so s = Lh⁻ᵀ w; s = 0 when the rows span the ``dim``
+    dimensions they lie in (the variables', or range N's below level 1). Into ``step``.
     """
-    Qa, _, nW = row_space(M)
     p = q.size
-    if nW >= dim:
+    if r >= dim:
         for c in range(p):
             step[c] = 0.0
-        return True
-    w = np.empty(p)
-    chol_solve(Lh, q, w)
-    if nW == 0:
-        for c in range(p):
-            step[c] = -w[c]
-        return True
-    X = np.empty((nW, p))  # rows: H⁻¹ Q_kᵀ
-    for k in range(nW):
-        chol_solve(Lh, np.ascontiguousarray(Qa[k]), X[k])
-    S = np.empty((nW, nW))
-    rhs = np.empty(nW)
-    for i in range(nW):
+        return
+    v = np.empty(p)
+    forward_solve(Lh, q, v)
+    for k in range(r):
         t = 0.0
         for c in range(p):
-            t += Qa[i, c] * w[c]
-        rhs[i] = -t
-        for j in range(i + 1):
-            t = 0.0
-            for c in range(p):
-                t += Qa[i, c] * X[j, c]
-            S[i, j] = t
-            S[j, i] = t
-    Ls = np.empty((nW, nW))
-    if not well_factored(S, Ls):
+            t += Q[k, c] * v[c]
+        for c in range(p):
+            v[c] -= t * Q[k, c]
+    for c in range(p):
+        v[c] = -v[c]
+    backward_solve(Lh, v, step)
+
+
+@njit(cache=True)
+def _multipliers_on(C, b, lam):
+    """The least-norm λ with Cᵀλ = b for C of full column rank (the coefficients of
+    :func:`wmra.solver.core.row_space`): λ = C (CᵀC)⁻¹ b, into ``lam`` (a constraint's
+    parallel rows share its multiplier in proportion to their scale). False (nothing
+    written) when CᵀC is not provably well conditioned.
+    """
+    nW, r = C.shape
+    if r == 0:
+        for k in range(nW):
+            lam[k] = 0.0
+        return True
+    L = np.empty((r, r))
+    if not well_factored(ata(C), L):
         return False
-    lam = np.empty(nW)
-    chol_solve(Ls, rhs, lam)
-    for c in range(p):
-        t = w[c]
-        for k in range(nW):
-            t += X[k, c] * lam[k]
-        step[c] = -t
-    # one refinement: the active rows must hold to round-off (Q s = 0), which the
-    # normal equations meet only to their condition number
-    res = mv(Qa, step)
-    dl = np.empty(nW)
-    chol_solve(Ls, res, dl)
-    for c in range(p):
+    z = np.empty(r)
+    chol_solve(L, b, z)
+    for k in range(nW):
         t = 0.0
-        for k in range(nW):
-            t += X[k, c] * dl[k]
-        step[c] -= t
+        for i in range(r):
+            t += C[k, i] * z[i]
+        lam[k] = t
     return True
 
 
 @njit(cache=True)
 def _multipliers(M, q):
     """λ with Mᵀλ = −q in the least-squares sense, the least-norm one. With M = C Q
-    (:func:`wmra.solver.core.row_space`) that is Cᵀλ = −Q q, whose least-norm solution is
-    λ = C (CᵀC)⁻¹(−Q q) (a constraint's parallel rows share its multiplier in
-    proportion to their scale); numpy's least squares when CᵀC is not provably well
-    conditioned.
+    (:func:`wmra.solver.core.row_space`) that is Cᵀλ = −Q q (:func:`_multipliers_on`);
+    numpy's least squares when CᵀC is not provably well conditioned.
     """
-    Qa, C, r = row_space(M)
-    nW = M.shape[0]
-    lam = np.zeros(nW)
-    if r == 0:
-        return lam
-    L = np.empty((r, r))
-    if not well_factored(ata(C), L):
+    Qm, C, _ = row_space(M)
+    lam = np.zeros(M.shape[0])
+    if not _multipliers_on(C, -mv(Qm, q), lam):
         return np.linalg.lstsq(M.T, -q)[0]
-    rhs = -mv(Qa, q)
-    z = np.empty(r)
-    chol_solve(L, rhs, z)
-    for k in range(nW):
-        t = 0.0
-        for i in range(r):
-            t += C[k, i] * z[i]
-        lam[k] = t
     return lam
+
+
+@njit(cache=True)
+def _add_active(B, j, top, act, Q, C, nW, r):
+    """Row j joins the active set (position nW): its transformed row B[j] orthogonalised
+    against Q[:r] (the components into C[nW]); a new direction of Q unless what is left
+    is at most RANK_TOL · top (parallel and emptied rows). Returns the new r.
+    """
+    p = B.shape[1]
+    act[nW] = j
+    g = B[j].copy()
+    for i in range(C.shape[1]):
+        C[nW, i] = 0.0
+    d = orthogonalise(Q, r, g, C[nW])
+    if d <= RANK_TOL * top or r == Q.shape[0]:
+        return r
+    for c in range(p):
+        Q[r, c] = g[c] / d
+    C[nW, r] = d
+    return r + 1
+
+
+@njit(cache=True)
+def _active_rows(G, act, nW):
+    """The active rows G[act[:nW]] as a matrix (the fallbacks' M)."""
+    M = np.empty((nW, G.shape[1]))
+    for k in range(nW):
+        M[k] = G[act[k]]
+    return M
 
 
 @njit(cache=True)
@@ -258,13 +269,15 @@ def closest_inside(T, tau, G, glo, ghi, y, N, free, eps):
     minimiser unique and its reduced Hessian well conditioned (1e-9 left directions the
     task does not see decided by round-off). A primal active-set method. Unless
     ``free``, the steps are kept in range N (the null space of the levels above; T's and
-    G's rows lie in it). Per iteration the step is the
-    equality-constrained minimiser on the null space of the active rows (range-space
-    method: H's Cholesky factor once, Q H⁻¹ Qᵀ per active set with Q an orthonormal
-    basis of the active rows' span, so parallel and dependent rows count once; an SVD's
-    basis of that null space when those systems are not provably well conditioned); at
-    a zero step
-    the multipliers λ of G_Wᵀ λ = −∇ (sign σ_i λ_i ≥ 0 for a row at its upper (σ = +1) or
+    G's rows lie in it).
+
+    Per iteration the step is the equality-constrained minimiser on the null space of the
+    active rows, by the range-space method (:func:`_constrained_step`): H = Lh Lhᵀ is
+    factorised once, the rows are taken to w = Lhᵀ y (B = G Lh⁻ᵀ), and an orthonormal
+    basis of the active rows' span there is kept as rows join (Gram–Schmidt, O(q p)) and
+    rebuilt when one leaves; parallel and dependent rows count once. (An SVD's basis of
+    that null space when H is not provably well conditioned.) At a zero step the
+    multipliers λ of G_Wᵀ λ = −∇ (sign σ_i λ_i ≥ 0 for a row at its upper (σ = +1) or
     lower (σ = −1) bound) either prove optimality or name the row to release; otherwise
     a ratio test adds the row that blocks. Returns the iterations used.
     """
@@ -290,27 +303,32 @@ def closest_inside(T, tau, G, glo, ghi, y, N, free, eps):
             side[i] = 1
         elif a[i] <= glo[i] + tol:
             side[i] = -1
+    B = np.empty((R, p))  # the rows in w = Lhᵀ y
+    top = 1.0
+    if range_space:
+        for i in range(R):
+            forward_solve(Lh, np.ascontiguousarray(G[i]), B[i])
+            top = max(top, vector_norm(B[i]))
+    act = np.empty(max(R, 1), dtype=np.int64)
+    Q = np.empty((p, p))
+    C = np.zeros((max(R, 1), p))
+    nW, r = 0, 0
+    for i in range(R):
+        if side[i] != 0:
+            r = _add_active(B, i, top, act, Q, C, nW, r)
+            nW += 1
     budget = 4 * (R + p) + 10
     stationary = False  # y minimises on the current active set (after a full step)
+    step = np.empty(p)
     for it in range(budget):
-        nW = 0
-        for i in range(R):
-            nW += side[i] != 0
-        rows = np.empty(nW, dtype=np.int64)
-        M = np.empty((nW, p))
-        k = 0
-        for i in range(R):
-            if side[i] != 0:
-                rows[k] = i
-                M[k] = G[i]
-                k += 1
         q = mv(H, y) - g
-        step = np.zeros(p)
+        for c in range(p):
+            step[c] = 0.0
         if not stationary:
-            if not (range_space and _range_step(Lh, M, q, step, dim)):
-                # H or the active rows' system not provably well conditioned: the
-                # null-space method on an SVD's basis
-                Zw = _null_basis(M, p)
+            if range_space:
+                _constrained_step(Lh, Q, r, q, dim, step)
+            else:  # the null-space method on an SVD's basis
+                Zw = _null_basis(_active_rows(G, act, nW), p)
                 if Zw.shape[1] > 0:
                     Hr = Zw.T @ H @ Zw
                     step = -(Zw @ np.linalg.solve(Hr, Zw.T @ q))
@@ -320,21 +338,41 @@ def closest_inside(T, tau, G, glo, ghi, y, N, free, eps):
             stationary = False
             if nW == 0:
                 return it
-            lam = _multipliers(M, q)
+            lam = np.empty(nW)
+            done = False
+            if range_space:  # Bᵀλ = −Lh⁻¹ q: Cᵀλ = −Q Lh⁻¹ q
+                v = np.empty(p)
+                forward_solve(Lh, q, v)
+                qv = np.empty(r)
+                for k in range(r):
+                    t = 0.0
+                    for c in range(p):
+                        t += Q[k, c] * v[c]
+                    qv[k] = -t
+                done = _multipliers_on(np.ascontiguousarray(C[:nW, :r]), qv, lam)
+            if not done:
+                lam = _multipliers(_active_rows(G, act, nW), q)
             worst, drop = -1e-9 * (1.0 + vector_norm(q)), -1
             for kk in range(nW):
-                v = side[rows[kk]] * lam[kk]
-                if v < worst:
-                    worst, drop = v, rows[kk]
+                val = side[act[kk]] * lam[kk]
+                if val < worst:
+                    worst, drop = val, act[kk]
             if drop < 0:
                 return it
             side[drop] = 0
+            nW, r = 0, 0  # the basis without it
+            for i in range(R):
+                if side[i] != 0:
+                    r = _add_active(B, i, top, act, Q, C, nW, r)
+                    nW += 1
             continue
         alpha, j, sj = ratio_test(G, glo, ghi, side, y, step, 1.0)
         for c in range(p):
             y[c] += alpha * step[c]
         if j >= 0:
             side[j] = sj
+            r = _add_active(B, j, top, act, Q, C, nW, r)
+            nW += 1
         else:
             stationary = True
     return budget

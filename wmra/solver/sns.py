@@ -60,6 +60,7 @@ from .core import (
     level_terms,
     max_step,
     mv,
+    orthogonalise,
     times,
 )
 from .feasible import (
@@ -105,18 +106,7 @@ def _lq_append(Y, L, q, g):
         Y[q, c] = g[c]
     for i in range(L.shape[1]):
         L[q, i] = 0.0
-    for _ in range(2):
-        for i in range(q):
-            t = 0.0
-            for c in range(p):
-                t += Y[i, c] * Y[q, c]
-            L[q, i] += t
-            for c in range(p):
-                Y[q, c] -= t * Y[i, c]
-    d = 0.0
-    for c in range(p):
-        d += Y[q, c] * Y[q, c]
-    d = math.sqrt(d)
+    d = orthogonalise(Y, q, Y[q], L[q])
     L[q, q] = d
     if d > 0.0:
         for c in range(p):
