@@ -107,7 +107,7 @@ def test_pmm_spherical_terms_12_platform_follows_until_infeasible(claim_run):
 def test_pmm_spherical_all_terms_highest_manipulability(claim_run):
     w = {v: claim_run("pmm-spherical", v).metrics["manip_arm_mean"] for v in
          ("ee-first-1", "ee-first-12", "ee-first-all")}  # fmt: skip
-    # measured 0.393, 0.719, 0.763 (seed); 0.529, 0.715, 0.763 (sns)
+    # measured 0.393, 0.719, 0.763 (seed); 0.528, 0.715, 0.763 (sns)
     assert w["ee-first-all"] > 1.03 * w["ee-first-12"]
     assert w["ee-first-all"] > {"seed": 1.5, "sns": 1.3}[claim_run.policy] * w["ee-first-1"]
     assert claim_run("pmm-spherical", "ee-first-all").metrics["ee_pos_err_max"] < 5e-4
