@@ -20,7 +20,7 @@ import numpy as np
 
 from .._jit import drop_stale_cache, njit
 from . import core
-from .core import ata, chol_solve, fits, mv, row_space, well_factored
+from .core import ata, chol_solve, fits, mtv, mv, row_space, well_factored
 
 __all__ = ["CROSSED", "MET", "NEAREST_SWEEPS", "RELAXED", "SV_TOL", "clamp_box_rows",
            "feasible_start", "nearest_feasible", "vector_norm"]  # fmt: skip
@@ -124,24 +124,12 @@ def _least_norm_on(M, b, y, lam):
     Q, C, r = row_space(M)
     L = np.empty((r, r))
     if well_factored(ata(C), L):
-        ctb = np.zeros(r)
-        for i in range(r):
-            for q in range(nW):
-                ctb[i] += C[q, i] * b[q]
         z = np.empty(r)
-        chol_solve(L, ctb, z)
+        chol_solve(L, mtv(C, b), z)
         w = np.empty(r)
         chol_solve(L, z, w)
-        for j in range(d):
-            t = 0.0
-            for i in range(r):
-                t += Q[i, j] * z[i]
-            y[j] = t
-        for q in range(nW):
-            t = 0.0
-            for i in range(r):
-                t += C[q, i] * w[i]
-            lam[q] = t
+        y[:] = mtv(Q, z)
+        lam[:] = mv(C, w)
         return
     U, S, Vt = np.linalg.svd(M, full_matrices=False)
     smax = S[0]

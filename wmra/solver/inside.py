@@ -6,8 +6,8 @@ the asked one that the bounds allow (a primal active-set least squares), so the
 direction gives way before the robot stops. :func:`gradient_term`: the
 gradient-projection term with the rows it would push past a bound taken out, then
 shortened to fit. :func:`ratio_test`: the longest step along a direction that keeps the
-free rows inside (shared with the scale's parametric programme). Plain loops and small
-SVDs, compiled by numba when it is installed.
+free rows inside (shared with the scale's parametric programme). Plain loops (an SVD
+only as a fallback for nearly dependent rows), compiled by numba when it is installed.
 """
 
 from __future__ import annotations
@@ -211,11 +211,7 @@ def _multipliers_on(C, b, lam):
         return False
     z = np.empty(r)
     chol_solve(L, b, z)
-    for k in range(nW):
-        t = 0.0
-        for i in range(r):
-            t += C[k, i] * z[i]
-        lam[k] = t
+    lam[:] = mv(C, z)
     return True
 
 
@@ -250,6 +246,19 @@ def _add_active(B, j, top, act, Q, C, nW, r):
         Q[r, c] = g[c] / d
     C[nW, r] = d
     return r + 1
+
+
+@njit(cache=True)
+def _rebuild_active(B, side, top, act, Q, C):
+    """The active set of ``side`` (rows at a bound, in index order) built anew with
+    :func:`_add_active`; returns (its size, its basis' rank).
+    """
+    nW, r = 0, 0
+    for i in range(side.size):
+        if side[i] != 0:
+            r = _add_active(B, i, top, act, Q, C, nW, r)
+            nW += 1
+    return nW, r
 
 
 @njit(cache=True)
@@ -312,11 +321,7 @@ def closest_inside(T, tau, G, glo, ghi, y, N, free, eps):
     act = np.empty(max(R, 1), dtype=np.int64)
     Q = np.empty((p, p))
     C = np.zeros((max(R, 1), p))
-    nW, r = 0, 0
-    for i in range(R):
-        if side[i] != 0:
-            r = _add_active(B, i, top, act, Q, C, nW, r)
-            nW += 1
+    nW, r = _rebuild_active(B, side, top, act, Q, C)
     budget = 4 * (R + p) + 10
     stationary = False  # y minimises on the current active set (after a full step)
     step = np.empty(p)
@@ -343,12 +348,7 @@ def closest_inside(T, tau, G, glo, ghi, y, N, free, eps):
             if range_space:  # Bᵀλ = −Lh⁻¹ q: Cᵀλ = −Q Lh⁻¹ q
                 v = np.empty(p)
                 forward_solve(Lh, q, v)
-                qv = np.empty(r)
-                for k in range(r):
-                    t = 0.0
-                    for c in range(p):
-                        t += Q[k, c] * v[c]
-                    qv[k] = -t
+                qv = -mv(Q[:r], v)
                 done = _multipliers_on(np.ascontiguousarray(C[:nW, :r]), qv, lam)
             if not done:
                 lam = _multipliers(_active_rows(G, act, nW), q)
@@ -360,11 +360,7 @@ def closest_inside(T, tau, G, glo, ghi, y, N, free, eps):
             if drop < 0:
                 return it
             side[drop] = 0
-            nW, r = 0, 0  # the basis without it
-            for i in range(R):
-                if side[i] != 0:
-                    r = _add_active(B, i, top, act, Q, C, nW, r)
-                    nW += 1
+            nW, r = _rebuild_active(B, side, top, act, Q, C)  # the basis without it
             continue
         alpha, j, sj = ratio_test(G, glo, ghi, side, y, step, 1.0)
         for c in range(p):
