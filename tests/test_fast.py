@@ -209,6 +209,16 @@ def test_unsupported_stacks_say_what(wmra_robot):
         fast.step(wmra.State(np.full(robot.n, np.nan), [0, 0, 0]), DT)
     with pytest.raises(wmra.InvalidValueError, match="arm values"):
         fast.step(wmra.State(np.zeros(3), [0, 0, 0]), DT)
+    state = wmra.State(np.zeros(robot.n), [0, 0, 0])
+    for bad in (np.nan, np.inf):  # checked in the kernel: NaN bounds would fit anything
+        prev = np.zeros(robot.nv)
+        prev[robot.n] = bad
+        for policy in ("seed", "sns"):
+            bounded = FastSolver(robot, Stack([Level(ee)], bounds=policy))
+            with pytest.raises(wmra.InvalidValueError, match="previous must be 9 finite"):
+                bounded.step(state, DT, previous=prev)
+    with pytest.raises(wmra.InvalidValueError, match="previous must be 9 finite"):
+        fast.step(state, DT, previous=np.zeros(3))
 
 
 def test_each_spherical_task_carries_its_own_parameters(wmra_robot):
@@ -835,10 +845,44 @@ def test_manipulability_floor_rows_are_the_general_paths(robots):
                 )
                 kappa = 0.0 if track is None else float(B[-1, -1])
                 J_ee = np.ascontiguousarray(kin.J_world_ee)
+                w, g = _kernels._floor_gradient(J_ee, p, fast._anc, dim, kappa)
                 A2, lo2, hi2 = _kernels._bound_rows(
-                    state.arm.copy(), prev, 0.05, p, isw, dim, kappa, J_ee, fast._anc
+                    state.arm.copy(), prev, 0.05, p, isw, dim, kappa, w, g
                 )
                 assert labels[-1] == "arm manipulability" and soft[-1]
                 np.testing.assert_allclose(A2, A1, rtol=0, atol=1e-10)
                 np.testing.assert_allclose(lo2, lo1, rtol=0, atol=1e-12)
                 assert hi2[-1] == hi1[-1] == np.inf
+
+
+@pytest.mark.parametrize(
+    ("floor_rows", "objective_rows"),
+    [(("x", "y", "z"), ("x", "y", "z")), (("x", "y", "z", "wx", "wy", "wz"), ("x", "y", "z"))],
+)
+def test_an_arm_objective_beside_a_floor_is_the_general_paths(wmra_robot, floor_rows,
+                                                              objective_rows):  # fmt: skip
+    """The kernel takes the arm objective's gradient from the manipulability floor's
+    when both measure the same rows, and computes its own when they do not: the step,
+    its objective value and its report equal the general path's either way."""
+    from wmra.limits import ManipulabilityLimit
+
+    robot = wmra_robot
+    rng = np.random.default_rng(8)
+    for _ in range(4):
+        state = robot.random_state(rng)
+        kin = robot.forward(state)
+        T = kin.T_world_ee.copy()
+        T.translation = T.translation + rng.normal(scale=0.01, size=3)
+        limits = [*default_limits(max_joint_acceleration="default"),
+                  ManipulabilityLimit(1e-4, rows=floor_rows)]  # fmt: skip
+        stack = Stack(
+            [Level(EndEffectorTask(T, gain=1 / DT))],
+            objective=ManipulabilityObjective("arm", gain=3.0, rows=objective_rows),
+            bounds="sns",
+            limits=limits,
+        )
+        prev = rng.uniform(-0.05, 0.05, robot.nv)
+        qdot, report = solve(robot, kin, stack, dt=DT, previous=prev)
+        fast = FastSolver(robot, stack)
+        np.testing.assert_allclose(fast.step(state, DT, previous=prev), qdot, rtol=0, atol=1e-9)
+        assert fast.report(DT).objective == pytest.approx(report.objective, rel=1e-12)

@@ -171,6 +171,45 @@ def test_the_nearest_point_inside_bounds_that_exclude_zero():
     assert not sns.nearest_feasible(np.eye(1), *crossed, np.empty(1))
 
 
+def test_the_nearest_point_of_a_box_needs_no_iterations():
+    """Rows of one variable (a joint's speed, position and acceleration rows, of either
+    sign and scale, several on one joint) clamp 0 into their intersection. When that
+    point meets the other rows too it is the nearest point, with no Dykstra sweeps: the
+    projection's optimality condition holds (NNLS, as above), and it is the point the
+    iterations find."""
+    rng = np.random.default_rng(5)
+    taken = 0
+    for _ in range(300):
+        d = int(rng.integers(2, 7))
+        box = np.diag(rng.choice([-1.0, 1.0], d) * rng.uniform(0.2, 3.0, d))
+        twice = np.diag(rng.uniform(0.5, 2.0, d))[rng.random(d) < 0.4]  # a second row
+        A = np.vstack([box, twice, 0.1 * rng.normal(size=(int(rng.integers(0, 3)), d))])
+        c = rng.normal(size=d) * 1.5
+        half = rng.uniform(0.05, 1.0, A.shape[0])
+        half[d + len(twice) :] *= 8.0  # the other rows mostly leave the box's point alone
+        lo, hi = A @ c - half, A @ c + half
+        if np.all((lo <= 0.0) & (hi >= 0.0)):
+            continue
+        x = np.empty(d)
+        if not sns.feasible._clamp_to_box(A, lo, hi, x):
+            continue
+        taken += 1
+        a = A @ x
+        assert np.all(a <= hi + 1e-12) and np.all(a >= lo - 1e-12)
+        at_hi, at_lo = np.abs(a - hi) <= 1e-12, np.abs(a - lo) <= 1e-12
+        normals = np.vstack([A[at_hi], -A[at_lo]]).T
+        mu, residual = nnls(np.ascontiguousarray(normals), -x)
+        assert residual <= 1e-12 * (1 + np.linalg.norm(x)), (A, lo, hi, x)
+        y = np.zeros(d)  # the general path from the same bounds
+        sns.feasible._dykstra(A, lo, hi, y)
+        assert sns.feasible._polish(A, lo, hi, y)
+        np.testing.assert_allclose(x, y, rtol=0, atol=1e-12)
+        z = np.empty(d)
+        assert sns.nearest_feasible(A, lo, hi, z)
+        np.testing.assert_array_equal(z, x)
+    assert taken > 150
+
+
 def _pushing_task(robot, joint):
     """State with ``joint`` exactly at its upper limit and a tool motion whose least-norm
     solution drives that joint further up."""

@@ -141,8 +141,8 @@ class Scenario:
             when accelerations are bounded, else 0.
         manipulability_floor: Under "sns": keep the arm's manipulability (the log's
             ``manip_arm``, rows ``ee_rows``) above this floor as a bound
-            (:class:`~wmra.limits.ManipulabilityLimit`); None: no floor. The general
-            solve runs it (the fast path does not cover it yet).
+            (:class:`~wmra.limits.ManipulabilityLimit`); None: no floor. Both paths
+            run it.
         gains: :class:`Gains`.
         platform_timing: "x" (the platform advances by the end-effector's x step) or
             "uniform" (equal arc-length steps over the whole track).

@@ -126,13 +126,14 @@ def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip,
 
 
 @njit(cache=True, inline="always")
-def _bound_rows(arm, prev, dt, p, isw, dim, kappa, J_ee, anc):
+def _bound_rows(arm, prev, dt, p, isw, dim, kappa, floor_w, floor_g):
     """The plan's limits as lo ≤ A u ≤ hi on the solver's u: one row per arm joint (its
     speed cap, acceleration and, with dt > 0, position limits braking at that
     acceleration: :func:`wmra.limits.joint_rate_bounds`), the left and right wheel, the
     platform's speed and yaw rate (their acceleration bounds around ``prev``), and with a
     manipulability floor its row ∇w · q̇ ≥ −(w − w_min)/τ
-    (:class:`wmra.limits.ManipulabilityLimit`); unbounded rows keep ±inf.
+    (:class:`wmra.limits.ManipulabilityLimit`; w, ∇w: ``floor_w``, ``floor_g``, from
+    :func:`_floor_gradient`); unbounded rows keep ±inf.
     """
     n = p.n
     floor = p.manip_floor > 0.0
@@ -162,20 +163,41 @@ def _bound_rows(arm, prev, dt, p, isw, dim, kappa, J_ee, anc):
         step = p.platform_accel[c] * dt if dt > 0.0 else math.inf
         lo[n + 2 + c], hi[n + 2 + c] = prev[n + c] - step, prev[n + c] + step
     if floor:
-        w, g = _arm_gradient(J_ee, p.manip_rows, n, anc, dim, p.use_basis, kappa)
         for j in range(dim):
-            A[n + 4, j] = g[j] * isw[j]
-        lo[n + 4], hi[n + 4] = -(w - p.manip_floor) / p.manip_recovery, math.inf
+            A[n + 4, j] = floor_g[j] * isw[j]
+        lo[n + 4], hi[n + 4] = -(floor_w - p.manip_floor) / p.manip_recovery, math.inf
     return A, lo, hi
 
 
 @njit(cache=True, inline="always")
-def _objective_gradient(J, J_ee, p, anc, dim, kappa, dkappa):
+def _floor_gradient(J_ee, p, anc, dim, kappa):
+    """The manipulability floor's w and ∇w (:func:`_bound_rows`); (0, empty) without one."""
+    if p.manip_floor > 0.0:
+        return _arm_gradient(J_ee, p.manip_rows, p.n, anc, dim, p.use_basis, kappa)
+    return 0.0, np.zeros(0)
+
+
+@njit(cache=True, inline="always")
+def _same_rows(a, b):
+    """Whether two row lists are the same."""
+    if a.size != b.size:
+        return False
+    for i in range(a.size):
+        if a[i] != b[i]:
+            return False
+    return True
+
+
+@njit(cache=True, inline="always")
+def _objective_gradient(J, J_ee, p, anc, dim, kappa, dkappa, floor_w, floor_g):
     """The objective's manipulability and its gradient over the solver's dim directions
-    (the plan's measure: of the arm, of the end-effector rows or of the stack).
+    (the plan's measure: of the arm, of the end-effector rows or of the stack); the
+    floor's (``floor_w``, ``floor_g``) when it is the same measure of the same rows.
     """
     n, nv, m_obj, obj_rows = p.n, p.nv, p.objective_size, p.objective_rows
     if p.measure == ARM:
+        if p.manip_floor > 0.0 and _same_rows(obj_rows, p.manip_rows):
+            return floor_w, floor_g
         return _arm_gradient(J_ee, obj_rows, n, anc, dim, p.use_basis, kappa)
     if p.measure == STACK:
         Jm = J
@@ -220,6 +242,9 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, 
     """
     p = unpack(ip, fp)  # the plan, by name
     nv, n, K, M, T = p.nv, p.n, p.levels, p.rows, p.tasks
+    for i in range(nv):  # NaN bounds would compare False and pass every fit test
+        if not math.isfinite(prev[i]):
+            return False
     use_jla, use_obj, use_basis, use_sns = p.use_weighting, p.use_objective, p.use_basis, \
         p.use_sns  # fmt: skip
     kinds, tstart, lstart, rowp, tgt_start = p.kinds, p.task_rows, p.level_rows, \
@@ -275,7 +300,8 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, 
             isw[i] = 1.0 / math.sqrt(weights[i])
         if not use_sns:
             _prioritised(Js, rdot, lstart, dkind, da, db, isw, partial, info, u, N)
-    A, lo, hi = _bound_rows(arm, prev, dt, p, isw, dim, kappa, J_ee, anc)
+    floor_w, floor_g = _floor_gradient(J_ee, p, anc, dim, kappa)
+    A, lo, hi = _bound_rows(arm, prev, dt, p, isw, dim, kappa, floor_w, floor_g)
     R = lo.size
     term_scale = np.ones(K + 1)
     side = np.zeros((K if use_sns else 0, R), dtype=np.int64)  # sns only
@@ -292,7 +318,7 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, 
     n_terms = K
     objective = math.nan
     if use_obj:
-        objective, g = _objective_gradient(J, J_ee, p, anc, dim, kappa, dkappa)
+        objective, g = _objective_gradient(J, J_ee, p, anc, dim, kappa, dkappa, floor_w, floor_g)
         h = np.zeros(dim)
         for i in range(g.size):
             h[i] = obj_gain * isw[i] * g[i]

@@ -301,7 +301,7 @@ class FastSolver:
         prev = self._rest
         if previous is not None:
             prev = np.ascontiguousarray(previous, dtype=float)
-            if prev.shape != (self.robot.nv,) or not np.all(np.isfinite(prev)):
+            if prev.shape != (self.robot.nv,):  # the kernel checks that they are finite
                 raise InvalidValueError(
                     f"previous must be {self.robot.nv} finite velocities, got {previous!r}"
                 )
@@ -324,7 +324,11 @@ class FastSolver:
         except (np.linalg.LinAlgError, ZeroDivisionError) as exc:  # NaN reached the SVD
             raise InvalidValueError(f"non-finite velocity: state {state!r} ({exc})") from None
         # a non-finite state propagates through the kinematics into the velocity
-        if not ok:
+        if not ok:  # a numpy check here, after the kernel, would cost more than the kernel's
+            if not np.all(np.isfinite(prev)):
+                raise InvalidValueError(
+                    f"previous must be {self.robot.nv} finite velocities, got {previous!r}"
+                )
             raise InvalidValueError(f"non-finite velocity: state {state!r} or a task target")
         return self._qdot.copy()
 

@@ -55,6 +55,10 @@ def nearest_feasible(A, lo, hi, x):
     for i in range(R):
         if lo[i] > hi[i]:
             return False
+    if _clamp_to_box(A, lo, hi, x):
+        return True
+    for i in range(d):  # Dykstra's projection is of its start: 0
+        x[i] = 0.0
     _dykstra(A, lo, hi, x)
     if _polish(A, lo, hi, x):
         return True
@@ -62,6 +66,34 @@ def nearest_feasible(A, lo, hi, x):
         if fits(mv(A, x), lo, hi):
             return True
         _project_once(A, lo, hi, x)
+    return fits(mv(A, x), lo, hi)
+
+
+@njit(cache=True)
+def _clamp_to_box(A, lo, hi, x):
+    """The nearest point of the rows of one variable (a box), into ``x``; True when it meets
+    the other rows too, and is then the nearest point of all of them (it minimises ‖x‖
+    over a superset of the bounds: the box alone). A joint's speed, position and
+    acceleration rows are such rows, so a step whose acceleration bounds exclude 0 mostly
+    needs no iterations. False (``x`` undefined) when the box is empty or another row is
+    broken.
+    """
+    R, d = A.shape
+    for j in range(d):
+        x[j] = 0.0
+    for i in range(R):
+        j, count = -1, 0
+        for c in range(d):
+            if A[i, c] != 0.0:
+                j, count = c, count + 1
+        if count != 1:
+            continue
+        a = A[i, j]
+        top, bottom = (hi[i] / a, lo[i] / a) if a > 0.0 else (lo[i] / a, hi[i] / a)
+        if x[j] > top:  # clamping in turn gives the intersection's point nearest 0
+            x[j] = top
+        elif x[j] < bottom:
+            x[j] = bottom
     return fits(mv(A, x), lo, hi)
 
 
