@@ -70,6 +70,18 @@ def nearest_feasible(A, lo, hi, x):
 
 
 @njit(cache=True)
+def _single_variable(A, i):
+    """The one variable row i of A acts on, or −1 (none, or several)."""
+    j = -1
+    for c in range(A.shape[1]):
+        if A[i, c] != 0.0:
+            if j >= 0:
+                return -1
+            j = c
+    return j
+
+
+@njit(cache=True)
 def _clamp_to_box(A, lo, hi, x):
     """The nearest point of the rows of one variable (a box), into ``x``; True when it meets
     the other rows too, and is then the nearest point of all of them (it minimises ‖x‖
@@ -82,11 +94,8 @@ def _clamp_to_box(A, lo, hi, x):
     for j in range(d):
         x[j] = 0.0
     for i in range(R):
-        j, count = -1, 0
-        for c in range(d):
-            if A[i, c] != 0.0:
-                j, count = c, count + 1
-        if count != 1:
+        j = _single_variable(A, i)
+        if j < 0:
             continue
         a = A[i, j]
         top, bottom = (hi[i] / a, lo[i] / a) if a > 0.0 else (lo[i] / a, hi[i] / a)
@@ -329,13 +338,10 @@ def clamp_box_rows(A, lo, hi, u):
     one variable (a joint's) is met exactly by moving that variable alone, which changes
     what the tasks achieve by no more than the crumb.
     """
-    R, d = A.shape
+    R = A.shape[0]
     for i in range(R):
-        j, count = -1, 0
-        for c in range(d):
-            if A[i, c] != 0.0:
-                j, count = c, count + 1
-        if count != 1:
+        j = _single_variable(A, i)
+        if j < 0:
             continue
         a = A[i, j]
         v = a * u[j]
