@@ -478,16 +478,23 @@ def _kill_host_mid_run(ahost, aport, whost, wport, arm, wheels):
          "--exchange-timeout", "2"],  # the kill is the fault under test, not a slow reply
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
     )  # fmt: skip
-    end = time.monotonic() + 120.0
+    # a fresh install compiles the kernels first (100 s and more on a loaded machine):
+    # the deadline only guards against a hang, the kill waits for the wheels to move
+    end = time.monotonic() + 900.0
+    moving = False
     while time.monotonic() < end and host.poll() is None:
         if abs(wheels.tell_velocity("AB")["A"]) > 500:  # the wheelchair is moving
+            moving = True
             break
         time.sleep(0.02)
-    time.sleep(0.3)  # mid-run
+    if moving:
+        time.sleep(0.3)  # mid-run
     host.send_signal(signal.SIGKILL)
     host.wait(timeout=30)
     if host.returncode != -signal.SIGKILL:
         return None, f"the run ended by itself: {host.stderr.read()[-300:]!r}"
+    if not moving:  # killed before its heartbeat program ran: nothing to measure
+        return None, "the host did not drive the wheels within 900 s"
     # a program halted without firing was halted by the host's ST: it faulted first
     if any(c.value("_XQ1") == -1 and c.value("hbstop") == 0 for c in (arm, wheels)):
         return None, f"the host stopped before the kill: {host.stderr.read()[-300:]!r}"

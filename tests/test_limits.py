@@ -149,3 +149,104 @@ def test_moved_names_still_import_with_a_warning(pmm):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         from wmra.tasks import EndEffectorTask  # noqa: F401 - the tasks import silently
+
+
+def _track_and_start(robot, s):
+    from wmra.bases import TrackConstraint
+    from wmra.trajectories import SineTrack
+
+    track = TrackConstraint(SineTrack(0.0, 0.1, 1.0, 0.0, 3.0))
+    return track, track.state_at(robot, robot.state().arm, s)
+
+
+def test_the_track_extent_brakes_before_either_end(wmra_robot):
+    """TrackExtentLimit's row: Ṡ within [−b(s), b(L − s)], b the braking rate at the
+    deceleration (0 at an end); none without a period; bad input named; the default
+    limits of an sns stack on a track have it, the seed policy's do not."""
+    from wmra.limits import TrackExtentLimit, braking_rate
+    from wmra.solver.stack import default_limits
+
+    robot = wmra_robot
+    track, _ = _track_and_start(robot, 0.0)
+    lim = TrackExtentLimit(track, 0.8)
+    L = lim.length
+    assert L == pytest.approx(track.track.length) and L > 2.0
+    for s, lo, hi in ((0.0, 0.0, braking_rate(L, 0.8, DT)),
+                      (1.2, -braking_rate(1.2, 0.8, DT), braking_rate(L - 1.2, 0.8, DT)),
+                      (L, -braking_rate(L, 0.8, DT), 0.0)):  # fmt: skip
+        _, state = _track_and_start(robot, s)
+        rows = lim.rows(robot, state, DT)
+        expected = np.zeros((1, robot.nv))
+        expected[0, robot.n] = 1.0
+        np.testing.assert_array_equal(rows.A, expected)
+        assert rows.lo[0] == pytest.approx(lo, abs=1e-6)
+        assert rows.hi[0] == pytest.approx(hi, abs=1e-6)
+        assert rows.labels == ("track extent",)
+    assert lim.rows(robot, state, None).A.shape[0] == 0
+    with pytest.raises(InvalidValueError, match="TrackConstraint"):
+        TrackExtentLimit("track")  # type: ignore[arg-type]
+    for bad in (0.0, -1.0, math.nan):
+        with pytest.raises(InvalidValueError, match="deceleration must be > 0"):
+            TrackExtentLimit(track, bad)
+    ee = EndEffectorTask(np.eye(4), rows=("x", "y", "z"))
+    kinds = lambda stack: [type(lim).__name__ for lim in stack.limits]  # noqa: E731
+    assert kinds(Stack([Level(ee)], basis=track, bounds="sns")).count("TrackExtentLimit") == 1
+    assert "TrackExtentLimit" not in kinds(Stack([Level(ee)], basis=track, bounds="seed"))
+    assert "TrackExtentLimit" not in kinds(
+        Stack([Level(ee)], basis=track, bounds="sns", position_limits=False)
+    )
+    assert "TrackExtentLimit" not in [type(x).__name__ for x in default_limits()]
+
+
+@pytest.mark.parametrize("path", ["general", "fast"])
+def test_the_platform_does_not_back_off_its_tracks_start(wmra_robot, path):
+    """At the track's start with the tool asked to move back along the track, the
+    least-norm step would drive the platform backwards past its start (which the
+    integrator would then hold, leaving the tool off its path). With the extent the
+    platform stays (Ṡ ≥ 0) and the arm does the task; without it Ṡ < 0."""
+    from wmra.solver.stack import default_limits
+
+    robot = wmra_robot
+    track, state = _track_and_start(robot, 0.0)
+    kin = robot.forward(state)
+    heading = track.track.pose(0.0)[2]
+    T = kin.T_world_ee.copy()
+    T.translation = T.translation - 0.004 * np.array([math.cos(heading), math.sin(heading), 0])
+    ee = EndEffectorTask(T, rows=("x", "y", "z"), gain=1 / DT)
+    keywords = dict(max_joint_acceleration=None, max_platform_acceleration=None)
+
+    def step(stack):
+        if path == "general":
+            return solve(robot, kin, stack, dt=DT)
+        fast = FastSolver(robot, stack)
+        return fast.step(state, DT), fast.report(DT)
+
+    with_extent = Stack([Level(ee)], basis=track, bounds="sns", **keywords)
+    qdot, report = step(with_extent)
+    assert qdot[robot.n] >= -1e-12
+    assert report.levels[0].scale == 1.0 and report.levels[0].met
+    assert "track extent (lower)" in report.levels[0].saturated
+    without = Stack([Level(ee)], basis=track, bounds="sns", limits=default_limits(**keywords))
+    qdot_free, _ = step(without)
+    assert qdot_free[robot.n] < -1e-3  # the setting does push the platform back
+
+
+@pytest.mark.parametrize("path", ["general", "fast"])
+def test_the_track_extent_is_hard_when_the_bounds_conflict(wmra_robot, path):
+    """Backing into the track's start at 0.5 m/s, the platform's acceleration bound
+    (soft) cannot stop it within the extent (hard): the acceleration rows are widened,
+    the extent holds (Ṡ ≥ 0), and the report says the bounds were relaxed."""
+    robot = wmra_robot
+    track, state = _track_and_start(robot, 0.0)
+    kin = robot.forward(state)
+    ee = EndEffectorTask(kin.T_world_ee.copy(), rows=("x", "y", "z"), gain=1 / DT)
+    stack = Stack([Level(ee)], basis=track, bounds="sns")
+    previous = np.zeros(robot.nv)
+    previous[robot.n] = -0.5
+    if path == "general":
+        qdot, report = solve(robot, kin, stack, dt=DT, previous=previous)
+    else:
+        fast = FastSolver(robot, stack)
+        qdot, report = fast.step(state, DT, previous=previous), fast.report(DT)
+    assert qdot[robot.n] >= -1e-12
+    assert report.relaxation > 1.0

@@ -22,6 +22,7 @@ from .limit import Limit, LimitRows
 from .manipulability import ManipulabilityLimit
 from .platform_acceleration import DEFAULT_LINEAR, DEFAULT_YAW, PlatformAccelerationLimit
 from .rate_bounds import braking_rate, joint_rate_bounds
+from .track_extent import TrackExtentLimit
 from .wheel_speed import WheelSpeedLimit
 
 __all__ = [
@@ -36,6 +37,7 @@ __all__ = [
     "LimitRows",
     "ManipulabilityLimit",
     "PlatformAccelerationLimit",
+    "TrackExtentLimit",
     "WheelSpeedLimit",
     "braking_rate",
     "joint_accelerations",

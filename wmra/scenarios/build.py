@@ -113,16 +113,17 @@ def _track(spec: SineSpec | SegmentSpec, xy: tuple[float, float], control: str) 
     return SineTrack(xy[1], a, f, -before, spec.length + after)
 
 
-def _bounds(sc: Scenario) -> dict[str, Any]:
+def _bounds(sc: Scenario, basis: TrackConstraint | None = None) -> dict[str, Any]:
     """The stack's bounds policy, whether it bounds accelerations, and under "sns" the
-    manipulability floor.
+    manipulability floor (and with a track ``basis`` its extent, as ``Stack`` adds it).
     """
     keywords = dict(KEYWORD_DEFAULTS)
     if not sc.accelerations:
         keywords.update(max_joint_acceleration=None, max_platform_acceleration=None)
     if sc.bounds == "sns" and sc.manipulability_floor is not None:
         floor = ManipulabilityLimit(sc.manipulability_floor, rows=sc.ee_rows)
-        return {"bounds": sc.bounds, "limits": (*default_limits(**keywords), floor)}
+        limits = (*default_limits(**keywords, basis=basis), floor)
+        return {"bounds": sc.bounds, "limits": limits}
     return {"bounds": sc.bounds, **keywords}
 
 
@@ -219,7 +220,7 @@ def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
             objective=objective if sc.translation == "mm" else None,
             weighting=jla,
             basis=constraint,
-            **_bounds(sc),
+            **_bounds(sc, constraint),
         )
     setup = Setup(
         scenario=sc,

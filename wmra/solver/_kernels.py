@@ -17,6 +17,7 @@ import numpy as np
 
 from .._jit import HAVE_NUMBA, drop_stale_cache, njit
 from ..limits import rate_bounds
+from ..limits.rate_bounds import braking_rate as _braking_rate
 from ..limits.rate_bounds import joint_rate_bounds as _joint_rate_bounds
 from ..tasks import end_effector, platform, pointing, spherical, task, track_progress
 from ..tasks.end_effector import end_effector_rows
@@ -88,14 +89,15 @@ def out_layout(nv: int, K: int, M: int) -> dict[str, slice]:
     them: q̇ (nv), per row e, ṙ and J q̇ (M each), per level (k, w, rank) (3 K), each
     term's scale (K + 1), level 1's uniform scale, the objective's value, the weights
     (the solver's dim, padded to nv), per level the side each bound row was saturated at
-    (K × (n + 5): +1 upper, −1 lower, 0; rows: the arm joints, the left and right wheel,
-    the platform speed and yaw rate, the manipulability floor), the bounds' relaxation
+    (K × (n + 6): +1 upper, −1 lower, 0; rows: the arm joints, the left and right wheel,
+    the platform speed and yaw rate, the track extent, the manipulability floor), the
+    bounds' relaxation
     (1: met as given). The one decoder of ``out``
     (:meth:`wmra.solver.fast.FastSolver.result`, ``log_values``).
     """
     sizes = {"qdot": nv, "error": M, "desired": M, "achieved": M, "info": 3 * K,
              "term_scale": K + 1, "scale": 1, "objective": 1, "weights": nv,
-             "saturated": K * (nv + 3), "relaxation": 1}  # fmt: skip
+             "saturated": K * (nv + 4), "relaxation": 1}  # fmt: skip
     layout, p = {}, 0
     for name, size in sizes.items():
         layout[name] = slice(p, p + size)
@@ -126,18 +128,20 @@ def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip,
 
 
 @njit(cache=True, inline="always")
-def _bound_rows(arm, prev, dt, p, isw, dim, kappa, floor_w, floor_g):
+def _bound_rows(arm, prev, dt, p, isw, dim, kappa, s_now, floor_w, floor_g):
     """The plan's limits as lo ≤ A u ≤ hi on the solver's u: one row per arm joint (its
     speed cap, acceleration and, with dt > 0, position limits braking at that
     acceleration: :func:`wmra.limits.joint_rate_bounds`), the left and right wheel, the
-    platform's speed and yaw rate (their acceleration bounds around ``prev``), and with a
-    manipulability floor its row ∇w · q̇ ≥ −(w − w_min)/τ
-    (:class:`wmra.limits.ManipulabilityLimit`; w, ∇w: ``floor_w``, ``floor_g``, from
-    :func:`_floor_gradient`); unbounded rows keep ±inf.
+    platform's speed and yaw rate (their acceleration bounds around ``prev``), with a
+    track extent the rate along the track at arc length ``s_now`` [m]
+    (:class:`wmra.limits.TrackExtentLimit`), and with a manipulability floor its row
+    ∇w · q̇ ≥ −(w − w_min)/τ (:class:`wmra.limits.ManipulabilityLimit`; w, ∇w:
+    ``floor_w``, ``floor_g``, from :func:`_floor_gradient`); unbounded rows keep ±inf.
     """
     n = p.n
     floor = p.manip_floor > 0.0
-    R = n + 5 if floor else n + 4
+    extent = p.extent_length > 0.0
+    R = n + 4 + (1 if extent else 0) + (1 if floor else 0)
     A = np.zeros((R, dim))
     lo = np.empty(R)
     hi = np.empty(R)
@@ -162,11 +166,31 @@ def _bound_rows(arm, prev, dt, p, isw, dim, kappa, floor_w, floor_g):
     for c in range(2):
         step = p.platform_accel[c] * dt if dt > 0.0 else math.inf
         lo[n + 2 + c], hi[n + 2 + c] = prev[n + c] - step, prev[n + c] + step
+    r = n + 4
+    if extent:  # Ṡ, braking before either end (the same rows as TrackExtentLimit's)
+        A[r, n] = isw[n]
+        lo[r], hi[r] = -math.inf, math.inf
+        if dt > 0.0:
+            a = p.extent_decel
+            lo[r] = -_braking_rate(max(s_now, 0.0), a, dt)
+            hi[r] = _braking_rate(max(p.extent_length - s_now, 0.0), a, dt)
+        r += 1
     if floor:
         for j in range(dim):
-            A[n + 4, j] = floor_g[j] * isw[j]
-        lo[n + 4], hi[n + 4] = -(floor_w - p.manip_floor) / p.manip_recovery, math.inf
+            A[r, j] = floor_g[j] * isw[j]
+        lo[r], hi[r] = -(floor_w - p.manip_floor) / p.manip_recovery, math.inf
     return A, lo, hi
+
+
+@njit(cache=True, inline="always")
+def _side_slot(i, n, extent):
+    """Where bound row i's side goes in ``out``: the rows of :func:`_bound_rows` in fixed
+    slots (n arm joints, two wheels, platform speed and yaw rate, the track extent, the
+    manipulability floor), whichever of the last two the plan has.
+    """
+    if i < n + 4 or extent:
+        return i
+    return i + 1
 
 
 @njit(cache=True, inline="always")
@@ -301,7 +325,8 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, 
         if not use_sns:
             _prioritised(Js, rdot, lstart, dkind, da, db, isw, partial, info, u, N)
     floor_w, floor_g = _floor_gradient(J_ee, p, anc, dim, kappa)
-    A, lo, hi = _bound_rows(arm, prev, dt, p, isw, dim, kappa, floor_w, floor_g)
+    A, lo, hi = _bound_rows(arm, prev, dt, p, isw, dim, kappa, s_now, floor_w, floor_g)
+    has_extent = p.extent_length > 0.0
     R = lo.size
     term_scale = np.ones(K + 1)
     side = np.zeros((K if use_sns else 0, R), dtype=np.int64)  # sns only
@@ -309,8 +334,8 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, 
     if use_sns:  # every level saturated in the null space (wmra.solver.sns)
         scales = np.ones(K)
         soft = np.zeros(R, dtype=np.bool_)
-        for i in range(n + 2, R):  # the platform's acceleration rows, the floor
-            soft[i] = True
+        for i in range(n + 2, R):  # the platform's acceleration rows, the floor; the
+            soft[i] = not (has_extent and i == n + 4)  # track's extent is hard
         _, relaxation = _sns_levels(Js, rdot, lstart, dkind, da, db, isw, A, lo, hi, soft,
                                     partial, info, scales, side, u, N)  # fmt: skip
         for lv in range(K):
@@ -368,8 +393,8 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, 
     p += nv
     for lv in range(side.shape[0]):
         for i in range(R):
-            out[p + lv * (n + 5) + i] = side[lv, i]
-    out[p + K * (n + 5)] = relaxation
+            out[p + lv * (n + 6) + _side_slot(i, n, has_extent)] = side[lv, i]
+    out[p + K * (n + 6)] = relaxation
     finite = True
     for i in range(nv):
         if not math.isfinite(qdot[i]):

@@ -558,7 +558,7 @@ class FastSolver:
         tol = self.stack.tolerance
         side = self._o["saturated"].reshape(self._K, -1)
         labels = [*self.robot.arm_joints, "left wheel", "right wheel", "platform speed",
-                  "platform yaw rate", "arm manipulability"]  # fmt: skip
+                  "platform yaw rate", "track extent", "arm manipulability"]  # fmt: skip
         levels = []
         for i, lv in enumerate(self.stack.active_levels):
             rows = slice(r[i], r[i + 1])

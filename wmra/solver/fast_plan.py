@@ -22,6 +22,7 @@ from ..limits import (
     JointSpeedLimit,
     ManipulabilityLimit,
     PlatformAccelerationLimit,
+    TrackExtentLimit,
     WheelSpeedLimit,
     joint_accelerations,
     platform_accelerations,
@@ -66,12 +67,17 @@ def compiled_limits(
     do in :func:`~wmra.solver.solve`.
     """
     covered = (JointSpeedLimit, JointPositionLimit, JointAccelerationLimit, WheelSpeedLimit,
-               PlatformAccelerationLimit, ManipulabilityLimit)  # fmt: skip
+               PlatformAccelerationLimit, ManipulabilityLimit, TrackExtentLimit)  # fmt: skip
     for lim in stack.limits:
         if not isinstance(lim, covered):
             raise UnsupportedStackError(
                 f"limit {lim!r}: the fast path covers {', '.join(c.__name__ for c in covered)}"
             )
+    extents = [lim for lim in stack.limits if isinstance(lim, TrackExtentLimit)]
+    if len(extents) > 1 or any(lim.basis is not stack.basis for lim in extents):
+        raise UnsupportedStackError(
+            "the fast path covers one TrackExtentLimit per stack, on the stack's own basis"
+        )
     floors = [lim for lim in stack.limits if isinstance(lim, ManipulabilityLimit)]
     if len(floors) > 1:
         raise UnsupportedStackError("the fast path covers one ManipulabilityLimit per stack")
@@ -184,6 +190,7 @@ def compile_stack(robot: MobileManipulator, stack: Stack, use_basis: bool) -> Co
     else:
         obj_rows = list(obj.row_index)
     floor = next((lim for lim in stack.limits if isinstance(lim, ManipulabilityLimit)), None)
+    extent = next((lim for lim in stack.limits if isinstance(lim, TrackExtentLimit)), None)
     d = robot.drive
     W = np.array([d.wheel_rates(1.0, 0.0), d.wheel_rates(0.0, 1.0)]).T
     ints = lambda values: np.asarray(values, dtype=np.int64)  # noqa: E731
@@ -208,6 +215,8 @@ def compile_stack(robot: MobileManipulator, stack: Stack, use_basis: bool) -> Co
         manip_floor=floor.minimum if floor is not None else 0.0,
         manip_recovery=floor.recovery if floor is not None else 1.0,
         manip_rows=ints(floor.row_index if floor is not None else []),
+        extent_length=extent.length if extent is not None else 0.0,
+        extent_decel=extent.deceleration if extent is not None else 1.0,
     )  # fmt: skip
     pairs = lambda b: tuple(itertools.pairwise(b))  # noqa: E731
     return CompiledStack(

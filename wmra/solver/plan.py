@@ -64,6 +64,9 @@ class Plan(NamedTuple):
             (:class:`~wmra.limits.ManipulabilityLimit`; 0: none).
         manip_recovery: Its recovery time τ [s].
         manip_rows: Its measure's end-effector rows, (its size,).
+        extent_length: The track's length [m] for its extent
+            (:class:`~wmra.limits.TrackExtentLimit`; 0: none).
+        extent_decel: The extent's braking deceleration [m/s²] (inf: within a period).
     """
 
     nv: int
@@ -103,6 +106,8 @@ class Plan(NamedTuple):
     manip_floor: float
     manip_recovery: float
     manip_rows: np.ndarray
+    extent_length: float
+    extent_decel: float
 
 
 #: the integer header: the six sizes, then the five flags and the measure, then the
@@ -128,11 +133,12 @@ def pack(plan: Plan) -> tuple[np.ndarray, np.ndarray]:
     floats = [np.array([plan.weight_max, plan.objective_gain, plan.wheel_cap], dtype=float)]
     floats.append(np.asarray(plan.wheel_matrix, dtype=float).reshape(4))
     floats += [np.asarray(getattr(plan, f), dtype=float).reshape(-1) for f in _FLOAT_SEGMENTS]
-    floats.append(np.array([plan.manip_floor, plan.manip_recovery], dtype=float))
+    floats.append(np.array([plan.manip_floor, plan.manip_recovery, plan.extent_length,
+                            plan.extent_decel], dtype=float))  # fmt: skip
     ip, fp = np.concatenate(ints), np.concatenate(floats)
     nv, n, K, M, T, m, mr = *head[:6], head[12]
     if ip.size != _IP_HEADER + 3 * T + 2 * K + M + m + 3 + 2 * nv + mr or fp.size != (
-        _FP_HEADER + 2 * K + 6 * n + 4
+        _FP_HEADER + 2 * K + 6 * n + 6
     ):
         raise ValueError("plan arrays do not match the plan's sizes")  # a bug, not input
     return ip, fp
@@ -161,7 +167,7 @@ def unpack(ip, fp):
     rot_cols = ip[o + nv : o + 2 * nv]
     manip_rows = ip[o + 2 * nv : o + 2 * nv + ip[12]]
     f = _FP_HEADER
-    g = f + 2 * K + 6 * n + 2  # the manipulability floor's two floats
+    g = f + 2 * K + 6 * n + 2  # the manipulability floor's two floats, the extent's two
     return Plan(
         nv, n, K, M, T, m, ip[6] != 0, ip[7] != 0, ip[8] != 0, ip[9] != 0, ip[10] != 0,
         ip[11],
@@ -171,5 +177,5 @@ def unpack(ip, fp):
         fp[f + 2 * K + n : f + 2 * K + 2 * n], fp[f + 2 * K + 2 * n : f + 2 * K + 3 * n],
         fp[f + 2 * K + 3 * n : f + 2 * K + 4 * n], fp[f + 2 * K + 4 * n : f + 2 * K + 5 * n],
         fp[f + 2 * K + 5 * n : f + 2 * K + 6 * n], fp[f + 2 * K + 6 * n : f + 2 * K + 6 * n + 2],
-        fp[g], fp[g + 1], manip_rows,
+        fp[g], fp[g + 1], manip_rows, fp[g + 2], fp[g + 3],
     )  # fmt: skip

@@ -20,6 +20,7 @@ from ..limits import (
     Limit,
     ManipulabilityLimit,
     PlatformAccelerationLimit,
+    TrackExtentLimit,
     WheelSpeedLimit,
     joint_caps,
     wheel_cap,
@@ -107,7 +108,7 @@ class Level:
 
 #: The limit keywords of :class:`Stack` and their defaults (under ``bounds="sns"``; the
 #: seed policy leaves the acceleration bounds out): ``default_limits(**KEYWORD_DEFAULTS)``
-#: is the limits a ``Stack(bounds="sns")`` gets.
+#: is the limits a ``Stack(bounds="sns")`` gets (with ``basis=`` its track's extent too).
 KEYWORD_DEFAULTS: Mapping[str, Any] = MappingProxyType(
     {
         "max_joint_speed": "urdf",
@@ -125,8 +126,14 @@ def default_limits(
     position_limits: bool = True,
     max_joint_acceleration: float | Sequence[float] | str | None = None,
     max_platform_acceleration: tuple[float, float] | None = None,
+    basis: TrackConstraint | None = None,
 ) -> tuple[Limit, ...]:
-    """The limits a :class:`Stack` gets from its keywords (None: that limit left out)."""
+    """The limits a :class:`Stack` gets from its keywords (None: that limit left out).
+
+    With a track ``basis`` and ``position_limits`` also the track's extent
+    (:class:`~wmra.limits.TrackExtentLimit`, braking at the platform's linear
+    acceleration bound; within one period without one).
+    """
     out: list[Limit] = []
     if max_joint_speed is not None:
         out.append(JointSpeedLimit(max_joint_speed))
@@ -138,6 +145,9 @@ def default_limits(
         out.append(WheelSpeedLimit(max_wheel_speed))
     if max_platform_acceleration is not None:
         out.append(PlatformAccelerationLimit(*max_platform_acceleration))
+    if basis is not None and position_limits:
+        linear = math.inf if max_platform_acceleration is None else max_platform_acceleration[0]
+        out.append(TrackExtentLimit(basis, linear))
     return tuple(out)
 
 
@@ -166,7 +176,9 @@ class Stack:
             ``"urdf"`` or ``None``.
         position_limits: Without ``limits``: when the solve is given dt, bound each arm
             rate so the joint stays inside its position limits over the period (braking
-            at the acceleration bound when there is one).
+            at the acceleration bound when there is one); under ``bounds="sns"`` with a
+            track ``basis``, the platform's rate along the track likewise, so that it
+            stays between the track's ends (:class:`~wmra.limits.TrackExtentLimit`).
         max_joint_acceleration: Without ``limits`` and under ``bounds="sns"``: arm
             acceleration bounds [rad/s²], ``"default"``
             (:class:`~wmra.limits.JointAccelerationLimit`), a number, n numbers or None.
@@ -239,6 +251,7 @@ class Stack:
                 bool(position_limits),
                 max_joint_acceleration if sns else None,
                 max_platform_acceleration if sns else None,
+                basis if sns else None,  # the seed policy as the dissertation has it
             )
         else:
             changed = [k for k, v in keywords.items() if v != KEYWORD_DEFAULTS[k]]
