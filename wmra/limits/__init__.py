@@ -21,7 +21,7 @@ from .joint_speed import JointSpeedLimit
 from .limit import Limit, LimitRows
 from .manipulability import ManipulabilityLimit
 from .platform_acceleration import DEFAULT_LINEAR, DEFAULT_YAW, PlatformAccelerationLimit
-from .rate_bounds import braking_rate, joint_rate_bounds
+from .rate_bounds import braking_rate, joint_rate_bounds, position_rate_bounds
 from .track_extent import TrackExtentLimit
 from .wheel_speed import WheelSpeedLimit
 
@@ -45,5 +45,6 @@ __all__ = [
     "joint_rate_bounds",
     "platform_accelerations",
     "position_range",
+    "position_rate_bounds",
     "wheel_cap",
 ]

@@ -27,7 +27,7 @@ import math
 
 from .._jit import njit
 
-__all__ = ["braking_rate", "joint_rate_bounds", "meet"]
+__all__ = ["braking_rate", "joint_rate_bounds", "meet", "position_rate_bounds"]
 
 
 @njit(cache=True, inline="always")
@@ -41,6 +41,21 @@ def braking_rate(distance, accel, dt):
         return distance / dt
     ad = accel * dt
     return -ad + math.sqrt(ad * ad + 2.0 * accel * distance)
+
+
+@njit(cache=True, inline="always")
+def position_rate_bounds(x, x_lo, x_hi, accel, dt):
+    """The rates (down, up) that keep a coordinate x inside [x_lo, x_hi] over a period
+    ``dt`` [s] and still let it stop there at ``accel`` (:func:`braking_rate`; an
+    infinite limit bounds nothing on its side). A joint's position [rad] and the
+    platform's arc length on its track [m] (:class:`~wmra.limits.TrackExtentLimit`).
+    """
+    up, down = math.inf, -math.inf
+    if math.isfinite(x_hi):
+        up = braking_rate(x_hi - x, accel, dt)
+    if math.isfinite(x_lo):
+        down = -braking_rate(x - x_lo, accel, dt)
+    return down, up
 
 
 @njit(cache=True, inline="always")
@@ -78,10 +93,6 @@ def joint_rate_bounds(q, prev, caps, q_lo, q_hi, use_positions, accel, dt, lo, h
             a, b = prev[i] - accel[i] * dt, prev[i] + accel[i] * dt
         a, b = meet(a, b, -caps[i], caps[i])
         if use_positions and dt > 0.0:
-            up, down = math.inf, -math.inf
-            if math.isfinite(q_hi[i]):
-                up = braking_rate(q_hi[i] - q[i], accel[i], dt)
-            if math.isfinite(q_lo[i]):
-                down = -braking_rate(q[i] - q_lo[i], accel[i], dt)
+            down, up = position_rate_bounds(q[i], q_lo[i], q_hi[i], accel[i], dt)
             a, b = meet(a, b, down, up)
         lo[i], hi[i] = a, b

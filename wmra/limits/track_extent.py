@@ -4,7 +4,7 @@
 Like a joint's position limit (:mod:`wmra.limits.rate_bounds`), the rate along the
 track after one period dt must still let the platform stop inside the track:
 
-    −√(2 a s) ≲ Ṡ ≲ √(2 a (L − s))    (exactly: ``braking_rate`` of the distance left),
+    −√(2 a s) ≲ Ṡ ≲ √(2 a (L − s))    (exactly: ``position_rate_bounds`` on [0, L]),
 
 so Ṡ ≥ 0 at the track's start and Ṡ ≤ 0 at its end. Without this row the solver may ask
 for motion past an end, which ``TrackConstraint.integrate`` then holds at the end: the
@@ -23,7 +23,7 @@ from ..errors import InvalidValueError
 from ..robot import MobileManipulator, State
 from .limit import Limit, LimitRows
 from .platform_acceleration import DEFAULT_LINEAR
-from .rate_bounds import braking_rate
+from .rate_bounds import position_rate_bounds
 
 __all__ = ["TrackExtentLimit"]
 
@@ -67,9 +67,7 @@ class TrackExtentLimit(Limit):
         s = self.basis.arclength(state)
         A = np.zeros((1, robot.nv))
         A[0, robot.n] = 1.0
-        a = self.deceleration
-        lo = -braking_rate(max(s, 0.0), a, dt)
-        hi = braking_rate(max(self.length - s, 0.0), a, dt)
+        lo, hi = position_rate_bounds(s, 0.0, self.length, self.deceleration, dt)
         return LimitRows(A, np.array([lo]), np.array([hi]), (self.name,))
 
     def __repr__(self) -> str:

@@ -17,8 +17,8 @@ import numpy as np
 
 from .._jit import HAVE_NUMBA, drop_stale_cache, njit
 from ..limits import rate_bounds
-from ..limits.rate_bounds import braking_rate as _braking_rate
 from ..limits.rate_bounds import joint_rate_bounds as _joint_rate_bounds
+from ..limits.rate_bounds import position_rate_bounds as _position_rate_bounds
 from ..tasks import end_effector, platform, pointing, spherical, task, track_progress
 from ..tasks.end_effector import end_effector_rows
 from ..tasks.platform import PLATFORM_TARGET, platform_rows
@@ -171,9 +171,8 @@ def _bound_rows(arm, prev, dt, p, isw, dim, kappa, s_now, floor_w, floor_g):
         A[r, n] = isw[n]
         lo[r], hi[r] = -math.inf, math.inf
         if dt > 0.0:
-            a = p.extent_decel
-            lo[r] = -_braking_rate(max(s_now, 0.0), a, dt)
-            hi[r] = _braking_rate(max(p.extent_length - s_now, 0.0), a, dt)
+            lo[r], hi[r] = _position_rate_bounds(s_now, 0.0, p.extent_length, p.extent_decel,
+                                                 dt)  # fmt: skip
         r += 1
     if floor:
         for j in range(dim):
