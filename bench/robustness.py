@@ -502,6 +502,7 @@ class Job:
     index: int
     policy: str
     start: Start
+    catch_up: float | None = None  # Gains.catch_up of the acceleration-bounded policies
 
 
 def sort_key(row: dict) -> tuple:
@@ -537,9 +538,12 @@ def run_job(job: Job) -> dict:
     t0 = time.perf_counter()
     try:
         robot = case_robot(job.robot, job.kind)
-        result = run(
-            scenario, variant, robot=robot, arm_deg=job.start.arm_deg, **POLICIES[job.policy]
-        )
+        policy = POLICIES[job.policy]
+        extra: dict[str, Any] = {}
+        bounded = policy["bounds"] == "sns" and policy.get("accelerations", True)
+        if job.catch_up is not None and bounded:
+            extra["gains"] = {"catch_up": job.catch_up}
+        result = run(scenario, variant, robot=robot, arm_deg=job.start.arm_deg, **policy, **extra)
         row["solver"] = result.log.meta["solver"]
         row.update({k: result.metrics.get(k) for k in METRICS})
         row.update(run_record(result.log.arrays, result.setup))
@@ -913,6 +917,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--policies", default=",".join(POLICIES))
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     parser.add_argument(
+        "--catch-up",
+        type=float,
+        metavar="A",
+        help="catch-up acceleration of the acceleration-bounded policy (Gains.catch_up) "
+        "[m/s², rad/s²]; default: the scenarios' 'auto'",
+    )
+    parser.add_argument(
         "--quick", action="store_true", help="smoke run: 3 starts per set, the PMM only"
     )
     parser.add_argument("--json", metavar="FILE|-")
@@ -936,6 +947,8 @@ def main(argv: list[str] | None = None) -> int:
             robots = ["pmm"]
     if n < 1:
         raise SystemExit("--n must be ≥ 1")
+    if args.catch_up is not None and not (math.isfinite(args.catch_up) and args.catch_up > 0):
+        raise SystemExit(f"--catch-up must be a finite acceleration > 0, got {args.catch_up}")
     cases = [(rb, kd) for rb in robots for kd in kinds if (rb, kd) in CASES]
     not_defined = [f"{rb}/{kd}" for rb in robots for kd in kinds if (rb, kd) not in CASES]
     git_start = _git_state()
@@ -947,7 +960,7 @@ def main(argv: list[str] | None = None) -> int:
         for i in range(1 if st == "nominal" else n)
     }
     jobs = [
-        Job(rb, kd, st, i, pol, start)
+        Job(rb, kd, st, i, pol, start, args.catch_up)
         for (rb, kd, st, i), start in starts.items()
         for pol in policies
     ]
@@ -987,6 +1000,7 @@ def main(argv: list[str] | None = None) -> int:
             "kinds": kinds,
             "start_sets": sets,
             "policies": {p: POLICIES[p] for p in policies},
+            "catch_up": args.catch_up,
             "cases": {f"{rb}/{kd}": list(CASES[rb, kd]) for rb, kd in cases},
             "not_defined": not_defined,
             "srs7_urdf": "bench.robustness.srs7_urdf()",

@@ -312,15 +312,16 @@ def test_the_gradient_sets_the_free_motion_instead_of_adding_to_it():
 
 
 def test_a_manipulability_floor_keeps_the_arm_off_the_stretched_elbow():
-    """wmra-spherical ee-first-all under sns stretches the arm to w = 6e-7 (joint 4 at
-    0°); with the floor as a bound (1e-3, the issue's target) it keeps w ≥ 1e-3 within
+    """wmra-spherical ee-first-all under sns stretches the arm below the issue's 1e-3
+    (measured 6.8e-4; 6e-7, joint 4 at 0°, before the catch-up cap took each step's own
+    target speed); with the floor as a bound (1e-3) it keeps w ≥ 1e-3 within
     round-off, the tool within 1 mm, the accelerations within their
     bounds, and the claims of the scenario (the platform falls behind from x ≈ 0.5 m and
     recovers)."""
     from wmra.limits import ManipulabilityLimit
 
     free = run("wmra-spherical", "ee-first-all", manipulability_floor=None)
-    assert free.log["manip_arm"].min() < 1e-5
+    assert free.log["manip_arm"].min() < 0.9e-3
     r = run("wmra-spherical", "ee-first-all")  # the scenario's floor: 1e-3
     assert r.setup.scenario.manipulability_floor == 1e-3
     assert any(isinstance(lim, ManipulabilityLimit) for lim in r.setup.stack.limits)
@@ -330,10 +331,10 @@ def test_a_manipulability_floor_keeps_the_arm_off_the_stretched_elbow():
     assert r.log.meta["solver"] == ("fast" if HAVE_NUMBA else "reference")
     assert ref.log.meta["solver"] == "reference"
     assert ref.log["manip_arm"].min() >= 1e-3 * (1 - 1e-3)
-    assert ref.metrics["ee_pos_err_max"] < 1e-3  # measured 0.77 mm (fast 0.85 mm)
+    assert ref.metrics["ee_pos_err_max"] < 1e-3  # measured 0.40 mm (fast the same)
     w = r.log["manip_arm"]
-    assert w.min() >= 1e-3 * (1 - 1e-3)  # measured 1.002e-3
-    assert r.metrics["ee_pos_err_max"] < 1e-3  # measured 0.85 mm
+    assert w.min() >= 1e-3 * (1 - 1e-3)  # measured 1.67e-3
+    assert r.metrics["ee_pos_err_max"] < 1e-3  # measured 0.40 mm
     a, n = r.log.arrays, r.setup.robot.n
     change = np.abs(np.diff(a["qdot"], axis=0)) / 0.05
     assert np.all(change[:, :n] <= r.setup.robot.velocity_limit / 0.5 + 1e-7)
@@ -426,16 +427,78 @@ def test_catch_up_is_the_same_on_both_paths():
         )
 
 
+def test_the_catch_up_speed_is_the_step_s_own_target_motion():
+    """Setup.set_targets(k) caps the platform-driving tasks at 1.05 × how fast the step
+    into waypoint k moves their targets (angles wrapped), not at the trajectory's largest
+    speed; the compiled rollout gets the same per-waypoint speeds."""
+    from wmra.scenarios import build, get_scenario
+    from wmra.scenarios.compiled_stepper import precomputed_speeds
+    from wmra.scenarios.config import AUTO_CATCH_UP
+
+    cases = (("pmm-spherical", "ee-first-all"), ("wmra-spherical", "platform-first-all"))
+    for name, variant in cases:
+        setup = build(get_scenario(name).with_variant(variant))
+        sph = setup.spherical_task
+        idx = [("D", "alpha", "beta").index(c) for c in sph.components]
+        moves = np.abs(np.diff(setup.spherical_targets[:, idx], axis=0))
+        for k in (1, 7, len(moves) // 2, len(moves)):
+            setup.set_targets(k)
+            v, a = sph.catch_up
+            np.testing.assert_allclose(v, 1.05 * moves[k - 1] / setup.scenario.dt, rtol=1e-9)
+            assert np.all(a == AUTO_CATCH_UP)
+        speeds = setup.catch_up_speeds[sph.name]
+        assert speeds.shape == (len(setup.trajectory), len(idx))
+        assert speeds[:, 0].min() < 0.5 * speeds[:, 0].max()  # the speeds do change
+        if setup.platform_task is not None:
+            pose = setup.trajectory.platform_pose
+            step = np.linalg.norm(np.diff(pose[:, :2], axis=0), axis=1)
+            setup.set_targets(5)
+            np.testing.assert_allclose(
+                setup.platform_task.catch_up[0][0], 1.05 * step[4] / setup.scenario.dt
+            )
+        fast = FastSolver(setup.robot, setup.stack)
+        packed = precomputed_speeds(setup, fast)
+        assert packed.shape[0] == len(setup.trajectory)
+        width = len(idx)
+        assert any(np.array_equal(packed[:, i : i + width], speeds) for i in range(packed.shape[1]))
+        with pytest.raises(InvalidValueError, match="catch-up speeds"):
+            fast.pack_speeds([np.zeros((3, 1)) if t is sph else None for t in fast.tasks])
+    assert build(get_scenario("pmm-spherical").with_variant(bounds="seed")).catch_up_speeds == {}
+
+
+def test_a_platform_a_few_millimetres_behind_does_not_swing():
+    """pmm-spherical ee-first-all from a perturbed start: where D's targets slow down at
+    the reach cap (t ≈ 25.5 s), a cap at the trajectory's largest D speed (0.12 m/s) kept
+    asking for it while D was a few mm off; with the tool 80° off the platform's heading
+    that drove the acceleration-bounded platform back and forth at ±1.3 m/s for 20 s (16
+    reversals). At the step's own target speed it brakes in time: measured 2 reversals,
+    ≥ −0.05 m/s and ≤ 0.94 m/s, as the seed policy (2, −0.04, 0.73), the tool within
+    0.1 mm; both paths the same."""
+    arm_deg = (-6.230082860196007, 77.12090514344204, 87.3954406121752)
+    runs = {s: run("pmm-spherical", "ee-first-all", arm_deg=arm_deg, solver=s)
+            for s in ("auto", "reference")}  # fmt: skip
+    assert runs["auto"].log.meta["solver"] == "fast"
+    for r in runs.values():
+        m = r.metrics
+        assert m["platform_reversals"] <= 2
+        assert m["platform_speed_min"] > -0.05
+        assert m["platform_speed_max"] < 1.0
+        assert m["ee_pos_err_max"] < 1e-4
+    np.testing.assert_allclose(runs["auto"].log["qdot"], runs["reference"].log["qdot"], atol=1e-9)
+
+
 def test_the_wheelchair_does_not_reverse_on_its_way_out_of_the_stretched_arm():
     """wmra-spherical ee-first-all under sns: as the arm leaves its stretched elbow (t ≈
     35 s) level 2's D/α error, 1/dt of 0.4 m, made the acceleration-bounded platform swing
     (0.48 → −0.22 m/s, two reversals); with the catch-up cap on the platform-driving task
     it slows down and goes on (no reversal, Ṡ ≥ 0.005 m/s), the tool within 1 mm."""
+    from wmra.scenarios.config import AUTO_CATCH_UP
+
     capped = run("wmra-spherical", "ee-first-all")
-    assert capped.setup.scenario.catch_up == 0.25
+    assert capped.setup.scenario.catch_up == AUTO_CATCH_UP
     assert capped.metrics["platform_reversals"] == 0
     assert capped.metrics["platform_speed_min"] > 0.0
-    assert capped.metrics["ee_pos_err_max"] < 1e-3  # measured 0.79 mm
+    assert capped.metrics["ee_pos_err_max"] < 1e-3  # measured 0.40 mm
     swinging = run("wmra-spherical", "ee-first-all", gains={"catch_up": None})
     assert swinging.metrics["platform_reversals"] >= 2
     assert swinging.metrics["platform_speed_min"] < -0.1

@@ -108,3 +108,18 @@ def test_worse_than_seed_is_split_by_margin_and_by_the_seed_runs_accelerations(r
     assert (pooled["worse_than_seed_by_5mm"], pooled["worse_than_seed_by_50mm"]) == (1, 1)
     assert pooled["worse_than_seed_in_bounds"] == 1
     assert "| 2 / 1 | 1 / 1 / 1 |" in rb.summary_table([pooled])
+
+
+def test_catch_up_override_reaches_only_the_acceleration_bounded_policy(rb):
+    """``--catch-up A`` sets Gains.catch_up of the sns runs (the policy whose default cap
+    it replaces) and leaves seed and sns-noacc alone. On a PMM ±25° start a cap of 0.25
+    lets the tool fall 0.82 m behind (the default, 0.02: 0.50 mm)."""
+    start = rb.make_start(16, "pmm", "spherical", "perturb-25", 14)
+    rows = {(pol, a): rb.run_job(rb.Job("pmm", "spherical", "perturb-25", 14, pol, start, a))
+            for pol in rb.POLICIES for a in (None, 0.25)}  # fmt: skip
+    for pol in ("seed", "sns-noacc"):
+        assert rows[pol, 0.25]["err_max"] == rows[pol, None]["err_max"]
+    assert rows["sns", None]["err_max"] < 1e-3
+    assert rows["sns", 0.25]["err_max"] > 0.1
+    with pytest.raises(SystemExit, match="catch-up"):
+        rb.main(["--quick", "--catch-up", "0"])

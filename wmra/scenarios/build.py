@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -70,6 +70,10 @@ class Setup:
             6-D end-effector), else None.
         progress_task: Arc-length task (predefined translation), else None.
         constraint: Track constraint (track control), else None.
+        catch_up_speeds: Per task name, the (N, rows) speeds of its catch-up cap at each
+            waypoint [row units/s]: the step into waypoint k moves its targets that fast
+            (``Gains.catch_up``; :meth:`set_targets` hands them over).
+        catch_up_accel: The catch-up cap's acceleration [row units/s²], None: no cap.
     """
 
     scenario: Scenario
@@ -85,9 +89,11 @@ class Setup:
     orientation_task: EndEffectorTask | None = None
     progress_task: TrackProgressTask | None = None
     constraint: TrackConstraint | None = None
+    catch_up_speeds: dict[str, np.ndarray] = field(default_factory=dict)
+    catch_up_accel: float | None = None
 
     def set_targets(self, k: int) -> None:
-        """Point every task at waypoint k."""
+        """Point every task at waypoint k (and set the catch-up caps of the step into it)."""
         traj = self.trajectory
         T = traj.ee_placement(k)
         self.ee_task.set_target(T)
@@ -100,6 +106,10 @@ class Setup:
             self.platform_task.set_target(traj.platform_pose[k])
         if self.progress_task is not None:
             self.progress_task.set_target(float(traj.track_s[k]))
+        a = self.catch_up_accel
+        for task in (self.spherical_task, self.platform_task):
+            if a is not None and task is not None and task.name in self.catch_up_speeds:
+                task.catch_up = (self.catch_up_speeds[task.name][k], a)
 
 
 def _track(spec: SineSpec | SegmentSpec, xy: tuple[float, float], control: str) -> Track:
@@ -239,13 +249,21 @@ def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
 
 
 def _set_catch_up(setup: Setup) -> None:
-    """The braking-aware cap (``Gains.catch_up``) on the tasks that drive the platform,
-    each row's speed the largest its waypoints move at (5 % margin) [row units/s].
+    """The braking-aware cap (``Gains.catch_up``) on the tasks that drive the platform:
+    per waypoint k, each row's speed is how fast the step into k moves its targets (5 %
+    margin) [row units/s]; :meth:`Setup.set_targets` sets it.
+
+    (It was each row's largest speed over the whole trajectory. Where the targets then
+    slow down, a row a few millimetres behind still asked for that speed, more than the
+    acceleration-bounded platform could brake from in the time left: pmm-spherical's D
+    row, 80° off the platform's heading, drove the platform back and forth at ±1.3 m/s
+    for 20 s, 16 reversals, where the seed policy moves it at ≤ 0.74 m/s.)
     """
     a = setup.scenario.catch_up
     if a is None:
         return
     dt = setup.scenario.dt
+    speeds = {}
     sph = setup.spherical_task
     if sph is not None:
         idx = [("D", "alpha", "beta").index(c) for c in sph.components]
@@ -253,10 +271,20 @@ def _set_catch_up(setup: Setup) -> None:
         for j, c in enumerate(sph.components):
             if c != "D":  # angles: the wrapped change
                 d[:, j] = wrap_angles(d[:, j])
-        sph.catch_up = (1.05 * np.abs(d).max(axis=0) / dt, a)
+        speeds[sph.name] = _step_speeds(np.abs(d), dt)
     plat = setup.platform_task
     if plat is not None:
         pose = setup.trajectory.platform_pose
-        step = np.linalg.norm(np.diff(pose[:, :2], axis=0), axis=1).max()
-        turn = np.abs(wrap_angles(np.diff(pose[:, 2]))).max()
-        plat.catch_up = (1.05 * np.array([step, turn]) / dt, a)
+        step = np.linalg.norm(np.diff(pose[:, :2], axis=0), axis=1)
+        turn = np.abs(wrap_angles(np.diff(pose[:, 2])))
+        speeds[plat.name] = _step_speeds(np.column_stack([step, turn]), dt)
+    setup.catch_up_speeds = speeds
+    setup.catch_up_accel = float(a)
+
+
+def _step_speeds(moves: np.ndarray, dt: float) -> np.ndarray:
+    """(N, rows) speeds [row units/s] from the (N − 1, rows) moves between waypoints
+    [row units]: waypoint k gets the move into it, 5 % over; waypoint 0 the first move.
+    """
+    v = 1.05 * moves / dt
+    return np.ascontiguousarray(np.vstack([v[:1], v]) if len(v) else np.zeros((1, moves.shape[1])))

@@ -24,7 +24,7 @@ from .log import LogWriter
 from .rows import rows_block
 from .stepper import LogValues, Stepper
 
-__all__ = ["CompiledStepper", "capped_spherical", "precomputed_targets"]
+__all__ = ["CompiledStepper", "capped_spherical", "precomputed_speeds", "precomputed_targets"]
 
 logger = logging.getLogger(__name__)
 
@@ -43,6 +43,7 @@ class CompiledStepper(Stepper):
         super().__init__(setup)
         self.fast = fast
         self._targets: np.ndarray | None = None
+        self._speeds: np.ndarray | None = None
         self.arm, self.base = setup.state0.arm.copy(), fast.track_base(setup.state0)
         self._layout = fast.rollout_layout()
         N = len(setup.trajectory)
@@ -66,10 +67,11 @@ class CompiledStepper(Stepper):
         N = len(setup.trajectory)
         if self._targets is None:
             self._targets = precomputed_targets(setup, self.fast)
+            self._speeds = precomputed_speeds(setup, self.fast)
         end = k1 + 1 if k1 == N else k1  # the last chunk: the kinematics of row N - 1
         reached = self.fast.rollout(
             k0, end, self.arm, self.base, self._targets, setup.scenario.dt,
-            setup.ee_task.row_index, self._rows,
+            setup.ee_task.row_index, self._rows, self._speeds,
         )  # fmt: skip
         if reached < end:  # step `reached` gave a non-finite velocity
             self._flush(reached, writer)
@@ -131,6 +133,16 @@ def precomputed_targets(setup: Setup, fast: FastSolver) -> np.ndarray:
         else:  # a task the setup does not aim at its waypoints
             raise InvalidValueError(f"task {task.name!r} has no waypoints in this scenario")
     return fast.pack_targets(values)
+
+
+def precomputed_speeds(setup: Setup, fast: FastSolver) -> np.ndarray | None:
+    """Every waypoint's catch-up speeds (:attr:`Setup.catch_up_speeds`) for every task of
+    the fast path, packed (N, rows) by :meth:`FastSolver.pack_speeds`; None without any.
+    """
+    speeds = [setup.catch_up_speeds.get(task.name) for task in fast.tasks]
+    if setup.catch_up_accel is None or all(v is None for v in speeds):
+        return None
+    return fast.pack_speeds(speeds)
 
 
 def capped_spherical(setup: Setup) -> np.ndarray:

@@ -75,8 +75,8 @@ class Gains:
         catch_up: The braking-aware cap on the tasks that drive the platform (the
             spherical and the platform task; :attr:`wmra.tasks.Task.catch_up`): the
             acceleration [m/s² on length rows, rad/s² on angle rows] a row that has
-            fallen behind is brought back at, each row's speed the largest its
-            waypoints move at; None: no cap; ``"auto"``: 0.25 (a quarter of the
+            fallen behind is brought back at, each row's speed at each step how fast that
+            step moves its targets; None: no cap; ``"auto"``: 0.02 (a fiftieth of the
             platform's 1.0 m/s² bound) when accelerations are bounded, else None.
     """
 
@@ -90,8 +90,11 @@ class Gains:
     catch_up: float | str | None = "auto"
 
 
-#: the catch-up acceleration of ``Gains.catch_up="auto"`` under bounded accelerations
-AUTO_CATCH_UP = 0.25
+#: the catch-up acceleration of ``Gains.catch_up="auto"`` under bounded accelerations: a
+#: lagging platform task takes little of the platform's 1.0 m/s² from the end-effector
+#: above it. Chosen on bench.robustness's spherical starts (seed 16: within 1 mm 471 →
+#: 507 of 600 runs against 0.25) and confirmed on other starts (seed 17: 448 → 497)
+AUTO_CATCH_UP = 0.02
 
 
 @dataclass(frozen=True)

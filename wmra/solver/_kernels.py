@@ -424,8 +424,8 @@ def row_size(n: int, nv: int, K: int) -> int:
 
 
 @njit(cache=True)
-def run_kernel(k0, k1, arm, base, targets, gff, dt, tol, log_rows, ip, fp, anc, ci, cf, J, out,
-               kin, rows, tk, tf):  # fmt: skip
+def run_kernel(k0, k1, arm, base, targets, gff, speeds, dt, tol, log_rows, ip, fp, anc, ci, cf, J,
+               out, kin, rows, tk, tf):  # fmt: skip
     """Steps k0 … k1 − 1 of a run on a compiled chain, every row into ``rows``.
 
     Step k solves at the state of row k − 1 toward waypoint k, logs row k − 1's
@@ -433,7 +433,9 @@ def run_kernel(k0, k1, arm, base, targets, gff, dt, tol, log_rows, ip, fp, anc, 
     Euler, the platform along the exact arc (``wmra.base.arc_increment``), and logs
     row k's state, velocity and level values. Step k = N (``len(targets)``, the
     waypoints) only logs the last row's kinematics. ``arm`` and ``base`` carry the state
-    in and out; ``targets`` (N, len(tgt)) is every waypoint's ``tgt``.
+    in and out; ``targets`` (N, len(tgt)) is every waypoint's ``tgt``; ``speeds`` (N, M)
+    every waypoint's catch-up speeds (``gff[2]``, Task.catch_up), or (0, M): ``gff``'s
+    throughout (``gff`` itself is not written).
 
     On a track (``tk``, ``tf``: :func:`track_eval`'s track) ``base`` is (x, y, φ, s, κ,
     dκ/ds, clamps): the platform advances by s += Ṡ dt, clipped to the track (each clip
@@ -459,6 +461,7 @@ def run_kernel(k0, k1, arm, base, targets, gff, dt, tol, log_rows, ip, fp, anc, 
     J_ee = kin[32 : 32 + 6 * nv].reshape((6, nv))
     J_p = kin[32 + 6 * nv : 32 + 12 * nv].reshape((6, nv))
     prev = np.zeros(nv)  # step 1 starts at rest
+    g = gff.copy()
     for k in range(k0, k1):
         # fk_step_kernel's two calls, not fk_step_kernel itself: a run then compiles no
         # step kernel (every compiled function is optimised again inside each caller)
@@ -466,8 +469,12 @@ def run_kernel(k0, k1, arm, base, targets, gff, dt, tol, log_rows, ip, fp, anc, 
         if k >= 2:  # the velocity of step k − 1 (row k − 1)
             for i in range(nv):
                 prev[i] = rows[k - 1, n + 3 + i]
-        finite = _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, targets[min(k, n_way - 1)], gff,
-                        dt, ip, fp, anc, J, out)  # fmt: skip
+        w = min(k, n_way - 1)
+        if speeds.shape[0] > 0:
+            for i in range(M):
+                g[2, i] = speeds[w, i]
+        finite = _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, targets[w], g, dt, ip, fp, anc,
+                        J, out)  # fmt: skip
         # row k − 1's kinematics
         r = rows[k - 1]
         for a in range(3):

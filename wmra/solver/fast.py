@@ -226,7 +226,8 @@ class FastSolver:
         base = np.zeros(3 if self.track is None else 7)
         tk, tf = self._no_track if self.track is None else (self.track.tk, self.track.tf)
         K.run_kernel(
-            1, 1, np.zeros(self.robot.n), base, np.zeros((1, self._tgt.size)), self._gff, 0.05,
+            1, 1, np.zeros(self.robot.n), base, np.zeros((1, self._tgt.size)), self._gff,
+            np.zeros((0, self._gff.shape[1])), 0.05,
             float(self.stack.tolerance), np.zeros(1, dtype=np.int64), self._ip, self._fp,
             self._anc, self.chain.ci, self.chain.cf, self._J, self._out, self._kin,
             np.zeros((1, width)), tk, tf,
@@ -356,6 +357,39 @@ class FastSolver:
             cols.append(v)
         return np.ascontiguousarray(np.concatenate(cols, axis=1))
 
+    def pack_speeds(self, values: list[np.ndarray | None]) -> np.ndarray:
+        """Per-waypoint catch-up speeds of every task as rows for :meth:`rollout`.
+
+        Args:
+            values: One (N, task.dim) array per task of :attr:`tasks`, in that order
+                [row units/s], or None: that task's own (:attr:`wmra.tasks.Task.catch_up`,
+                0 without one) at every waypoint.
+
+        Returns:
+            (N, total rows), C-contiguous.
+        """
+        if len(values) != len(self._tasks):
+            raise InvalidValueError(
+                f"pack_speeds needs {len(self._tasks)} entries (one per task), got {len(values)}"
+            )
+        given = [np.asarray(v, dtype=float) for v in values if v is not None]
+        if not given:
+            raise InvalidValueError("pack_speeds needs at least one array (the rest may be None)")
+        N = len(given[0])
+        cols = []
+        for task, v, (a, b) in zip(self._tasks, values, self._task_rows, strict=True):
+            if v is None:
+                cap = task.catch_up_terms()
+                cols.append(np.zeros((N, b - a)) if cap is None else np.tile(cap[0], (N, 1)))
+                continue
+            v = np.asarray(v, dtype=float)
+            if v.shape != (N, b - a):
+                raise InvalidValueError(
+                    f"catch-up speeds of {task.name!r} need shape ({N}, {b - a}), got {v.shape}"
+                )
+            cols.append(v)
+        return np.ascontiguousarray(np.concatenate(cols, axis=1))
+
     def _pinocchio(self, state: State) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """T_ee, T_p and their Jacobians from Pinocchio (also stored in the kin buffer)."""
         robot, q = self.robot, self._q
@@ -411,6 +445,7 @@ class FastSolver:
         dt: float,
         log_rows: np.ndarray,
         rows: np.ndarray,
+        speeds: np.ndarray | None = None,
     ) -> int:
         """Steps k0 … k1 − 1 of a resolved-rate run, entirely in the compiled kernel.
 
@@ -434,6 +469,9 @@ class FastSolver:
             log_rows: End-effector rows (indices into x, y, z, wx, wy, wz) of the logged
                 manipulabilities.
             rows: (N, width) output (:meth:`rollout_layout`).
+            speeds: (N, rows) catch-up speeds per waypoint (:meth:`pack_speeds`)
+                [row units/s]; None: the tasks' own (:attr:`wmra.tasks.Task.catch_up`)
+                throughout.
 
         Returns:
             k1, or the first step whose velocity is not finite (its row is not written;
@@ -456,8 +494,11 @@ class FastSolver:
         # the kernel does not check bounds: every array's shape is checked here
         size = 3 if self.track is None else 7
         N, width = len(targets), self.rollout_layout()["manip_stack"].stop
-        for name, a, shape in (("arm", arm, (self.robot.n,)), ("base", base, (size,)),
-                               ("rows", rows, (N, width))):  # fmt: skip
+        M = self._gff.shape[1]
+        speeds = np.zeros((0, M)) if speeds is None else speeds
+        checks = (("arm", arm, (self.robot.n,)), ("base", base, (size,)),
+                  ("rows", rows, (N, width)), ("speeds", speeds, (len(speeds), M)))  # fmt: skip
+        for name, a, shape in checks:
             if a.shape != shape or a.dtype != np.float64 or not a.flags.c_contiguous:
                 raise InvalidValueError(
                     f"rollout {name} must be a C-contiguous float array of shape {shape}, "
@@ -468,6 +509,11 @@ class FastSolver:
             raise InvalidValueError(f"rollout log_rows are indices 0..5, got {log_rows}")
         if not 1 <= k0 <= k1 <= N + 1:
             raise InvalidValueError(f"rollout needs 1 <= k0 <= k1 <= {N + 1}, got {k0}, {k1}")
+        if len(speeds) not in (0, N) or not np.all(np.isfinite(speeds) & (speeds >= 0.0)):
+            raise InvalidValueError(
+                f"rollout speeds need one row per waypoint ({N}) of finite speeds >= 0, got "
+                f"shape {speeds.shape}"
+            )
         tk, tf = self._no_track if self.track is None else (self.track.tk, self.track.tf)
         return int(
             K.run_kernel(
@@ -477,6 +523,7 @@ class FastSolver:
                 base,
                 targets,
                 self._gff,
+                speeds,
                 float(dt),
                 float(self.stack.tolerance),
                 log_rows,

@@ -161,20 +161,28 @@ class Task(ABC):
                 f"{self.name}: catch_up is (speed, acceleration) per row or None, got {value!r}"
             ) from exc
         try:
-            v = np.broadcast_to(np.array(speed, dtype=float), (self.dim,)).copy()
-            a = np.broadcast_to(np.array(accel, dtype=float), (self.dim,)).copy()
+            v, a = (self._per_row(x) for x in (speed, accel))
         except ValueError as exc:
             raise InvalidValueError(
                 f"{self.name}: catch_up needs one value or {self.dim} per row "
                 f"({', '.join(self.units)}), got {value!r}"
             ) from exc
-        if not (np.all(np.isfinite(v)) and np.all(v >= 0) and np.all(np.isfinite(a))
-                and np.all(a > 0)):  # fmt: skip
+        # a NaN fails the comparisons, an inf the finite sum (a scenario sets this per step)
+        if not (math.isfinite(float(v.sum() + a.sum())) and v.min() >= 0 and a.min() > 0):
             raise InvalidValueError(
                 f"{self.name}: catch_up needs speeds >= 0 and accelerations > 0 per row "
                 f"({', '.join(self.units)}), got {v.tolist()}, {a.tolist()}"
             )
         self._catch_up = (v, a)
+
+    def _per_row(self, x: float | Sequence[float] | np.ndarray) -> np.ndarray:
+        """x as a new float array of one value per row (a scalar repeated); ValueError if
+        it is neither.
+        """
+        arr = np.array(x, dtype=float)
+        if arr.shape == (self.dim,):
+            return arr
+        return np.broadcast_to(arr, (self.dim,)).copy()
 
     def catch_up_terms(self) -> tuple[np.ndarray, np.ndarray] | None:
         """:attr:`catch_up` as stored (not copied): for a solver that reads it at every
