@@ -366,6 +366,7 @@ def run_record(log: dict[str, np.ndarray], setup: Setup) -> dict:
         "joint_acc_ratio_max": _max(acc_ratio),
         "platform_lin_acc_max": _max(acc[:, n]),
         "platform_yaw_acc_max": _max(acc[:, n + 1]),
+        "platform_yaw_rate_max": _max(np.abs(qdot[:, n + 1])),
         "acc_over_default_rows": int(np.count_nonzero(over_acc)),
         "acc_bound_ratio_after_start": bound_ratio,
         "scale_min": float(np.min(s)) if s.size else 1.0,

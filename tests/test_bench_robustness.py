@@ -123,3 +123,17 @@ def test_catch_up_override_reaches_only_the_acceleration_bounded_policy(rb):
     assert rows["sns", 0.25]["err_max"] > 0.1
     with pytest.raises(SystemExit, match="catch-up"):
         rb.main(["--quick", "--catch-up", "0"])
+
+
+def test_the_record_reads_the_platform_s_columns(rb):
+    """run_record's platform measures come from the log's Ṡ and φ̇ columns (after the
+    arm's n), the yaw rate included."""
+    from wmra.scenarios import run
+
+    r = run("pmm-spherical", "ee-first-all", step=0.05)
+    log, n = r.log.arrays, r.setup.robot.n
+    rec = rb.run_record(log, r.setup)
+    assert rec["platform_yaw_rate_max"] == np.abs(log["qdot"][:, n + 1]).max() > 0.01
+    m = r.metrics
+    assert rec["platform_lin_acc_max"] == pytest.approx(m["platform_acc_max"], rel=1e-12)
+    assert rec["platform_yaw_acc_max"] == pytest.approx(m["platform_yaw_acc_max"], rel=1e-12)
