@@ -752,7 +752,7 @@ def test_fast_on_a_track_matches_the_oracle(robots, name, track):
 def test_rollout_and_step_check_their_arrays(wmra_robot):
     """The kernels do not check bounds, so the Python side checks every shape."""
     from wmra.scenarios import build, get_scenario
-    from wmra.scenarios.compiled_stepper import precomputed_targets
+    from wmra.scenarios.compiled_stepper import precomputed_speeds, precomputed_targets
 
     setup = build(get_scenario("wmra-spherical").with_variant("ee-first-all"), wmra_robot)
     fast = FastSolver(setup.robot, setup.stack)
@@ -777,6 +777,12 @@ def test_rollout_and_step_check_their_arrays(wmra_robot):
     with pytest.raises(wmra.InvalidValueError, match="k0 <= k1"):
         fast.rollout(1, N + 2, **good)
     assert fast.rollout(1, 5, **good) == 5  # and the good call runs
+    speeds = precomputed_speeds(setup, fast)  # the catch-up speeds per waypoint
+    fresh = {**good, "arm": arm.copy(), "base": base.copy(), "rows": np.zeros_like(rows)}
+    for wrong in (speeds[:-1], speeds[:, :-1], -speeds, speeds * np.nan):
+        with pytest.raises(wmra.InvalidValueError, match="speeds"):
+            fast.rollout(1, 5, **{**fresh, "speeds": np.ascontiguousarray(wrong)})
+    assert fast.rollout(1, 5, **fresh, speeds=speeds) == 5
     with pytest.raises(wmra.InvalidValueError, match="targets need shape"):
         fast.step(setup.state0, DT, targets=targets[0, :-1])
     # step 1 of the rollout solved at the start toward waypoint 1: step() with that row
