@@ -72,8 +72,8 @@ class Setup:
         constraint: Track constraint (track control), else None.
         catch_up_speeds: Per task name, the (N, rows) speeds of its catch-up cap at each
             waypoint [row units/s]: the step into waypoint k moves its targets that fast
-            (``Gains.catch_up``; :meth:`set_targets` hands them over).
-        catch_up_accel: The catch-up cap's acceleration [row units/s²], None: no cap.
+            (``Gains.catch_up``; :meth:`set_targets` hands them over with the
+            scenario's acceleration, :attr:`Scenario.catch_up`).
     """
 
     scenario: Scenario
@@ -90,7 +90,6 @@ class Setup:
     progress_task: TrackProgressTask | None = None
     constraint: TrackConstraint | None = None
     catch_up_speeds: dict[str, np.ndarray] = field(default_factory=dict)
-    catch_up_accel: float | None = None
 
     def set_targets(self, k: int) -> None:
         """Point every task at waypoint k (and set the catch-up caps of the step into it)."""
@@ -106,9 +105,9 @@ class Setup:
             self.platform_task.set_target(traj.platform_pose[k])
         if self.progress_task is not None:
             self.progress_task.set_target(float(traj.track_s[k]))
-        a = self.catch_up_accel
+        a = self.scenario.catch_up
         for task in (self.spherical_task, self.platform_task):
-            if a is not None and task is not None and task.name in self.catch_up_speeds:
+            if task is not None and task.name in self.catch_up_speeds:
                 task.catch_up = (self.catch_up_speeds[task.name][k], a)
 
 
@@ -279,7 +278,6 @@ def _set_catch_up(setup: Setup) -> None:
         turn = np.abs(wrap_angles(np.diff(pose[:, 2])))
         speeds[plat.name] = _step_speeds(np.column_stack([step, turn]), dt)
     setup.catch_up_speeds = speeds
-    setup.catch_up_accel = float(a)
 
 
 def _step_speeds(moves: np.ndarray, dt: float) -> np.ndarray:

@@ -140,7 +140,7 @@ def precomputed_speeds(setup: Setup, fast: FastSolver) -> np.ndarray | None:
     the fast path, packed (N, rows) by :meth:`FastSolver.pack_speeds`; None without any.
     """
     speeds = [setup.catch_up_speeds.get(task.name) for task in fast.tasks]
-    if setup.catch_up_accel is None or all(v is None for v in speeds):
+    if all(v is None for v in speeds):
         return None
     return fast.pack_speeds(speeds)
 
