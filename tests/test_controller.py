@@ -55,6 +55,23 @@ def test_controller_tracks_a_line(feedforward, gain, bound):
         np.testing.assert_allclose(report.levels[1].error, 0.0, atol=5e-3)
 
 
+def test_controller_passes_the_previous_command():
+    """Under the default acceleration bounds a step from rest moves each joint by at most
+    a_max dt; with the last command passed in, the arm keeps its speed."""
+    robot, state, _, ctrl = _setup(False, 1 / DT)
+    ee = ctrl.stack.levels[0].tasks[0]
+    fast = 0.5 * robot.velocity_limit[: robot.n]  # half the caps, well above a_max dt
+    target = robot.forward(robot.state(state.arm + fast * DT, state.base)).T_world_ee
+    stack = Stack(ctrl.stack.levels, bounds="sns")  # its default acceleration bounds
+    ctrl = Controller(robot, stack, [Binding(ee, lambda t: target)], dt=DT)
+    previous = np.concatenate([fast, [0.0, 0.0]])
+    from_rest, _ = ctrl.step(state, 0.0)
+    moving, _ = ctrl.step(state, 0.0, previous=previous)
+    a_dt = robot.velocity_limit[: robot.n] / 0.5 * DT  # the default bound: the cap per 0.5 s
+    assert np.all(np.abs(from_rest[: robot.n]) <= a_dt + 1e-9)
+    assert np.max(np.abs(moving[: robot.n]) - a_dt) > 0.3
+
+
 def test_controller_is_stateless():
     _, state, _, ctrl = _setup(False, 1 / DT)
     q1, _ = ctrl.step(state, 0.3)

@@ -47,8 +47,12 @@ class Controller:
     - ``feedforward=True``: ṙ = v_d(t) + gain · (x_d(t) − x(t)), the targets and
       velocities taken at t; the error then decays by (1 − gain·dt) per period.
 
-    Only the caller's state and time enter a step: the controller keeps no memory
-    between steps.
+    Only the caller's state, time and (optionally) last command enter a step: the
+    controller keeps no memory between steps. Pass the velocity commanded in the period
+    before as ``previous``: the stack's acceleration bounds
+    (:class:`~wmra.limits.JointAccelerationLimit`, the scenarios' default) and a track
+    basis's curvature over the period read it. Without it each step starts from rest,
+    and acceleration bounds then cap every speed at a_max dt.
 
     Args:
         robot: The robot.
@@ -84,15 +88,24 @@ class Controller:
         self.dt = dt
         self.feedforward = bool(feedforward)
 
-    def step(self, state: State, t: float) -> tuple[np.ndarray, SolveReport]:
-        """Velocity ``[θ̇.., Ṡ, φ̇]`` for the period starting at time t [s], and the report."""
+    def step(
+        self, state: State, t: float, previous: np.ndarray | None = None
+    ) -> tuple[np.ndarray, SolveReport]:
+        """Velocity ``[θ̇.., Ṡ, φ̇]`` for the period starting at time t [s], and the report.
+
+        Args:
+            state: The robot's state.
+            t: Time at the start of the period [s].
+            previous: The velocity commanded in the period before ``[θ̇.., Ṡ, φ̇]``
+                [rad/s, m/s, rad/s] (None: at rest), as :func:`wmra.solver.solve` takes it.
+        """
         # waypoint scheme: aim at the next waypoint; feed-forward: track x_d(t), v_d(t)
         t_target = float(t) if self.feedforward else float(t) + self.dt
         for b in self.bindings:
             b.task.set_target(b.target(t_target))
             b.task.feedforward = b.velocity(t_target) if self.feedforward else None
         kin = self.robot.forward(state)
-        return solve(self.robot, kin, self.stack, dt=self.dt)
+        return solve(self.robot, kin, self.stack, dt=self.dt, previous=previous)
 
     def advance(self, state: State, qdot: np.ndarray) -> State:
         """The state one period later under ``qdot`` (on the track if there is one)."""

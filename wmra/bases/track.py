@@ -7,11 +7,18 @@ import math
 
 import numpy as np
 
-from ..errors import InvalidValueError
+from ..errors import InvalidValueError, choices
 from ..robot import Kinematics, MobileManipulator, State
 from ..trajectories.track import Track
 
-__all__ = ["TrackConstraint"]
+__all__ = ["CURVATURES", "TrackConstraint"]
+
+#: How :meth:`TrackConstraint.basis` reads the curvature: at the platform's point, or
+#: averaged over the travel the step is predicted to make.
+CURVATURES = ("period", "point")
+
+#: A predicted travel shorter than this [m] reads the curvature at the point.
+_MIN_TRAVEL = 1e-12
 
 logger = logging.getLogger(__name__)
 
@@ -29,16 +36,37 @@ class TrackConstraint:
     (Eq. 6.4, 6.14, 8.18). The platform is parametrised by its arc length s along the
     track, so integration puts it exactly on the track with no drift.
 
+    Which κ the step's basis holds (``curvature``):
+
+    - ``"point"``: κ(s) at the platform, Eq. 6.1 as the dissertation has it. Over a period
+      the platform then turns by κ(s) Ṡ dt in the solver's model, but by ∫κ ds along the
+      track. Where the curvature jumps (a line meeting an arc, or two arcs turning
+      opposite ways) the two differ by Δκ times the travel past the jump, and the tool,
+      a lever arm away, is off by that angle for one period.
+    - ``"period"`` (default): the mean curvature over the travel the step is predicted to
+      make, κ̄ = (φ(s + Δs) − φ(s)) / Δs with Δs = Ṡ⁻ dt, the previous period's speed
+      (the ``previous`` velocity of :func:`wmra.solver.solve`). It equals κ(s) on a
+      line or an arc, is within |dκ/ds| Δs / 2 of it on a smooth track, and predicts the
+      heading change across a jump when the speed changes little from one period to the
+      next (which the acceleration bounds see to). Without a period or a previous
+      velocity, or at rest, it is κ(s).
+
     Args:
         track: The platform's track.
+        curvature: ``"period"`` or ``"point"`` (above).
     """
 
-    def __init__(self, track: Track) -> None:
+    def __init__(self, track: Track, curvature: str = "period") -> None:
         if not isinstance(track, Track):
             raise InvalidValueError(
                 f"TrackConstraint needs a wmra Track, got {type(track).__name__}"
             )
+        if curvature not in CURVATURES:
+            raise InvalidValueError(
+                f"unknown track curvature {curvature!r}; valid choices: {choices(CURVATURES)}"
+            )
         self.track = track
+        self.curvature = curvature
 
     def arclength(self, state: State) -> float:
         """Arc length s [m] of the platform on the track."""
@@ -52,17 +80,54 @@ class TrackConstraint:
         """Dimension n + 1 of the reduced velocity space."""
         return robot.nv - 1
 
-    def basis(self, kin: Kinematics) -> np.ndarray:
-        """B(s), shape (n+2, n+1)."""
+    def travel(
+        self, robot: MobileManipulator, dt: float | None, previous: np.ndarray | None
+    ) -> float:
+        """The travel Δs [m] the step's basis averages the curvature over: Ṡ⁻ dt under
+        ``"period"`` (0 without ``dt`` or ``previous``), 0 under ``"point"``.
+
+        Args:
+            robot: The robot.
+            dt: Control period [s], or None.
+            previous: The velocity commanded in the period before ``[θ̇.., Ṡ, φ̇]``, or None.
+        """
+        if self.curvature == "point" or dt is None or previous is None:
+            return 0.0
+        return float(previous[robot.n]) * float(dt)
+
+    def mean_curvature(self, s: float, travel: float) -> float:
+        """κ̄ = (φ(s + Δs) − φ(s)) / Δs [1/m] over [s, s + Δs] (clipped to the track), or
+        κ(s) when the clipped travel is below 1e-12 m.
+
+        Args:
+            s: Arc length [m].
+            travel: Δs [m] (either sign).
+        """
+        end = min(max(s + travel, 0.0), self.track.length)
+        ds = end - s
+        if abs(ds) < _MIN_TRAVEL:
+            return self.track.curvature(s)
+        return math.remainder(self.track.heading(end) - self.track.heading(s), math.tau) / ds
+
+    def basis(self, kin: Kinematics, travel: float = 0.0) -> np.ndarray:
+        """B, shape (n+2, n+1), with κ̄ over ``travel`` [m] (:meth:`travel`; 0: κ(s))."""
         n = kin.robot.n
         B = np.zeros((n + 2, n + 1))
         B[:n, :n] = np.eye(n)
         B[n, n] = 1.0
-        B[n + 1, n] = self.track.curvature(self.arclength(kin.state))
+        B[n + 1, n] = self.mean_curvature(self.arclength(kin.state), travel)
         return B
 
     def basis_derivative(self, kin: Kinematics) -> np.ndarray:
-        """∂B/∂q_AS_k, shape (n+2, n+1, n+1): only the Ṡ direction changes κ (dκ/ds)."""
+        """∂B/∂q_AS_k, shape (n+2, n+1, n+1): only the Ṡ direction changes κ (dκ/ds).
+
+        Under ``"period"`` the step's κ̄ − κ(s) is held fixed over the step's
+        linearisation, so this is dκ/ds there too: κ̄ is the step's prediction of where the
+        platform goes, not a function of the state for the objective's gradient to climb
+        (differentiated, it would peak at Δκ / Δs where the curvature jumps, and the
+        gradient would jolt Ṡ there). :func:`wmra.solver.solve` holds it fixed in its
+        finite-difference gradients too.
+        """
         n = kin.robot.n
         dB = np.zeros((n + 2, n + 1, n + 1))
         dB[n + 1, n, n] = self.track.curvature_rate(self.arclength(kin.state))
@@ -99,4 +164,4 @@ class TrackConstraint:
         return self.state_at(robot, state.arm + qdot[: robot.n] * dt, s)
 
     def __repr__(self) -> str:
-        return f"TrackConstraint(track={self.track!r})"
+        return f"TrackConstraint(track={self.track!r}, curvature={self.curvature!r})"

@@ -215,7 +215,7 @@ def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
         stack = Stack(levels, objective=objective, weighting=jla, terms=sc.terms, **_bounds(sc))
         setup_kw["spherical_task"] = sph_task
     else:
-        constraint = TrackConstraint(track)
+        constraint = TrackConstraint(track, sc.curvature)
         setup_kw["constraint"] = constraint
         first: list = [ee_task]
         if sc.translation == "predefined":

@@ -8,6 +8,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..bases.track import CURVATURES
 from ..errors import InvalidValueError, choices
 from ..limits.joint_acceleration import DEFAULT_RAMP
 from ..solver.stack import BOUNDS
@@ -146,6 +147,10 @@ class Scenario:
             ``manip_arm``, rows ``ee_rows``) above this floor as a bound
             (:class:`~wmra.limits.ManipulabilityLimit`); None: no floor. Both paths
             run it.
+        track_curvature: How the track basis reads the curvature
+            (:class:`~wmra.bases.TrackConstraint`): "point" (κ(s), Eq. 6.1, the
+            dissertation's), "period" (the mean over the step's predicted travel) or
+            "auto": "period" under "sns", "point" under "seed".
         gains: :class:`Gains`.
         platform_timing: "x" (the platform advances by the end-effector's x step) or
             "uniform" (equal arc-length steps over the whole track).
@@ -180,6 +185,7 @@ class Scenario:
     accelerations: bool = True
     ramp: float | str = "auto"
     manipulability_floor: float | None = None
+    track_curvature: str = "auto"
     gains: Gains = field(default_factory=Gains)
     platform_timing: str = "x"
     variants: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
@@ -195,6 +201,7 @@ class Scenario:
             ("joint_limits", self.joint_limits, ("urdf", "pick-place")),
             ("platform_timing", self.platform_timing, ("x", "uniform")),
             ("bounds", self.bounds, BOUNDS),
+            ("track_curvature", self.track_curvature, ("auto", *CURVATURES)),
         ):
             if value not in valid:
                 raise InvalidValueError(
@@ -248,6 +255,15 @@ class Scenario:
         if value == "auto":
             return AUTO_CATCH_UP if self.accelerations_bounded else None
         return None if value is None else float(value)
+
+    @property
+    def curvature(self) -> str:
+        """The track basis's curvature (``track_curvature`` resolved): "point" or
+        "period".
+        """
+        if self.track_curvature == "auto":
+            return "period" if self.bounds == "sns" else "point"
+        return self.track_curvature
 
     @property
     def ramp_steps(self) -> int:

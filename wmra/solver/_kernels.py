@@ -33,7 +33,7 @@ from ._fk import fk as _fk
 from ._gradients import arm_gradient as _arm_gradient
 from ._gradients import manipulability as _manip
 from ._gradients import measure_gradient as _measure_gradient
-from ._track_eval import track_eval
+from ._track_eval import mean_curvature, track_eval
 from .core import give_way as _give_way
 from .core import joint_limit_weights as _joint_limit_weights
 from .core import mv as _mv
@@ -64,6 +64,7 @@ __all__ = [
     "fk_kernel",
     "fk_step_kernel",
     "kin_size",
+    "mean_curvature",
     "out_layout",
     "out_size",
     "row_size",
@@ -462,6 +463,7 @@ def run_kernel(k0, k1, arm, base, targets, gff, speeds, dt, tol, log_rows, ip, f
     J_p = kin[32 + 6 * nv : 32 + 12 * nv].reshape((6, nv))
     prev = np.zeros(nv)  # step 1 starts at rest
     g = gff.copy()
+    b_solve = base.copy()  # the solve's base: on a track its κ as the basis reads it
     for k in range(k0, k1):
         # fk_step_kernel's two calls, not fk_step_kernel itself: a run then compiles no
         # step kernel (every compiled function is optimised again inside each caller)
@@ -473,8 +475,12 @@ def run_kernel(k0, k1, arm, base, targets, gff, speeds, dt, tol, log_rows, ip, f
         if speeds.shape[0] > 0:
             for i in range(M):
                 g[2, i] = speeds[w, i]
-        finite = _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, targets[w], g, dt, ip, fp, anc,
-                        J, out)  # fmt: skip
+        for i in range(base.size):
+            b_solve[i] = base[i]
+        if plan.track_period:  # TrackConstraint(curvature="period"): over Ṡ⁻ dt
+            b_solve[4] = mean_curvature(tk, tf, base[3], prev[n] * dt)
+        finite = _solve(J_ee, J_p, T_ee, T_p, arm, b_solve, prev, targets[w], g, dt, ip, fp,
+                        anc, J, out)  # fmt: skip
         # row k − 1's kinematics
         r = rows[k - 1]
         for a in range(3):

@@ -10,7 +10,7 @@ import math
 
 from .._jit import njit
 
-__all__ = ["SEGMENT_FLOATS", "TRACK_SEGMENTS", "TRACK_SINE", "track_eval"]
+__all__ = ["SEGMENT_FLOATS", "TRACK_SEGMENTS", "TRACK_SINE", "mean_curvature", "track_eval"]
 
 
 # -- ---------------------------------------------------------------------
@@ -126,3 +126,19 @@ def track_eval(tk, tf, s):
         return x0 + sigma * math.cos(h0), y0 + sigma * math.sin(h0), h0, 0.0, 0.0
     h = h0 + sign * sigma / r
     return cx + sign * r * math.sin(h), cy - sign * r * math.cos(h), h, sign / r, 0.0
+
+
+@njit(cache=True)
+def mean_curvature(tk, tf, s, travel):
+    """κ̄ over [s, s + Δs] (clipped to the track) [1/m], as
+    ``TrackConstraint.mean_curvature``: (φ(s + Δs) − φ(s)) / Δs, or κ(s) when the
+    clipped travel is below 1e-12 m.
+    """
+    end = min(max(s + travel, 0.0), tf[0])
+    ds = end - s
+    _, _, h0, k0, _ = track_eval(tk, tf, s)
+    if abs(ds) < 1e-12:
+        return k0
+    turn = track_eval(tk, tf, end)[2] - h0
+    turn -= 2.0 * math.pi * round(turn / (2.0 * math.pi))  # math.remainder(turn, τ)
+    return turn / ds

@@ -43,6 +43,10 @@ class CompiledTrack:
         """(x, y, heading, κ, dκ/ds) at arc length s [m, m, rad, 1/m, 1/m²]."""
         return K.track_eval(self.tk, self.tf, float(s))
 
+    def mean_curvature(self, s: float, travel: float) -> float:
+        """κ̄ over [s, s + travel] [1/m] (``TrackConstraint.mean_curvature``)."""
+        return K.mean_curvature(self.tk, self.tf, float(s), float(travel))
+
 
 def compile_track(track: Track) -> CompiledTrack | None:
     """``track`` as arrays, or None if its type is not covered (``COMPILED_TRACKS``)."""

@@ -306,9 +306,11 @@ class FastSolver:
                 raise InvalidValueError(
                     f"previous must be {self.robot.nv} finite velocities, got {previous!r}"
                 )
-        if self.track is not None:  # s, κ(s), dκ/ds(s) at the state, as B(s) reads them
+        if self.track is not None:  # s, κ̄ and dκ/ds at the state, as the basis reads them
             s = self.stack.basis.arclength(state)
-            _, _, _, kappa, dkappa = self.track.eval(s)
+            travel = self.stack.basis.travel(self.robot, dt, previous)
+            kappa = self.track.mean_curvature(s, travel)
+            dkappa = self.track.eval(s)[4]
             base = np.array([base[0], base[1], base[2], s, kappa, dkappa])
         try:
             if self.chain is not None:

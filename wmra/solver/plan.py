@@ -67,6 +67,8 @@ class Plan(NamedTuple):
         extent_length: The track's length [m] for its extent
             (:class:`~wmra.limits.TrackExtentLimit`; 0: none).
         extent_decel: The extent's braking deceleration [m/s²] (inf: within a period).
+        track_period: The track basis reads the mean curvature over the step's predicted
+            travel (``TrackConstraint(curvature="period")``), else κ(s).
     """
 
     nv: int
@@ -108,11 +110,12 @@ class Plan(NamedTuple):
     manip_rows: np.ndarray
     extent_length: float
     extent_decel: float
+    track_period: bool
 
 
 #: the integer header: the six sizes, then the five flags and the measure, then the
-#: manipulability floor's row count
-_IP_HEADER = 13
+#: manipulability floor's row count and the track-curvature flag
+_IP_HEADER = 14
 #: the float header: weight_max, objective_gain, wheel_cap, wheel_matrix (4)
 _FP_HEADER = 7
 
@@ -127,7 +130,7 @@ def pack(plan: Plan) -> tuple[np.ndarray, np.ndarray]:
     head = [plan.nv, plan.n, plan.levels, plan.rows, plan.tasks, plan.objective_size,
             int(plan.use_weighting), int(plan.use_objective), int(plan.use_positions),
             int(plan.use_basis), int(plan.use_sns), plan.measure,
-            int(np.asarray(plan.manip_rows).size)]  # fmt: skip
+            int(np.asarray(plan.manip_rows).size), int(plan.track_period)]  # fmt: skip
     ints = [np.asarray(head, dtype=np.int64)]
     ints += [np.asarray(getattr(plan, f), dtype=np.int64).reshape(-1) for f in _INT_SEGMENTS]
     floats = [np.array([plan.weight_max, plan.objective_gain, plan.wheel_cap], dtype=float)]
@@ -177,5 +180,5 @@ def unpack(ip, fp):
         fp[f + 2 * K + n : f + 2 * K + 2 * n], fp[f + 2 * K + 2 * n : f + 2 * K + 3 * n],
         fp[f + 2 * K + 3 * n : f + 2 * K + 4 * n], fp[f + 2 * K + 4 * n : f + 2 * K + 5 * n],
         fp[f + 2 * K + 5 * n : f + 2 * K + 6 * n], fp[f + 2 * K + 6 * n : f + 2 * K + 6 * n + 2],
-        fp[g], fp[g + 1], manip_rows, fp[g + 2], fp[g + 3],
+        fp[g], fp[g + 1], manip_rows, fp[g + 2], fp[g + 3], ip[13] != 0,
     )  # fmt: skip

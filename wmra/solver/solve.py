@@ -54,7 +54,7 @@ from . import core, sns
 from .report import LevelReport, SolveReport
 from .stack import Level, SRDamping, Stack
 
-__all__ = ["joint_rows", "saturated_labels", "solve", "stack_jacobian"]
+__all__ = ["joint_rows", "saturated_labels", "solve", "stack_jacobian", "step_basis"]
 
 logger = logging.getLogger(__name__)
 
@@ -141,7 +141,11 @@ def _objective_gradient(
     basis: np.ndarray | None,
     J_stack: np.ndarray,
 ) -> tuple[float, np.ndarray]:
-    """Objective value and gradient; J_stack: the levels' Jacobians, full space."""
+    """Objective value and gradient; J_stack: the levels' Jacobians, full space.
+
+    The step's basis differs from the point's by a part held fixed over the
+    linearisation (``TrackConstraint.basis_derivative``): the finite differences keep it.
+    """
     obj = stack.objective
     J = _measure_jacobian(stack, kin, basis, J_stack)
     w = obj.value(J)
@@ -154,6 +158,7 @@ def _objective_gradient(
                 g = np.concatenate([g, np.zeros(dim - g.size)])
             return w, g
     scratch = robot.clone()
+    held = None if basis is None else basis - stack.basis.basis(kin)
 
     def jacobian_at(k: int, h: float) -> np.ndarray:
         e = np.zeros(dim)
@@ -161,10 +166,33 @@ def _objective_gradient(
         qdot = e if basis is None else basis @ e
         moved = stack.integrate(scratch, kin.state, qdot, h)
         kin_h = scratch.forward(moved)
-        B_h = None if basis is None else stack.basis.basis(kin_h)
+        B_h = None if basis is None else stack.basis.basis(kin_h) + held
         return _measure_jacobian(stack, kin_h, B_h)
 
     return w, obj.fd_gradient(jacobian_at, dim, obj.step)
+
+
+def step_basis(
+    robot: MobileManipulator,
+    stack: Stack,
+    kin: Kinematics,
+    dt: float | None,
+    previous: np.ndarray | None,
+) -> tuple[np.ndarray | None, float]:
+    """The step's basis B and the travel Δs [m] it averages the track's curvature over
+    (:meth:`wmra.bases.TrackConstraint.travel`), or (None, 0) without a basis.
+
+    Args:
+        robot: The robot.
+        stack: The stack.
+        kin: Kinematics of the state.
+        dt: Control period [s], or None.
+        previous: The velocity commanded in the period before ``[θ̇.., Ṡ, φ̇]``, or None.
+    """
+    if stack.basis is None:
+        return None, 0.0
+    travel = stack.basis.travel(robot, dt, previous)
+    return stack.basis.basis(kin, travel), travel
 
 
 @functools.cache
@@ -353,7 +381,12 @@ def solve(
         raise InvalidValueError("kin was computed for another robot")
     kin._fresh()
     levels = stack.active_levels
-    B = None if stack.basis is None else stack.basis.basis(kin)
+    prev = np.zeros(robot.nv) if previous is None else np.asarray(previous, dtype=float)
+    if prev.shape != (robot.nv,) or not np.all(np.isfinite(prev)):
+        raise InvalidValueError(
+            f"previous must be {robot.nv} finite velocities [θ̇.., Ṡ, φ̇], got {previous!r}"
+        )
+    B, _ = step_basis(robot, stack, kin, dt, prev)
     dim = robot.nv if B is None else B.shape[1]
 
     errors, Js_full, Js, rdots = [], [], [], []
@@ -384,11 +417,6 @@ def solve(
     inv_sqrt_w = 1.0 / np.sqrt(weights)
     K = len(levels)
     n_terms = K
-    prev = np.zeros(robot.nv) if previous is None else np.asarray(previous, dtype=float)
-    if prev.shape != (robot.nv,) or not np.all(np.isfinite(prev)):
-        raise InvalidValueError(
-            f"previous must be {robot.nv} finite velocities [θ̇.., Ṡ, φ̇], got {previous!r}"
-        )
     A, lo, hi, labels, soft = _bound_rows(robot, kin, stack, B, inv_sqrt_w, dt, prev)
     A = np.ascontiguousarray(A)
     term_scale = np.ones(K + 1)
