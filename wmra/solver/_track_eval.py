@@ -10,7 +10,14 @@ import math
 
 from .._jit import njit
 
-__all__ = ["SEGMENT_FLOATS", "TRACK_SEGMENTS", "TRACK_SINE", "mean_curvature", "track_eval"]
+__all__ = [
+    "SEGMENT_FLOATS",
+    "TRACK_SEGMENTS",
+    "TRACK_SINE",
+    "mean_curvature",
+    "mean_curvature_from",
+    "track_eval",
+]
 
 
 # -- ---------------------------------------------------------------------
@@ -134,11 +141,19 @@ def mean_curvature(tk, tf, s, travel):
     ``TrackConstraint.mean_curvature``: (φ(s + Δs) − φ(s)) / Δs, or κ(s) when the
     clipped travel is below 1e-12 m.
     """
+    _, _, heading, kappa, _ = track_eval(tk, tf, s)
+    return mean_curvature_from(tk, tf, s, travel, heading, kappa)
+
+
+@njit(cache=True)
+def mean_curvature_from(tk, tf, s, travel, heading, kappa):
+    """:func:`mean_curvature` given the track's heading [rad] and κ [1/m] at s (a run's
+    base has them from its last :func:`track_eval`).
+    """
     end = min(max(s + travel, 0.0), tf[0])
     ds = end - s
-    _, _, h0, k0, _ = track_eval(tk, tf, s)
     if abs(ds) < 1e-12:
-        return k0
-    turn = track_eval(tk, tf, end)[2] - h0
+        return kappa
+    turn = track_eval(tk, tf, end)[2] - heading
     turn -= 2.0 * math.pi * round(turn / (2.0 * math.pi))  # math.remainder(turn, τ)
     return turn / ds
