@@ -244,8 +244,12 @@ def step_problem(
     if stack.bounds != "sns":  # _bound_rows labels rows under "sns" only; same rows
         labelled = copy.copy(stack)
         labelled.bounds = "sns"
-    A, lo, hi, labels, soft = _bound_rows(robot, kin, labelled, B, inv_sqrt_w, dt, previous)
-    A = np.ascontiguousarray(A)
+    A, lo, hi, labels, soft, row_from = _bound_rows(
+        robot, kin, labelled, B, inv_sqrt_w, dt, previous
+    )
+    first = row_from == 0  # level 1's rows (a lower level's own limits do not bind it)
+    A, lo, hi, soft = np.ascontiguousarray(A[first]), lo[first], hi[first], soft[first]
+    labels = [lab for lab, f in zip(labels, first, strict=True) if f]
     dim = inv_sqrt_w.size
     u0 = np.zeros(dim)
     zero_inside = bool(lo.size == 0 or core.fits(A @ u0, lo, hi))

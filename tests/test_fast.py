@@ -846,7 +846,7 @@ def test_manipulability_floor_rows_are_the_general_paths(robots):
                 dim = robot.nv if B is None else robot.nv - 1
                 isw = rng.uniform(0.5, 1.5, dim)
                 prev = rng.uniform(-0.1, 0.1, robot.nv)
-                A1, lo1, hi1, labels, soft = general._bound_rows(
+                A1, lo1, hi1, labels, soft, _ = general._bound_rows(
                     robot, kin, stack, B, isw, 0.05, prev
                 )
                 kappa = 0.0 if track is None else float(B[-1, -1])

@@ -43,16 +43,17 @@ def random_problem(rng):
     return J, rdot, starts, A, lo, hi
 
 
-def run_sns(J, rdot, starts, A, lo, hi):
+def run_sns(J, rdot, starts, A, lo, hi, row_from=None, in_place=False):
     d, K, R = J.shape[1], starts.size - 1, A.shape[0]
+    row_from = np.zeros(R, dtype=np.int64) if row_from is None else row_from
     u, N = np.empty(d), np.empty((d, d))
     partial, info = np.zeros((K + 1, d)), np.zeros((K, 3))
     scales, side = np.zeros(K), np.zeros((K, R), dtype=np.int64)
     none = np.zeros(K, dtype=np.int64)  # no damping: the level's step is the pseudo-inverse's
     soft = np.zeros(R, dtype=np.bool_)
     status, _ = sns.sns_levels(J, rdot, starts, none, np.zeros(K), np.zeros(K), np.ones(d), A,
-                               lo.copy(), hi.copy(), soft, partial, info, scales, side, u,
-                               N)  # fmt: skip
+                               lo if in_place else lo.copy(), hi if in_place else hi.copy(),
+                               soft, partial, info, scales, side, u, N, row_from)  # fmt: skip
     ok = status == sns.MET
     return ok, u, partial, scales
 
@@ -299,7 +300,8 @@ def test_no_needless_scaling_over_whole_runs(monkeypatch, name, variant, scaled_
     original = solve_module._sns
 
     def recording(J, rdot, starts, damping, isw, bounds):
-        A, lo, hi, soft = (b.copy() for b in bounds)
+        first = bounds[4] == 0  # level 1's rows (a lower level's own limits do not bind it)
+        A, lo, hi, soft = (b[first].copy() for b in bounds[:4])
         out = original(J, rdot, starts, damping, isw, bounds)
         steps.append((J.copy(), rdot.copy(), starts.copy(), damping, isw.copy(), A, lo, hi,
                       soft, out[4][0], out[6]))  # fmt: skip

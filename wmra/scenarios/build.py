@@ -122,17 +122,24 @@ def _track(spec: SineSpec | SegmentSpec, xy: tuple[float, float], control: str) 
     return SineTrack(xy[1], a, f, -before, spec.length + after)
 
 
+def _floor(sc: Scenario) -> ManipulabilityLimit | None:
+    """The arm manipulability floor under "sns" (``Scenario.manipulability_floor``)."""
+    if sc.bounds == "sns" and sc.manipulability_floor is not None:
+        return ManipulabilityLimit(sc.manipulability_floor, rows=sc.ee_rows)
+    return None
+
+
 def _bounds(sc: Scenario, basis: TrackConstraint | None = None) -> dict[str, Any]:
-    """The stack's bounds policy, whether it bounds accelerations, and under "sns" the
-    manipulability floor (and with a track ``basis`` its extent, as ``Stack`` adds it).
+    """The stack's bounds policy, whether it bounds accelerations, and on a track
+    ``basis`` under "sns" the manipulability floor (and the track's extent, as ``Stack``
+    adds it). A spherical stack's floor is its second level's instead (:func:`build`).
     """
     keywords = dict(KEYWORD_DEFAULTS)
     if not sc.accelerations:
         keywords.update(max_joint_acceleration=None, max_platform_acceleration=None)
-    if sc.bounds == "sns" and sc.manipulability_floor is not None:
-        floor = ManipulabilityLimit(sc.manipulability_floor, rows=sc.ee_rows)
-        limits = (*default_limits(**keywords, basis=basis), floor)
-        return {"bounds": sc.bounds, "limits": limits}
+    floor = _floor(sc) if basis is not None else None
+    if floor is not None:
+        return {"bounds": sc.bounds, "limits": (*default_limits(**keywords, basis=basis), floor)}
     return {"bounds": sc.bounds, **keywords}
 
 
@@ -200,8 +207,12 @@ def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
             gain=gain,
             name="D_alpha" + ("_beta" if "beta" in sc.spherical else ""),
         )
+        # the floor binds the second level and the gradient: they may not pin the arm
+        # stretched, while the first may use the arm's whole range when its path needs it
+        floor = _floor(sc)
+        staged = () if floor is None else (floor,)
         if sc.priority == "ee-first":
-            levels = [Level(ee_task, upper, "ee"), Level(sph_task, lower, "spherical")]
+            levels = [Level(ee_task, upper, "ee"), Level(sph_task, lower, "spherical", staged)]
         else:
             platform_task = PlatformTask(gain=gain, lookahead=sc.gains.lookahead, name="platform")
             second = [sph_task]
@@ -210,7 +221,10 @@ def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
                 orient = EndEffectorTask(rows=rot, gain=gain, name="ee_orientation")
                 second.append(orient)
                 setup_kw["orientation_task"] = orient
-            levels = [Level(platform_task, upper, "platform"), Level(second, lower, "spherical")]
+            levels = [
+                Level(platform_task, upper, "platform"),
+                Level(second, lower, "spherical", staged),
+            ]
             setup_kw["platform_task"] = platform_task
         stack = Stack(levels, objective=objective, weighting=jla, terms=sc.terms, **_bounds(sc))
         setup_kw["spherical_task"] = sph_task

@@ -146,7 +146,10 @@ class Scenario:
         manipulability_floor: Under "sns": keep the arm's manipulability (the log's
             ``manip_arm``, rows ``ee_rows``) above this floor as a bound
             (:class:`~wmra.limits.ManipulabilityLimit`); None: no floor. Both paths
-            run it.
+            run it. On a spherical stack it binds the second level and the gradient
+            (``Level(limits=...)``): the first level may take the arm below it where its
+            path needs it, the lower ones may not pin it there. On a track it binds
+            every level (there is one).
         track_curvature: How the track basis reads the curvature
             (:class:`~wmra.bases.TrackConstraint`): "point" (κ(s), Eq. 6.1, the
             dissertation's), "period" (the mean over the step's predicted travel) or

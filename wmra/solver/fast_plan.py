@@ -78,6 +78,16 @@ def compiled_limits(
         raise UnsupportedStackError(
             "the fast path covers one TrackExtentLimit per stack, on the stack's own basis"
         )
+    staged = [
+        lim
+        for lim in stack.limits
+        if stack.first_level(lim) > 0 and not isinstance(lim, ManipulabilityLimit)
+    ]
+    if staged:
+        raise UnsupportedStackError(
+            f"a level's own limits {staged!r}: the fast path covers a ManipulabilityLimit "
+            "there (other limits bind every level: give them to the stack)"
+        )
     floors = [lim for lim in stack.limits if isinstance(lim, ManipulabilityLimit)]
     if len(floors) > 1:
         raise UnsupportedStackError("the fast path covers one ManipulabilityLimit per stack")
@@ -218,6 +228,7 @@ def compile_stack(robot: MobileManipulator, stack: Stack, use_basis: bool) -> Co
         extent_length=extent.length if extent is not None else 0.0,
         extent_decel=extent.deceleration if extent is not None else 1.0,
         track_period=use_basis and stack.basis.curvature == "period",
+        manip_from=stack.first_level(floor) if floor is not None else 0,
     )  # fmt: skip
     pairs = lambda b: tuple(itertools.pairwise(b))  # noqa: E731
     return CompiledStack(

@@ -69,6 +69,8 @@ class Plan(NamedTuple):
         extent_decel: The extent's braking deceleration [m/s²] (inf: within a period).
         track_period: The track basis reads the mean curvature over the step's predicted
             travel (``TrackConstraint(curvature="period")``), else κ(s).
+        manip_from: The first level the manipulability floor binds
+            (:meth:`wmra.solver.Stack.first_level`; 0: every level).
     """
 
     nv: int
@@ -111,11 +113,12 @@ class Plan(NamedTuple):
     extent_length: float
     extent_decel: float
     track_period: bool
+    manip_from: int
 
 
 #: the integer header: the six sizes, then the five flags and the measure, then the
-#: manipulability floor's row count and the track-curvature flag
-_IP_HEADER = 14
+#: manipulability floor's row count, the track-curvature flag and the floor's first level
+_IP_HEADER = 15
 #: the float header: weight_max, objective_gain, wheel_cap, wheel_matrix (4)
 _FP_HEADER = 7
 
@@ -130,7 +133,8 @@ def pack(plan: Plan) -> tuple[np.ndarray, np.ndarray]:
     head = [plan.nv, plan.n, plan.levels, plan.rows, plan.tasks, plan.objective_size,
             int(plan.use_weighting), int(plan.use_objective), int(plan.use_positions),
             int(plan.use_basis), int(plan.use_sns), plan.measure,
-            int(np.asarray(plan.manip_rows).size), int(plan.track_period)]  # fmt: skip
+            int(np.asarray(plan.manip_rows).size), int(plan.track_period),
+            int(plan.manip_from)]  # fmt: skip
     ints = [np.asarray(head, dtype=np.int64)]
     ints += [np.asarray(getattr(plan, f), dtype=np.int64).reshape(-1) for f in _INT_SEGMENTS]
     floats = [np.array([plan.weight_max, plan.objective_gain, plan.wheel_cap], dtype=float)]
@@ -180,5 +184,5 @@ def unpack(ip, fp):
         fp[f + 2 * K + n : f + 2 * K + 2 * n], fp[f + 2 * K + 2 * n : f + 2 * K + 3 * n],
         fp[f + 2 * K + 3 * n : f + 2 * K + 4 * n], fp[f + 2 * K + 4 * n : f + 2 * K + 5 * n],
         fp[f + 2 * K + 5 * n : f + 2 * K + 6 * n], fp[f + 2 * K + 6 * n : f + 2 * K + 6 * n + 2],
-        fp[g], fp[g + 1], manip_rows, fp[g + 2], fp[g + 3], ip[13] != 0,
+        fp[g], fp[g + 1], manip_rows, fp[g + 2], fp[g + 3], ip[13] != 0, ip[14],
     )  # fmt: skip

@@ -346,7 +346,7 @@ def scale_level(T, tau, G, glo, ghi, side, y):
 
 @njit(cache=True)
 def sns_levels(J, rdot, starts, dkind, da, db, isw, A, lo, hi, soft, partial, info, scales, side,
-               u, N):  # fmt: skip
+               u, N, row_from):  # fmt: skip
     """The prioritised solve of :func:`wmra.solver.core.prioritised` with every level
     saturated in the null space under lo ≤ A u ≤ hi (rows in the solver's variables u).
 
@@ -355,18 +355,39 @@ def sns_levels(J, rdot, starts, dkind, da, db, isw, A, lo, hi, soft, partial, in
     task scale) and side[k, i] (+1 / −1: row i at hi / lo after level k). When the bounds
     cannot all be met, the ``soft`` rows are widened first, then all (:func:`feasible_start`;
     lo and hi are changed in place). Returns (status, λ) of :func:`feasible_start`.
+
+    Row i binds from level ``row_from[i]`` on (0: every level; K: the gradient term only,
+    which reads lo and hi afterwards): the levels above do not see it, and where they
+    left it outside its bounds they are eased to its value there (in lo and hi), so that
+    the lower levels do not take it further out (a priority level's inequality,
+    ``Level(limits=...)``).
     """
     dim = isw.size
     K = starts.size - 1
     R = A.shape[0]
-    status, lam = feasible_start(A, lo, hi, soft, u)
+    lo_k, hi_k = lo.copy(), hi.copy()
+    for i in range(R):
+        if row_from[i] > 0:
+            lo_k[i], hi_k[i] = -math.inf, math.inf
+    status, lam = feasible_start(A, lo_k, hi_k, soft, u)
+    for i in range(R):
+        if row_from[i] == 0:
+            lo[i], hi[i] = lo_k[i], hi_k[i]
     for i in range(dim):
         for j in range(dim):
             N[i, j] = 1.0 if i == j else 0.0
     P = np.empty((dim, dim))
     du = np.empty(dim)
     cand = np.empty(dim)
-    for lv in range(K):
+    for lv in range(K + 1):
+        if lv > 0:  # rows from this level on: met as they are where the levels above left them
+            a = mv(A, u)
+            for i in range(R):
+                if row_from[i] == lv:
+                    lo_k[i], hi_k[i] = min(lo[i], a[i]), max(hi[i], a[i])
+                    lo[i], hi[i] = lo_k[i], hi_k[i]
+        if lv == K:
+            break
         r0, r1 = starts[lv], starts[lv + 1]
         m = r1 - r0
         Jh, r = level_terms(J, rdot, r0, r1, isw, u, N, lv == 0)
@@ -378,12 +399,12 @@ def sns_levels(J, rdot, starts, dkind, da, db, isw, A, lo, hi, soft, partial, in
             side[lv, i] = 0
         for i in range(dim):
             cand[i] = u[i] + du[i]
-        if R == 0 or fits(mv(A, cand), lo, hi):
+        if R == 0 or fits(mv(A, cand), lo_k, hi_k):
             for i in range(dim):
                 u[i] = cand[i]
         else:
-            scales[lv] = _saturate(A, lo, hi, N, V, rank, du, lv == 0, side[lv], u, Jh, r, k)
-        _mark_at_bound(A, lo, hi, u, side[lv])
+            scales[lv] = _saturate(A, lo_k, hi_k, N, V, rank, du, lv == 0, side[lv], u, Jh, r, k)
+        _mark_at_bound(A, lo_k, hi_k, u, side[lv])
         for i in range(dim):
             for j in range(dim):
                 N[i, j] -= P[i, j]

@@ -241,9 +241,10 @@ def _bound_rows(
     inv_sqrt_w: np.ndarray,
     dt: float | None,
     previous: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str], np.ndarray]:
-    """The stack's limits as lo <= A u <= hi on u (q̇ = B W^-1/2 u), with row labels and
-    which rows are soft (:attr:`wmra.limits.Limit.soft`).
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str], np.ndarray, np.ndarray]:
+    """The stack's limits as lo <= A u <= hi on u (q̇ = B W^-1/2 u), with row labels,
+    which rows are soft (:attr:`wmra.limits.Limit.soft`) and from which level each row
+    binds (:meth:`Stack.first_level`).
 
     Each limit gives lo ≤ A_q q̇ ≤ hi for the state, period and previous velocity
     (:mod:`wmra.limits`); the joint kinds as one row per joint (:func:`joint_rows`), the
@@ -266,12 +267,15 @@ def _bound_rows(
             rows.append((lim, lim.rows(robot, state, dt)))
     rows = [(lim, r) for lim, r in rows if r.A.shape[0]]
     if not rows:
-        return np.zeros((0, M.shape[1])), np.zeros(0), np.zeros(0), [], np.zeros(0, bool)
+        empty = np.zeros(0, dtype=np.int64)
+        return np.zeros((0, M.shape[1])), np.zeros(0), np.zeros(0), [], np.zeros(0, bool), empty
     A = np.vstack([r.A for _, r in rows]) if len(rows) > 1 else rows[0][1].A
     lo = np.concatenate([r.lo for _, r in rows]) if len(rows) > 1 else rows[0][1].lo
     hi = np.concatenate([r.hi for _, r in rows]) if len(rows) > 1 else rows[0][1].hi
+    row_from = np.concatenate([np.full(r.A.shape[0], 0 if lim is None else stack.first_level(lim),
+                                       dtype=np.int64) for lim, r in rows])  # fmt: skip
     if stack.bounds != "sns":  # labels and soft rows matter to saturation only
-        return A @ M, lo, hi, [], np.zeros(0, bool)
+        return A @ M, lo, hi, [], np.zeros(0, bool), row_from
     labels = [
         r.label(i, "joint" if lim is None else lim.name)
         for lim, r in rows
@@ -279,7 +283,7 @@ def _bound_rows(
     ]
     soft = np.concatenate([np.full(r.A.shape[0], bool(lim is not None and lim.soft))
                            for lim, r in rows])  # fmt: skip
-    return A @ M, lo, hi, labels, soft
+    return A @ M, lo, hi, labels, soft, row_from
 
 
 def saturated_labels(
@@ -301,12 +305,14 @@ def _sns(
     starts: np.ndarray,
     damping: tuple[np.ndarray, np.ndarray, np.ndarray],
     inv_sqrt_w: np.ndarray,
-    bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     """:func:`wmra.solver.sns.sns_levels` on the stacked levels: (u, N, info, partial,
-    scales, side, relaxation); lo and hi widened in place where they had to be.
+    scales, side, relaxation); ``bounds`` is (A, lo, hi, soft, row_from) of
+    :func:`_bound_rows`; lo and hi widened (or eased, for a level's rows) in place where
+    they had to be.
     """
-    A, lo, hi, soft = bounds
+    A, lo, hi, soft, row_from = bounds
     K, dim, R = starts.size - 1, inv_sqrt_w.size, lo.size
     u, N = np.empty(dim), np.empty((dim, dim))
     info, partial = np.zeros((K, 3)), np.zeros((K + 1, dim))
@@ -314,7 +320,7 @@ def _sns(
     kinds, a, b = damping
     _, relaxation = sns.sns_levels(J, rdot, starts, kinds, a, b, inv_sqrt_w,
                                    np.ascontiguousarray(A), lo, hi, soft, partial, info,
-                                   scales, side, u, N)  # fmt: skip
+                                   scales, side, u, N, row_from)  # fmt: skip
     return u, N, info, partial, scales, side, float(relaxation)
 
 
@@ -417,13 +423,13 @@ def solve(
     inv_sqrt_w = 1.0 / np.sqrt(weights)
     K = len(levels)
     n_terms = K
-    A, lo, hi, labels, soft = _bound_rows(robot, kin, stack, B, inv_sqrt_w, dt, prev)
+    A, lo, hi, labels, soft, row_from = _bound_rows(robot, kin, stack, B, inv_sqrt_w, dt, prev)
     A = np.ascontiguousarray(A)
     term_scale = np.ones(K + 1)
     relaxation, side = 1.0, np.zeros((K, lo.size), dtype=np.int64)
     if use_sns:  # every level saturated in the null space (wmra.solver.sns)
         u, N, info, partial, scales, side, relaxation = _sns(
-            J_all, rdot_all, starts, damping, inv_sqrt_w, (A, lo, hi, soft)
+            J_all, rdot_all, starts, damping, inv_sqrt_w, (A, lo, hi, soft, row_from)
         )
         term_scale[:K] = scales
         if relaxation > 1.0:

@@ -14,6 +14,7 @@ import numpy as np
 from ..bases.track import TrackConstraint
 from ..errors import InvalidValueError, choices
 from ..limits import (
+    JOINT_KINDS,
     JointAccelerationLimit,
     JointPositionLimit,
     JointSpeedLimit,
@@ -65,11 +66,21 @@ class SRDamping:
 class Level:
     """One priority level: tasks stacked row-wise, solved together.
 
+    A level may also carry limits (inequalities at that priority): under
+    ``bounds="sns"`` they bind this level, the levels below it and the gradient term, but
+    not the levels above, and where those left a row outside its bounds the row's bound
+    is eased to where they left it (lower levels never take it further out). The stack's
+    own ``limits`` bind every level. E.g. an arm-manipulability floor on the second level
+    keeps that level from pinning the arm stretched while the first (the end-effector)
+    may still use the arm's whole range when its path needs it.
+
     Args:
         tasks: The level's tasks (one or several).
         damping: :class:`SRDamping`, a constant factor k ≥ 0, or ``None`` (exact
             pseudo-inverse).
         name: Report label (default the task names).
+        limits: Limits from this level on (:mod:`wmra.limits`; not the joint kinds, which
+            bind every level).
     """
 
     def __init__(
@@ -77,6 +88,7 @@ class Level:
         tasks: Task | Sequence[Task],
         damping: SRDamping | float | None = None,
         name: str | None = None,
+        limits: Sequence[Limit] = (),
     ) -> None:
         tasks = [tasks] if isinstance(tasks, Task) else list(tasks)
         if not tasks or not all(isinstance(t, Task) for t in tasks):
@@ -85,9 +97,17 @@ class Level:
             damping = float(damping)
             if not math.isfinite(damping) or damping < 0:
                 raise InvalidValueError(f"level damping must be finite and >= 0, got {damping}")
+        limits = tuple(limits)
+        bad = [lim for lim in limits if not isinstance(lim, Limit) or isinstance(lim, JOINT_KINDS)]
+        if bad:
+            raise InvalidValueError(
+                f"a level's limits must be wmra.limits.Limit objects other than the joint "
+                f"kinds (joint speed, position, acceleration: they bind every level), got {bad!r}"
+            )
         self.tasks = tuple(tasks)
         self.damping = damping
         self.name = name or "+".join(t.name for t in tasks)
+        self.limits: tuple[Limit, ...] = limits
 
     @property
     def dim(self) -> int:
@@ -103,7 +123,8 @@ class Level:
         return self.damping
 
     def __repr__(self) -> str:
-        return f"Level({self.name!r}, dim={self.dim}, damping={self.damping!r})"
+        extra = f", limits={list(self.limits)!r}" if self.limits else ""
+        return f"Level({self.name!r}, dim={self.dim}, damping={self.damping!r}{extra})"
 
 
 #: The limit keywords of :class:`Stack` and their defaults (under ``bounds="sns"``; the
@@ -168,8 +189,10 @@ class Stack:
         basis: Velocity basis, e.g. a :class:`~wmra.bases.TrackConstraint` (the solver
             then works in [θ̇.., Ṡ]).
         terms: Keep only the first k terms (None: all).
-        limits: Bounds lo ≤ A q̇ ≤ hi (:mod:`wmra.limits`), met by the lowest-priority
-            terms giving way first. Default: built from the three keywords below.
+        limits: Bounds lo ≤ A q̇ ≤ hi (:mod:`wmra.limits`) on every level (a level's own
+            ``limits`` join them from that level on: :attr:`limits` holds both), met by
+            the lowest-priority terms giving way first. Default: built from the three
+            keywords below.
         max_joint_speed: Without ``limits``: arm speed caps [rad/s], a number, n numbers,
             ``"urdf"`` (the robot's velocity limits) or ``None`` (no cap).
         max_wheel_speed: Without ``limits``: wheel speed cap [rad/s], a number,
@@ -274,8 +297,29 @@ class Stack:
         self.weighting = weighting
         self.basis = basis
         self.terms = terms
-        self.limits: tuple[Limit, ...] = tuple(limits)
+        level_limits = [(lim, k) for k, lv in enumerate(self.levels) for lim in lv.limits]
+        self._first_level = {id(lim): k for lim, k in level_limits}
+        if len(self._first_level) != len(level_limits) or any(
+            id(lim) in self._first_level for lim in limits
+        ):
+            raise InvalidValueError(
+                "a limit object may be given once: to the stack or to one level"
+            )
+        if bounds == "seed" and level_limits:
+            raise InvalidValueError(
+                "a level's limits need bounds='sns' (the seed policy scales every level "
+                "alike); valid choices: bounds='sns', or the limits on the stack"
+            )
+        self.limits: tuple[Limit, ...] = tuple(limits) + tuple(lim for lim, _ in level_limits)
         self.tolerance = float(tolerance)
+
+    def first_level(self, limit: Limit) -> int:
+        """The index of the first active level ``limit`` binds: 0 for the stack's own
+        limits, its level's index for a level's (the number of active levels when ``terms``
+        cuts that level off: then it binds the gradient term only).
+        """
+        k = self._first_level.get(id(limit), 0)
+        return min(k, len(self.active_levels))
 
     @property
     def joint_limits(self) -> JointLimitAvoidance | None:
