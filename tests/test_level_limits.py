@@ -107,6 +107,13 @@ def test_the_floor_below_the_tool_keeps_the_tool(scenario_run):
     assert runs[0].metrics["ee_pos_err_max"] == pytest.approx(
         runs[1].metrics["ee_pos_err_max"], rel=1e-9
     )
+    # the floor on every level (Scenario.manipulability_floor_level = 0): level 1 scaled
+    every = run("wmra-spherical", "ee-first-all", robot=robot, arm_deg=start.arm_deg,
+                manipulability_floor_level=0, **POLICIES["sns"])  # fmt: skip
+    assert every.metrics["ee_pos_err_max"] > 5e-3  # measured: 8.4 mm
+    assert every.metrics["manip_arm_min"] >= 1e-3 - 1e-9
+    with pytest.raises(wmra.InvalidValueError, match="manipulability_floor_level"):
+        run("wmra-spherical", "ee-first-all", manipulability_floor_level=2)
     nominal = scenario_run("wmra-spherical", "ee-first-all")
     assert nominal.metrics["ee_pos_err_max"] < 1e-3
     assert nominal.metrics["manip_arm_min"] >= 1e-3

@@ -129,17 +129,20 @@ def _floor(sc: Scenario) -> ManipulabilityLimit | None:
     return None
 
 
-def _bounds(sc: Scenario, basis: TrackConstraint | None = None) -> dict[str, Any]:
-    """The stack's bounds policy, whether it bounds accelerations, and on a track
-    ``basis`` under "sns" the manipulability floor (and the track's extent, as ``Stack``
-    adds it). A spherical stack's floor is its second level's instead (:func:`build`).
+def _bounds(
+    sc: Scenario, basis: TrackConstraint | None = None, *, floor: bool = True
+) -> dict[str, Any]:
+    """The stack's bounds policy, whether it bounds accelerations, and with ``floor``
+    under "sns" the manipulability floor on every level (with a track ``basis`` also the
+    track's extent, as ``Stack`` adds it).
     """
     keywords = dict(KEYWORD_DEFAULTS)
     if not sc.accelerations:
         keywords.update(max_joint_acceleration=None, max_platform_acceleration=None)
-    floor = _floor(sc) if basis is not None else None
-    if floor is not None:
-        return {"bounds": sc.bounds, "limits": (*default_limits(**keywords, basis=basis), floor)}
+    every_level = _floor(sc) if floor else None
+    if every_level is not None:
+        limits = (*default_limits(**keywords, basis=basis), every_level)
+        return {"bounds": sc.bounds, "limits": limits}
     return {"bounds": sc.bounds, **keywords}
 
 
@@ -207,10 +210,11 @@ def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
             gain=gain,
             name="D_alpha" + ("_beta" if "beta" in sc.spherical else ""),
         )
-        # the floor binds the second level and the gradient: they may not pin the arm
-        # stretched, while the first may use the arm's whole range when its path needs it
+        # by default the floor binds the second level and the gradient: they may not pin
+        # the arm stretched, while the first may use the arm's whole range when its path
+        # needs it (manipulability_floor_level 0: every level, as a stack limit)
         floor = _floor(sc)
-        staged = () if floor is None else (floor,)
+        staged = () if floor is None or sc.manipulability_floor_level == 0 else (floor,)
         if sc.priority == "ee-first":
             levels = [Level(ee_task, upper, "ee"), Level(sph_task, lower, "spherical", staged)]
         else:
@@ -226,7 +230,8 @@ def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
                 Level(second, lower, "spherical", staged),
             ]
             setup_kw["platform_task"] = platform_task
-        stack = Stack(levels, objective=objective, weighting=jla, terms=sc.terms, **_bounds(sc))
+        bounds = _bounds(sc, floor=sc.manipulability_floor_level == 0)
+        stack = Stack(levels, objective=objective, weighting=jla, terms=sc.terms, **bounds)
         setup_kw["spherical_task"] = sph_task
     else:
         constraint = TrackConstraint(track, sc.curvature)

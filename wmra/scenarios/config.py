@@ -146,10 +146,11 @@ class Scenario:
         manipulability_floor: Under "sns": keep the arm's manipulability (the log's
             ``manip_arm``, rows ``ee_rows``) above this floor as a bound
             (:class:`~wmra.limits.ManipulabilityLimit`); None: no floor. Both paths
-            run it. On a spherical stack it binds the second level and the gradient
-            (``Level(limits=...)``): the first level may take the arm below it where its
-            path needs it, the lower ones may not pin it there. On a track it binds
-            every level (there is one).
+            run it. On a track it binds every level (there is one).
+        manipulability_floor_level: On a spherical stack, the level the floor binds from
+            (``Level(limits=...)``): 1 (default), the second level and the gradient, so
+            the first level may take the arm below the floor where its path needs it
+            while the lower ones may not pin it there; 0, every level.
         track_curvature: How the track basis reads the curvature
             (:class:`~wmra.bases.TrackConstraint`): "point" (κ(s), Eq. 6.1, the
             dissertation's), "period" (the mean over the step's predicted travel) or
@@ -188,6 +189,7 @@ class Scenario:
     accelerations: bool = True
     ramp: float | str = "auto"
     manipulability_floor: float | None = None
+    manipulability_floor_level: int = 1
     track_curvature: str = "auto"
     gains: Gains = field(default_factory=Gains)
     platform_timing: str = "x"
@@ -234,6 +236,11 @@ class Scenario:
         ):
             raise InvalidValueError(
                 f"scenario {self.name!r}: manipulability_floor must be None or > 0, got {floor!r}"
+            )
+        if self.manipulability_floor_level not in (0, 1):
+            raise InvalidValueError(
+                f"scenario {self.name!r}: manipulability_floor_level must be 0 (every level) "
+                f"or 1 (from the second level on), got {self.manipulability_floor_level!r}"
             )
         if self.terms not in (1, 2, None):
             raise InvalidValueError(f"scenario {self.name!r}: terms must be 1, 2 or None")
