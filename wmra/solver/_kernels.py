@@ -336,8 +336,10 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, 
         soft = np.zeros(R, dtype=np.bool_)
         for i in range(n + 2, R):  # the platform's acceleration rows, the floor; the
             soft[i] = not (has_extent and i == n + 4)  # track's extent is hard
-        row_from = np.zeros(R, dtype=np.int64)  # the floor may bind from a lower level on
-        if p.manip_floor > 0.0:
+        # the floor may bind from a lower level on (empty: every row binds every level)
+        staged = p.manip_floor > 0.0 and p.manip_from > 0
+        row_from = np.zeros(R if staged else 0, dtype=np.int64)
+        if staged:
             row_from[R - 1] = p.manip_from
         _, relaxation = _sns_levels(Js, rdot, lstart, dkind, da, db, isw, A, lo, hi, soft,
                                     partial, info, scales, side, u, N, row_from)  # fmt: skip

@@ -357,22 +357,25 @@ def sns_levels(J, rdot, starts, dkind, da, db, isw, A, lo, hi, soft, partial, in
     lo and hi are changed in place). Returns (status, λ) of :func:`feasible_start`.
 
     Row i binds from level ``row_from[i]`` on (0: every level; K: the gradient term only,
-    which reads lo and hi afterwards): the levels above do not see it, and where they
-    left it outside its bounds they are eased to its value there (in lo and hi), so that
-    the lower levels do not take it further out (a priority level's inequality,
-    ``Level(limits=...)``).
+    which reads lo and hi afterwards; an empty ``row_from``: every row from level 0). The
+    levels above do not see it, and where they left it outside its bounds they are eased
+    to its value there (in lo and hi), so that the lower levels do not take it further
+    out (a priority level's inequality, ``Level(limits=...)``).
     """
     dim = isw.size
     K = starts.size - 1
     R = A.shape[0]
-    lo_k, hi_k = lo.copy(), hi.copy()
-    for i in range(R):
-        if row_from[i] > 0:
-            lo_k[i], hi_k[i] = -math.inf, math.inf
+    staged = row_from.size > 0  # else every row binds every level (no copies then)
+    lo_k, hi_k = (lo.copy(), hi.copy()) if staged else (lo, hi)
+    if staged:
+        for i in range(R):
+            if row_from[i] > 0:
+                lo_k[i], hi_k[i] = -math.inf, math.inf
     status, lam = feasible_start(A, lo_k, hi_k, soft, u)
-    for i in range(R):
-        if row_from[i] == 0:
-            lo[i], hi[i] = lo_k[i], hi_k[i]
+    if staged:
+        for i in range(R):
+            if row_from[i] == 0:
+                lo[i], hi[i] = lo_k[i], hi_k[i]
     for i in range(dim):
         for j in range(dim):
             N[i, j] = 1.0 if i == j else 0.0
@@ -380,7 +383,7 @@ def sns_levels(J, rdot, starts, dkind, da, db, isw, A, lo, hi, soft, partial, in
     du = np.empty(dim)
     cand = np.empty(dim)
     for lv in range(K + 1):
-        if lv > 0:  # rows from this level on: met as they are where the levels above left them
+        if lv > 0 and staged:  # rows from this level on: met where the levels above left them
             a = mv(A, u)
             for i in range(R):
                 if row_from[i] == lv:

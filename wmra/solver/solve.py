@@ -313,6 +313,8 @@ def _sns(
     they had to be.
     """
     A, lo, hi, soft, row_from = bounds
+    if not row_from.any():  # every row binds every level: sns_levels' short form
+        row_from = np.zeros(0, dtype=np.int64)
     K, dim, R = starts.size - 1, inv_sqrt_w.size, lo.size
     u, N = np.empty(dim), np.empty((dim, dim))
     info, partial = np.zeros((K, 3)), np.zeros((K + 1, dim))
