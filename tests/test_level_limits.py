@@ -5,6 +5,8 @@ bounds, the lower levels do not take it further out.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 from test_sns import random_problem, run_sns
@@ -65,6 +67,8 @@ def test_the_stack_places_level_limits(wmra_robot):
     cut = Stack([Level(ee), Level(sph, limits=(floor,))], bounds="sns", terms=1)
     assert cut.first_level(floor) == 1  # the gradient term only: one active level
     assert FastSolver(wmra_robot, stack).plan.manip_from == 1
+    copied = copy.deepcopy(stack)  # the level's limit is found by identity in the copy too
+    assert copied.first_level(copied.levels[1].limits[0]) == 1
     with pytest.raises(wmra.InvalidValueError, match="joint kinds"):
         Level(sph, limits=(JointSpeedLimit(),))
     with pytest.raises(wmra.InvalidValueError, match="bounds='sns'"):

@@ -298,10 +298,8 @@ class Stack:
         self.basis = basis
         self.terms = terms
         level_limits = [(lim, k) for k, lv in enumerate(self.levels) for lim in lv.limits]
-        self._first_level = {id(lim): k for lim, k in level_limits}
-        if len(self._first_level) != len(level_limits) or any(
-            id(lim) in self._first_level for lim in limits
-        ):
+        ids = {id(lim) for lim, _ in level_limits}
+        if len(ids) != len(level_limits) or any(id(lim) in ids for lim in limits):
             raise InvalidValueError(
                 "a limit object may be given once: to the stack or to one level"
             )
@@ -318,7 +316,9 @@ class Stack:
         limits, its level's index for a level's (the number of active levels when ``terms``
         cuts that level off: then it binds the gradient term only).
         """
-        k = self._first_level.get(id(limit), 0)
+        # by identity, searched each time (no table keyed by id, which a copy or a
+        # pickled stack would not carry over)
+        k = next((k for k, lv in enumerate(self.levels) if any(x is limit for x in lv.limits)), 0)
         return min(k, len(self.active_levels))
 
     @property
