@@ -235,7 +235,7 @@ def step_problem(
         previous: The velocity passed to the solve as ``previous`` [rad/s, m/s, rad/s].
     """
     level = stack.active_levels[0]
-    B, _ = step_basis(robot, stack, kin, dt, previous)
+    B = step_basis(robot, stack, kin, dt, previous)
     _, J_full, rdot = _level_terms(level, kin)
     J_q = J_full if B is None else J_full @ B
     inv_sqrt_w = 1.0 / np.sqrt(np.asarray(report.weights, dtype=float))

@@ -33,7 +33,7 @@ from ._fk import fk as _fk
 from ._gradients import arm_gradient as _arm_gradient
 from ._gradients import manipulability as _manip
 from ._gradients import measure_gradient as _measure_gradient
-from ._track_eval import mean_curvature, mean_curvature_from, track_eval
+from ._track_eval import mean_curvature, track_eval
 from .core import give_way as _give_way
 from .core import joint_limit_weights as _joint_limit_weights
 from .core import mv as _mv
@@ -483,7 +483,7 @@ def run_kernel(k0, k1, arm, base, targets, gff, speeds, dt, tol, log_rows, ip, f
         for i in range(base.size):
             b_solve[i] = base[i]
         if plan.track_period:  # TrackConstraint(curvature="period"): over Ṡ⁻ dt
-            b_solve[4] = mean_curvature_from(tk, tf, base[3], prev[n] * dt, base[2], base[4])
+            b_solve[4] = mean_curvature(tk, tf, base[3], prev[n] * dt, base[2], base[4])
         finite = _solve(J_ee, J_p, T_ee, T_p, arm, b_solve, prev, targets[w], g, dt, ip, fp,
                         anc, J, out)  # fmt: skip
         # row k − 1's kinematics

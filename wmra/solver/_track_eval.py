@@ -15,7 +15,6 @@ __all__ = [
     "TRACK_SEGMENTS",
     "TRACK_SINE",
     "mean_curvature",
-    "mean_curvature_from",
     "track_eval",
 ]
 
@@ -136,19 +135,11 @@ def track_eval(tk, tf, s):
 
 
 @njit(cache=True)
-def mean_curvature(tk, tf, s, travel):
+def mean_curvature(tk, tf, s, travel, heading, kappa):
     """κ̄ over [s, s + Δs] (clipped to the track) [1/m], as
     ``TrackConstraint.mean_curvature``: (φ(s + Δs) − φ(s)) / Δs, or κ(s) when the
-    clipped travel is below 1e-12 m.
-    """
-    _, _, heading, kappa, _ = track_eval(tk, tf, s)
-    return mean_curvature_from(tk, tf, s, travel, heading, kappa)
-
-
-@njit(cache=True)
-def mean_curvature_from(tk, tf, s, travel, heading, kappa):
-    """:func:`mean_curvature` given the track's heading [rad] and κ [1/m] at s (a run's
-    base has them from its last :func:`track_eval`).
+    clipped travel is below 1e-12 m; ``heading`` [rad] and ``kappa`` [1/m] are the
+    track's at s (:func:`track_eval`'s, which a run's base and a step already have).
     """
     end = min(max(s + travel, 0.0), tf[0])
     ds = end - s

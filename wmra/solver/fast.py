@@ -309,8 +309,8 @@ class FastSolver:
         if self.track is not None:  # s, κ̄ and dκ/ds at the state, as the basis reads them
             s = self.stack.basis.arclength(state)
             travel = self.stack.basis.travel(self.robot, dt, previous)
-            kappa = self.track.mean_curvature(s, travel)
-            dkappa = self.track.eval(s)[4]
+            at = self.track.eval(s)  # one evaluation at s for κ̄ and dκ/ds
+            kappa, dkappa = self.track.mean_curvature(s, travel, at), at[4]
             base = np.array([base[0], base[1], base[2], s, kappa, dkappa])
         try:
             if self.chain is not None:

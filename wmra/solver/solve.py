@@ -178,9 +178,9 @@ def step_basis(
     kin: Kinematics,
     dt: float | None,
     previous: np.ndarray | None,
-) -> tuple[np.ndarray | None, float]:
-    """The step's basis B and the travel Δs [m] it averages the track's curvature over
-    (:meth:`wmra.bases.TrackConstraint.travel`), or (None, 0) without a basis.
+) -> np.ndarray | None:
+    """The step's basis B, its curvature averaged over the travel
+    :meth:`wmra.bases.TrackConstraint.travel` predicts, or None without a basis.
 
     Args:
         robot: The robot.
@@ -190,9 +190,8 @@ def step_basis(
         previous: The velocity commanded in the period before ``[θ̇.., Ṡ, φ̇]``, or None.
     """
     if stack.basis is None:
-        return None, 0.0
-    travel = stack.basis.travel(robot, dt, previous)
-    return stack.basis.basis(kin, travel), travel
+        return None
+    return stack.basis.basis(kin, stack.basis.travel(robot, dt, previous))
 
 
 @functools.cache
@@ -394,7 +393,7 @@ def solve(
         raise InvalidValueError(
             f"previous must be {robot.nv} finite velocities [θ̇.., Ṡ, φ̇], got {previous!r}"
         )
-    B, _ = step_basis(robot, stack, kin, dt, prev)
+    B = step_basis(robot, stack, kin, dt, prev)
     dim = robot.nv if B is None else B.shape[1]
 
     errors, Js_full, Js, rdots = [], [], [], []

@@ -316,8 +316,8 @@ class Stack:
         limits, its level's index for a level's (the number of active levels when ``terms``
         cuts that level off: then it binds the gradient term only).
         """
-        # by identity, searched each time (no table keyed by id, which a copy or a
-        # pickled stack would not carry over)
+        # by identity, searched each time (a table keyed by id would not carry over to a
+        # copy of the stack)
         k = next((k for k, lv in enumerate(self.levels) if any(x is limit for x in lv.limits)), 0)
         return min(k, len(self.active_levels))
 
