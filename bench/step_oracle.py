@@ -65,7 +65,7 @@ from wmra.robot import Kinematics, MobileManipulator
 from wmra.scenarios import build, get_scenario
 from wmra.solver import core, sns
 from wmra.solver.report import SolveReport
-from wmra.solver.solve import _bound_rows, _level_terms, damping_kinds, solve, step_basis
+from wmra.solver.solve import _bound_rows, _level_terms, damping_kinds, solve
 from wmra.solver.stack import Stack
 
 from ._io import write_json
@@ -230,12 +230,12 @@ def step_problem(
         robot: The robot.
         kin: The kinematics the step was solved at.
         stack: The stack (its tasks aimed at the step's waypoint).
-        report: The step's report (for its joint weights).
+        report: The step's report (for its joint weights and its track travel).
         dt: Control period [s].
         previous: The velocity passed to the solve as ``previous`` [rad/s, m/s, rad/s].
     """
     level = stack.active_levels[0]
-    B = step_basis(robot, stack, kin, dt, previous)
+    B = None if stack.basis is None else stack.basis.basis(kin, report.travel)
     _, J_full, rdot = _level_terms(level, kin)
     J_q = J_full if B is None else J_full @ B
     inv_sqrt_w = 1.0 / np.sqrt(np.asarray(report.weights, dtype=float))

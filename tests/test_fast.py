@@ -724,7 +724,7 @@ def test_fast_on_a_track_matches_the_oracle(robots, name, track):
     stacks test_oracle.py's track stacks do not have (every measure, the progress row on
     level 2, JLA on a track; the "ee" and "stack" measures without a basis)."""
     robot = robots[name]
-    constraint = TrackConstraint(TRACKS[track]())
+    constraint = TrackConstraint(TRACKS[track](), "point")  # the oracle's κ(s), Eq. 6.1
     rng = np.random.default_rng(17)
     checked = 0
     for _ in range(6):

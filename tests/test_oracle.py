@@ -230,7 +230,7 @@ def test_track_stacks_match_the_oracle(robots, name):
     ]
     shortened = fast_checked = 0
     for track in tracks:
-        constraint = TrackConstraint(track)
+        constraint = TrackConstraint(track, "point")  # the oracle's basis: κ(s), Eq. 6.1
         for trial in range(3):
             s = rng.uniform(0.3, track.length - 0.3)
             state = constraint.state_at(robot, robot.random_state(rng).arm, s)
@@ -273,7 +273,7 @@ def test_arm_measure_on_rows_that_turn_with_the_platform(wmra_robot):
         obj = ManipulabilityObjective("arm", gain=1.0, rows=rows)
         compare(robot, state, make_stack([Level(ee)], objective=obj), f"arm {rows}")
     # on a curved track the Ṡ direction turns the heading by κ
-    constraint = TrackConstraint(SineTrack(0.0, 0.3, 2.0, -1.0, 6.0))
+    constraint = TrackConstraint(SineTrack(0.0, 0.3, 2.0, -1.0, 6.0), "point")  # as the oracle
     state = constraint.state_at(robot, state.arm, 2.5)
     ee = EndEffectorTask(offset_target(robot.forward(state), rng), rows=("x", "y", "z"), gain=5.0)
     obj = ManipulabilityObjective("arm", gain=1.0, rows=("x", "z"))

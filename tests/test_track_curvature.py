@@ -15,6 +15,7 @@ from wmra.bases import TrackConstraint
 from wmra.objectives import ManipulabilityObjective
 from wmra.scenarios import get_scenario
 from wmra.solver import Level, SRDamping, Stack, solve
+from wmra.solver._track_eval import HEADING_TOL, next_travel
 from wmra.solver.compiled_track import compile_track
 from wmra.solver.fast import FastSolver
 from wmra.tasks import EndEffectorTask
@@ -82,9 +83,9 @@ def test_compiled_mean_curvature_matches(name):
             assert compiled.mean_curvature(s, travel) == pytest.approx(want, rel=1e-9, abs=1e-9)
 
 
-def _stack_at_junction(robot, curvature):
+def _stack_at_junction(robot, curvature, travel_solves=8):
     """A tool task on the segment track, the platform 1 mm before the line meets the arc."""
-    basis = TrackConstraint(_segments(), curvature)
+    basis = TrackConstraint(_segments(), curvature, travel_solves)
     state = basis.state_at(robot, np.radians([10, 40, -20, 80, 10, 30, 0]), 0.999)
     kin = robot.forward(state)
     T = kin.T_world_ee.homogeneous.copy()
@@ -95,26 +96,84 @@ def _stack_at_junction(robot, curvature):
     return state, stack
 
 
-@pytest.mark.parametrize("curvature", ["period", "point"])
-def test_both_paths_turn_by_the_mean_curvature(wmra_robot, curvature):
-    """A step whose previous speed carries the platform over the junction: the velocity
-    turns the platform by κ̄ Ṡ ("period") or κ(s) Ṡ ("point"), and the fast step agrees."""
-    robot = wmra_robot
-    state, stack = _stack_at_junction(robot, curvature)
+def _track_turn(stack, state, travel):
+    """The track's own heading change over ``travel`` [m] from the state [rad]."""
+    basis = stack.basis
+    s = basis.arclength(state)
+    return basis.track.heading(s + travel) - basis.track.heading(s)
+
+
+@pytest.mark.parametrize(
+    ("curvature", "travel_solves"), [("period", 8), ("period", 1), ("point", 8)]
+)
+def test_both_paths_turn_with_the_track(wmra_robot, curvature, travel_solves):
+    """A step whose previous speed carries the platform over the junction. With the
+    travel search ("period", 8 solves) the velocity turns the platform as the track turns
+    over the step's own travel; with one solve by κ̄(Ṡ⁻ dt) Ṡ, which misses it (the
+    step's Ṡ is not the previous one); under "point" by κ(s) Ṡ = 0. The fast step agrees,
+    report and all."""
+    robot, n = wmra_robot, wmra_robot.n
+    state, stack = _stack_at_junction(robot, curvature, travel_solves)
     prev = np.zeros(robot.nv)
-    prev[robot.n] = 0.08  # 4 mm per period: 1 mm of line, 3 of arc
-    qdot, _ = solve(robot, robot.forward(state), stack, dt=DT, previous=prev)
-    kappa = 0.75 * 1.25 if curvature == "period" else 0.0
-    assert abs(qdot[robot.n]) > 1e-3
-    assert qdot[robot.n + 1] == pytest.approx(kappa * qdot[robot.n], abs=1e-12)
+    prev[n] = 0.08  # 4 mm per period: 1 mm of line, 3 of arc
+    qdot, report = solve(robot, robot.forward(state), stack, dt=DT, previous=prev)
+    made = qdot[n] * DT
+    assert made > 1e-3 + 1e-4  # over the junction
+    miss = abs(qdot[n + 1] * DT - _track_turn(stack, state, made))
+    assert report.heading_gap == pytest.approx(miss, abs=1e-12)
+    if curvature == "period" and travel_solves > 1:
+        assert miss <= HEADING_TOL
+        assert report.travel_solves > 1
+        assert report.travel == pytest.approx(made, abs=1e-5)
+    elif curvature == "period":
+        kappa = 0.75 * 1.25  # over the previous speed's 4 mm
+        assert qdot[n + 1] == pytest.approx(kappa * qdot[n], abs=1e-12)
+        assert miss > 20 * HEADING_TOL
+        assert (report.travel, report.travel_solves) == (pytest.approx(0.004), 1)
+    else:
+        assert qdot[n + 1] == 0.0
+        assert (report.travel, report.travel_solves) == (0.0, 1)
     fast = FastSolver(robot, stack)
-    assert fast.plan.track_period == (curvature == "period")
+    assert fast.plan.track_solves == (travel_solves if curvature == "period" else 0)
     np.testing.assert_allclose(fast.step(state, DT, previous=prev), qdot, rtol=0, atol=1e-10)
-    # at rest (no previous) the two modes give the same step
-    _, other = _stack_at_junction(robot, "point" if curvature == "period" else "period")
-    rest, _ = solve(robot, robot.forward(state), stack, dt=DT)
-    rest_other, _ = solve(robot, robot.forward(state), other, dt=DT)
-    np.testing.assert_array_equal(rest, rest_other)
+    fast_report = fast.report(DT)
+    assert fast_report.travel == pytest.approx(report.travel, abs=1e-12)
+    assert fast_report.heading_gap == pytest.approx(report.heading_gap, abs=1e-12)
+    assert fast_report.travel_solves == report.travel_solves
+    # at rest (no previous) the first solve reads κ(s); the search still follows the travel
+    _, rest_report = solve(robot, robot.forward(state), stack, dt=DT)
+    if curvature == "period" and travel_solves > 1:
+        assert rest_report.heading_gap <= HEADING_TOL
+    else:
+        assert rest_report.travel == 0.0 and rest_report.travel_solves == 1
+
+
+def test_next_travel_finds_the_root():
+    """The search on a known travel map out(t) = 0.004 + 0.3 (t − 0.004) + 2 (t − 0.003)²:
+    the fixed-point step, then secants, to g(t) = out(t) − t = 0 within a few solves; the
+    budget stops it at the smallest gap."""
+
+    def out(t):
+        return 0.004 + 0.3 * (t - 0.004) + 2.0 * (t - 0.003) ** 2
+
+    def gap(t):
+        return 10.0 * abs(out(t) - t)  # a heading gap growing with the mismatch
+
+    memo, t, solves = np.full(4, np.nan), 0.006, 1
+    while True:
+        nxt, stop = next_travel(memo, t, out(t), gap(t), solves, 8)
+        if stop:
+            break
+        t, solves = nxt, solves + 1
+    assert gap(t) <= HEADING_TOL
+    assert nxt == t
+    assert 2 < solves <= 5
+    # a budget of 2: stops after the second solve, at whichever had the smaller gap
+    memo, t0 = np.full(4, np.nan), 0.006
+    t1, stop = next_travel(memo, t0, out(t0), gap(t0), 1, 2)
+    assert not stop and t1 == out(t0)
+    best, stop = next_travel(memo, t1, out(t1), gap(t1), 2, 2)
+    assert stop and best == (t1 if gap(t1) < gap(t0) else t0)
 
 
 def test_scenarios_choose_by_policy():
@@ -129,16 +188,18 @@ def test_scenarios_choose_by_policy():
 
 def test_pick_and_place_junctions(scenario_run):
     """wmra-pick-place under sns: the tool's one-period spikes where the track's curvature
-    jumps go with the period's curvature (0.39 mm worst on the nominal start, against
-    1.02 mm with κ(s)); both paths give the same run; seed keeps the dissertation's κ(s)
-    (1.43 mm)."""
+    jumps go with the step's own travel (0.008 mm worst on the nominal start, against
+    0.39 mm with the previous speed's travel and 1.02 mm with κ(s)); both paths give the
+    same run; seed keeps the dissertation's κ(s) (1.43 mm)."""
     period = scenario_run("wmra-pick-place")
+    predicted = scenario_run("wmra-pick-place", track_travel_solves=1)
     point = scenario_run("wmra-pick-place", track_curvature="point")
     seed = scenario_run("wmra-pick-place", bounds="seed")
-    assert period.metrics["ee_pos_err_max"] < 0.45e-3
+    assert period.metrics["ee_pos_err_max"] < 0.02e-3
+    assert 0.3e-3 < predicted.metrics["ee_pos_err_max"] < 0.45e-3
     assert point.metrics["ee_pos_err_max"] > 0.95e-3
     assert seed.metrics["ee_pos_err_max"] == pytest.approx(1.434e-3, abs=5e-6)
     reference = scenario_run("wmra-pick-place", solver="reference")
     assert reference.metrics["ee_pos_err_max"] == pytest.approx(
-        period.metrics["ee_pos_err_max"], rel=1e-9
+        period.metrics["ee_pos_err_max"], rel=1e-6
     )

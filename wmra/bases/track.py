@@ -44,19 +44,25 @@ class TrackConstraint:
       opposite ways) the two differ by Δκ times the travel past the jump, and the tool,
       a lever arm away, is off by that angle for one period.
     - ``"period"`` (default): the mean curvature over the travel the step is predicted to
-      make, κ̄ = (φ(s + Δs) − φ(s)) / Δs with Δs = Ṡ⁻ dt, the previous period's speed
-      (the ``previous`` velocity of :func:`wmra.solver.solve`). It equals κ(s) on a
-      line or an arc, is within |dκ/ds| Δs / 2 of it on a smooth track, and predicts the
-      heading change across a jump when the speed changes little from one period to the
-      next (which the acceleration bounds see to). Without a period or a previous
+      make, κ̄ = (φ(s + Δs) − φ(s)) / Δs. It equals κ(s) on a line or an arc and is
+      within |dκ/ds| Δs / 2 of it on a smooth track. The first solve takes
+      Δs = Ṡ⁻ dt, the previous period's speed (the ``previous`` velocity of
+      :func:`wmra.solver.solve`). Where the Ṡ it finds makes the platform turn by other
+      than the track over Ṡ dt (by more than
+      :data:`wmra.solver._track_eval.HEADING_TOL`: a jump of curvature inside the
+      period and a change of speed), the step is solved again at the travel it made,
+      then on the secant of the last two, up to ``travel_solves`` solves
+      (:func:`wmra.solver._track_eval.next_travel`). Without a period or a previous
       velocity, or at rest, it is κ(s).
 
     Args:
         track: The platform's track.
         curvature: ``"period"`` or ``"point"`` (above).
+        travel_solves: Under ``"period"``, the most solves of one step's travel search
+            (≥ 1; 1: the previous speed's travel only).
     """
 
-    def __init__(self, track: Track, curvature: str = "period") -> None:
+    def __init__(self, track: Track, curvature: str = "period", travel_solves: int = 8) -> None:
         if not isinstance(track, Track):
             raise InvalidValueError(
                 f"TrackConstraint needs a wmra Track, got {type(track).__name__}"
@@ -65,8 +71,18 @@ class TrackConstraint:
             raise InvalidValueError(
                 f"unknown track curvature {curvature!r}; valid choices: {choices(CURVATURES)}"
             )
+        if (
+            isinstance(travel_solves, bool)
+            or not isinstance(travel_solves, int | np.integer)
+            or (travel_solves < 1)
+        ):
+            raise InvalidValueError(
+                f"travel_solves must be an integer >= 1 (1: the previous speed's travel only), "
+                f"got {travel_solves!r}"
+            )
         self.track = track
         self.curvature = curvature
+        self.travel_solves = int(travel_solves)
 
     def arclength(self, state: State) -> float:
         """Arc length s [m] of the platform on the track."""
@@ -108,6 +124,13 @@ class TrackConstraint:
         if abs(ds) < _MIN_TRAVEL:
             return self.track.curvature(s)
         return math.remainder(self.track.heading(end) - self.track.heading(s), math.tau) / ds
+
+    def heading_gap(self, s: float, kappa: float, travel: float) -> float:
+        """|κ̄(travel) − κ| |travel| [rad]: how far a step whose basis held ``kappa``
+        [1/m] and which travelled ``travel`` [m] from arc length ``s`` [m] turns the
+        platform other than the track does.
+        """
+        return abs(self.mean_curvature(s, travel) - kappa) * abs(travel)
 
     def basis(self, kin: Kinematics, travel: float = 0.0) -> np.ndarray:
         """B, shape (n+2, n+1), with κ̄ over ``travel`` [m] (:meth:`travel`; 0: κ(s))."""
@@ -164,4 +187,7 @@ class TrackConstraint:
         return self.state_at(robot, state.arm + qdot[: robot.n] * dt, s)
 
     def __repr__(self) -> str:
-        return f"TrackConstraint(track={self.track!r}, curvature={self.curvature!r})"
+        return (
+            f"TrackConstraint(track={self.track!r}, curvature={self.curvature!r}, "
+            f"travel_solves={self.travel_solves})"
+        )

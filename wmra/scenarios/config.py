@@ -153,8 +153,11 @@ class Scenario:
             while the lower ones may not pin it there; 0, every level.
         track_curvature: How the track basis reads the curvature
             (:class:`~wmra.bases.TrackConstraint`): "point" (κ(s), Eq. 6.1, the
-            dissertation's), "period" (the mean over the step's predicted travel) or
+            dissertation's), "period" (the mean over the step's own travel) or
             "auto": "period" under "sns", "point" under "seed".
+        track_travel_solves: Under "period", the most solves of a step's travel search
+            (``TrackConstraint(travel_solves=...)``; 1: the previous speed's travel
+            only, no search).
         gains: :class:`Gains`.
         platform_timing: "x" (the platform advances by the end-effector's x step) or
             "uniform" (equal arc-length steps over the whole track).
@@ -191,6 +194,7 @@ class Scenario:
     manipulability_floor: float | None = None
     manipulability_floor_level: int = 1
     track_curvature: str = "auto"
+    track_travel_solves: int = 8
     gains: Gains = field(default_factory=Gains)
     platform_timing: str = "x"
     variants: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
@@ -213,6 +217,12 @@ class Scenario:
                     f"scenario {self.name!r}: unknown {name} {value!r}; valid choices: "
                     f"{choices(valid)}"
                 )
+        tts = self.track_travel_solves
+        if isinstance(tts, bool) or not isinstance(tts, int) or tts < 1:
+            raise InvalidValueError(
+                f"scenario {self.name!r}: track_travel_solves must be an integer >= 1 "
+                f"(1: no travel search), got {tts!r}"
+            )
         if self.ramp != "auto" and not (
             isinstance(self.ramp, (int, float))
             and not isinstance(self.ramp, bool)

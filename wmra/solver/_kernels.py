@@ -33,7 +33,7 @@ from ._fk import fk as _fk
 from ._gradients import arm_gradient as _arm_gradient
 from ._gradients import manipulability as _manip
 from ._gradients import measure_gradient as _measure_gradient
-from ._track_eval import mean_curvature, track_eval
+from ._track_eval import mean_curvature, next_travel, track_eval
 from .core import give_way as _give_way
 from .core import joint_limit_weights as _joint_limit_weights
 from .core import mv as _mv
@@ -93,12 +93,14 @@ def out_layout(nv: int, K: int, M: int) -> dict[str, slice]:
     (K × (n + 6): +1 upper, −1 lower, 0; rows: the arm joints, the left and right wheel,
     the platform speed and yaw rate, the track extent, the manipulability floor), the
     bounds' relaxation
-    (1: met as given). The one decoder of ``out``
+    (1: met as given), and on a track the travel its basis averaged the curvature over
+    [m], the heading gap [rad] and the solves of its travel search
+    (:func:`wmra.solver._track_eval.next_travel`). The one decoder of ``out``
     (:meth:`wmra.solver.fast.FastSolver.result`, ``log_values``).
     """
     sizes = {"qdot": nv, "error": M, "desired": M, "achieved": M, "info": 3 * K,
              "term_scale": K + 1, "scale": 1, "objective": 1, "weights": nv,
-             "saturated": K * (nv + 4), "relaxation": 1}  # fmt: skip
+             "saturated": K * (nv + 4), "relaxation": 1, "track": 3}  # fmt: skip
     layout, p = {}, 0
     for name, size in sizes.items():
         layout[name] = slice(p, p + size)
@@ -108,12 +110,12 @@ def out_layout(nv: int, K: int, M: int) -> dict[str, slice]:
 
 def out_size(nv: int, K: int, M: int) -> int:
     """Length of the ``out`` array of :func:`step_kernel`."""
-    return out_layout(nv, K, M)["relaxation"].stop
+    return out_layout(nv, K, M)["track"].stop
 
 
 @njit(cache=True)
-def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J,
-                out):  # fmt: skip
+def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, tk, tf,
+                J, out):  # fmt: skip
     """One solve from Pinocchio's kinematics: :func:`_solve` on the Jacobians' columns
     ``v_cols`` (``J_ee_pin``, ``J_p_pin``: world-aligned, over Pinocchio's velocity).
     """
@@ -125,7 +127,7 @@ def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip,
         for j in range(nv):
             J_ee[r, j] = J_ee_pin[r, v_cols[j]]
             J_p[r, j] = J_p_pin[r, v_cols[j]]
-    return _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, out)
+    return _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, tk, tf, J, out)
 
 
 @njit(cache=True, inline="always")
@@ -234,7 +236,7 @@ def _objective_gradient(J, J_ee, p, anc, dim, kappa, dkappa, floor_w, floor_g):
 
 
 @njit(cache=True)
-def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, out):
+def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, tk, tf, J, out):
     """One solve of an end-effector / spherical / platform stack (``solve`` with its
     tasks); True when the velocity is finite.
 
@@ -245,7 +247,7 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, 
         T_p: World placement of P (4 × 4) [m].
         arm: Arm positions (n,) [rad].
         base: Platform pose (x, y, φ) [m, m, rad]; with a track basis also the arc length
-            s [m], the curvature κ(s) [1/m] and dκ/ds [1/m²].
+            s [m], the curvature κ(s) [1/m] and dκ/ds [1/m²] at the platform.
         prev: The velocity commanded in the period before (nv) [rad/s, m/s, rad/s],
             for the acceleration bounds.
         tgt: Every task's target, in task order (``EE_TARGET`` values for an end-effector
@@ -258,28 +260,69 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, 
         ip: The plan's integers (:func:`wmra.solver.plan.pack`).
         fp: The plan's floats.
         anc: (nv, nv): velocity column k moves with (is, or is an ancestor of) column c.
+        tk: The compiled track's integers (:func:`track_eval`; empty without a track).
+        tf: Its floats.
         J: (M, nv) output: the task rows' Jacobian (full velocity space).
         out: Output (``out_size``, fields by :func:`out_layout`).
 
     With a track basis the solve runs in ``[θ̇.., Ṡ]`` on J B, B = [[I, 0], [0, 1],
-    [0, κ]] (``TrackConstraint``), and q̇ = B q̇_AS.
+    [0, κ]] (``TrackConstraint``), and q̇ = B q̇_AS. Under ``curvature="period"`` κ is
+    the mean over the step's own travel: the level solves run again at another travel
+    where the first one's Ṡ dt turns the platform by other than the track
+    (:func:`wmra.solver._track_eval.next_travel`, as :func:`wmra.solver.solve`).
     """
     p = unpack(ip, fp)  # the plan, by name
-    nv, n, K, M, T = p.nv, p.n, p.levels, p.rows, p.tasks
-    for i in range(nv):  # NaN bounds would compare False and pass every fit test
+    n = p.n
+    for i in range(p.nv):  # NaN bounds would compare False and pass every fit test
         if not math.isfinite(prev[i]):
             return False
-    use_jla, use_obj, use_basis, use_sns = p.use_weighting, p.use_objective, p.use_basis, \
-        p.use_sns  # fmt: skip
-    kinds, tstart, lstart, rowp, tgt_start = p.kinds, p.task_rows, p.level_rows, \
-        p.row_param, p.target_start  # fmt: skip
-    dkind, da, db = p.damping_kind, p.damping_a, p.damping_b
-    jla_max, obj_gain, jla_lo, jla_hi = p.weight_max, p.objective_gain, p.weight_lo, p.weight_hi
+    e, rdot = _task_rows(J_ee, J_p, T_ee, T_p, base, tgt, gff, dt, p, J)
+    track = out[out.size - 3 :]  # travel, heading gap, solves
+    track[0], track[1], track[2] = 0.0, 0.0, 1.0
+    if not p.use_basis:
+        return _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, 0.0, 0.0, 0.0, out)
+    s, heading, kappa, dkappa = base[3], base[2], base[4], base[5]
+    if p.track_solves == 0 or dt <= 0.0:  # κ(s), no search
+        ok = _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, kappa, dkappa, s, out)
+        if ok and dt > 0.0:
+            made = out[n] * dt
+            track[1] = abs(mean_curvature(tk, tf, s, made, heading, kappa) - kappa) * abs(made)
+        return ok
+    travel = prev[n] * dt
+    kbar = mean_curvature(tk, tf, s, travel, heading, kappa)
+    if not _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, kbar, dkappa, s, out):
+        return False
+    memo = np.full(4, np.nan)
+    solves = 1
+    while True:
+        made = out[n] * dt
+        gap = abs(mean_curvature(tk, tf, s, made, heading, kappa) - kbar) * abs(made)
+        nxt, stop = next_travel(memo, travel, made, gap, solves, p.track_solves)
+        if stop and nxt == travel:
+            break
+        travel = nxt
+        kbar = mean_curvature(tk, tf, s, travel, heading, kappa)
+        if not _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, kbar, dkappa, s, out):
+            return False
+        solves += 1
+        if stop:  # the search's best travel, solved again
+            made = out[n] * dt
+            gap = abs(mean_curvature(tk, tf, s, made, heading, kappa) - kbar) * abs(made)
+            break
+    track = out[out.size - 3 :]
+    track[0], track[1], track[2] = travel, gap, solves
+    return True
+
+
+@njit(cache=True, inline="always")
+def _task_rows(J_ee, J_p, T_ee, T_p, base, tgt, gff, dt, p, J):
+    """Every task's rows: (e, ṙ), J written (full velocity space); ṙ = feed-forward +
+    gain e with the feedback capped (``Task.catch_up``). Arguments as :func:`_solve`'s.
+    """
+    M, T, n = p.rows, p.tasks, p.n
+    kinds, tstart, rowp, tgt_start = p.kinds, p.task_rows, p.row_param, p.target_start
     phi = base[2]
-    dim = nv - 1 if use_basis else nv
-    s_now = base[3] if use_basis else 0.0
-    kappa = base[4] if use_basis else 0.0
-    dkappa = base[5] if use_basis else 0.0
+    s_now = base[3] if p.use_basis else 0.0
     e = np.empty(M)  # every row function writes all of its rows of e and J
     # -- task rows: each task kind's compiled row function (its own file) -------------
     for t in range(T):
@@ -300,6 +343,22 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, 
     rdot = np.empty(M)
     for i in range(M):  # ṙ = feed-forward + gain e, the feedback capped (Task.catch_up)
         rdot[i] = gff[1, i] + _catch_up_feedback(gff[0, i] * e[i], e[i], gff[2, i], gff[3, i], dt)
+    return e, rdot
+
+
+@njit(cache=True)
+def _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, kappa, dkappa, s_now, out):
+    """The priority solve under the bounds from the task rows (:func:`_task_rows`), on
+    a track in the basis holding ``kappa`` [1/m] (dκ/ds ``dkappa`` [1/m²] and the arc
+    length ``s_now`` [m] at the platform), into ``out``; True when q̇ is finite.
+    """
+    nv, n, K, M = p.nv, p.n, p.levels, p.rows
+    use_jla, use_obj, use_basis, use_sns = p.use_weighting, p.use_objective, p.use_basis, \
+        p.use_sns  # fmt: skip
+    lstart = p.level_rows
+    dkind, da, db = p.damping_kind, p.damping_a, p.damping_b
+    jla_max, obj_gain, jla_lo, jla_hi = p.weight_max, p.objective_gain, p.weight_lo, p.weight_hi
+    dim = nv - 1 if use_basis else nv
     # -- the solver's space: J B on a track (Eq. 6.4) ---------------------------------
     if use_basis:
         Js = np.empty((M, dim))
@@ -408,7 +467,7 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, 
 
 
 @njit(cache=True)
-def fk_step_kernel(arm, base, prev, tgt, gff, dt, ip, fp, anc, ci, cf, J, out, kin):
+def fk_step_kernel(arm, base, prev, tgt, gff, dt, ip, fp, anc, tk, tf, ci, cf, J, out, kin):
     """One step on a compiled chain: :func:`_fk` at (arm, base), then :func:`_solve`;
     True when the velocity is finite.
     """
@@ -418,7 +477,7 @@ def fk_step_kernel(arm, base, prev, tgt, gff, dt, ip, fp, anc, ci, cf, J, out, k
     T_p = kin[16:32].reshape((4, 4))
     J_ee = kin[32 : 32 + 6 * nv].reshape((6, nv))
     J_p = kin[32 + 6 * nv : 32 + 12 * nv].reshape((6, nv))
-    return _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, J, out)
+    return _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, tk, tf, J, out)
 
 
 def row_size(n: int, nv: int, K: int) -> int:
@@ -468,7 +527,6 @@ def run_kernel(k0, k1, arm, base, targets, gff, speeds, dt, tol, log_rows, ip, f
     J_p = kin[32 + 6 * nv : 32 + 12 * nv].reshape((6, nv))
     prev = np.zeros(nv)  # step 1 starts at rest
     g = gff.copy()
-    b_solve = base.copy()  # the solve's base: on a track its κ as the basis reads it
     for k in range(k0, k1):
         # fk_step_kernel's two calls, not fk_step_kernel itself: a run then compiles no
         # step kernel (every compiled function is optimised again inside each caller)
@@ -480,12 +538,8 @@ def run_kernel(k0, k1, arm, base, targets, gff, speeds, dt, tol, log_rows, ip, f
         if speeds.shape[0] > 0:
             for i in range(M):
                 g[2, i] = speeds[w, i]
-        for i in range(base.size):
-            b_solve[i] = base[i]
-        if plan.track_period:  # TrackConstraint(curvature="period"): over Ṡ⁻ dt
-            b_solve[4] = mean_curvature(tk, tf, base[3], prev[n] * dt, base[2], base[4])
-        finite = _solve(J_ee, J_p, T_ee, T_p, arm, b_solve, prev, targets[w], g, dt, ip, fp,
-                        anc, J, out)  # fmt: skip
+        finite = _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, targets[w], g, dt, ip, fp, anc,
+                        tk, tf, J, out)  # fmt: skip
         # row k − 1's kinematics
         r = rows[k - 1]
         for a in range(3):

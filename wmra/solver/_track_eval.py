@@ -11,12 +11,19 @@ import math
 from .._jit import njit
 
 __all__ = [
+    "HEADING_TOL",
     "SEGMENT_FLOATS",
     "TRACK_SEGMENTS",
     "TRACK_SINE",
     "mean_curvature",
+    "next_travel",
     "track_eval",
 ]
+
+#: The heading [rad] a step's platform may turn by other than its track does over the
+#: step's own travel before the step is solved again (:func:`next_travel`): 10 µm at a
+#: tool a metre away.
+HEADING_TOL = 1e-5
 
 
 # -- ---------------------------------------------------------------------
@@ -148,3 +155,43 @@ def mean_curvature(tk, tf, s, travel, heading, kappa):
     turn = track_eval(tk, tf, end)[2] - heading
     turn -= 2.0 * math.pi * round(turn / (2.0 * math.pi))  # math.remainder(turn, τ)
     return turn / ds
+
+
+@njit(cache=True)
+def next_travel(memo, travel, out, gap, solves, budget):
+    """The travel [m] the next solve of a step averages its track's curvature over, and
+    whether to stop: the search for the step's own travel (``TrackConstraint``,
+    ``curvature="period"``), written once for both paths.
+
+    A solve whose basis holds κ̄ over ``travel`` moves the platform by ``out`` = Ṡ dt,
+    and its heading then misses the track's by ``gap`` = |κ̄(out) − κ̄(travel)| |out|
+    [rad]. The step is consistent at a root of g(t) = out(t) − t. The first repeat
+    solves at ``out`` (a fixed-point step), the later ones on the secant through the
+    last two solves. The search stops at a gap within :data:`HEADING_TOL` (keep this
+    solve), or after ``budget`` solves: then at the travel of the smallest gap so far
+    (the caller solves again there unless it is this solve's).
+
+    Args:
+        memo: (4,) state between the calls of one step, NaN-filled before the first: the
+            last solve's travel and g [m], the smallest gap so far [rad] and its travel [m].
+        travel: This solve's travel [m].
+        out: The travel it made, Ṡ dt [m].
+        gap: Its heading gap [rad].
+        solves: Solves of this step so far, this one included.
+        budget: The most solves of the search.
+
+    Returns:
+        (next travel [m], stop).
+    """
+    g = out - travel
+    if not gap >= memo[2]:  # the first solve, or a smaller gap
+        memo[2], memo[3] = gap, travel
+    if gap <= HEADING_TOL:
+        return travel, True
+    if solves >= budget:
+        return memo[3], True
+    last, g_last = memo[0], memo[1]
+    memo[0], memo[1] = travel, g
+    if math.isnan(last) or g == g_last:
+        return out, False
+    return travel - g * (travel - last) / (g - g_last), False

@@ -206,8 +206,9 @@ class FastSolver:
         state = robot.state()
         base = np.zeros(3 if self.track is None else 6)
         base[:3] = state.base
+        tk, tf = self._no_track if self.track is None else (self.track.tk, self.track.tf)
         args = (state.arm, base, self._rest, self._tgt.copy(), self._gff.copy(), 0.05, self._ip,
-                self._fp, self._anc)  # fmt: skip
+                self._fp, self._anc, tk, tf)  # fmt: skip
         J, out = self._J.copy(), self._out.copy()
         try:
             if self.chain is not None:
@@ -306,23 +307,23 @@ class FastSolver:
                 raise InvalidValueError(
                     f"previous must be {self.robot.nv} finite velocities, got {previous!r}"
                 )
-        if self.track is not None:  # s, κ̄ and dκ/ds at the state, as the basis reads them
+        tk, tf = self._no_track
+        if self.track is not None:  # s, κ and dκ/ds at the state (the kernel takes κ̄)
             s = self.stack.basis.arclength(state)
-            travel = self.stack.basis.travel(self.robot, dt, previous)
-            at = self.track.eval(s)  # one evaluation at s for κ̄ and dκ/ds
-            kappa, dkappa = self.track.mean_curvature(s, travel, at), at[4]
-            base = np.array([base[0], base[1], base[2], s, kappa, dkappa])
+            _, _, heading, kappa, dkappa = self.track.eval(s)
+            base = np.array([base[0], base[1], heading, s, kappa, dkappa])
+            tk, tf = self.track.tk, self.track.tf
         try:
             if self.chain is not None:
                 ok = K.fk_step_kernel(
-                    arm, base, prev, tgt, self._gff, dt_, self._ip, self._fp, self._anc,
-                    self.chain.ci, self.chain.cf, self._J, self._out, self._kin,
+                    arm, base, prev, tgt, self._gff, dt_, self._ip, self._fp, self._anc, tk,
+                    tf, self.chain.ci, self.chain.cf, self._J, self._out, self._kin,
                 )  # fmt: skip
             else:
                 T_ee, T_p, J_ee, J_p = self._pinocchio(state)
                 ok = K.step_kernel(
                     J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, self._gff, dt_, self._ip,
-                    self._fp, self._anc, self._J, self._out,
+                    self._fp, self._anc, tk, tf, self._J, self._out,
                 )  # fmt: skip
         except (np.linalg.LinAlgError, ZeroDivisionError) as exc:  # NaN reached the SVD
             raise InvalidValueError(f"non-finite velocity: state {state!r} ({exc})") from None
@@ -637,6 +638,9 @@ class FastSolver:
             objective_scale=float(res.term_scale[self._K]) if uses_obj else 1.0,
             bounds=self.stack.bounds,
             relaxation=float(self._o["relaxation"][0]),
+            travel=float(self._o["track"][0]),
+            heading_gap=float(self._o["track"][1]),
+            travel_solves=int(self._o["track"][2]),
         )
 
     def __repr__(self) -> str:

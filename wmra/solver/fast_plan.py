@@ -227,7 +227,8 @@ def compile_stack(robot: MobileManipulator, stack: Stack, use_basis: bool) -> Co
         manip_rows=ints(floor.row_index if floor is not None else []),
         extent_length=extent.length if extent is not None else 0.0,
         extent_decel=extent.deceleration if extent is not None else 1.0,
-        track_period=use_basis and stack.basis.curvature == "period",
+        track_solves=(stack.basis.travel_solves
+                      if use_basis and stack.basis.curvature == "period" else 0),
         manip_from=stack.first_level(floor) if floor is not None else 0,
     )  # fmt: skip
     pairs = lambda b: tuple(itertools.pairwise(b))  # noqa: E731

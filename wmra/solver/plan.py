@@ -67,8 +67,9 @@ class Plan(NamedTuple):
         extent_length: The track's length [m] for its extent
             (:class:`~wmra.limits.TrackExtentLimit`; 0: none).
         extent_decel: The extent's braking deceleration [m/s²] (inf: within a period).
-        track_period: The track basis reads the mean curvature over the step's predicted
-            travel (``TrackConstraint(curvature="period")``), else κ(s).
+        track_solves: The most solves of a step's travel search when the track basis
+            reads the mean curvature over the step's travel
+            (``TrackConstraint(curvature="period", travel_solves=...)``); 0: κ(s).
         manip_from: The first level the manipulability floor binds
             (:meth:`wmra.solver.Stack.first_level`; 0: every level).
     """
@@ -112,12 +113,12 @@ class Plan(NamedTuple):
     manip_rows: np.ndarray
     extent_length: float
     extent_decel: float
-    track_period: bool
+    track_solves: int
     manip_from: int
 
 
 #: the integer header: the six sizes, then the five flags and the measure, then the
-#: manipulability floor's row count, the track-curvature flag and the floor's first level
+#: manipulability floor's row count, the track's travel solves and the floor's first level
 _IP_HEADER = 15
 #: the float header: weight_max, objective_gain, wheel_cap, wheel_matrix (4)
 _FP_HEADER = 7
@@ -133,7 +134,7 @@ def pack(plan: Plan) -> tuple[np.ndarray, np.ndarray]:
     head = [plan.nv, plan.n, plan.levels, plan.rows, plan.tasks, plan.objective_size,
             int(plan.use_weighting), int(plan.use_objective), int(plan.use_positions),
             int(plan.use_basis), int(plan.use_sns), plan.measure,
-            int(np.asarray(plan.manip_rows).size), int(plan.track_period),
+            int(np.asarray(plan.manip_rows).size), int(plan.track_solves),
             int(plan.manip_from)]  # fmt: skip
     ints = [np.asarray(head, dtype=np.int64)]
     ints += [np.asarray(getattr(plan, f), dtype=np.int64).reshape(-1) for f in _INT_SEGMENTS]
@@ -184,5 +185,5 @@ def unpack(ip, fp):
         fp[f + 2 * K + n : f + 2 * K + 2 * n], fp[f + 2 * K + 2 * n : f + 2 * K + 3 * n],
         fp[f + 2 * K + 3 * n : f + 2 * K + 4 * n], fp[f + 2 * K + 4 * n : f + 2 * K + 5 * n],
         fp[f + 2 * K + 5 * n : f + 2 * K + 6 * n], fp[f + 2 * K + 6 * n : f + 2 * K + 6 * n + 2],
-        fp[g], fp[g + 1], manip_rows, fp[g + 2], fp[g + 3], ip[13] != 0, ip[14],
+        fp[g], fp[g + 1], manip_rows, fp[g + 2], fp[g + 3], ip[13], ip[14],
     )  # fmt: skip

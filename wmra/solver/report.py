@@ -112,6 +112,11 @@ class SolveReport:
             soft (acceleration) bounds were widened about their centres so they could be
             (e.g. a yaw-acceleration bound against a track's change of curvature), or inf
             when even the hard bounds could not be met (each widened just enough).
+        travel: On a track, the travel Δs [m] the step's basis averaged the curvature
+            over (0: κ at the point; ``TrackConstraint``).
+        heading_gap: How far the step turns the platform other than its track does over
+            the travel it makes [rad] (0 without a track basis or a period).
+        travel_solves: Solves the step took to find its travel (1 without a search).
     """
 
     levels: list[LevelReport]
@@ -123,6 +128,9 @@ class SolveReport:
     objective_scale: float = 1.0
     bounds: str = "seed"
     relaxation: float = 1.0
+    travel: float = 0.0
+    heading_gap: float = 0.0
+    travel_solves: int = 1
 
     @property
     def feasible(self) -> bool:

@@ -35,6 +35,7 @@ from __future__ import annotations
 import functools
 import inspect
 import logging
+from dataclasses import replace
 
 import numpy as np
 
@@ -51,10 +52,11 @@ from ..limits import (
 from ..objectives.manipulability import arm_jacobian_derivative
 from ..robot import Kinematics, MobileManipulator, State
 from . import core, sns
+from ._track_eval import next_travel
 from .report import LevelReport, SolveReport
 from .stack import Level, SRDamping, Stack
 
-__all__ = ["joint_rows", "saturated_labels", "solve", "stack_jacobian", "step_basis"]
+__all__ = ["joint_rows", "saturated_labels", "solve", "stack_jacobian"]
 
 logger = logging.getLogger(__name__)
 
@@ -170,28 +172,6 @@ def _objective_gradient(
         return _measure_jacobian(stack, kin_h, B_h)
 
     return w, obj.fd_gradient(jacobian_at, dim, obj.step)
-
-
-def step_basis(
-    robot: MobileManipulator,
-    stack: Stack,
-    kin: Kinematics,
-    dt: float | None,
-    previous: np.ndarray | None,
-) -> np.ndarray | None:
-    """The step's basis B, its curvature averaged over the travel
-    :meth:`wmra.bases.TrackConstraint.travel` predicts, or None without a basis.
-
-    Args:
-        robot: The robot.
-        stack: The stack.
-        kin: Kinematics of the state.
-        dt: Control period [s], or None.
-        previous: The velocity commanded in the period before ``[θ̇.., Ṡ, φ̇]``, or None.
-    """
-    if stack.basis is None:
-        return None
-    return stack.basis.basis(kin, stack.basis.travel(robot, dt, previous))
 
 
 @functools.cache
@@ -371,6 +351,12 @@ def solve(
 ) -> tuple[np.ndarray, SolveReport]:
     """Velocity that executes a stack of tasks at one state.
 
+    On a track under ``curvature="period"`` the basis averages the curvature over the
+    step's own travel: solved again where the first solve's Ṡ dt makes the platform turn
+    by other than the track (:class:`wmra.bases.TrackConstraint`,
+    :func:`wmra.solver._track_eval.next_travel`); the report says which travel
+    (:attr:`SolveReport.travel`).
+
     Args:
         robot: The robot.
         kin: ``robot.forward(state)`` of the current state (forward kinematics once).
@@ -387,22 +373,55 @@ def solve(
     if kin.robot is not robot:
         raise InvalidValueError("kin was computed for another robot")
     kin._fresh()
-    levels = stack.active_levels
     prev = np.zeros(robot.nv) if previous is None else np.asarray(previous, dtype=float)
     if prev.shape != (robot.nv,) or not np.all(np.isfinite(prev)):
         raise InvalidValueError(
             f"previous must be {robot.nv} finite velocities [θ̇.., Ṡ, φ̇], got {previous!r}"
         )
-    B = step_basis(robot, stack, kin, dt, prev)
-    dim = robot.nv if B is None else B.shape[1]
+    terms = [_level_terms(level, kin, dt) for level in stack.active_levels]
+    track = stack.basis
+    if track is None:
+        return _solve_in(robot, kin, stack, terms, None, dt, prev)
+    travel = track.travel(robot, dt, prev)
+    B = track.basis(kin, travel)
+    qdot, report = _solve_in(robot, kin, stack, terms, B, dt, prev)
+    if dt is None:
+        return qdot, replace(report, travel=travel)
+    s, n = track.arclength(kin.state), robot.n
+    if track.curvature != "period":
+        gap = track.heading_gap(s, B[n + 1, n], float(qdot[n]) * dt)
+        return qdot, replace(report, travel=travel, heading_gap=gap)
+    memo, solves = np.full(4, np.nan), 1
+    while True:
+        gap = track.heading_gap(s, B[n + 1, n], float(qdot[n]) * dt)
+        nxt, stop = next_travel(memo, travel, float(qdot[n]) * dt, gap, solves, track.travel_solves)
+        if stop and nxt == travel:
+            break
+        travel, B = nxt, track.basis(kin, nxt)
+        qdot, report = _solve_in(robot, kin, stack, terms, B, dt, prev)
+        solves += 1
+        if stop:  # the search's best travel, solved again
+            gap = track.heading_gap(s, B[n + 1, n], float(qdot[n]) * dt)
+            break
+    return qdot, replace(report, travel=travel, heading_gap=gap, travel_solves=solves)
 
-    errors, Js_full, Js, rdots = [], [], [], []
-    for level in levels:
-        e, J, rdot = _level_terms(level, kin, dt)
-        errors.append(e)
-        Js_full.append(J)
-        Js.append(J if B is None else J @ B)
-        rdots.append(rdot)
+
+def _solve_in(
+    robot: MobileManipulator,
+    kin: Kinematics,
+    stack: Stack,
+    terms: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    B: np.ndarray | None,
+    dt: float | None,
+    prev: np.ndarray,
+) -> tuple[np.ndarray, SolveReport]:
+    """:func:`solve` in the basis B (None: none), the levels' (e, J, ṙ) given."""
+    levels = stack.active_levels
+    dim = robot.nv if B is None else B.shape[1]
+    errors = [e for e, _, _ in terms]
+    Js_full = [J for _, J, _ in terms]
+    rdots = [rdot for _, _, rdot in terms]
+    Js = [J if B is None else J @ B for J in Js_full]
     J_all = np.ascontiguousarray(np.vstack(Js))
     rdot_all = np.concatenate(rdots)
     starts = np.concatenate([[0], np.cumsum([J.shape[0] for J in Js])]).astype(np.int64)
