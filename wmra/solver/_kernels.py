@@ -33,7 +33,7 @@ from ._fk import fk as _fk
 from ._gradients import arm_gradient as _arm_gradient
 from ._gradients import manipulability as _manip
 from ._gradients import measure_gradient as _measure_gradient
-from ._track_eval import mean_curvature, next_travel, track_eval
+from ._track_eval import heading_gap, mean_curvature, next_travel, track_eval
 from .core import give_way as _give_way
 from .core import joint_limit_weights as _joint_limit_weights
 from .core import mv as _mv
@@ -98,6 +98,7 @@ def out_layout(nv: int, K: int, M: int) -> dict[str, slice]:
     (:func:`wmra.solver._track_eval.next_travel`). The one decoder of ``out``
     (:meth:`wmra.solver.fast.FastSolver.result`, ``log_values``).
     """
+    # "track" stays last: the kernel writes it from the end of ``out``
     sizes = {"qdot": nv, "error": M, "desired": M, "achieved": M, "info": 3 * K,
              "term_scale": K + 1, "scale": 1, "objective": 1, "weights": nv,
              "saturated": K * (nv + 4), "relaxation": 1, "track": 3}  # fmt: skip
@@ -277,7 +278,7 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, tk,
         if not math.isfinite(prev[i]):
             return False
     e, rdot = _task_rows(J_ee, J_p, T_ee, T_p, base, tgt, gff, dt, p, J)
-    track = out[out.size - 3 :]  # travel, heading gap, solves
+    track = out[out.size - 3 :]  # travel, heading gap, solves: out_layout's last field
     track[0], track[1], track[2] = 0.0, 0.0, 1.0
     if not p.use_basis:
         return _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, 0.0, 0.0, 0.0, out)
@@ -285,9 +286,20 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, tk,
     if p.track_solves == 0 or dt <= 0.0:  # κ(s), no search
         ok = _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, kappa, dkappa, s, out)
         if ok and dt > 0.0:
-            made = out[n] * dt
-            track[1] = abs(mean_curvature(tk, tf, s, made, heading, kappa) - kappa) * abs(made)
+            track[1] = heading_gap(tk, tf, s, out[n] * dt, kappa, heading, kappa)
         return ok
+    return _travel_search(J, e, rdot, J_ee, arm, prev, dt, p, anc, tk, tf, base, out)
+
+
+@njit(cache=True)
+def _travel_search(J, e, rdot, J_ee, arm, prev, dt, p, anc, tk, tf, base, out):
+    """:func:`_solve_in` at the step's own travel (``TrackConstraint``'s search,
+    :func:`wmra.solver._track_eval.next_travel`): from the previous speed's, solved again
+    while the step's Ṡ dt turns the platform by other than the track. Arguments as
+    :func:`_solve`'s; True when q̇ is finite.
+    """
+    n = p.n
+    s, heading, kappa, dkappa = base[3], base[2], base[4], base[5]
     travel = prev[n] * dt
     kbar = mean_curvature(tk, tf, s, travel, heading, kappa)
     if not _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, kbar, dkappa, s, out):
@@ -296,7 +308,7 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, tk,
     solves = 1
     while True:
         made = out[n] * dt
-        gap = abs(mean_curvature(tk, tf, s, made, heading, kappa) - kbar) * abs(made)
+        gap = heading_gap(tk, tf, s, made, kbar, heading, kappa)
         nxt, stop = next_travel(memo, travel, made, gap, solves, p.track_solves)
         if stop and nxt == travel:
             break
@@ -306,8 +318,7 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, tk,
             return False
         solves += 1
         if stop:  # the search's best travel, solved again
-            made = out[n] * dt
-            gap = abs(mean_curvature(tk, tf, s, made, heading, kappa) - kbar) * abs(made)
+            gap = heading_gap(tk, tf, s, out[n] * dt, kbar, heading, kappa)
             break
     track = out[out.size - 3 :]
     track[0], track[1], track[2] = travel, gap, solves

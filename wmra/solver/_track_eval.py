@@ -15,6 +15,7 @@ __all__ = [
     "SEGMENT_FLOATS",
     "TRACK_SEGMENTS",
     "TRACK_SINE",
+    "heading_gap",
     "mean_curvature",
     "next_travel",
     "track_eval",
@@ -155,6 +156,16 @@ def mean_curvature(tk, tf, s, travel, heading, kappa):
     turn = track_eval(tk, tf, end)[2] - heading
     turn -= 2.0 * math.pi * round(turn / (2.0 * math.pi))  # math.remainder(turn, τ)
     return turn / ds
+
+
+@njit(cache=True)
+def heading_gap(tk, tf, s, made, kbar, heading, kappa):
+    """|κ̄(made) − kbar| |made| [rad], as ``TrackConstraint.heading_gap``: how far a step
+    whose basis held ``kbar`` [1/m] and which travelled ``made`` [m] from arc length s
+    [m] turns the platform other than the track does (``heading``, ``kappa``: the
+    track's at s).
+    """
+    return abs(mean_curvature(tk, tf, s, made, heading, kappa) - kbar) * abs(made)
 
 
 @njit(cache=True)
