@@ -65,7 +65,13 @@ from wmra.robot import Kinematics, MobileManipulator
 from wmra.scenarios import build, get_scenario
 from wmra.solver import core, sns
 from wmra.solver.report import SolveReport
-from wmra.solver.solve import _bound_rows, _level_terms, damping_kinds, solve
+from wmra.solver.solve import (
+    _apply_second_order,
+    _bound_rows,
+    _level_terms,
+    damping_kinds,
+    solve,
+)
 from wmra.solver.stack import Stack
 
 from ._io import write_json
@@ -237,6 +243,8 @@ def step_problem(
     level = stack.active_levels[0]
     B = None if stack.basis is None else stack.basis.basis(kin, report.travel)
     _, J_full, rdot = _level_terms(level, kin)
+    if np.any(report.second_order):  # the request as the step made it (Stack.second_order)
+        _apply_second_order(robot, level, rdot, report.second_order, dt)
     J_q = J_full if B is None else J_full @ B
     inv_sqrt_w = 1.0 / np.sqrt(np.asarray(report.weights, dtype=float))
     J = np.ascontiguousarray(J_q * inv_sqrt_w[None, :])
@@ -399,11 +407,14 @@ def run_case(
     if max_steps is not None:
         last = min(last, max_steps + 1)
     try:
+        predicted = None  # where the last step put the tool (Stack(second_order=True))
         for k in range(1, last):
             t0 = time.perf_counter()
             setup.set_targets(k)
             previous = qdot
-            qdot, report = solve(robot, kin, stack, dt=dt, previous=previous)
+            qdot, report = solve(robot, kin, stack, dt=dt, previous=previous,
+                                 predicted=predicted)  # fmt: skip
+            predicted = report.predicted_ee
             t1 = time.perf_counter()
             _compare(out, k, robot, kin, stack, report, dt, previous, scale_hook)
             t2 = time.perf_counter()

@@ -330,16 +330,22 @@ def check_steps_against_solve(result, ks):
     bounds), toward waypoint k gives row k's q̇ to round-off. Under SNS whole logs of the
     two loops may part where a run cannot meet a level (the saturated set changes from
     one period to the next, and round-off decides a near tie), so the step is the unit
-    compared there."""
+    compared there. With ``Stack(second_order=True)`` step k − 1's prediction of the
+    tool is rebuilt from row k − 2 and row k − 1's q̇."""
     from wmra.solver import solve
 
     setup, log = result.setup, result.log
     robot, stack, dt = setup.robot, setup.stack, setup.scenario.dt
     for k in ks:
+        predicted = None  # step k − 1's prediction of the tool (Stack(second_order=True))
+        if k >= 2 and stack.second_order:
+            kin = robot.forward(robot.state(log["arm"][k - 2], log["platform"][k - 2]))
+            predicted = kin.T_world_ee.translation + kin.J_world_ee[:3] @ log["qdot"][k - 1] * dt
         before = robot.state(log["arm"][k - 1], log["platform"][k - 1])
         setup.set_targets(k)
         previous = log["qdot"][k - 1] if k >= 2 else np.zeros(robot.nv)
-        ref, _ = solve(robot, robot.forward(before), stack, dt=dt, previous=previous)
+        ref, _ = solve(robot, robot.forward(before), stack, dt=dt, previous=previous,
+                       predicted=predicted)  # fmt: skip
         assert_velocity(log["qdot"][k], ref, f"step {k}")
 
 

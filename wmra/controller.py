@@ -89,7 +89,11 @@ class Controller:
         self.feedforward = bool(feedforward)
 
     def step(
-        self, state: State, t: float, previous: np.ndarray | None = None
+        self,
+        state: State,
+        t: float,
+        previous: np.ndarray | None = None,
+        predicted: np.ndarray | None = None,
     ) -> tuple[np.ndarray, SolveReport]:
         """Velocity ``[θ̇.., Ṡ, φ̇]`` for the period starting at time t [s], and the report.
 
@@ -98,6 +102,8 @@ class Controller:
             t: Time at the start of the period [s].
             previous: The velocity commanded in the period before ``[θ̇.., Ṡ, φ̇]``
                 [rad/s, m/s, rad/s] (None: at rest), as :func:`wmra.solver.solve` takes it.
+            predicted: The previous report's ``predicted_ee`` [m], for
+                ``Stack(second_order=True)`` (None: no feed-forward this step).
         """
         # waypoint scheme: aim at the next waypoint; feed-forward: track x_d(t), v_d(t)
         t_target = float(t) if self.feedforward else float(t) + self.dt
@@ -105,7 +111,8 @@ class Controller:
             b.task.set_target(b.target(t_target))
             b.task.feedforward = b.velocity(t_target) if self.feedforward else None
         kin = self.robot.forward(state)
-        return solve(self.robot, kin, self.stack, dt=self.dt, previous=previous)
+        return solve(self.robot, kin, self.stack, dt=self.dt, previous=previous,
+                     predicted=predicted)  # fmt: skip
 
     def advance(self, state: State, qdot: np.ndarray) -> State:
         """The state one period later under ``qdot`` (on the track if there is one)."""

@@ -217,7 +217,11 @@ def _cmd_hw_run(args: argparse.Namespace) -> int:
     from ..scenarios import build
     from ..viz.plots import plot_hardware
 
-    overrides = {} if args.bounds is None else {"bounds": args.bounds}
+    # the hardware loop feeds no second-order error forward: its gap to the prediction
+    # would hold the drives' own tracking error (the simulation it is compared with too)
+    overrides: dict[str, object] = {"second_order": False}
+    if args.bounds is not None:
+        overrides["bounds"] = args.bounds
     sc = get_scenario(args.scenario).with_variant(args.variant, **overrides)
     _check_hw_run(args, sc)
     _check_png(args.plot)

@@ -413,7 +413,10 @@ def _run(
         ):
             for k in range(1, steps + 1):
                 setup.set_targets(k)
-                qdot, report, values = stepper.solve(state, kin, dt, previous)
+                # with Stack(second_order=True) the gap to the last step's prediction
+                # also holds the drives' own tracking error (the CLI leaves it off)
+                qdot, report, values = stepper.solve(state, kin, dt, previous,
+                                                     stepper.prediction())  # fmt: skip
                 previous = qdot
                 arm_rates, wheel_rates = supervisor.command(qdot, state, dt)
                 _jog(rig.arm, m.arm_jog(arm_rates * time_scale), heartbeats[0])

@@ -142,8 +142,8 @@ def _bounds(
     every_level = _floor(sc) if floor else None
     if every_level is not None:
         limits = (*default_limits(**keywords, basis=basis), every_level)
-        return {"bounds": sc.bounds, "limits": limits}
-    return {"bounds": sc.bounds, **keywords}
+        return {"bounds": sc.bounds, "limits": limits, "second_order": sc.feeds_second_order}
+    return {"bounds": sc.bounds, "second_order": sc.feeds_second_order, **keywords}
 
 
 def _ee_path(spec: SineSpec | SegmentSpec, start: np.ndarray) -> Path:

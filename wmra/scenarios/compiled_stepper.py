@@ -45,6 +45,7 @@ class CompiledStepper(Stepper):
         self._targets: np.ndarray | None = None
         self._speeds: np.ndarray | None = None
         self.arm, self.base = setup.state0.arm.copy(), fast.track_base(setup.state0)
+        self.predicted = np.full(3, np.nan)  # where the last step put the tool [m]
         self._layout = fast.rollout_layout()
         N = len(setup.trajectory)
         self._rows = np.zeros((N, self._layout["manip_stack"].stop))
@@ -57,10 +58,19 @@ class CompiledStepper(Stepper):
         self.fast.warm_up(rollout=not single, announce=announce)
 
     def solve(
-        self, state: State, kin: Kinematics, dt: float, previous: np.ndarray | None = None
+        self,
+        state: State,
+        kin: Kinematics,
+        dt: float,
+        previous: np.ndarray | None = None,
+        predicted: np.ndarray | None = None,
     ) -> tuple[np.ndarray, SolveReport | None, LogValues | None]:
-        qdot = self.fast.step(state, dt, previous=previous)
+        qdot = self.fast.step(state, dt, previous=previous, predicted=predicted)
+        self.predicted = self.fast.prediction()
         return qdot, None, self.fast.log_values()
+
+    def prediction(self) -> np.ndarray | None:
+        return None if np.isnan(self.predicted[0]) else self.predicted.copy()
 
     def advance(self, k0: int, k1: int, writer: LogWriter) -> None:
         setup = self.setup
@@ -71,7 +81,7 @@ class CompiledStepper(Stepper):
         end = k1 + 1 if k1 == N else k1  # the last chunk: the kinematics of row N - 1
         reached = self.fast.rollout(
             k0, end, self.arm, self.base, self._targets, setup.scenario.dt,
-            setup.ee_task.row_index, self._rows, self._speeds,
+            setup.ee_task.row_index, self._rows, self._speeds, self.predicted,
         )  # fmt: skip
         if reached < end:  # step `reached` gave a non-finite velocity
             self._flush(reached, writer)

@@ -155,6 +155,9 @@ class Scenario:
             (:class:`~wmra.bases.TrackConstraint`): "point" (κ(s), Eq. 6.1, the
             dissertation's), "period" (the mean over the step's own travel) or
             "auto": "period" under "sns", "point" under "seed".
+        second_order: Feed the tool's second-order error of the previous step forward
+            (``Stack(second_order=True)``; both paths, not the hardware loop): True,
+            False or "auto" (True under "sns", False under "seed").
         track_travel_solves: Under "period", the most solves of a step's travel search
             (``TrackConstraint(travel_solves=...)``; 1: the previous speed's travel
             only, no search).
@@ -195,6 +198,7 @@ class Scenario:
     manipulability_floor_level: int = 1
     track_curvature: str = "auto"
     track_travel_solves: int = 8
+    second_order: bool | str = "auto"
     gains: Gains = field(default_factory=Gains)
     platform_timing: str = "x"
     variants: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
@@ -217,6 +221,11 @@ class Scenario:
                     f"scenario {self.name!r}: unknown {name} {value!r}; valid choices: "
                     f"{choices(valid)}"
                 )
+        if not (isinstance(self.second_order, bool) or self.second_order == "auto"):
+            raise InvalidValueError(
+                f"scenario {self.name!r}: second_order must be True, False or 'auto', got "
+                f"{self.second_order!r}"
+            )
         tts = self.track_travel_solves
         if isinstance(tts, bool) or not isinstance(tts, int) or tts < 1:
             raise InvalidValueError(
@@ -284,6 +293,15 @@ class Scenario:
         if self.track_curvature == "auto":
             return "period" if self.bounds == "sns" else "point"
         return self.track_curvature
+
+    @property
+    def feeds_second_order(self) -> bool:
+        """Whether the stack feeds the tool's second-order error forward
+        (``second_order`` resolved).
+        """
+        if self.second_order == "auto":
+            return self.bounds == "sns"
+        return bool(self.second_order)
 
     @property
     def ramp_steps(self) -> int:

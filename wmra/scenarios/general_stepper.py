@@ -27,12 +27,23 @@ class GeneralStepper(Stepper):
         self.state = setup.state0
         self.kin: Kinematics | None = None  # of ``state``, computed when first needed
         self.qdot = np.zeros(setup.robot.nv)  # the last step's velocity (at rest first)
+        self.predicted: np.ndarray | None = None  # where the last step put the tool [m]
 
     def solve(
-        self, state: State, kin: Kinematics, dt: float, previous: np.ndarray | None = None
+        self,
+        state: State,
+        kin: Kinematics,
+        dt: float,
+        previous: np.ndarray | None = None,
+        predicted: np.ndarray | None = None,
     ) -> tuple[np.ndarray, SolveReport | None, LogValues | None]:
-        qdot, report = solve(self.setup.robot, kin, self.setup.stack, dt=dt, previous=previous)
+        qdot, report = solve(self.setup.robot, kin, self.setup.stack, dt=dt, previous=previous,
+                             predicted=predicted)  # fmt: skip
+        self.predicted = report.predicted_ee
         return qdot, report, None
+
+    def prediction(self) -> np.ndarray | None:
+        return self.predicted
 
     def advance(self, k0: int, k1: int, writer: LogWriter) -> None:
         setup, robot, dt = self.setup, self.setup.robot, self.setup.scenario.dt
@@ -40,7 +51,7 @@ class GeneralStepper(Stepper):
             self.kin = robot.forward(self.state)
         for k in range(k0, k1):
             setup.set_targets(k)
-            qdot, report, _ = self.solve(self.state, self.kin, dt, self.qdot)
+            qdot, report, _ = self.solve(self.state, self.kin, dt, self.qdot, self.predicted)
             self.qdot = qdot
             self.state = setup.stack.integrate(robot, self.state, qdot, dt)
             self.kin = robot.forward(self.state)

@@ -66,10 +66,22 @@ class Stepper(ABC):
 
     @abstractmethod
     def solve(
-        self, state: State, kin: Kinematics, dt: float, previous: np.ndarray | None = None
+        self,
+        state: State,
+        kin: Kinematics,
+        dt: float,
+        previous: np.ndarray | None = None,
+        predicted: np.ndarray | None = None,
     ) -> tuple[np.ndarray, SolveReport | None, LogValues | None]:
         """One step's velocity at a (measured) state, the tasks' targets already set:
         (q̇ [rad/s, m/s, rad/s], the report or None, the log values or None).
         ``previous`` is the last commanded velocity, for the acceleration bounds (None:
-        at rest).
+        at rest); ``predicted`` where the last step put the tool [m], for
+        ``Stack(second_order=True)`` (None: no feed-forward).
+        """
+
+    @abstractmethod
+    def prediction(self) -> np.ndarray | None:
+        """Where the last :meth:`solve` put the tool after its period [m] (x + J_pos q̇
+        dt), the next call's ``predicted``; None before the first.
         """

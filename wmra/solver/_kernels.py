@@ -20,7 +20,7 @@ from ..limits import rate_bounds
 from ..limits.rate_bounds import joint_rate_bounds as _joint_rate_bounds
 from ..limits.rate_bounds import position_rate_bounds as _position_rate_bounds
 from ..tasks import end_effector, platform, pointing, spherical, task, track_progress
-from ..tasks.end_effector import end_effector_rows
+from ..tasks.end_effector import end_effector_rows, predict_position, second_order_rows, tool_gap
 from ..tasks.platform import PLATFORM_TARGET, platform_rows
 from ..tasks.pointing import pointing_rows
 from ..tasks.spherical import spherical_rows
@@ -95,13 +95,16 @@ def out_layout(nv: int, K: int, M: int) -> dict[str, slice]:
     bounds' relaxation
     (1: met as given), and on a track the travel its basis averaged the curvature over
     [m], the heading gap [rad] and the solves of its travel search
-    (:func:`wmra.solver._track_eval.next_travel`). The one decoder of ``out``
+    (:func:`wmra.solver._track_eval.next_travel`); before them the tool's gap δ fed
+    forward [m] and where the step's first-order model puts the tool [m]
+    (``Stack(second_order=True)``; NaN without a period). The one decoder of ``out``
     (:meth:`wmra.solver.fast.FastSolver.result`, ``log_values``).
     """
-    # "track" stays last: the kernel writes it from the end of ``out``
+    # the last three stay last: the kernel writes them from the end of ``out``
     sizes = {"qdot": nv, "error": M, "desired": M, "achieved": M, "info": 3 * K,
              "term_scale": K + 1, "scale": 1, "objective": 1, "weights": nv,
-             "saturated": K * (nv + 4), "relaxation": 1, "track": 3}  # fmt: skip
+             "saturated": K * (nv + 4), "relaxation": 1, "second_order": 3,
+             "predicted": 3, "track": 3}  # fmt: skip
     layout, p = {}, 0
     for name, size in sizes.items():
         layout[name] = slice(p, p + size)
@@ -116,7 +119,7 @@ def out_size(nv: int, K: int, M: int) -> int:
 
 @njit(cache=True)
 def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, tk, tf,
-                J, out):  # fmt: skip
+                pred, J, out):  # fmt: skip
     """One solve from Pinocchio's kinematics: :func:`_solve` on the Jacobians' columns
     ``v_cols`` (``J_ee_pin``, ``J_p_pin``: world-aligned, over Pinocchio's velocity).
     """
@@ -128,7 +131,8 @@ def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip,
         for j in range(nv):
             J_ee[r, j] = J_ee_pin[r, v_cols[j]]
             J_p[r, j] = J_p_pin[r, v_cols[j]]
-    return _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, tk, tf, J, out)
+    return _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, tk, tf, pred, J,
+                  out)  # fmt: skip
 
 
 @njit(cache=True, inline="always")
@@ -237,7 +241,8 @@ def _objective_gradient(J, J_ee, p, anc, dim, kappa, dkappa, floor_w, floor_g):
 
 
 @njit(cache=True)
-def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, tk, tf, J, out):
+def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, tk, tf, pred, J,
+           out):  # fmt: skip
     """One solve of an end-effector / spherical / platform stack (``solve`` with its
     tasks); True when the velocity is finite.
 
@@ -263,6 +268,8 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, tk,
         anc: (nv, nv): velocity column k moves with (is, or is an ancestor of) column c.
         tk: The compiled track's integers (:func:`track_eval`; empty without a track).
         tf: Its floats.
+        pred: Where the previous step's first-order model put the tool (3,) [m] (NaN:
+            none), for ``Stack(second_order=True)``.
         J: (M, nv) output: the task rows' Jacobian (full velocity space).
         out: Output (``out_size``, fields by :func:`out_layout`).
 
@@ -278,17 +285,31 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, tk,
         if not math.isfinite(prev[i]):
             return False
     e, rdot = _task_rows(J_ee, J_p, T_ee, T_p, base, tgt, gff, dt, p, J)
-    track = out[out.size - 3 :]  # travel, heading gap, solves: out_layout's last field
+    R = out.size  # the last fields: δ, the prediction, the track's (out_layout)
+    delta, x_next, track = out[R - 9 : R - 6], out[R - 6 : R - 3], out[R - 3 :]
     track[0], track[1], track[2] = 0.0, 0.0, 1.0
+    for a in range(3):
+        delta[a] = 0.0
+    if p.second_order and dt > 0.0 and tool_gap(T_ee, pred, delta):
+        for t in range(p.tasks):
+            if p.kinds[t] == EE:
+                r0, r1 = p.task_rows[t], p.task_rows[t + 1]
+                second_order_rows(p.row_param[r0:r1], delta, dt, rdot[r0:r1])
     if not p.use_basis:
-        return _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, 0.0, 0.0, 0.0, out)
-    s, heading, kappa, dkappa = base[3], base[2], base[4], base[5]
-    if p.track_solves == 0 or dt <= 0.0:  # κ(s), no search
-        ok = _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, kappa, dkappa, s, out)
-        if ok and dt > 0.0:
-            track[1] = heading_gap(tk, tf, s, out[n] * dt, kappa, heading, kappa)
-        return ok
-    return _travel_search(J, e, rdot, J_ee, arm, prev, dt, p, anc, tk, tf, base, out)
+        ok = _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, 0.0, 0.0, 0.0, out)
+    else:
+        s, heading, kappa, dkappa = base[3], base[2], base[4], base[5]
+        if p.track_solves == 0 or dt <= 0.0:  # κ(s), no search
+            ok = _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, kappa, dkappa, s, out)
+            if ok and dt > 0.0:
+                track[1] = heading_gap(tk, tf, s, out[n] * dt, kappa, heading, kappa)
+        else:
+            ok = _travel_search(J, e, rdot, J_ee, arm, prev, dt, p, anc, tk, tf, base, out)
+    for a in range(3):
+        x_next[a] = math.nan
+    if ok and dt > 0.0:
+        predict_position(T_ee, J_ee, out[: p.nv], dt, x_next)
+    return ok
 
 
 @njit(cache=True)
@@ -478,7 +499,7 @@ def _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, kappa, dkappa, s_now, out
 
 
 @njit(cache=True)
-def fk_step_kernel(arm, base, prev, tgt, gff, dt, ip, fp, anc, tk, tf, ci, cf, J, out, kin):
+def fk_step_kernel(arm, base, prev, tgt, gff, dt, ip, fp, anc, tk, tf, pred, ci, cf, J, out, kin):
     """One step on a compiled chain: :func:`_fk` at (arm, base), then :func:`_solve`;
     True when the velocity is finite.
     """
@@ -488,7 +509,8 @@ def fk_step_kernel(arm, base, prev, tgt, gff, dt, ip, fp, anc, tk, tf, ci, cf, J
     T_p = kin[16:32].reshape((4, 4))
     J_ee = kin[32 : 32 + 6 * nv].reshape((6, nv))
     J_p = kin[32 + 6 * nv : 32 + 12 * nv].reshape((6, nv))
-    return _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, tk, tf, J, out)
+    return _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, tk, tf, pred, J,
+                  out)  # fmt: skip
 
 
 def row_size(n: int, nv: int, K: int) -> int:
@@ -501,7 +523,7 @@ def row_size(n: int, nv: int, K: int) -> int:
 
 @njit(cache=True)
 def run_kernel(k0, k1, arm, base, targets, gff, speeds, dt, tol, log_rows, ip, fp, anc, ci, cf, J,
-               out, kin, rows, tk, tf):  # fmt: skip
+               out, kin, rows, tk, tf, pred):  # fmt: skip
     """Steps k0 … k1 − 1 of a run on a compiled chain, every row into ``rows``.
 
     Step k solves at the state of row k − 1 toward waypoint k, logs row k − 1's
@@ -516,6 +538,8 @@ def run_kernel(k0, k1, arm, base, targets, gff, speeds, dt, tol, log_rows, ip, f
     On a track (``tk``, ``tf``: :func:`track_eval`'s track) ``base`` is (x, y, φ, s, κ,
     dκ/ds, clamps): the platform advances by s += Ṡ dt, clipped to the track (each clip
     counted in ``base[6]``), and its pose is the track's at s (``TrackConstraint``).
+    ``pred`` (3,) carries where the step before k0 put the tool in and the last step's
+    out (NaN: none; ``Stack(second_order=True)``).
 
     Returns:
         k1, or the first step whose velocity is not finite (its row is not written, the
@@ -550,7 +574,10 @@ def run_kernel(k0, k1, arm, base, targets, gff, speeds, dt, tol, log_rows, ip, f
             for i in range(M):
                 g[2, i] = speeds[w, i]
         finite = _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, targets[w], g, dt, ip, fp, anc,
-                        tk, tf, J, out)  # fmt: skip
+                        tk, tf, pred, J, out)  # fmt: skip
+        R = out.size
+        for a in range(3):
+            pred[a] = out[R - 6 + a]
         # row k − 1's kinematics
         r = rows[k - 1]
         for a in range(3):

@@ -126,6 +126,7 @@ class FastSolver:
         nv, M, K_, T = robot.nv, self.plan.rows, self.plan.levels, self.plan.tasks
         self._dim = nv - 1 if use_basis else nv
         self._no_track = (np.zeros(2, dtype=np.int64), np.zeros(1))
+        self._no_prediction = np.full(3, np.nan)
         self._starts = compiled.level_rows
         self._task_rows = compiled.task_rows
         self._task_tgt = compiled.task_targets
@@ -208,7 +209,7 @@ class FastSolver:
         base[:3] = state.base
         tk, tf = self._no_track if self.track is None else (self.track.tk, self.track.tf)
         args = (state.arm, base, self._rest, self._tgt.copy(), self._gff.copy(), 0.05, self._ip,
-                self._fp, self._anc, tk, tf)  # fmt: skip
+                self._fp, self._anc, tk, tf, self._no_prediction)  # fmt: skip
         J, out = self._J.copy(), self._out.copy()
         try:
             if self.chain is not None:
@@ -231,7 +232,7 @@ class FastSolver:
             np.zeros((0, self._gff.shape[1])), 0.05,
             float(self.stack.tolerance), np.zeros(1, dtype=np.int64), self._ip, self._fp,
             self._anc, self.chain.ci, self.chain.cf, self._J, self._out, self._kin,
-            np.zeros((1, width)), tk, tf,
+            np.zeros((1, width)), tk, tf, np.full(3, np.nan),
         )  # fmt: skip
 
     def _read_tasks(self, targets: bool = True) -> None:
@@ -265,7 +266,8 @@ class FastSolver:
                     seen[i] = src
 
     def step(self, state: State, dt: float | None = None, *, targets: np.ndarray | None = None,
-             previous: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+             previous: np.ndarray | None = None,
+             predicted: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
         """Solve the stack at ``state``: the velocity ``solve`` would return.
 
         Args:
@@ -274,6 +276,8 @@ class FastSolver:
                 ``solve``).
             previous: The velocity commanded in the period before (None: at rest), as in
                 ``solve``.
+            predicted: Where the previous step put the tool [m] (its :meth:`report`'s
+                ``predicted_ee``), for ``Stack(second_order=True)``, as in ``solve``.
             targets: A packed target row (:meth:`pack_targets`) in place of the tasks' own
                 targets, for a loop that has them precomputed. The tasks are left as they
                 are (their gains and feed-forwards are still read).
@@ -307,6 +311,13 @@ class FastSolver:
                 raise InvalidValueError(
                     f"previous must be {self.robot.nv} finite velocities, got {previous!r}"
                 )
+        pred = self._no_prediction
+        if predicted is not None:
+            pred = np.ascontiguousarray(predicted, dtype=float)
+            if pred.shape != (3,) or not np.all(np.isfinite(pred)):
+                raise InvalidValueError(
+                    f"predicted must be 3 finite positions [m], got {predicted!r}"
+                )
         tk, tf = self._no_track
         if self.track is not None:  # s, κ and dκ/ds at the state (the kernel takes κ̄)
             s = self.stack.basis.arclength(state)
@@ -317,13 +328,13 @@ class FastSolver:
             if self.chain is not None:
                 ok = K.fk_step_kernel(
                     arm, base, prev, tgt, self._gff, dt_, self._ip, self._fp, self._anc, tk,
-                    tf, self.chain.ci, self.chain.cf, self._J, self._out, self._kin,
+                    tf, pred, self.chain.ci, self.chain.cf, self._J, self._out, self._kin,
                 )  # fmt: skip
             else:
                 T_ee, T_p, J_ee, J_p = self._pinocchio(state)
                 ok = K.step_kernel(
                     J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, self._gff, dt_, self._ip,
-                    self._fp, self._anc, tk, tf, self._J, self._out,
+                    self._fp, self._anc, tk, tf, pred, self._J, self._out,
                 )  # fmt: skip
         except (np.linalg.LinAlgError, ZeroDivisionError) as exc:  # NaN reached the SVD
             raise InvalidValueError(f"non-finite velocity: state {state!r} ({exc})") from None
@@ -449,6 +460,7 @@ class FastSolver:
         log_rows: np.ndarray,
         rows: np.ndarray,
         speeds: np.ndarray | None = None,
+        predicted: np.ndarray | None = None,
     ) -> int:
         """Steps k0 … k1 − 1 of a resolved-rate run, entirely in the compiled kernel.
 
@@ -475,6 +487,9 @@ class FastSolver:
             speeds: (N, rows) catch-up speeds per waypoint (:meth:`pack_speeds`)
                 [row units/s]; None: the tasks' own (:attr:`wmra.tasks.Task.catch_up`)
                 throughout.
+            predicted: (3,) where the step before k0 put the tool [m]
+                (``Stack(second_order=True)``; NaN: none), updated in place to the last
+                step's, so that chunks of one run carry it on; None: none before k0.
 
         Returns:
             k1, or the first step whose velocity is not finite (its row is not written;
@@ -518,6 +533,12 @@ class FastSolver:
                 f"shape {speeds.shape}"
             )
         tk, tf = self._no_track if self.track is None else (self.track.tk, self.track.tf)
+        pred = np.full(3, np.nan) if predicted is None else predicted
+        if pred.shape != (3,) or pred.dtype != np.float64 or not pred.flags.c_contiguous:
+            raise InvalidValueError(
+                f"rollout predicted must be a C-contiguous float array of shape (3,), got "
+                f"{pred.dtype} {pred.shape}"
+            )
         return int(
             K.run_kernel(
                 int(k0),
@@ -541,8 +562,15 @@ class FastSolver:
                 rows,
                 tk,
                 tf,
+                pred,
             )
         )
+
+    def prediction(self) -> np.ndarray:
+        """Where the last :meth:`step` put the tool after its period, x + J_pos q̇ dt [m]
+        (NaN without a period): the next step's ``predicted``.
+        """
+        return self._o["predicted"].copy()
 
     def track_base(self, state: State) -> np.ndarray:
         """The ``base`` argument of :meth:`rollout` at ``state``: (x, y, φ), or on a track
@@ -641,6 +669,8 @@ class FastSolver:
             travel=float(self._o["track"][0]),
             heading_gap=float(self._o["track"][1]),
             travel_solves=int(self._o["track"][2]),
+            predicted_ee=None if dt is None else self._o["predicted"].copy(),
+            second_order=self._o["second_order"].copy(),
         )
 
     def __repr__(self) -> str:

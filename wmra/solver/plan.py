@@ -72,6 +72,8 @@ class Plan(NamedTuple):
             (``TrackConstraint(curvature="period", travel_solves=...)``); 0: κ(s).
         manip_from: The first level the manipulability floor binds
             (:meth:`wmra.solver.Stack.first_level`; 0: every level).
+        second_order: The tool's second-order error fed forward
+            (``Stack(second_order=True)``).
     """
 
     nv: int
@@ -115,11 +117,13 @@ class Plan(NamedTuple):
     extent_decel: float
     track_solves: int
     manip_from: int
+    second_order: bool
 
 
 #: the integer header: the six sizes, then the five flags and the measure, then the
-#: manipulability floor's row count, the track's travel solves and the floor's first level
-_IP_HEADER = 15
+#: manipulability floor's row count, the track's travel solves, the floor's first level and
+#: the second-order flag
+_IP_HEADER = 16
 #: the float header: weight_max, objective_gain, wheel_cap, wheel_matrix (4)
 _FP_HEADER = 7
 
@@ -135,7 +139,7 @@ def pack(plan: Plan) -> tuple[np.ndarray, np.ndarray]:
             int(plan.use_weighting), int(plan.use_objective), int(plan.use_positions),
             int(plan.use_basis), int(plan.use_sns), plan.measure,
             int(np.asarray(plan.manip_rows).size), int(plan.track_solves),
-            int(plan.manip_from)]  # fmt: skip
+            int(plan.manip_from), int(plan.second_order)]  # fmt: skip
     ints = [np.asarray(head, dtype=np.int64)]
     ints += [np.asarray(getattr(plan, f), dtype=np.int64).reshape(-1) for f in _INT_SEGMENTS]
     floats = [np.array([plan.weight_max, plan.objective_gain, plan.wheel_cap], dtype=float)]
@@ -185,5 +189,5 @@ def unpack(ip, fp):
         fp[f + 2 * K + n : f + 2 * K + 2 * n], fp[f + 2 * K + 2 * n : f + 2 * K + 3 * n],
         fp[f + 2 * K + 3 * n : f + 2 * K + 4 * n], fp[f + 2 * K + 4 * n : f + 2 * K + 5 * n],
         fp[f + 2 * K + 5 * n : f + 2 * K + 6 * n], fp[f + 2 * K + 6 * n : f + 2 * K + 6 * n + 2],
-        fp[g], fp[g + 1], manip_rows, fp[g + 2], fp[g + 3], ip[13], ip[14],
+        fp[g], fp[g + 1], manip_rows, fp[g + 2], fp[g + 3], ip[13], ip[14], ip[15] != 0,
     )  # fmt: skip

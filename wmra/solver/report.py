@@ -117,6 +117,10 @@ class SolveReport:
         heading_gap: How far the step turns the platform other than its track does over
             the travel it makes [rad] (0 without a track basis or a period).
         travel_solves: Solves the step took to find its travel (1 without a search).
+        predicted_ee: Where the step's first-order model puts the tool after it,
+            x + J_pos q̇ dt [m] (None without a period): the next step's ``predicted``.
+        second_order: The gap δ [m] of ``Stack(second_order=True)`` fed forward this
+            step (0: none).
     """
 
     levels: list[LevelReport]
@@ -131,6 +135,8 @@ class SolveReport:
     travel: float = 0.0
     heading_gap: float = 0.0
     travel_solves: int = 1
+    predicted_ee: np.ndarray | None = None
+    second_order: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     @property
     def feasible(self) -> bool:

@@ -51,6 +51,7 @@ from ..limits import (
 )
 from ..objectives.manipulability import arm_jacobian_derivative
 from ..robot import Kinematics, MobileManipulator, State
+from ..tasks.end_effector import EndEffectorTask, predict_position, second_order_rows, tool_gap
 from . import core, sns
 from ._track_eval import next_travel
 from .report import LevelReport, SolveReport
@@ -348,6 +349,7 @@ def solve(
     *,
     dt: float | None = None,
     previous: np.ndarray | None = None,
+    predicted: np.ndarray | None = None,
 ) -> tuple[np.ndarray, SolveReport]:
     """Velocity that executes a stack of tasks at one state.
 
@@ -365,6 +367,9 @@ def solve(
             step and reports predict each level's error after it.
         previous: The velocity commanded in the period before ``[θ̇.., Ṡ, φ̇]``
             [rad/s, m/s, rad/s], for the acceleration limits (None: at rest).
+        predicted: Where the previous step's first-order model put the tool [m] (its
+            report's ``predicted_ee``), for ``Stack(second_order=True)``; None: no
+            second-order feed-forward this step.
 
     Returns:
         ``(qdot, report)``: ``[θ̇_1..θ̇_n, Ṡ, φ̇]`` [rad/s, m/s, rad/s] and a
@@ -379,18 +384,80 @@ def solve(
             f"previous must be {robot.nv} finite velocities [θ̇.., Ṡ, φ̇], got {previous!r}"
         )
     terms = [_level_terms(level, kin, dt) for level in stack.active_levels]
+    delta = _second_order(robot, kin, stack, terms, dt, predicted)
+    qdot, report, track = _solve_on(robot, kin, stack, terms, dt, prev)
+    extra: dict[str, object] = dict(track, second_order=delta)
+    if dt is not None:
+        x_next = np.empty(3)
+        predict_position(np.ascontiguousarray(kin.T_world_ee.homogeneous),
+                         np.ascontiguousarray(kin.J_world_ee), qdot, float(dt), x_next)  # fmt: skip
+        extra["predicted_ee"] = x_next
+    return qdot, replace(report, **extra)  # type: ignore[arg-type]
+
+
+def _second_order(
+    robot: MobileManipulator,
+    kin: Kinematics,
+    stack: Stack,
+    terms: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    dt: float | None,
+    predicted: np.ndarray | None,
+) -> np.ndarray:
+    """``Stack(second_order=True)``: the tool's gap δ to the previous step's prediction
+    (:func:`wmra.tasks.end_effector.tool_gap`), taken off the position rows' ṙ of the
+    end-effector tasks on the robot's end-effector, in ``terms``; returns δ [m] (0: none).
+    """
+    delta = np.zeros(3)
+    if predicted is None:
+        return delta
+    x_hat = np.asarray(predicted, dtype=float)
+    if x_hat.shape != (3,) or not np.all(np.isfinite(x_hat)):
+        raise InvalidValueError(f"predicted must be 3 finite positions [m], got {predicted!r}")
+    if not stack.second_order or dt is None or dt <= 0:
+        return delta
+    if not tool_gap(np.ascontiguousarray(kin.T_world_ee.homogeneous), x_hat, delta):
+        return delta
+    for level, (_, _, rdot) in zip(stack.active_levels, terms, strict=True):
+        _apply_second_order(robot, level, rdot, delta, float(dt))
+    return delta
+
+
+def _apply_second_order(
+    robot: MobileManipulator, level: Level, rdot: np.ndarray, delta: np.ndarray, dt: float
+) -> None:
+    """ṙ −= δ/dt on the position rows of the level's end-effector tasks on the robot's
+    end-effector (:func:`wmra.tasks.end_effector.second_order_rows`), in place.
+    """
+    r0 = 0
+    for task in level.tasks:
+        if isinstance(task, EndEffectorTask) and task.frame in (None, robot.ee_frame):
+            second_order_rows(task.row_index, delta, dt, rdot[r0 : r0 + task.dim])
+        r0 += task.dim
+
+
+def _solve_on(
+    robot: MobileManipulator,
+    kin: Kinematics,
+    stack: Stack,
+    terms: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    dt: float | None,
+    prev: np.ndarray,
+) -> tuple[np.ndarray, SolveReport, dict[str, float]]:
+    """:func:`_solve_in` with the stack's basis, on a track at the step's own travel
+    (the search of :func:`solve`); the track's report fields.
+    """
     track = stack.basis
     if track is None:
-        return _solve_in(robot, kin, stack, terms, None, dt, prev)
+        return (*_solve_in(robot, kin, stack, terms, None, dt, prev), {})
     travel = track.travel(robot, dt, prev)
     B = track.basis(kin, travel)
     qdot, report = _solve_in(robot, kin, stack, terms, B, dt, prev)
     if dt is None:
-        return qdot, replace(report, travel=travel)
+        return qdot, report, {"travel": travel}
     s, n = track.arclength(kin.state), robot.n
     if track.curvature != "period":
         gap = track.heading_gap(s, B[n + 1, n], float(qdot[n]) * dt)
-        return qdot, replace(report, travel=travel, heading_gap=gap)
+        return qdot, report, {"travel": travel, "heading_gap": gap}
     memo, solves = np.full(4, np.nan), 1
     while True:
         gap = track.heading_gap(s, B[n + 1, n], float(qdot[n]) * dt)
@@ -403,7 +470,7 @@ def solve(
         if stop:  # the search's best travel, solved again
             gap = track.heading_gap(s, B[n + 1, n], float(qdot[n]) * dt)
             break
-    return qdot, replace(report, travel=travel, heading_gap=gap, travel_solves=solves)
+    return qdot, report, {"travel": travel, "heading_gap": gap, "travel_solves": solves}
 
 
 def _solve_in(

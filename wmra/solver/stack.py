@@ -215,6 +215,14 @@ class Stack:
         tolerance: A level counts as met when its residual ‖ṙ − J q̇‖ ≤ tolerance ·
             (1 + ‖ṙ‖).
         joint_limits: Deprecated name of ``weighting``.
+        second_order: Feed the previous step's second-order error of the tool's position
+            forward: the position rows of each end-effector task on the robot's
+            end-effector ask for δ/dt less, δ = x − x̂ the gap between where the tool is
+            and where the previous step's first-order model put it (the solve's
+            ``predicted``, the previous report's ``predicted_ee``;
+            :func:`wmra.tasks.end_effector.tool_gap`). Under acceleration bounds q̇
+            changes little between periods, so this step's second-order error is close
+            to the last one's.
     """
 
     def __init__(
@@ -234,7 +242,11 @@ class Stack:
         bounds: str = "seed",
         max_joint_acceleration: float | Sequence[float] | str | None = "default",
         max_platform_acceleration: tuple[float, float] | None = (DEFAULT_LINEAR, DEFAULT_YAW),
+        second_order: bool = False,
     ) -> None:
+        if not isinstance(second_order, bool | np.bool_):
+            raise InvalidValueError(f"second_order must be True or False, got {second_order!r}")
+        self.second_order = bool(second_order)
         if bounds not in BOUNDS:
             raise InvalidValueError(f"unknown bounds {bounds!r}; valid choices: {choices(BOUNDS)}")
         self.bounds = bounds

@@ -12,7 +12,16 @@ from ..errors import InvalidValueError, UnsupportedStackError, choices
 from ..robot import Kinematics, MobileManipulator
 from .task import KernelRows, Task
 
-__all__ = ["EndEffectorTask", "end_effector_rows", "orientation_error", "row_indices"]
+__all__ = [
+    "SECOND_ORDER_MAX",
+    "EndEffectorTask",
+    "end_effector_rows",
+    "orientation_error",
+    "predict_position",
+    "row_indices",
+    "second_order_rows",
+    "tool_gap",
+]
 
 #: the kernel's code for this task kind (its branch in the kernel's task loop)
 KIND = 0
@@ -88,6 +97,53 @@ def end_effector_rows(T, J_frame, T_target, rows, e, J):
         e[r] = T_target[row, 3] - T[row, 3] if row < 3 else eo[row - 3]
         for j in range(nv):
             J[r, j] = J_frame[row, j]
+
+
+#: The largest gap [m] between the tool and the previous step's prediction of it that
+#: :func:`tool_gap` feeds forward; a larger one (a reset, a clipped step, a drive that
+#: did not follow) is not a second-order error and is left to the feedback.
+SECOND_ORDER_MAX = 0.01
+
+
+@njit(cache=True)
+def tool_gap(T_world_ee, predicted, delta):
+    """δ = x − x̂ [m] into ``delta``: where the tool is (``T_world_ee``, 4 × 4) against
+    where the previous step's first-order model put it, x̂ = x⁻ + J⁻ q̇⁻ dt
+    (``predicted``, (3,) [m]; NaN: none). Returns whether δ is fed forward: both finite
+    and ‖δ‖ ≤ :data:`SECOND_ORDER_MAX` (else ``delta`` is 0).
+    """
+    n2 = 0.0
+    for a in range(3):
+        delta[a] = T_world_ee[a, 3] - predicted[a]
+        n2 += delta[a] * delta[a]
+    if not n2 <= SECOND_ORDER_MAX * SECOND_ORDER_MAX:  # NaN fails too
+        for a in range(3):
+            delta[a] = 0.0
+        return False
+    return True
+
+
+@njit(cache=True)
+def second_order_rows(rows, delta, dt, rdot):
+    """ṙ −= δ/dt on the position rows of an end-effector task (``rows``: indices into
+    x … wz; ``rdot`` its desired velocity, changed in place; dt [s]): the step then
+    asks for the motion its second-order error will not add (``Stack(second_order=...)``).
+    """
+    for r in range(rows.size):
+        if rows[r] < 3:
+            rdot[r] -= delta[rows[r]] / dt
+
+
+@njit(cache=True)
+def predict_position(T_world_ee, J_world_ee, qdot, dt, out):
+    """x̂ = x + J_pos q̇ dt [m] into ``out`` (3,): where the first-order model puts the
+    tool after the step (J world-aligned over ``[θ̇.., Ṡ, φ̇]``, q̇ [rad/s, m/s, rad/s]).
+    """
+    for a in range(3):
+        v = 0.0
+        for j in range(qdot.size):
+            v += J_world_ee[a, j] * qdot[j]
+        out[a] = T_world_ee[a, 3] + v * dt
 
 
 class EndEffectorTask(Task):
