@@ -504,7 +504,7 @@ class Job:
     policy: str
     start: Start
     catch_up: float | None = None  # Gains.catch_up of the acceleration-bounded policies
-    second_order: bool = False  # Scenario.second_order of the sns policies
+    second_order: bool = True  # False: Scenario.second_order off under the sns policies
 
 
 def sort_key(row: dict) -> tuple:
@@ -545,8 +545,8 @@ def run_job(job: Job) -> dict:
         bounded = policy["bounds"] == "sns" and policy.get("accelerations", True)
         if job.catch_up is not None and bounded:
             extra["gains"] = {"catch_up": job.catch_up}
-        if job.second_order and policy["bounds"] == "sns":
-            extra["second_order"] = True
+        if not job.second_order and policy["bounds"] == "sns":
+            extra["second_order"] = False
         result = run(scenario, variant, robot=robot, arm_deg=job.start.arm_deg, **policy, **extra)
         row["solver"] = result.log.meta["solver"]
         row.update({k: result.metrics.get(k) for k in METRICS})
@@ -928,10 +928,10 @@ def main(argv: list[str] | None = None) -> int:
         "[m/s², rad/s²]; default: the scenarios' 'auto'",
     )
     parser.add_argument(
-        "--second-order",
+        "--no-second-order",
         action="store_true",
-        help="feed the tool's second-order error forward under the sns policies "
-        "(Scenario.second_order)",
+        help="do not feed the tool's second-order error forward under the sns policies "
+        "(Scenario.second_order, on there by default)",
     )
     parser.add_argument(
         "--quick", action="store_true", help="smoke run: 3 starts per set, the PMM only"
@@ -970,7 +970,7 @@ def main(argv: list[str] | None = None) -> int:
         for i in range(1 if st == "nominal" else n)
     }
     jobs = [
-        Job(rb, kd, st, i, pol, start, args.catch_up, args.second_order)
+        Job(rb, kd, st, i, pol, start, args.catch_up, not args.no_second_order)
         for (rb, kd, st, i), start in starts.items()
         for pol in policies
     ]
@@ -1011,7 +1011,7 @@ def main(argv: list[str] | None = None) -> int:
             "start_sets": sets,
             "policies": {p: POLICIES[p] for p in policies},
             "catch_up": args.catch_up,
-            "second_order": args.second_order,
+            "second_order": not args.no_second_order,
             "cases": {f"{rb}/{kd}": list(CASES[rb, kd]) for rb, kd in cases},
             "not_defined": not_defined,
             "srs7_urdf": "bench.robustness.srs7_urdf()",
