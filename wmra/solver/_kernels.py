@@ -100,7 +100,7 @@ def out_layout(nv: int, K: int, M: int) -> dict[str, slice]:
     (``Stack(second_order=True)``; NaN without a period). The one decoder of ``out``
     (:meth:`wmra.solver.fast.FastSolver.result`, ``log_values``).
     """
-    # the last three stay last: the kernel writes them from the end of ``out``
+    # the last three stay last: the kernel reads them from the end of ``out`` (``_tail``)
     sizes = {"qdot": nv, "error": M, "desired": M, "achieved": M, "info": 3 * K,
              "term_scale": K + 1, "scale": 1, "objective": 1, "weights": nv,
              "saturated": K * (nv + 4), "relaxation": 1, "second_order": 3,
@@ -240,6 +240,15 @@ def _objective_gradient(J, J_ee, p, anc, dim, kappa, dkappa, floor_w, floor_g):
     return _measure_gradient(Jm, obj_rows, J_ee, p.rot_cols, anc, p.use_basis, kappa, dkappa)
 
 
+@njit(cache=True, inline="always")
+def _tail(out):
+    """Views of ``out``'s last fields (:func:`out_layout`): the tool's gap δ fed forward,
+    where the step puts the tool, and the track's (travel, heading gap, solves).
+    """
+    R = out.size
+    return out[R - 9 : R - 6], out[R - 6 : R - 3], out[R - 3 :]
+
+
 @njit(cache=True)
 def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, tk, tf, pred, J,
            out):  # fmt: skip
@@ -285,8 +294,7 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, tk,
         if not math.isfinite(prev[i]):
             return False
     e, rdot = _task_rows(J_ee, J_p, T_ee, T_p, base, tgt, gff, dt, p, J)
-    R = out.size  # the last fields: δ, the prediction, the track's (out_layout)
-    delta, x_next, track = out[R - 9 : R - 6], out[R - 6 : R - 3], out[R - 3 :]
+    delta, x_next, track = _tail(out)
     track[0], track[1], track[2] = 0.0, 0.0, 1.0
     for a in range(3):
         delta[a] = 0.0
@@ -341,7 +349,7 @@ def _travel_search(J, e, rdot, J_ee, arm, prev, dt, p, anc, tk, tf, base, out):
         if stop:  # the search's best travel, solved again
             gap = heading_gap(tk, tf, s, out[n] * dt, kbar, heading, kappa)
             break
-    track = out[out.size - 3 :]
+    track = _tail(out)[2]
     track[0], track[1], track[2] = travel, gap, solves
     return True
 
@@ -575,9 +583,9 @@ def run_kernel(k0, k1, arm, base, targets, gff, speeds, dt, tol, log_rows, ip, f
                 g[2, i] = speeds[w, i]
         finite = _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, targets[w], g, dt, ip, fp, anc,
                         tk, tf, pred, J, out)  # fmt: skip
-        R = out.size
+        x_next = _tail(out)[1]
         for a in range(3):
-            pred[a] = out[R - 6 + a]
+            pred[a] = x_next[a]
         # row k − 1's kinematics
         r = rows[k - 1]
         for a in range(3):

@@ -43,13 +43,9 @@ class CompiledTrack:
         """(x, y, heading, κ, dκ/ds) at arc length s [m, m, rad, 1/m, 1/m²]."""
         return K.track_eval(self.tk, self.tf, float(s))
 
-    def mean_curvature(
-        self, s: float, travel: float, at: tuple[float, float, float, float, float] | None = None
-    ) -> float:
-        """κ̄ over [s, s + travel] [1/m] (``TrackConstraint.mean_curvature``); ``at``:
-        :meth:`eval` at s, if the caller has it already.
-        """
-        _, _, heading, kappa, _ = self.eval(s) if at is None else at
+    def mean_curvature(self, s: float, travel: float) -> float:
+        """κ̄ over [s, s + travel] [1/m] (``TrackConstraint.mean_curvature``)."""
+        _, _, heading, kappa, _ = self.eval(s)
         return K.mean_curvature(self.tk, self.tf, float(s), float(travel), heading, kappa)
 
 
