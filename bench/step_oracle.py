@@ -70,6 +70,7 @@ from wmra.solver.solve import (
     _bound_rows,
     _level_terms,
     damping_kinds,
+    row_label,
     solve,
 )
 from wmra.solver.stack import Stack
@@ -123,7 +124,8 @@ class StepProblem:
         A: Bound rows on u (R × dim).
         lo: Lower bounds (R), may be −inf.
         hi: Upper bounds (R), may be +inf.
-        labels: Row labels (R), as ``_bound_rows`` gives them under ``bounds="sns"``.
+        labels: Row labels (R), as ``_bound_rows`` gives them under ``bounds="sns"``: (name,
+            what sets its lower bound, its upper bound).
         soft: Which rows are soft (R).
         u0: Level 1's start (dim): 0, or the bounds' point nearest 0.
         zero_inside: Whether u = 0 meets the bounds.
@@ -138,7 +140,7 @@ class StepProblem:
     A: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
-    labels: list[str]
+    labels: list[tuple[str, str, str]]
     soft: np.ndarray
     u0: np.ndarray
     zero_inside: bool
@@ -334,9 +336,10 @@ def _violates(scale: float, s_opt: float) -> str | None:
 
 
 def _label(prob: StepProblem, i: int, side: int) -> str:
-    """Bound row i's label with its side, e.g. ``"elbow (upper)"``."""
-    name = prob.labels[i] if i < len(prob.labels) else f"row {i}"
-    return f"{name} ({'upper' if side > 0 else 'lower'})"
+    """Bound row i's label with its side, as the report's saturated rows name it, e.g.
+    ``"elbow acceleration (upper)"``.
+    """
+    return row_label(prob.labels[i] if i < len(prob.labels) else (f"row {i}", "", ""), side)
 
 
 def _details(

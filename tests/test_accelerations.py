@@ -85,7 +85,7 @@ def test_limit_objects_rows_and_errors(wmra_robot):
     np.testing.assert_allclose(default, robot.velocity_limit / 0.5)
     plat = PlatformAccelerationLimit().rows(robot, state, DT, prev)
     np.testing.assert_allclose(plat.lo, prev[robot.n :] - [0.05, 0.075])
-    assert plat.labels == ("platform speed", "platform yaw rate")
+    assert plat.labels == ("platform acceleration", "platform yaw acceleration")
     assert JointAccelerationLimit().rows(robot, state, None, prev).A.shape[0] == 0
     for bad in (lambda: JointAccelerationLimit(-1.0), lambda: JointAccelerationLimit("urdf"),
                 lambda: PlatformAccelerationLimit(0.0)):  # fmt: skip

@@ -184,12 +184,18 @@ def test_export_round_trip_every_field(wmra_log, exported):
     lv = [m for _, m in msgs["/wmra/solver/levels"]]
     L = len(log.meta["levels"])
     assert [(d.label, d.size, d.stride) for d in lv[0].layout.dim] == [
-        ("level:" + ",".join(log.meta["levels"]), L, 3 * L),
-        ("met,residual,damping", 3, 3),
+        ("level:" + ",".join(log.meta["levels"]), L, 4 * L),
+        ("met,residual,damping,scale", 4, 4),
     ]
-    A = np.array([m.data for m in lv]).reshape(N, L, 3)
-    for j, f in enumerate(("level_met", "level_residual", "level_damping")):
+    A = np.array([m.data for m in lv]).reshape(N, L, 4)
+    for j, f in enumerate(("level_met", "level_residual", "level_damping", "level_scale")):
         np.testing.assert_allclose(A[:, :, j], log[f], atol=1e-12)
+    held = [m for _, m in msgs["/wmra/solver/held"]]
+    slots = n + 6
+    assert held[0].layout.dim[1].label.split(",")[: n + 1] == [*log.meta["arm_joints"],
+                                                               "left wheel speed"]  # fmt: skip
+    np.testing.assert_array_equal(np.array([m.data for m in held]).reshape(N, L, slots),
+                                  log["held"])  # fmt: skip
     st = [m for _, m in msgs["/wmra/solver/step"]]
     labels = st[0].layout.dim[0].label.split(",")
     S = np.array([m.data for m in st])

@@ -103,6 +103,16 @@ def test_scenarios_lists_names_and_variants(capsys):
     assert "predefined, ln, mm (default)" in out
 
 
+def test_run_says_why_a_level_was_not_met(capsys):
+    code, out, _ = run(capsys, "run", "tiago-track", "--variant", "predefined")
+    assert code == 0
+    why = [line for line in out.splitlines() if line.startswith("level 1 ")]
+    assert len(why) == 1 and "not met on 810 of 810 steps" in why[0]
+    assert "held most by platform acceleration (upper)" in why[0]
+    code, out, _ = run(capsys, "run", "pmm-track", "--variant", "mm")
+    assert code == 0 and "not met on" not in out  # every step met every level
+
+
 def test_run_json_log_plot(capsys, tmp_path):
     from wmra.scenarios import RunLog
 

@@ -19,6 +19,7 @@ from wmra.bases import TrackConstraint
 from wmra.objectives import ManipulabilityObjective
 from wmra.solver import Level, SRDamping, Stack, solve
 from wmra.solver.fast import FastSolver, UnsupportedStackError
+from wmra.solver.report import held_codes
 from wmra.solver.stack import default_limits
 from wmra.tasks import (
     EndEffectorTask,
@@ -481,7 +482,7 @@ def test_log_values_match_the_oracle(wmra_robot):
     kin = robot.forward(state)
     stack = _stacks(robot, kin, "wmra")["slow"]
     fast, ref, info = check_fast(robot, state, stack, "slow")
-    met, residual, damping, singular, scale = fast.log_values()
+    met, residual, damping, singular, scale, level_scale, held = fast.log_values()
     values = oracle.level_values(info, ref, DT, stack.tolerance)
     tol = 1e-8 * (1 + np.linalg.norm(ref))  # J q̇'s error, as in check_fast
     np.testing.assert_array_equal(met, [float(m) for _, m, _ in values])
@@ -495,6 +496,10 @@ def test_log_values_match_the_oracle(wmra_robot):
     np.testing.assert_allclose(residual, [lv.residual for lv in rep.levels], rtol=1e-12)
     np.testing.assert_array_equal(damping, [lv.damping for lv in rep.levels])
     assert singular == float(rep.singular) and scale == rep.scale
+    np.testing.assert_array_equal(level_scale, [lv.scale for lv in rep.levels])
+    np.testing.assert_array_equal(
+        held, [held_codes(robot.arm_joints, lv.saturated) for lv in rep.levels]
+    )
 
 
 def test_interrupted_fast_run_leaves_a_loadable_log(tiago, tmp_path, monkeypatch):
@@ -763,7 +768,7 @@ def test_rollout_and_step_check_their_arrays(wmra_robot):
     setup = build(get_scenario("wmra-spherical").with_variant("ee-first-all"), wmra_robot)
     fast = FastSolver(setup.robot, setup.stack)
     targets = precomputed_targets(setup, fast)
-    N, width = len(targets), fast.rollout_layout()["manip_stack"].stop
+    N, width = len(targets), fast.rollout_width()
     arm, base = setup.state0.arm.copy(), fast.track_base(setup.state0)
     rows = np.zeros((N, width))
     good = {"arm": arm, "base": base, "targets": targets, "dt": DT, "log_rows": [0, 1, 2],
@@ -862,7 +867,7 @@ def test_manipulability_floor_rows_are_the_general_paths(robots):
                 A2, lo2, hi2 = _kernels._bound_rows(
                     state.arm.copy(), prev, 0.05, p, isw, dim, kappa, s_now, w, g
                 )
-                assert labels[-1] == "arm manipulability" and soft[-1]
+                assert labels[-1] == ("arm manipulability", "", "") and soft[-1]
                 np.testing.assert_allclose(A2, A1, rtol=0, atol=1e-10)
                 np.testing.assert_allclose(lo2, lo1, rtol=0, atol=1e-12)
                 assert hi2[-1] == hi1[-1] == np.inf

@@ -246,7 +246,7 @@ def test_a_joint_at_its_limit_does_not_freeze_the_robot(robots, name, joint):
         assert report.levels[0].scale == 1.0 and report.levels[0].met
         np.testing.assert_allclose(achieved, v, atol=1e-9 * np.linalg.norm(v))
         assert qdot[joint] <= 1e-12  # the joint holds at its limit
-        assert f"{robot.arm_joints[joint]} (upper)" in report.levels[0].saturated
+        assert f"{robot.arm_joints[joint]} position (upper)" in report.levels[0].saturated
 
 
 def test_both_paths_agree_and_report_the_saturated_rows(robots):

@@ -17,8 +17,11 @@ P):
   paths ``/wmra/ee/desired_path`` (once, first stamp) and ``/wmra/ee/actual_path`` (once,
   last stamp) (nav_msgs/Path); ``/wmra/platform/desired`` and
   ``/wmra/platform/desired_path`` likewise for base_footprint;
-- ``/wmra/solver/levels`` (std_msgs/Float64MultiArray, levels × 3: met, residual,
-  damping) and ``/wmra/solver/step`` (std_msgs/Float64MultiArray, :data:`STEP_FIELDS`);
+- ``/wmra/solver/levels`` (std_msgs/Float64MultiArray, levels × 4: met, residual,
+  damping, task scale), ``/wmra/solver/held`` (std_msgs/Float64MultiArray, levels × (n +
+  6): what held each level, the log's ``held``, its second dimension labelled with the
+  slots: the arm joints, then :data:`wmra.solver.report.ROW_ORDER`) and
+  ``/wmra/solver/step`` (std_msgs/Float64MultiArray, :data:`STEP_FIELDS`);
 - ``/wmra/meta`` (std_msgs/String, latched, once): the log's metadata as JSON.
 
 Every message of row k is stamped t_k, the log's own clock.
@@ -39,6 +42,7 @@ from ..errors import UnknownRobotError
 from ..models import load_robot, robot_names
 from ..robot import MobileManipulator
 from ..scenarios.log import RunLog
+from ..solver.report import ROW_ORDER
 from .errors import BagError
 from .links import WHEEL_JOINTS, LinkTree, planar_transform
 from .messages import (
@@ -60,7 +64,7 @@ logger = logging.getLogger(__name__)
 _T = TYPESTORE.types
 
 #: The columns of /wmra/solver/levels (one row per active level).
-LEVEL_FIELDS = ("met", "residual", "damping")
+LEVEL_FIELDS = ("met", "residual", "damping", "scale")
 
 #: The values of /wmra/solver/step, in order: (name, log field, index or None).
 STEP_FIELDS: tuple[tuple[str, str, int | None], ...] = (
@@ -95,6 +99,7 @@ TOPICS = {
     "/wmra/platform/desired": "geometry_msgs/msg/PoseStamped",
     "/wmra/platform/desired_path": "nav_msgs/msg/Path",
     "/wmra/solver/levels": "std_msgs/msg/Float64MultiArray",
+    "/wmra/solver/held": "std_msgs/msg/Float64MultiArray",
     "/wmra/solver/step": "std_msgs/msg/Float64MultiArray",
 }
 _LATCHED = {"/robot_description", "/wmra/meta", "/tf_static"}
@@ -203,7 +208,10 @@ def export_log(
     step_values = np.column_stack(
         [log[f] if i is None else log[f][:, i] for _, f, i in STEP_FIELDS]
     )
-    level_values = np.stack([log["level_met"], log["level_residual"], log["level_damping"]], -1)
+    level_values = np.stack([log["level_met"], log["level_residual"], log["level_damping"],
+                             log["level_scale"]], -1)  # fmt: skip
+    held = log["held"]
+    held_dims = [level_dims[0], (",".join((*robot.arm_joints, *ROW_ORDER)), held.shape[2])]
     xml = resolve_meshes(tree.xml, robot.package_dirs)
     with BagWriter(path) as bag:
         for topic, msgtype in TOPICS.items():
@@ -250,6 +258,7 @@ def export_log(
             bag.write("/wmra/ee/actual", tk, pose_stamped(tk, _ODOM, ee[k]))
             bag.write("/wmra/platform/desired", tk, pose_stamped(tk, _ODOM, plat_des[k]))
             bag.write("/wmra/solver/levels", tk, float64_array(level_values[k], level_dims))
+            bag.write("/wmra/solver/held", tk, float64_array(held[k], held_dims))
             bag.write("/wmra/solver/step", tk, float64_array(step_values[k], step_dims))
         t1 = float(t[-1])
         bag.write("/wmra/ee/actual_path", t1, _path(t1, t, ee))

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import WmraError
-from ..scenarios import get_scenario, metrics_table, run
+from ..scenarios import get_scenario, metrics_table, run, why_not_met
 from ..solver.stack import BOUNDS
 from ._common import _bags, _check_bag, _check_png, _setup_logging, _write_json
 from ._options import _integer, _Parser, _port, _print_help, _real
@@ -273,6 +273,8 @@ def _cmd_hw_run(args: argparse.Namespace) -> int:
             f"  {'commands_sent':<24} {hw.commands_sent}\n"
             f"  {'overruns':<24} {hw.overruns}\n"
         )
+        for line in why_not_met(hw.log):  # why a level was not met, if one was
+            sys.stdout.write(line + "\n")
     _write_json(args.json, doc)
     return 0
 

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import WmraError, choices
-from ..scenarios import get_scenario, metrics_table, run, scenario_names
+from ..scenarios import get_scenario, metrics_table, run, scenario_names, why_not_met
 from ..scenarios.log import LOG_FORMATS
 from ..solver.stack import BOUNDS
 from ..viz.plots import plot_policies, plot_run, plot_variants
@@ -82,6 +82,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.json != "-" and not args.quiet:
         labelled = [{**d, "variant": f"{d['variant'] or 'default'} {d['bounds']}"} for d in docs]
         sys.stdout.write(metrics_table(labelled if both else docs))
+        for d, r in zip(labelled, results, strict=True):  # why a level was not met, if one
+            for line in why_not_met(r.log):
+                sys.stdout.write(f"{d['variant']}: {line}\n" if many or both else line + "\n")
     if many and args.plot is not None and not both:
         plot_variants([r.log for r in results], args.plot, measure=_measure(sc))
     _write_json(args.json, docs if (many or both) else docs[0])

@@ -21,11 +21,18 @@ from .joint_speed import JointSpeedLimit
 from .limit import Limit, LimitRows
 from .manipulability import ManipulabilityLimit
 from .platform_acceleration import DEFAULT_LINEAR, DEFAULT_YAW, PlatformAccelerationLimit
-from .rate_bounds import braking_rate, joint_rate_bounds, position_rate_bounds
+from .rate_bounds import (
+    BOUND_KINDS,
+    braking_rate,
+    joint_rate_bounds,
+    joint_rate_sources,
+    position_rate_bounds,
+)
 from .track_extent import TrackExtentLimit
 from .wheel_speed import WheelSpeedLimit
 
 __all__ = [
+    "BOUND_KINDS",
     "DEFAULT_LINEAR",
     "DEFAULT_RAMP",
     "DEFAULT_YAW",
@@ -43,6 +50,7 @@ __all__ = [
     "joint_accelerations",
     "joint_caps",
     "joint_rate_bounds",
+    "joint_rate_sources",
     "platform_accelerations",
     "position_range",
     "position_rate_bounds",

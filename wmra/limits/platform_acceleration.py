@@ -56,7 +56,9 @@ class PlatformAccelerationLimit(Limit):
         A[0, n], A[1, n + 1] = 1.0, 1.0
         step = np.array([self.linear, self.yaw]) * dt
         keep = np.isfinite(step)
-        labels = tuple(np.array(["platform speed", "platform yaw rate"], dtype=object)[keep])
+        labels = tuple(
+            np.array(["platform acceleration", "platform yaw acceleration"], dtype=object)[keep]
+        )
         return LimitRows(A[keep], (prev[n:] - step)[keep], (prev[n:] + step)[keep], labels)
 
     def __repr__(self) -> str:

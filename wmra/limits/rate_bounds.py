@@ -19,15 +19,34 @@ The three intervals are met in that order of precedence: when two do not overlap
 weaker one gives way to the point of the stronger nearest it (a joint moving faster than
 its cap slows down as fast as it may), so the result is never empty. Once a period has
 met its bounds, the next always can (braking at a from a feasible rate stays feasible).
+
+:func:`joint_rate_sources` says which of the three set each end of the interval
+(:data:`BOUND_KINDS`), for the solve report's saturated rows; both read the one
+:func:`joint_rate_interval`.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .._jit import njit
 
-__all__ = ["braking_rate", "joint_rate_bounds", "meet", "position_rate_bounds"]
+__all__ = [
+    "BOUND_KINDS",
+    "braking_rate",
+    "joint_rate_bounds",
+    "joint_rate_interval",
+    "joint_rate_sources",
+    "meet",
+    "position_rate_bounds",
+]
+
+#: What sets an end of a joint's rate interval (:func:`joint_rate_sources`' codes index
+#: it): nothing, the acceleration bound, the speed cap, the position limit (braking).
+BOUND_KINDS = ("unbounded", "acceleration", "speed", "position")
+_NONE, _ACCEL, _SPEED, _POSITION = 0, 1, 2, 3
 
 
 @njit(cache=True, inline="always")
@@ -63,12 +82,36 @@ def meet(lo, hi, lo2, hi2):
     """[lo, hi] ∩ [lo2, hi2], or the point of [lo, hi] nearest [lo2, hi2] if they do not
     overlap (the first interval takes precedence).
     """
+    a, b, _, _ = _meet_from(lo, hi, 0, 0, lo2, hi2, 0)
+    return a, b
+
+
+@njit(cache=True, inline="always")
+def _meet_from(lo, hi, src_lo, src_hi, lo2, hi2, src2):
+    """:func:`meet`, with the source code of each end: ``src_lo`` / ``src_hi`` for the
+    first interval's ends, ``src2`` for the second's (a tie keeps the first's).
+    """
     a, b = max(lo, lo2), min(hi, hi2)
     if a <= b:
-        return a, b
-    if hi2 < lo:
-        return lo, lo
-    return hi, hi
+        return a, b, (src2 if lo2 > lo else src_lo), (src2 if hi2 < hi else src_hi)
+    if hi2 < lo:  # no overlap: the first interval's point nearest the second
+        return lo, lo, src_lo, src_lo
+    return hi, hi, src_hi, src_hi
+
+
+@njit(cache=True, inline="always")
+def joint_rate_interval(q, prev, cap, q_lo, q_hi, use_positions, accel, dt):
+    """One joint's rate interval (lo, hi) [rad/s] and what sets each end (codes of
+    :data:`BOUND_KINDS`); the arguments are :func:`joint_rate_bounds`' for one joint.
+    """
+    a, b, sa, sb = -math.inf, math.inf, _NONE, _NONE
+    if dt > 0.0 and math.isfinite(accel):
+        a, b, sa, sb = prev - accel * dt, prev + accel * dt, _ACCEL, _ACCEL
+    a, b, sa, sb = _meet_from(a, b, sa, sb, -cap, cap, _SPEED)  # an infinite end never wins
+    if use_positions and dt > 0.0:
+        down, up = position_rate_bounds(q, q_lo, q_hi, accel, dt)
+        a, b, sa, sb = _meet_from(a, b, sa, sb, down, up, _POSITION)
+    return a, b, sa, sb
 
 
 @njit(cache=True, inline="always")
@@ -88,11 +131,21 @@ def joint_rate_bounds(q, prev, caps, q_lo, q_hi, use_positions, accel, dt, lo, h
         hi: Output upper bounds (n).
     """
     for i in range(q.size):
-        a, b = -math.inf, math.inf
-        if dt > 0.0 and math.isfinite(accel[i]):
-            a, b = prev[i] - accel[i] * dt, prev[i] + accel[i] * dt
-        a, b = meet(a, b, -caps[i], caps[i])
-        if use_positions and dt > 0.0:
-            down, up = position_rate_bounds(q[i], q_lo[i], q_hi[i], accel[i], dt)
-            a, b = meet(a, b, down, up)
-        lo[i], hi[i] = a, b
+        lo[i], hi[i], _, _ = joint_rate_interval(
+            q[i], prev[i], caps[i], q_lo[i], q_hi[i], use_positions, accel[i], dt
+        )
+
+
+def joint_rate_sources(q, prev, caps, q_lo, q_hi, use_positions, accel, dt):
+    """What sets each joint's lower and upper rate bound: two integer arrays of
+    :data:`BOUND_KINDS` codes (the arguments as :func:`joint_rate_bounds`'), for the solve
+    report (plain Python: it runs once per report, not per step).
+    """
+    n = len(q)
+    src = np.zeros((2, n), dtype=np.int64)
+    for i in range(n):
+        _, _, src[0, i], src[1, i] = joint_rate_interval(
+            float(q[i]), float(prev[i]), float(caps[i]), float(q_lo[i]), float(q_hi[i]),
+            bool(use_positions), float(accel[i]), float(dt),
+        )  # fmt: skip
+    return src[0], src[1]

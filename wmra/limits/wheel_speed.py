@@ -56,7 +56,9 @@ class WheelSpeedLimit(Limit):
             return LimitRows.empty(robot.nv)
         A = np.zeros((2, robot.nv))
         A[:, robot.n :] = self.wheel_matrix(robot)
-        return LimitRows(A, np.full(2, -cap), np.full(2, cap), ("left wheel", "right wheel"))
+        return LimitRows(
+            A, np.full(2, -cap), np.full(2, cap), ("left wheel speed", "right wheel speed")
+        )
 
     def __repr__(self) -> str:
         return f"WheelSpeedLimit({self.spec!r})"

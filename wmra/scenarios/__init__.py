@@ -6,6 +6,7 @@ from .library import SCENARIOS, get_scenario, scenario_names
 from .log import LogError, LogWriter, RunLog
 from .metrics import METRIC_KEYS, compute_metrics, count_reversals, metrics_table
 from .runner import RunResult, log_fields, run
+from .why import why_not_met
 
 __all__ = [
     "METRIC_KEYS",
@@ -28,4 +29,5 @@ __all__ = [
     "run",
     "scenario_names",
     "scenario_robot",
+    "why_not_met",
 ]

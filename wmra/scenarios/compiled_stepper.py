@@ -48,7 +48,7 @@ class CompiledStepper(Stepper):
         self.predicted = np.full(3, np.nan)  # where the last step put the tool [m]
         self._layout = fast.rollout_layout()
         N = len(setup.trajectory)
-        self._rows = np.zeros((N, self._layout["manip_stack"].stop))
+        self._rows = np.zeros((N, fast.rollout_width()))
         self._done = 1  # rows logged (row 0 by the run loop)
 
     def prepare(
@@ -98,8 +98,9 @@ class CompiledStepper(Stepper):
         R = self._rows[self._done : upto]
         c = {name: R[:, cols] for name, cols in self._layout.items()}
         manips = np.column_stack([c["manip_arm"], c["manip_ee"], c["manip_stack"]])
+        held = c["held"].reshape(len(R), c["level_met"].shape[1], -1)
         values = (c["level_met"], c["level_residual"], c["level_damping"], c["singular"][:, 0],
-                  c["scale"][:, 0])  # fmt: skip
+                  c["scale"][:, 0], c["level_scale"], held)  # fmt: skip
         writer.extend(
             rows_block(
                 self.setup, self._done, c["arm"], c["base"], c["qdot"], c["ee_pos"],

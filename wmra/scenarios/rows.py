@@ -11,10 +11,11 @@ import pinocchio as pin
 
 from .. import __version__
 from ..robot import Kinematics, MobileManipulator, State, manipulability
-from ..solver.report import SolveReport
+from ..solver.report import SolveReport, held_codes
 from ..solver.solve import stack_jacobian
 from ..trajectories.dual import spherical_targets
 from .build import Setup
+from .stepper import LogValues
 
 __all__ = ["log_fields", "log_row", "rows_block", "run_meta"]
 
@@ -50,6 +51,11 @@ def log_fields(robot: MobileManipulator, levels: int) -> dict[str, tuple[int, ..
         "singular": (),
         "scale": (),
         "limit_margin": (),  # smallest distance to a joint limit [rad]
+        "level_scale": (levels,),  # each level's task scale
+        # per level what held it: one slot per arm joint, then the rows of ROW_ORDER; 0
+        # inside, +k / -k at the upper / lower bound, on a joint k = 1 acceleration,
+        # 2 speed, 3 position (wmra.solver.report.held_codes)
+        "held": (levels, n + 6),
     }
 
 
@@ -61,26 +67,33 @@ def log_row(
     qdot: np.ndarray,
     report: SolveReport | None,
     *,
-    values: tuple[np.ndarray, np.ndarray, np.ndarray, float, float] | None = None,
+    values: LogValues | None = None,
 ) -> dict[str, Any]:
     """One log row: waypoint k, the state reached, the velocity and report that led there.
 
-    ``values`` = (met, residual, damping, singular, scale) stands in for the report (the
-    fast path's :meth:`~wmra.solver.fast.FastSolver.log_values`).
+    ``values`` = (met, residual, damping, singular, scale, level scales, held) stands in
+    for the report (the fast path's :meth:`~wmra.solver.fast.FastSolver.log_values`).
     """
     T = kin.T_world_ee
     B = None if setup.constraint is None else setup.constraint.basis(kin)
     J_ee = kin.J_world_ee[setup.ee_task.row_index]
     levels = len(setup.stack.active_levels)
+    slots = setup.robot.n + 6
     if values is None and report is None:
-        values = (np.ones(levels), np.zeros(levels), np.zeros(levels), 0.0, 1.0)
+        values = (np.ones(levels), np.zeros(levels), np.zeros(levels), 0.0, 1.0,
+                  np.ones(levels), np.zeros((levels, slots)))  # fmt: skip
     elif values is None:
+        joints = setup.robot.arm_joints
         values = (
             np.array([lv.met for lv in report.levels], dtype=float),
             np.array([lv.residual for lv in report.levels]),
             np.array([lv.damping for lv in report.levels]),
             float(report.singular),
             report.scale,
+            np.array([lv.scale for lv in report.levels]),
+            np.array([held_codes(joints, lv.saturated) for lv in report.levels]).reshape(
+                levels, slots
+            ),
         )
     return _row(
         setup, k, state, T.translation, T.rotation, float(kin.T_world_platform.translation[2]),
@@ -100,7 +113,7 @@ def _row(
     J_ee_solver: np.ndarray,
     J_stack: np.ndarray,
     qdot: np.ndarray,
-    values: tuple[np.ndarray, np.ndarray, np.ndarray, float, float],
+    values: LogValues,
 ) -> dict[str, Any]:
     """One log row from the kinematics of ``state``: :func:`rows_block` on a block of one.
 
@@ -108,14 +121,15 @@ def _row(
     solver's space (× B on a track); ``J_stack``: the active levels stacked, likewise.
     """
     n = setup.robot.n
-    met, residual, damping, singular, scale = values
+    met, residual, damping, singular, scale, level_scale, held = values
     manips = [manipulability(J_ee[:, :n]), manipulability(J_ee_solver), manipulability(J_stack)]
     block = rows_block(
         setup, k, state.arm[None], state.base[None], np.asarray(qdot, float)[None],
         np.asarray(ee_pos, float)[None], np.asarray(ee_rot, float)[None],
         np.array([platform_z]), np.array([manips]),
         (np.asarray(met, float)[None], np.asarray(residual, float)[None],
-         np.asarray(damping, float)[None], np.array([singular]), np.array([scale])),
+         np.asarray(damping, float)[None], np.array([singular]), np.array([scale]),
+         np.asarray(level_scale, float)[None], np.asarray(held, float)[None]),
     )  # fmt: skip
     return {key: value[0] for key, value in block.items()}
 
@@ -130,7 +144,9 @@ def rows_block(
     ee_rot: np.ndarray,
     platform_z: np.ndarray,
     manips: np.ndarray,
-    values: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    values: tuple[
+        np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray
+    ],
 ) -> dict[str, np.ndarray]:
     """Log rows k0 … k0 + m − 1 (every field (m, *shape)) from their states and kinematics.
 
@@ -145,7 +161,9 @@ def rows_block(
         platform_z: (m,) P's height [m].
         manips: (m, 3) manipulabilities of the arm, of the end-effector task in the
             solver's space, and of the stack.
-        values: (m, K) met, residual, damping per level; (m,) singular, scale.
+        values: (m, K) met, residual, damping per level; (m,) singular, scale; (m, K)
+            each level's task scale; (m, K, n + 6) what held each level
+            (:func:`wmra.solver.report.held_codes`).
     """
     robot, traj, sc = setup.robot, setup.trajectory, setup.scenario
     n, m = robot.n, len(arm)
@@ -156,7 +174,7 @@ def rows_block(
         platform_des = setup.track.poses(s_actual)
     else:
         platform_des = traj.platform_pose[ks]
-    met, residual, damping, singular, scale = values
+    met, residual, damping, singular, scale, level_scale, held = values
     left, right = robot.drive.wheel_rates(qdot[:, n], qdot[:, n + 1])
     return {
         "t": ks * sc.dt,
@@ -182,6 +200,8 @@ def rows_block(
         "singular": singular,
         "scale": scale,
         "limit_margin": np.min(np.minimum(arm - robot.lower, robot.upper - arm), axis=1),
+        "level_scale": level_scale,
+        "held": held,
     }
 
 
@@ -193,6 +213,7 @@ def run_meta(setup: Setup) -> dict[str, Any]:
         "variant": sc.variant,
         "robot": sc.robot,
         "n": robot.n,
+        "arm_joints": list(robot.arm_joints),
         "dt": sc.dt,
         "steps": setup.trajectory.steps,
         "levels": [lv.name for lv in setup.stack.active_levels],

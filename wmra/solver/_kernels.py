@@ -18,6 +18,7 @@ import numpy as np
 from .._jit import HAVE_NUMBA, drop_stale_cache, njit
 from ..limits import rate_bounds
 from ..limits.rate_bounds import joint_rate_bounds as _joint_rate_bounds
+from ..limits.rate_bounds import joint_rate_interval as _joint_rate_interval
 from ..limits.rate_bounds import position_rate_bounds as _position_rate_bounds
 from ..tasks import end_effector, platform, pointing, spherical, task, track_progress
 from ..tasks.end_effector import end_effector_rows, predict_position, second_order_rows, tool_gap
@@ -524,9 +525,36 @@ def fk_step_kernel(arm, base, prev, tgt, gff, dt, ip, fp, anc, tk, tf, pred, ci,
 def row_size(n: int, nv: int, K: int) -> int:
     """Width of one row of :func:`run_kernel`'s ``rows``: arm (n), base (3), qdot (nv),
     met, residual, damping (K each), singular, scale, ee_pos (3), ee_rot (9, row-major),
-    platform z, manip_arm, manip_ee, manip_stack.
+    platform z, manip_arm, manip_ee, manip_stack, then per level its task scale (K) and
+    what held it (K × (n + 6), :func:`_held_row`).
     """
-    return n + 3 + nv + 3 * K + 2 + 16
+    return n + 3 + nv + 3 * K + 2 + 16 + K + K * (n + 6)
+
+
+@njit(cache=True, inline="always")
+def _held_row(out, arm, prev, dt, p, r, o):
+    """Per level its task scale into ``r[o : o + K]``, then the rows that held it into
+    the next K × (n + 6) (the slots of ``out``'s "saturated"): 0 inside, ±1 at the upper
+    / lower bound, on an arm joint ±k with k the bound that set it (1 acceleration, 2
+    speed, 3 position: :func:`wmra.limits.rate_bounds.joint_rate_interval` at the
+    step's ``arm`` and ``prev``, as :func:`_bound_rows` bounded it).
+    """
+    n, nv, K, M = p.n, p.nv, p.levels, p.rows
+    o_scale = nv + 3 * M + 3 * K  # out_layout's term_scale, then scale
+    o_side = o_scale + K + 3 + nv  # ... objective, weights, then saturated
+    for lv in range(K):
+        r[o + lv] = out[o_scale + K + 1] if lv == 0 else out[o_scale + lv]
+    slots = n + 6
+    for lv in range(K):
+        for j in range(slots):
+            side = out[o_side + lv * (nv + 4) + j]
+            code = 1.0
+            if side != 0.0 and j < n:
+                _, _, below, above = _joint_rate_interval(arm[j], prev[j], p.caps[j], p.q_lo[j],
+                                                          p.q_hi[j], p.use_positions, p.accel[j],
+                                                          dt)  # fmt: skip
+                code = float(above if side > 0.0 else below)
+            r[o + K + lv * slots + j] = side * code
 
 
 @njit(cache=True)
@@ -602,6 +630,7 @@ def run_kernel(k0, k1, arm, base, targets, gff, speeds, dt, tol, log_rows, ip, f
         if not finite:
             return k
         r = rows[k]
+        _held_row(out, arm, prev, dt, plan, r, o_kin + 16)  # before the arm moves on
         for i in range(n):
             arm[i] += out[i] * dt
         if use_basis:  # along the track (TrackConstraint.integrate)

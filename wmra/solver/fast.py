@@ -51,8 +51,8 @@ from .compiled_track import COMPILED_TRACKS, compile_track
 from .fast_plan import ancestors, compile_stack, task_target
 from .fast_result import FastResult
 from .plan import pack
-from .report import LevelReport, SolveReport
-from .solve import saturated_labels
+from .report import ROW_ORDER, LevelReport, SolveReport
+from .solve import joint_bound_kinds, saturated_labels
 from .stack import Stack
 
 __all__ = [
@@ -147,6 +147,7 @@ class FastSolver:
         self._M, self._K = M, K_
         self._warm_step = self._warm_rollout = False
         self._rest = np.zeros(nv)  # the previous velocity when none is given
+        self._bounds_at = (np.zeros(robot.n), self._rest, -1.0)  # the last step's (arm, prev, dt)
 
     @property
     def tasks(self) -> tuple:
@@ -224,7 +225,7 @@ class FastSolver:
 
     def _scratch_rollout(self) -> None:
         """One :meth:`rollout` kernel call of no steps (k0 = k1): nothing is written."""
-        width = self.rollout_layout()["manip_stack"].stop
+        width = self.rollout_width()
         base = np.zeros(3 if self.track is None else 7)
         tk, tf = self._no_track if self.track is None else (self.track.tk, self.track.tf)
         K.run_kernel(
@@ -324,6 +325,7 @@ class FastSolver:
             _, _, heading, kappa, dkappa = self.track.eval(s)
             base = np.array([base[0], base[1], heading, s, kappa, dkappa])
             tk, tf = self.track.tk, self.track.tf
+        self._bounds_at = (arm, prev, dt_)  # for report()'s saturated rows (no copies)
         try:
             if self.chain is not None:
                 ok = K.fk_step_kernel(
@@ -441,13 +443,18 @@ class FastSolver:
         n, nv, K_ = self.robot.n, self.robot.nv, self._K
         sizes = {"arm": n, "base": 3, "qdot": nv, "level_met": K_, "level_residual": K_,
                  "level_damping": K_, "singular": 1, "scale": 1, "ee_pos": 3, "ee_rot": 9,
-                 "platform_z": 1, "manip_arm": 1, "manip_ee": 1, "manip_stack": 1}  # fmt: skip
+                 "platform_z": 1, "manip_arm": 1, "manip_ee": 1, "manip_stack": 1,
+                 "level_scale": K_, "held": K_ * (n + 6)}  # fmt: skip
         layout, p = {}, 0
         for name, size in sizes.items():
             layout[name] = slice(p, p + size)
             p += size
         assert p == K.row_size(n, nv, K_)
         return layout
+
+    def rollout_width(self) -> int:
+        """Width of one row of :meth:`rollout`'s ``rows`` (every :meth:`rollout_layout` field)."""
+        return K.row_size(self.robot.n, self.robot.nv, self._K)
 
     def rollout(
         self,
@@ -511,7 +518,7 @@ class FastSolver:
             )
         # the kernel does not check bounds: every array's shape is checked here
         size = 3 if self.track is None else 7
-        N, width = len(targets), self.rollout_layout()["manip_stack"].stop
+        N, width = len(targets), self.rollout_width()
         M = self._gff.shape[1]
         speeds = np.zeros((0, M)) if speeds is None else speeds
         checks = (("arm", arm, (self.robot.n,)), ("base", base, (size,)),
@@ -610,9 +617,12 @@ class FastSolver:
             weights=o["weights"][: self._dim].copy(),
         )
 
-    def log_values(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
+    def log_values(
+        self,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, np.ndarray, np.ndarray]:
         """What a run log keeps of the last step, cheaply: per level met (1/0), residual
-        ‖ṙ − J q̇‖ and damping, then singular (1/0) and the uniform scale.
+        ‖ṙ − J q̇‖ and damping, then singular (1/0), the uniform scale, per level the task
+        scale and what held it (K × (n + 6), :func:`wmra.solver.report.held_codes`).
         """
         o, r, K_ = self._o, self._starts, self._K
         rdot = o["desired"]
@@ -625,18 +635,44 @@ class FastSolver:
             norm = math.sqrt(float(rdot[r[i] : r[i + 1]] @ rdot[r[i] : r[i + 1]]))
             met[i] = 1.0 if residual[i] <= tol * (1.0 + norm) else 0.0
         damping = o["info"][::3].copy()
-        return met, residual, damping, float(np.any(damping > 0.0)), float(o["scale"][0])
+        level_scale = o["term_scale"][:K_].copy()
+        level_scale[0] = o["scale"][0]
+        return (met, residual, damping, float(np.any(damping > 0.0)), float(o["scale"][0]),
+                level_scale, self._held())  # fmt: skip
+
+    def _held(self) -> np.ndarray:
+        """The last step's saturated rows per level as ``held`` codes (K × (n + 6))."""
+        n = self.robot.n
+        held = self._o["saturated"].reshape(self._K, -1).copy()
+        joints = held[:, :n]
+        if np.any(joints):
+            arm, prev, dt_ = self._bounds_at
+            kinds = joint_bound_kinds(self.robot, self.stack.limits, arm,
+                                      dt_ if dt_ > 0 else None, prev)  # fmt: skip
+            code = {"acceleration": 1.0, "speed": 2.0, "position": 3.0, "unbounded": 1.0}
+            for j, (below, above) in enumerate(kinds):
+                up, down = joints[:, j] > 0, joints[:, j] < 0
+                joints[up, j] = code[above]
+                joints[down, j] = -code[below]
+        return held
 
     def report(self, dt: float | None = None) -> SolveReport:
         """The last :meth:`step` as the :class:`SolveReport` ``solve`` returns (without
         the objective's gradient, which the kernel does not keep).
+
+        Which bound holds each saturated joint (``"elbow acceleration (upper)"``) is read
+        from the step's own state and previous velocity: call it before changing those
+        arrays in place.
         """
         res = self.result()
         r = res.level_rows
         tol = self.stack.tolerance
         side = self._o["saturated"].reshape(self._K, -1)
-        labels = [*self.robot.arm_joints, "left wheel", "right wheel", "platform speed",
-                  "platform yaw rate", "track extent", "arm manipulability"]  # fmt: skip
+        arm, prev, dt_ = self._bounds_at
+        kinds = joint_bound_kinds(self.robot, self.stack.limits, arm, dt_ if dt_ > 0 else None,
+                                  prev)  # fmt: skip
+        labels = [(j, *k) for j, k in zip(self.robot.arm_joints, kinds, strict=True)]
+        labels += [(name, "", "") for name in ROW_ORDER]  # the kernel's fixed slots
         levels = []
         for i, lv in enumerate(self.stack.active_levels):
             rows = slice(r[i], r[i + 1])

@@ -8,7 +8,49 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["LevelReport", "SolveReport"]
+__all__ = ["ROW_ORDER", "LevelReport", "SolveReport", "held_codes", "held_labels"]
+
+#: The bound rows after the arm joints, in this order in the report's saturated rows on
+#: both paths (then any other limit's rows in row order) and in a run log's ``held``.
+ROW_ORDER = ("left wheel speed", "right wheel speed", "platform acceleration",
+             "platform yaw acceleration", "track extent", "arm manipulability")  # fmt: skip
+
+#: A joint's bound kinds as :func:`held_codes` writes them (the codes of
+#: :data:`wmra.limits.rate_bounds.BOUND_KINDS`).
+_KIND_CODES = {"acceleration": 1, "speed": 2, "position": 3}
+
+
+def held_codes(arm_joints: tuple[str, ...], saturated: tuple[str, ...]) -> np.ndarray:
+    """A level's saturated rows (:attr:`LevelReport.saturated`) as a run log's ``held``
+    row: one slot per arm joint then per :data:`ROW_ORDER` name, 0 inside, +k / −k at the
+    upper / lower bound, k on an arm joint the bound that held it (1 acceleration, 2
+    speed, 3 position), else 1. Rows of other limits are left out.
+    """
+    slots = {name: i for i, name in enumerate((*arm_joints, *ROW_ORDER))}
+    out = np.zeros(len(slots))
+    for label in saturated:
+        text, side = label.rsplit(" ", 1)
+        sign = 1.0 if side == "(upper)" else -1.0
+        if text in slots:
+            out[slots[text]] = sign
+            continue
+        name, _, kind = text.rpartition(" ")
+        if name in slots and kind in _KIND_CODES:
+            out[slots[name]] = sign * _KIND_CODES[kind]
+    return out
+
+
+def held_labels(arm_joints: tuple[str, ...], held: np.ndarray) -> tuple[str, ...]:
+    """The labels of a ``held`` row (:func:`held_codes`), in slot order."""
+    names = (*arm_joints, *ROW_ORDER)
+    kinds = {v: k for k, v in _KIND_CODES.items()}
+    out = []
+    for i in np.flatnonzero(held).tolist():
+        code = held[i]
+        side = "(upper)" if code > 0 else "(lower)"
+        kind = kinds.get(int(abs(code))) if i < len(arm_joints) else None
+        out.append(f"{names[i]} {kind} {side}" if kind else f"{names[i]} {side}")
+    return tuple(out)
 
 
 @dataclass
@@ -31,7 +73,10 @@ class LevelReport:
             ``"seed"`` the fraction of its contribution kept under the bounds (level 1:
             the uniform factor of the whole solution).
         saturated: What the level held at a bound (``bounds="sns"``): labels of the
-            limit rows, e.g. ``"elbow (upper)"``, ``"left wheel (lower)"``.
+            limit rows, each naming the bound, e.g. ``"elbow acceleration (upper)"`` (a
+            joint's acceleration, speed or position bound), ``"left wheel speed
+            (lower)"``, ``"platform yaw acceleration (upper)"``, ``"track extent
+            (upper)"``, ``"arm manipulability (lower)"``.
     """
 
     name: str
@@ -92,6 +137,32 @@ class LevelReport:
     def error_norm(self) -> float:
         """‖e‖ before the step."""
         return float(np.linalg.norm(self.error))
+
+    @property
+    def why(self) -> str:
+        """Why the level was not met, in a few words (``"met"`` if it was).
+
+        Each cause that acted, in this order: its task scaled (by the bounds that held
+        it, naming them, or by the speed caps under ``bounds="seed"``), its SR damping on
+        near a singularity, fewer directions than rows left to it (by the levels above,
+        or a singular Jacobian); else the residual it was left with.
+        """
+        if self.met:
+            return "met"
+        m = len(self.desired)
+        causes = []
+        if self.scale < 1.0:
+            by = (
+                "the bounds at " + ", ".join(self.saturated) if self.saturated else "the speed caps"
+            )
+            causes.append(f"scaled to {self.scale:.3g} by {by}")
+        if self.damping > 0.0:
+            causes.append(f"damped near a singularity (w = {self.manipulability:.2g})")
+        if self.rank < m:
+            causes.append(f"{self.rank} of its {m} directions left by the levels above")
+        if not causes:
+            causes.append(f"left a residual of {self.residual:.3g}")
+        return "; ".join(causes)
 
 
 @dataclass
@@ -171,6 +242,26 @@ class SolveReport:
         """Whether SR damping was active on any level."""
         return any(lv.damping > 0.0 for lv in self.levels)
 
+    @property
+    def why(self) -> str:
+        """Why the first level not met was not, e.g. ``"level 1 end-effector: scaled to
+        0.42 by the bounds at elbow acceleration (upper)"`` (:attr:`LevelReport.why`),
+        or ``"every level met"``; with the bounds widened to be met (:attr:`relaxation`)
+        that is said first.
+        """
+        out = []
+        if math.isinf(self.relaxation):
+            out.append("no velocity met every bound (each widened to fit)")
+        elif self.relaxation > 1.0:
+            out.append(f"acceleration bounds widened x{self.relaxation:.3g} to be met")
+        i = self.gave_way
+        if i is None:
+            out.append("every level met")
+        else:
+            lv = self.levels[i]
+            out.append(f"level {i + 1} {lv.name}: {lv.why}")
+        return "; ".join(out)
+
     def summary(self) -> str:
         """A few readable lines, one per level."""
         lines = []
@@ -179,7 +270,7 @@ class SolveReport:
             lines.append(
                 f"level {i + 1} {lv.name}: |e| = {lv.error_norm:.3g} [{unit}], residual = "
                 f"{lv.residual:.3g} [{unit}/s], k = {lv.damping:.3g}, "
-                f"w = {lv.manipulability:.3g}, {'met' if lv.met else 'GAVE WAY'}"
+                f"w = {lv.manipulability:.3g}, {'met' if lv.met else 'GAVE WAY: ' + lv.why}"
             )
         if math.isinf(self.relaxation):
             lines.append("bounds: no velocity meets them all (crossed); each widened to fit")

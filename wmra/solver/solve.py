@@ -47,17 +47,27 @@ from ..limits import (
     joint_accelerations,
     joint_caps,
     joint_rate_bounds,
+    joint_rate_sources,
     position_range,
 )
+from ..limits.rate_bounds import BOUND_KINDS
 from ..objectives.manipulability import arm_jacobian_derivative
 from ..robot import Kinematics, MobileManipulator, State
 from ..tasks.end_effector import EndEffectorTask, predict_position, second_order_rows, tool_gap
 from . import core, sns
 from ._track_eval import next_travel
-from .report import LevelReport, SolveReport
+from .report import ROW_ORDER, LevelReport, SolveReport
 from .stack import Level, SRDamping, Stack
 
-__all__ = ["joint_rows", "saturated_labels", "solve", "stack_jacobian"]
+__all__ = [
+    "ROW_ORDER",
+    "joint_bound_kinds",
+    "joint_rows",
+    "saturated_labels",
+    "solve",
+    "stack_jacobian",
+]
+
 
 logger = logging.getLogger(__name__)
 
@@ -188,6 +198,21 @@ def _takes_kinematics(kind: type) -> bool:
     return "kin" in inspect.signature(kind.rows).parameters
 
 
+def _joint_inputs(
+    robot: MobileManipulator, limits: tuple[Limit, ...]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool, np.ndarray] | None:
+    """The joint kinds combined (caps, q_lo, q_hi, whether positions bound, accelerations),
+    as :func:`wmra.limits.joint_rate_bounds` takes them; None without a joint kind.
+    """
+    kinds = [lim for lim in limits if isinstance(lim, JOINT_KINDS)]
+    if not kinds:
+        return None
+    inner = position_range(kinds, robot)
+    q_lo, q_hi = (robot.lower, robot.upper) if inner is None else inner
+    return (joint_caps(kinds, robot), np.asarray(q_lo, float), np.asarray(q_hi, float),
+            inner is not None, joint_accelerations(kinds, robot))  # fmt: skip
+
+
 def joint_rows(
     robot: MobileManipulator,
     limits: tuple[Limit, ...],
@@ -199,18 +224,41 @@ def joint_rows(
     arm joint (:func:`wmra.limits.joint_rate_bounds`: the intersection, positions braking
     at the acceleration bound).
     """
-    kinds = [lim for lim in limits if isinstance(lim, JOINT_KINDS)]
-    if not kinds:
+    inputs = _joint_inputs(robot, limits)
+    if inputs is None:
         return LimitRows.empty(robot.nv)
-    caps = joint_caps(kinds, robot)
-    inner = position_range(kinds, robot)
-    q_lo, q_hi = (robot.lower, robot.upper) if inner is None else inner
-    acc = joint_accelerations(kinds, robot)
+    caps, q_lo, q_hi, use_positions, acc = inputs
     lo, hi = np.empty(robot.n), np.empty(robot.n)
-    joint_rate_bounds(state.arm, np.ascontiguousarray(previous[: robot.n]), caps,
-                      np.asarray(q_lo, float), np.asarray(q_hi, float), inner is not None,
-                      acc, -1.0 if dt is None else float(dt), lo, hi)  # fmt: skip
+    joint_rate_bounds(state.arm, np.ascontiguousarray(previous[: robot.n]), caps, q_lo, q_hi,
+                      use_positions, acc, -1.0 if dt is None else float(dt), lo, hi)  # fmt: skip
     return LimitRows.arm(robot, lo, hi)
+
+
+def joint_bound_kinds(
+    robot: MobileManipulator,
+    limits: tuple[Limit, ...],
+    arm: np.ndarray,
+    dt: float | None,
+    previous: np.ndarray,
+) -> list[tuple[str, str]]:
+    """What sets each arm joint's (lower, upper) rate bound of :func:`joint_rows`:
+    ``"acceleration"``, ``"speed"``, ``"position"`` or ``"unbounded"``
+    (:data:`wmra.limits.rate_bounds.BOUND_KINDS`).
+
+    Args:
+        robot: The robot.
+        limits: The stack's limits.
+        arm: Joint positions [rad].
+        dt: Control period [s] (None: none).
+        previous: The previous velocity [rad/s, m/s, rad/s] (nv, or at least n).
+    """
+    inputs = _joint_inputs(robot, limits)
+    if inputs is None:
+        return [("unbounded", "unbounded")] * robot.n
+    caps, q_lo, q_hi, use_positions, acc = inputs
+    lo, hi = joint_rate_sources(arm, np.asarray(previous, float)[: robot.n], caps, q_lo, q_hi,
+                                use_positions, acc, -1.0 if dt is None else float(dt))  # fmt: skip
+    return [(BOUND_KINDS[a], BOUND_KINDS[b]) for a, b in zip(lo.tolist(), hi.tolist(), strict=True)]
 
 
 def _bound_rows(
@@ -221,8 +269,10 @@ def _bound_rows(
     inv_sqrt_w: np.ndarray,
     dt: float | None,
     previous: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str], np.ndarray, np.ndarray]:
-    """The stack's limits as lo <= A u <= hi on u (q̇ = B W^-1/2 u), with row labels,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[str, str, str]], np.ndarray,
+           np.ndarray]:  # fmt: skip
+    """The stack's limits as lo <= A u <= hi on u (q̇ = B W^-1/2 u), with row labels
+    (:func:`saturated_labels`' (name, what bounds it below, above)),
     which rows are soft (:attr:`wmra.limits.Limit.soft`) and from which level each row
     binds (:meth:`Stack.first_level`).
 
@@ -256,27 +306,48 @@ def _bound_rows(
                                        dtype=np.int64) for lim, r in rows])  # fmt: skip
     if stack.bounds != "sns":  # labels and soft rows matter to saturation only
         return A @ M, lo, hi, [], np.zeros(0, bool), row_from
-    labels = [
-        r.label(i, "joint" if lim is None else lim.name)
-        for lim, r in rows
-        for i in range(r.A.shape[0])
-    ]
+    kinds = dict(zip(robot.arm_joints, joint_bound_kinds(robot, stack.limits, state.arm, dt,
+                                                          previous), strict=True))  # fmt: skip
+    labels = []
+    for lim, r in rows:
+        for i in range(r.A.shape[0]):
+            name = r.label(i, "joint" if lim is None else lim.name)
+            labels.append((name, *kinds[name]) if lim is None else (name, "", ""))
     soft = np.concatenate([np.full(r.A.shape[0], bool(lim is not None and lim.soft))
                            for lim, r in rows])  # fmt: skip
     return A @ M, lo, hi, labels, soft, row_from
 
 
 def saturated_labels(
-    robot: MobileManipulator, side: np.ndarray, labels: list[str]
+    robot: MobileManipulator, side: np.ndarray, labels: list[tuple[str, str, str]]
 ) -> tuple[str, ...]:
-    """Labels of the rows at a bound after one level, with the side, each once: the arm
-    joints in their order, then the wheels, then any other limit's rows in row order.
+    """Labels of the rows at a bound after one level, each once, e.g. ``"elbow
+    acceleration (upper)"``, ``"left wheel speed (lower)"``: the arm joints in their order,
+    then :data:`ROW_ORDER`, then any other limit's rows in row order.
+
+    Args:
+        robot: The robot.
+        side: Per bound row +1 / −1 at its upper / lower bound, 0 inside.
+        labels: Per bound row (name, what sets its lower bound, its upper bound); a joint
+            row's are :func:`joint_bound_kinds`' (the name then says which bound binds),
+            another row's are empty.
     """
-    names = {f"{labels[i]} ({'upper' if side[i] > 0 else 'lower'})" for i in np.flatnonzero(side)}
-    order = [*robot.arm_joints, "left wheel", "right wheel"]
-    known = [f"{o} ({s})" for o in order for s in ("upper", "lower") if f"{o} ({s})" in names]
-    other = [f"{labels[i]} ({'upper' if side[i] > 0 else 'lower'})" for i in np.flatnonzero(side)]
-    return tuple(known + [o for o in dict.fromkeys(other) if o not in known])
+    order = {name: k for k, name in enumerate((*robot.arm_joints, *ROW_ORDER))}
+    found: dict[str, tuple[int, int]] = {}
+    for i in np.flatnonzero(side).tolist():
+        rank = order.get(labels[i][0], len(order))
+        found.setdefault(row_label(labels[i], int(side[i])), (rank, i))
+    return tuple(sorted(found, key=found.__getitem__))
+
+
+def row_label(label: tuple[str, str, str], side: int) -> str:
+    """A bound row's label at a side (+1 upper, −1 lower): its name, what sets that bound
+    if known, and the side, e.g. ``"elbow acceleration (upper)"``, ``"left wheel speed
+    (lower)"``.
+    """
+    name, below, above = label
+    kind = above if side > 0 else below
+    return (f"{name} {kind}" if kind else name) + (" (upper)" if side > 0 else " (lower)")
 
 
 def _sns(

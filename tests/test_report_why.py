@@ -1,0 +1,304 @@
+"""The solve report says why a level was not met: which bound held each saturated row
+(a joint's acceleration, speed or position bound), and a cause per level (issue 16)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from wmra.limits import (
+    BOUND_KINDS,
+    JointAccelerationLimit,
+    JointPositionLimit,
+    JointSpeedLimit,
+    PlatformAccelerationLimit,
+    WheelSpeedLimit,
+    braking_rate,
+    joint_accelerations,
+    joint_caps,
+    joint_rate_bounds,
+    joint_rate_sources,
+)
+from wmra.scenarios import run, why_not_met
+from wmra.solver import Level, SRDamping, Stack, solve
+from wmra.solver.fast import FastSolver
+from wmra.solver.report import held_codes, held_labels
+from wmra.tasks import EndEffectorTask, PlatformTask
+
+DT = 0.05
+
+
+def _sources(q, prev, cap, lo, hi, accel, dt=DT, positions=True):
+    args = [np.asarray(x, float) for x in (q, prev, cap, lo, hi)]
+    a, b = joint_rate_sources(*args, positions, np.asarray(accel, float), dt)
+    return [BOUND_KINDS[k] for k in a], [BOUND_KINDS[k] for k in b]
+
+
+def test_each_end_of_a_joint_interval_names_what_sets_it():
+    # at rest: the acceleration bound on both sides
+    assert _sources([0.0], [0.0], [1.0], [-1.0], [1.0], [4.0]) == (["acceleration"],
+                                                                   ["acceleration"])  # fmt: skip
+    # near the cap: accelerating below, the cap above
+    assert _sources([0.0], [0.9], [1.0], [-1.0], [1.0], [4.0]) == (["acceleration"], ["speed"])
+    # moving toward the upper limit close to it: braking above
+    assert _sources([0.99], [0.1], [1.0], [-1.0], [1.0], [4.0]) == (["acceleration"],
+                                                                    ["position"])  # fmt: skip
+    # faster than the cap: the acceleration bound's lower end on both sides
+    assert _sources([0.0], [3.0], [1.0], [-10.0], [10.0], [4.0]) == (["acceleration"],
+                                                                     ["acceleration"])  # fmt: skip
+    # no acceleration bound: the cap, and the limit one period away
+    assert _sources([0.99], [0.0], [1.0], [-1.0], [1.0], [math.inf]) == (["speed"],
+                                                                         ["position"])  # fmt: skip
+    # no period: only the cap; no cap either: nothing
+    assert _sources([0.99], [0.0], [1.0], [-1.0], [1.0], [4.0], dt=-1.0) == (["speed"],
+                                                                             ["speed"])  # fmt: skip
+    assert _sources([0.0], [0.0], [math.inf], [-1.0], [1.0], [math.inf], dt=-1.0) == (
+        ["unbounded"], ["unbounded"])  # fmt: skip
+
+
+def test_the_named_bound_is_the_value_of_that_end():
+    """On random joints, each end of the interval equals the named kind's own bound on
+    one of its sides (the acceleration box, ±cap, or the braking rate toward a limit)."""
+    rng = np.random.default_rng(5)
+    n = 4000
+    q = rng.uniform(-1.2, 1.2, n)
+    prev = rng.uniform(-2.5, 2.5, n)
+    cap = rng.choice([0.5, 1.0, 2.0, math.inf], n)
+    accel = rng.choice([1.0, 4.0, 20.0, math.inf], n)
+    q_lo, q_hi = np.full(n, -1.0), np.full(n, 1.0)
+    lo, hi = np.empty(n), np.empty(n)
+    joint_rate_bounds(q, prev, cap, q_lo, q_hi, True, accel, DT, lo, hi)
+    src = joint_rate_sources(q, prev, cap, q_lo, q_hi, True, accel, DT)
+    seen = set()
+    for i in range(n):
+        own = {
+            "acceleration": (prev[i] - accel[i] * DT, prev[i] + accel[i] * DT),
+            "speed": (-cap[i], cap[i]),
+            "position": (
+                -braking_rate(q[i] - q_lo[i], accel[i], DT),
+                braking_rate(q_hi[i] - q[i], accel[i], DT),
+            ),
+            "unbounded": (-math.inf, math.inf),
+        }
+        for end, value in ((0, lo[i]), (1, hi[i])):
+            kind = BOUND_KINDS[src[end][i]]
+            seen.add((end, kind))
+            assert min(abs(value - v) for v in own[kind]) <= 1e-12 * (1 + abs(value)), (
+                i, end, kind, value, own[kind])  # fmt: skip
+    assert {k for _, k in seen} == {"acceleration", "speed", "position"}
+
+
+def _check_named_bounds(robot, report, qdot, prev, caps, accel):
+    """Every saturated joint's label names a bound its velocity sits on."""
+    names = {j: i for i, j in enumerate(robot.arm_joints)}
+    checked = 0
+    for label in report.levels[0].saturated:
+        name, kind, side = label.rsplit(" ", 2)
+        if name not in names:
+            continue
+        i = names[name]
+        ends = {  # either end: a joint faster than its cap has both at one end
+            "acceleration": (prev[i] - accel[i] * DT, prev[i] + accel[i] * DT),
+            "speed": (-caps[i], caps[i]),
+        }.get(kind)
+        if ends is None:  # position: braking toward the limit on that side
+            assert kind == "position", label
+            continue
+        assert min(abs(qdot[i] - v) for v in ends) <= 1e-9, (label, qdot[i], ends)
+        checked += 1
+    return checked
+
+
+@pytest.mark.parametrize("name", ["wmra", "tiago"])
+def test_both_paths_name_the_bound_that_held_each_joint(robots, name):
+    robot = robots[name]
+    rng = np.random.default_rng(31)
+    caps = 0.6 * robot.velocity_limit
+    accel = robot.velocity_limit / 0.5
+    limits = [JointSpeedLimit(caps), JointPositionLimit(), JointAccelerationLimit(accel),
+              WheelSpeedLimit(), PlatformAccelerationLimit()]  # fmt: skip
+    checked, kinds = 0, set()
+    for _ in range(25):
+        state = robot.random_state(rng)
+        kin = robot.forward(state)
+        T = kin.T_world_ee.copy()
+        T.translation = T.translation + rng.normal(scale=0.05, size=3)
+        stack = Stack([Level(EndEffectorTask(T, gain=1 / DT), SRDamping())], limits=limits,
+                      bounds="sns")  # fmt: skip
+        prev = np.concatenate([rng.uniform(-0.7, 0.7, robot.n) * robot.velocity_limit,
+                               rng.uniform(-0.05, 0.05, 2)])  # fmt: skip
+        qdot, report = solve(robot, kin, stack, dt=DT, previous=prev)
+        fast = FastSolver(robot, stack)
+        np.testing.assert_allclose(fast.step(state, DT, previous=prev), qdot, atol=1e-9)
+        assert fast.report(DT).levels[0].saturated == report.levels[0].saturated
+        checked += _check_named_bounds(robot, report, qdot, prev, caps, accel)
+        kinds |= {lab.rsplit(" ", 2)[1] for lab in report.levels[0].saturated}
+    assert checked >= 20
+    assert {"acceleration", "speed"} <= kinds
+
+
+def test_a_joint_at_its_limit_is_named_by_its_position_bound(wmra_robot):
+    robot = wmra_robot
+    arm = robot.state().arm.copy()
+    arm[1] = robot.upper[1]
+    state = robot.state(arm)
+    kin = robot.forward(state)
+    J = kin.J_world_ee[:3]
+    d = np.linalg.pinv(J)[1] / np.linalg.norm(np.linalg.pinv(J)[1])
+    T = kin.T_world_ee.copy()
+    T.translation = T.translation + 0.005 * d
+    task = EndEffectorTask(T, rows=("x", "y", "z"), gain=1 / DT)
+    limits = [JointSpeedLimit(), JointPositionLimit(), WheelSpeedLimit()]  # from rest: no ramp
+    stack = Stack([Level(task, SRDamping())], limits=limits, bounds="sns")
+    for report in (solve(robot, kin, stack, dt=DT)[1], _fast_report(robot, stack, state)):
+        assert f"{robot.arm_joints[1]} position (upper)" in report.levels[0].saturated
+        assert report.levels[0].why == "met" and report.why == "every level met"
+
+
+def _fast_report(robot, stack, state, previous=None):
+    fast = FastSolver(robot, stack)
+    fast.step(state, DT, previous=previous)
+    return fast.report(DT)
+
+
+def _far_stack(robot, state, bounds, limits):
+    kin = robot.forward(state)
+    T = kin.T_world_ee.copy()
+    T.translation = T.translation + np.array([0.3, -0.2, 0.1])
+    plat = PlatformTask([state.x + 0.5, state.y, state.phi], gain=1 / DT)
+    levels = [Level(EndEffectorTask(T, rows=("x", "y", "z"), gain=1 / DT), SRDamping()),
+              Level(plat, SRDamping())]  # fmt: skip
+    return kin, Stack(levels, limits=limits, bounds=bounds)
+
+
+def test_why_names_the_bounds_that_scaled_a_level(wmra_robot):
+    robot, state = wmra_robot, wmra_robot.state()
+    limits = [JointSpeedLimit(0.2), JointPositionLimit(), WheelSpeedLimit(1.0)]
+    kin, stack = _far_stack(robot, state, "sns", limits)
+    for report in (solve(robot, kin, stack, dt=DT)[1], _fast_report(robot, stack, state)):
+        level = report.levels[0]
+        assert level.scale < 0.5 and not level.met
+        assert level.why.startswith(f"scaled to {level.scale:.3g} by the bounds at ")
+        assert all(label in level.why for label in level.saturated)
+        assert any(" speed (" in label for label in level.saturated)
+        assert report.why == f"level 1 end_effector: {level.why}"
+        assert "GAVE WAY: scaled to" in report.summary()
+    # the seed policy scales the whole solution to its caps instead
+    kin, stack = _far_stack(robot, state, "seed", limits)
+    report = solve(robot, kin, stack, dt=DT)[1]
+    assert report.levels[0].why == f"scaled to {report.scale:.3g} by the speed caps"
+
+
+def test_why_names_a_singularity_and_a_level_left_without_directions(wmra_robot):
+    robot, state = wmra_robot, wmra_robot.state()
+    kin = robot.forward(state)
+    T = kin.T_world_ee.copy()
+    T.translation = T.translation + np.array([0.02, 0.0, 0.01])
+    # damping on from a manipulability above the level's: the level reads as near a singularity
+    damped = Stack([Level(EndEffectorTask(T, gain=1 / DT), SRDamping(k0=0.1, w0=10.0))],
+                   limits=[], bounds="sns")  # fmt: skip
+    for report in (solve(robot, kin, damped, dt=DT)[1], _fast_report(robot, damped, state)):
+        level = report.levels[0]
+        assert level.damping > 0.0 and not level.met
+        assert level.why == f"damped near a singularity (w = {level.manipulability:.2g})"
+    # a second level wanting another tool position: level 1's 6 rows leave it only the
+    # directions the tool does not see
+    T2 = kin.T_world_ee.copy()
+    T2.translation = T2.translation + np.array([0.0, 0.02, 0.0])
+    two = Stack([Level(EndEffectorTask(T, gain=1 / DT)),
+                 Level(EndEffectorTask(T2, rows=("x", "y", "z"), gain=1 / DT))],
+                limits=[], bounds="sns")  # fmt: skip
+    for report in (solve(robot, kin, two, dt=DT)[1], _fast_report(robot, two, state)):
+        second = report.levels[1]
+        assert report.levels[0].met and not second.met and second.rank < 3
+        assert second.why.endswith(f"{second.rank} of its 3 directions left by the levels above")
+        assert report.why.startswith("level 2 ")
+
+
+def test_held_codes_and_labels_round_trip(wmra_robot):
+    joints = wmra_robot.arm_joints
+    saturated = (f"{joints[3]} acceleration (upper)", f"{joints[0]} position (lower)",
+                 f"{joints[6]} speed (lower)", "left wheel speed (upper)",
+                 "platform yaw acceleration (lower)", "arm manipulability (lower)",
+                 "some user limit (upper)")  # fmt: skip
+    held = held_codes(joints, saturated)
+    assert held.shape == (len(joints) + 6,)
+    assert held[3] == 1 and held[0] == -3 and held[6] == -2 and held[7] == 1
+    assert held[10] == -1 and held[12] == -1 and np.count_nonzero(held) == 6
+    assert set(held_labels(joints, held)) == set(saturated[:-1])  # a user's row has no slot
+
+
+@pytest.fixture(scope="module")
+def predefined_runs():
+    """tiago-track's predefined variant under sns (its track progress and tool cannot both
+    be met, so level 1 is scaled and held often), on both paths."""
+    return run("tiago-track", "predefined", solver="fast", progress=False), run(
+        "tiago-track", "predefined", solver="reference", progress=False
+    )
+
+
+def test_both_paths_log_what_held_each_level(predefined_runs):
+    fast, ref = (r.log for r in predefined_runs)
+    np.testing.assert_array_equal(fast["held"], ref["held"])
+    np.testing.assert_allclose(fast["level_scale"], ref["level_scale"], rtol=0, atol=1e-9)
+    assert np.count_nonzero(fast["held"]) > 300 and (fast["level_scale"][1:] < 1).sum() > 100
+
+
+def test_under_seed_level_1_logs_the_uniform_scale():
+    """The dissertation's policy scales the whole solution: level 1's logged scale is that
+    factor on both paths (tiago-track predefined is scaled on 14 steps), and nothing is held."""
+    for solver in ("fast", "reference"):
+        log = run("tiago-track", "predefined", solver=solver, progress=False, bounds="seed").log
+        np.testing.assert_allclose(log["level_scale"][:, 0], log["scale"], rtol=0, atol=1e-12)
+        assert (log["level_scale"][1:, 0] < 1).sum() >= 10 and not log["held"].any()
+
+
+def test_a_logged_joint_code_names_the_bound_its_velocity_sits_on(predefined_runs):
+    """Each joint the log says was held: its commanded rate is on that bound (the
+    acceleration box around the last rate, its cap, or its braking rate toward a limit)."""
+    result = predefined_runs[0]
+    log, robot, stack = result.log, result.setup.robot, result.setup.stack
+    n, dt = robot.n, log.meta["dt"]
+    caps = joint_caps(stack.limits, robot)
+    accel = joint_accelerations(stack.limits, robot)
+    held, qdot, arm = log["held"][:, 0, :n], log["qdot"][:, :n], log["arm"]
+    counted = {1: 0, 2: 0, 3: 0}
+    for k, j in zip(*np.nonzero(held[1:]), strict=True):
+        k += 1  # row k: the step from row k - 1's state, after row k - 1's rate
+        code, v, prev = held[k, j], qdot[k, j], qdot[k - 1, j]
+        q = arm[k - 1, j]
+        ends = {
+            1: (prev - accel[j] * dt, prev + accel[j] * dt),
+            2: (-caps[j], caps[j]),
+            3: (-braking_rate(q - robot.lower[j], accel[j], dt),
+                braking_rate(robot.upper[j] - q, accel[j], dt)),
+        }[abs(int(code))]  # fmt: skip
+        assert min(abs(v - e) for e in ends) <= 1e-9 * (1 + abs(v)), (k, j, code, v, ends)
+        counted[abs(int(code))] += 1
+    assert counted[3] > 20  # the arm_6 joint at its lower limit
+
+
+def test_why_not_met_counts_the_log(predefined_runs):
+    log = predefined_runs[0].log
+    lines = why_not_met(log)
+    assert len(lines) == 1  # one level
+    met, scale = log["level_met"][1:, 0], log["level_scale"][1:, 0]
+    off = met < 0.5
+    scaled = off & (scale < 1)
+    damped = off & (log["level_damping"][1:, 0] > 0)
+    assert lines[0].startswith(f"level 1 {log.meta['levels'][0]}: not met on {off.sum()} of "
+                               f"{met.size} steps")  # fmt: skip
+    assert f"scaled on {scaled.sum()} (down to {scale[scaled].min():.3g})" in lines[0]
+    assert f"damped near a singularity on {damped.sum()}" in lines[0]
+    # the most frequent bound, counted here from the codes
+    held = log["held"][1:, 0][scaled]
+    counts = {}
+    for row in held:
+        for lab in held_labels(tuple(log.meta["arm_joints"]), row):
+            counts[lab] = counts.get(lab, 0) + 1
+    best = max(counts, key=counts.get)
+    assert f"held most by {best} on {counts[best]}" in lines[0]
+    # a run that meets every level says nothing
+    assert why_not_met(run("pmm-track", "mm", solver="fast", progress=False).log) == []
