@@ -117,6 +117,8 @@ CHASE_ROWS = 20  # rows over 1 mm after the first one, most of them scaled: a ch
 JSON_DIGITS = 4  # significant digits of the floats in the JSON …
 FULL_PRECISION = ("arm_deg",)  # … except the starts
 START_PERIODS = 5  # a run's start from rest, left out of "within the acceleration bounds"
+ROCK_SHARE = 0.5  # a platform acceleration of at least this share of its default bound …
+ROCKING_FLIPS = 20  # … changing sign this many times in a run: the platform rocks
 WORSE_MM = (5e-3, 5e-2)  # [m] the larger margins "worse than seed" is also counted by
 TRACK_END = 0.01  # [m] the platform this close to a track's end is at it
 KAPPA_JUMP = 0.05  # [1/m] a jump of the track's curvature within one period
@@ -328,7 +330,8 @@ def run_record(log: dict[str, np.ndarray], setup: Setup) -> dict:
     err = np.linalg.norm(log["ee_pos"] - log["ee_pos_des"], axis=1)
     crossing = np.any((arm < robot.lower - LIMIT_TOL) | (arm > robot.upper + LIMIT_TOL), axis=1)
     excess = np.abs(qdot[:, :n]) - vmax
-    acc = np.abs(np.diff(qdot, axis=0)) / dt  # row k - 1: the change into row k
+    acc_signed = np.diff(qdot, axis=0) / dt  # row k - 1: the change into row k
+    acc = np.abs(acc_signed)
     acc_ratio = acc[:, :n] / (vmax / DEFAULT_RAMP)
     over_acc = (
         np.any(acc_ratio > 1.0 + ACC_TOL, axis=1)
@@ -367,6 +370,8 @@ def run_record(log: dict[str, np.ndarray], setup: Setup) -> dict:
         "platform_lin_acc_max": _max(acc[:, n]),
         "platform_yaw_acc_max": _max(acc[:, n + 1]),
         "platform_yaw_rate_max": _max(np.abs(qdot[:, n + 1])),
+        "platform_acc_flips": _flips(acc_signed[:, n], DEFAULT_LINEAR),
+        "platform_yaw_acc_flips": _flips(acc_signed[:, n + 1], DEFAULT_YAW),
         "acc_over_default_rows": int(np.count_nonzero(over_acc)),
         "acc_bound_ratio_after_start": bound_ratio,
         "scale_min": float(np.min(s)) if s.size else 1.0,
@@ -629,6 +634,19 @@ def summarize(rows: Sequence[dict]) -> list[dict]:
             "speed_excess_max": max((r["speed_excess_max"] for r in ok), default=None),
             "runs_over_default_acc": sum(r["acc_over_default_rows"] > 0 for r in ok),
             "runs_frozen": sum(r["frozen_rows"] > 0 for r in ok),
+            "runs_rocking": sum(
+                max(r["platform_acc_flips"], r["platform_yaw_acc_flips"]) > ROCKING_FLIPS
+                for r in ok
+            ),
+            "runs_rocking_within_1mm": sum(
+                max(r["platform_acc_flips"], r["platform_yaw_acc_flips"]) > ROCKING_FLIPS
+                and r["within_1mm"]
+                for r in ok
+            ),
+            "platform_acc_flips_max": max(
+                (max(r["platform_acc_flips"], r["platform_yaw_acc_flips"]) for r in ok),
+                default=None,
+            ),
             "runs_failed_transient": sum(bool(r.get("transient")) for r in ok),
             "runs_failed_recovered": sum(bool(r.get("recovered")) for r in ok),
             "runs_chase": sum(bool(r.get("chase")) for r in ok),
@@ -664,6 +682,17 @@ def summarize(rows: Sequence[dict]) -> list[dict]:
             s["seed_frozen_of_pairs"] = sum(b["frozen_rows"] > 0 for _, b in pairs)
         out.append(s)
     return out
+
+
+def _flips(acc: np.ndarray, bound: float) -> int:
+    """How often a platform acceleration [m/s² or rad/s²] reverses between consecutive
+    periods with both at least :data:`ROCK_SHARE` of its default ``bound``: the
+    platform rocking between its acceleration bounds, a lurch a person in the chair
+    feels.
+    """
+    big = np.abs(acc) >= ROCK_SHARE * bound
+    flip = np.sign(acc[1:]) != np.sign(acc[:-1])
+    return int(np.count_nonzero(flip & big[1:] & big[:-1]))
 
 
 def _nominal_bound(nominal_err: float | None) -> float | None:

@@ -184,11 +184,12 @@ def test_export_round_trip_every_field(wmra_log, exported):
     lv = [m for _, m in msgs["/wmra/solver/levels"]]
     L = len(log.meta["levels"])
     assert [(d.label, d.size, d.stride) for d in lv[0].layout.dim] == [
-        ("level:" + ",".join(log.meta["levels"]), L, 4 * L),
-        ("met,residual,damping,scale", 4, 4),
+        ("level:" + ",".join(log.meta["levels"]), L, 5 * L),
+        ("met,residual,damping,scale,manipulability", 5, 5),
     ]
-    A = np.array([m.data for m in lv]).reshape(N, L, 4)
-    for j, f in enumerate(("level_met", "level_residual", "level_damping", "level_scale")):
+    A = np.array([m.data for m in lv]).reshape(N, L, 5)
+    fields = ("level_met", "level_residual", "level_damping", "level_scale", "level_manip")
+    for j, f in enumerate(fields):
         np.testing.assert_allclose(A[:, :, j], log[f], atol=1e-12)
     held = [m for _, m in msgs["/wmra/solver/held"]]
     slots = n + 6

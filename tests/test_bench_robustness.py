@@ -134,6 +134,14 @@ def test_the_record_reads_the_platform_s_columns(rb):
     log, n = r.log.arrays, r.setup.robot.n
     rec = rb.run_record(log, r.setup)
     assert rec["platform_yaw_rate_max"] == np.abs(log["qdot"][:, n + 1]).max() > 0.01
+    # rocking: a made-up Ṡ at ±1 m/s² (a bound's worth) reversing every period, then still
+    dt = r.setup.scenario.dt
+    fake = {**log, "qdot": log["qdot"].copy()}
+    fake["qdot"][:, n] = 0.0
+    fake["qdot"][1:12:2, n] = 1.0 * dt  # six bumps: 12 accelerations of ±1 m/s², 11 reversals
+    assert rb.run_record(fake, r.setup)["platform_acc_flips"] == 11
+    fake["qdot"][1:12:2, n] = 0.4 * dt  # under half the bound: not counted
+    assert rb.run_record(fake, r.setup)["platform_acc_flips"] == 0
     m = r.metrics
     assert rec["platform_lin_acc_max"] == pytest.approx(m["platform_acc_max"], rel=1e-12)
     assert rec["platform_yaw_acc_max"] == pytest.approx(m["platform_yaw_acc_max"], rel=1e-12)

@@ -482,7 +482,7 @@ def test_log_values_match_the_oracle(wmra_robot):
     kin = robot.forward(state)
     stack = _stacks(robot, kin, "wmra")["slow"]
     fast, ref, info = check_fast(robot, state, stack, "slow")
-    met, residual, damping, singular, scale, level_scale, held = fast.log_values()
+    met, residual, damping, singular, scale, level_scale, level_manip, held = fast.log_values()
     values = oracle.level_values(info, ref, DT, stack.tolerance)
     tol = 1e-8 * (1 + np.linalg.norm(ref))  # J q̇'s error, as in check_fast
     np.testing.assert_array_equal(met, [float(m) for _, m, _ in values])
@@ -497,6 +497,7 @@ def test_log_values_match_the_oracle(wmra_robot):
     np.testing.assert_array_equal(damping, [lv.damping for lv in rep.levels])
     assert singular == float(rep.singular) and scale == rep.scale
     np.testing.assert_array_equal(level_scale, [lv.scale for lv in rep.levels])
+    np.testing.assert_array_equal(level_manip, [lv.manipulability for lv in rep.levels])
     np.testing.assert_array_equal(
         held, [held_codes(robot.arm_joints, lv.saturated) for lv in rep.levels]
     )

@@ -243,6 +243,7 @@ def test_both_paths_log_what_held_each_level(predefined_runs):
     fast, ref = (r.log for r in predefined_runs)
     np.testing.assert_array_equal(fast["held"], ref["held"])
     np.testing.assert_allclose(fast["level_scale"], ref["level_scale"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fast["level_manip"], ref["level_manip"], rtol=1e-9, atol=1e-12)
     assert np.count_nonzero(fast["held"]) > 300 and (fast["level_scale"][1:] < 1).sum() > 100
 
 
@@ -302,3 +303,25 @@ def test_why_not_met_counts_the_log(predefined_runs):
     assert f"held most by {best} on {counts[best]}" in lines[0]
     # a run that meets every level says nothing
     assert why_not_met(run("pmm-track", "mm", solver="fast", progress=False).log) == []
+
+
+def test_why_tells_the_joint_limit_weights_from_a_singularity():
+    """A TIAGo track start (the robustness set's perturb-25 #12) whose tool falls 91 mm
+    behind with level 1 never scaled: its damping read the weighted Jacobian, whose
+    manipulability the joint-limit weights of a joint at 3 mrad from its limit took to
+    4e-4 while the tool's own stayed at 0.24. The stretched arm of wmra-spherical is a
+    singularity of the kinematics instead."""
+    from bench.robustness import case_robot, make_start
+
+    start = make_start(16, "tiago", "track", "perturb-25", 12)
+    log = run("tiago-track", robot=case_robot("tiago", "track"), arm_deg=start.arm_deg,
+              progress=False).log  # fmt: skip
+    (line,) = why_not_met(log)
+    damped = log["level_damping"][1:, 0] > 0
+    weighted = damped & (log["manip_ee"][1:] > 100 * log["level_manip"][1:, 0])
+    assert weighted.sum() > 150 and "scaled" not in line
+    assert f"damped by the joint-limit weights on {weighted.sum()} " in line
+    assert f"damped near a singularity on {(damped & ~weighted).sum()} " in line or (
+        damped == weighted).all()  # fmt: skip
+    (line,) = why_not_met(run("wmra-spherical", "ee-first-all", progress=False).log)
+    assert "damped near a singularity on " in line and "joint-limit weights" not in line

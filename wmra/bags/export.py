@@ -17,11 +17,12 @@ P):
   paths ``/wmra/ee/desired_path`` (once, first stamp) and ``/wmra/ee/actual_path`` (once,
   last stamp) (nav_msgs/Path); ``/wmra/platform/desired`` and
   ``/wmra/platform/desired_path`` likewise for base_footprint;
-- ``/wmra/solver/levels`` (std_msgs/Float64MultiArray, levels × 4: met, residual,
-  damping, task scale), ``/wmra/solver/held`` (std_msgs/Float64MultiArray, levels × (n +
-  6): what held each level, the log's ``held``, its second dimension labelled with the
-  slots: the arm joints, then :data:`wmra.solver.report.ROW_ORDER`) and
-  ``/wmra/solver/step`` (std_msgs/Float64MultiArray, :data:`STEP_FIELDS`);
+- ``/wmra/solver/levels`` (std_msgs/Float64MultiArray, levels × 5: met, residual,
+  damping, task scale, the manipulability the damping read), ``/wmra/solver/held``
+  (std_msgs/Float64MultiArray, levels × (n + 6): what held each level, the log's
+  ``held``, its second dimension labelled with the slots: the arm joints, then
+  :data:`wmra.solver.report.ROW_ORDER`) and ``/wmra/solver/step``
+  (std_msgs/Float64MultiArray, :data:`STEP_FIELDS`);
 - ``/wmra/meta`` (std_msgs/String, latched, once): the log's metadata as JSON.
 
 Every message of row k is stamped t_k, the log's own clock.
@@ -64,7 +65,7 @@ logger = logging.getLogger(__name__)
 _T = TYPESTORE.types
 
 #: The columns of /wmra/solver/levels (one row per active level).
-LEVEL_FIELDS = ("met", "residual", "damping", "scale")
+LEVEL_FIELDS = ("met", "residual", "damping", "scale", "manipulability")
 
 #: The values of /wmra/solver/step, in order: (name, log field, index or None).
 STEP_FIELDS: tuple[tuple[str, str, int | None], ...] = (
@@ -209,7 +210,7 @@ def export_log(
         [log[f] if i is None else log[f][:, i] for _, f, i in STEP_FIELDS]
     )
     level_values = np.stack([log["level_met"], log["level_residual"], log["level_damping"],
-                             log["level_scale"]], -1)  # fmt: skip
+                             log["level_scale"], log["level_manip"]], -1)  # fmt: skip
     held = log["held"]
     held_dims = [level_dims[0], (",".join((*robot.arm_joints, *ROW_ORDER)), held.shape[2])]
     xml = resolve_meshes(tree.xml, robot.package_dirs)

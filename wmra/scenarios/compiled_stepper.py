@@ -100,7 +100,7 @@ class CompiledStepper(Stepper):
         manips = np.column_stack([c["manip_arm"], c["manip_ee"], c["manip_stack"]])
         held = c["held"].reshape(len(R), c["level_met"].shape[1], -1)
         values = (c["level_met"], c["level_residual"], c["level_damping"], c["singular"][:, 0],
-                  c["scale"][:, 0], c["level_scale"], held)  # fmt: skip
+                  c["scale"][:, 0], c["level_scale"], c["level_manip"], held)  # fmt: skip
         writer.extend(
             rows_block(
                 self.setup, self._done, c["arm"], c["base"], c["qdot"], c["ee_pos"],

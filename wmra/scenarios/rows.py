@@ -52,6 +52,7 @@ def log_fields(robot: MobileManipulator, levels: int) -> dict[str, tuple[int, ..
         "scale": (),
         "limit_margin": (),  # smallest distance to a joint limit [rad]
         "level_scale": (levels,),  # each level's task scale
+        "level_manip": (levels,),  # the manipulability its SR damping read (weighted, projected)
         # per level what held it: one slot per arm joint, then the rows of ROW_ORDER; 0
         # inside, +k / -k at the upper / lower bound, on a joint k = 1 acceleration,
         # 2 speed, 3 position (wmra.solver.report.held_codes)
@@ -81,7 +82,7 @@ def log_row(
     slots = setup.robot.n + 6
     if values is None and report is None:
         values = (np.ones(levels), np.zeros(levels), np.zeros(levels), 0.0, 1.0,
-                  np.ones(levels), np.zeros((levels, slots)))  # fmt: skip
+                  np.ones(levels), np.zeros(levels), np.zeros((levels, slots)))  # fmt: skip
     elif values is None:
         joints = setup.robot.arm_joints
         values = (
@@ -91,6 +92,7 @@ def log_row(
             float(report.singular),
             report.scale,
             np.array([lv.scale for lv in report.levels]),
+            np.array([lv.manipulability for lv in report.levels]),
             np.array([held_codes(joints, lv.saturated) for lv in report.levels]).reshape(
                 levels, slots
             ),
@@ -121,7 +123,7 @@ def _row(
     solver's space (× B on a track); ``J_stack``: the active levels stacked, likewise.
     """
     n = setup.robot.n
-    met, residual, damping, singular, scale, level_scale, held = values
+    met, residual, damping, singular, scale, level_scale, level_manip, held = values
     manips = [manipulability(J_ee[:, :n]), manipulability(J_ee_solver), manipulability(J_stack)]
     block = rows_block(
         setup, k, state.arm[None], state.base[None], np.asarray(qdot, float)[None],
@@ -129,7 +131,8 @@ def _row(
         np.array([platform_z]), np.array([manips]),
         (np.asarray(met, float)[None], np.asarray(residual, float)[None],
          np.asarray(damping, float)[None], np.array([singular]), np.array([scale]),
-         np.asarray(level_scale, float)[None], np.asarray(held, float)[None]),
+         np.asarray(level_scale, float)[None], np.asarray(level_manip, float)[None],
+         np.asarray(held, float)[None]),
     )  # fmt: skip
     return {key: value[0] for key, value in block.items()}
 
@@ -162,7 +165,8 @@ def rows_block(
         manips: (m, 3) manipulabilities of the arm, of the end-effector task in the
             solver's space, and of the stack.
         values: (m, K) met, residual, damping per level; (m,) singular, scale; (m, K)
-            each level's task scale; (m, K, n + 6) what held each level
+            each level's task scale and the manipulability its damping read; (m, K, n + 6)
+            what held each level
             (:func:`wmra.solver.report.held_codes`).
     """
     robot, traj, sc = setup.robot, setup.trajectory, setup.scenario
@@ -174,7 +178,7 @@ def rows_block(
         platform_des = setup.track.poses(s_actual)
     else:
         platform_des = traj.platform_pose[ks]
-    met, residual, damping, singular, scale, level_scale, held = values
+    met, residual, damping, singular, scale, level_scale, level_manip, held = values
     left, right = robot.drive.wheel_rates(qdot[:, n], qdot[:, n + 1])
     return {
         "t": ks * sc.dt,
@@ -201,6 +205,7 @@ def rows_block(
         "scale": scale,
         "limit_margin": np.min(np.minimum(arm - robot.lower, robot.upper - arm), axis=1),
         "level_scale": level_scale,
+        "level_manip": level_manip,
         "held": held,
     }
 

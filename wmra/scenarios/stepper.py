@@ -27,9 +27,12 @@ from .log import LogWriter
 __all__ = ["LogValues", "Stepper"]
 
 #: what a log row keeps of a solve when there is no report: per level met (1/0),
-#: residual, damping; singular (0/1), level 1's scale; per level the task scale and what
-#: held it (levels × (n + 6), :func:`wmra.solver.report.held_codes`)
-LogValues = tuple[np.ndarray, np.ndarray, np.ndarray, float, float, np.ndarray, np.ndarray]
+#: residual, damping; singular (0/1), level 1's scale; per level the task scale, the
+#: manipulability its damping read, and what held it (levels × (n + 6),
+#: :func:`wmra.solver.report.held_codes`)
+LogValues = tuple[
+    np.ndarray, np.ndarray, np.ndarray, float, float, np.ndarray, np.ndarray, np.ndarray
+]
 
 
 class Stepper(ABC):

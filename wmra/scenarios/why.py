@@ -26,11 +26,47 @@ def _joint_names(log: RunLog) -> tuple[str, ...]:
     return tuple(names) if names else tuple(f"joint_{i + 1}" for i in range(n))
 
 
+#: a damped step's level manipulability this far below the tool's own is the joint-limit
+#: weights' doing, not the kinematics'
+WEIGHTS_RATIO = 100.0
+
+
+def _damped(log: RunLog, lv: int, rows: np.ndarray) -> list[str]:
+    """The damped steps of level ``lv`` (``rows``, of the log without row 0), split: where
+    the level is the end-effector task alone under joint-limit avoidance and its
+    manipulability (weighted, as its damping reads it) is :data:`WEIGHTS_RATIO` below the
+    tool's own, the joint-limit weights damped it (a joint near its limit); elsewhere a
+    singularity of the kinematics.
+    """
+    if "level_manip" not in log.arrays:  # a log from before the field
+        return [f"damped near a singularity on {rows.size}"]
+    w = np.asarray(log["level_manip"])[1:, lv][rows]
+    weighted = np.zeros(rows.size, dtype=bool)
+    config = log.meta.get("config") or {}
+    if config.get("avoid_limits") and (log.meta.get("levels") or [""])[lv] == "ee":
+        weighted = np.asarray(log["manip_ee"])[1:][rows] > WEIGHTS_RATIO * w
+    out = []
+    if weighted.any():
+        k = rows[weighted]
+        margin = float(np.asarray(log["limit_margin"])[1:][k].min())
+        out.append(
+            f"damped by the joint-limit weights on {k.size} (w down to {w[weighted].min():.2g}, "
+            f"the tool's own >= {float(np.asarray(log['manip_ee'])[1:][k].min()):.2g}; a joint "
+            f"{margin:.2g} rad from its limit)"
+        )
+    if (~weighted).any():
+        out.append(f"damped near a singularity on {(~weighted).sum()} (w down to "
+                   f"{w[~weighted].min():.2g})")  # fmt: skip
+    return out
+
+
 def why_not_met(log: RunLog, *, top: int = 3) -> list[str]:
     """One line per level not met on some step of the run (none if every step met
     every level), e.g. ``"level 1 end_effector: not met on 34 of 2298 steps (t = 12.3 to
     15.8 s); scaled on 30 (down to 0.42), held most by joint_4 acceleration (upper) on
-    22, left wheel speed (lower) on 8; damped near a singularity on 4"``.
+    22, left wheel speed (lower) on 8; damped near a singularity on 4 (w down to
+    3.1e-05)"``. A damped step is put down to the joint-limit weights instead where they
+    caused it (:func:`_damped`).
 
     Args:
         log: A run log (:func:`wmra.scenarios.run`'s, or one read back).
@@ -70,7 +106,7 @@ def why_not_met(log: RunLog, *, top: int = 3) -> list[str]:
                 causes.append(cause)
         damped = off[damping[off, lv] > 0.0]
         if damped.size:
-            causes.append(f"damped near a singularity on {damped.size}")
+            causes += _damped(log, lv, damped)
         if causes:
             text += "; " + "; ".join(causes)
         lines.append(text)

@@ -525,16 +525,18 @@ def fk_step_kernel(arm, base, prev, tgt, gff, dt, ip, fp, anc, tk, tf, pred, ci,
 def row_size(n: int, nv: int, K: int) -> int:
     """Width of one row of :func:`run_kernel`'s ``rows``: arm (n), base (3), qdot (nv),
     met, residual, damping (K each), singular, scale, ee_pos (3), ee_rot (9, row-major),
-    platform z, manip_arm, manip_ee, manip_stack, then per level its task scale (K) and
-    what held it (K × (n + 6), :func:`_held_row`).
+    platform z, manip_arm, manip_ee, manip_stack, then per level its task scale and its
+    manipulability (K each) and what held it (K × (n + 6), :func:`_held_row`).
     """
-    return n + 3 + nv + 3 * K + 2 + 16 + K + K * (n + 6)
+    return n + 3 + nv + 3 * K + 2 + 16 + 2 * K + K * (n + 6)
 
 
 @njit(cache=True, inline="always")
 def _held_row(out, arm, prev, dt, p, r, o):
-    """Per level its task scale into ``r[o : o + K]``, then the rows that held it into
-    the next K × (n + 6) (the slots of ``out``'s "saturated"): 0 inside, ±1 at the upper
+    """Per level its task scale into ``r[o : o + K]``, its manipulability (of the
+    level's weighted, projected Jacobian, as its SR damping reads it) into the next K,
+    then the rows that held it into the next K × (n + 6) (the slots of ``out``'s
+    "saturated"): 0 inside, ±1 at the upper
     / lower bound, on an arm joint ±k with k the bound that set it (1 acceleration, 2
     speed, 3 position: :func:`wmra.limits.rate_bounds.joint_rate_interval` at the
     step's ``arm`` and ``prev``, as :func:`_bound_rows` bounded it).
@@ -544,6 +546,8 @@ def _held_row(out, arm, prev, dt, p, r, o):
     o_side = o_scale + K + 3 + nv  # ... objective, weights, then saturated
     for lv in range(K):
         r[o + lv] = out[o_scale + K + 1] if lv == 0 else out[o_scale + lv]
+        r[o + K + lv] = out[nv + 3 * M + 3 * lv + 1]  # out_layout's info: (k, w, rank)
+    o += K
     slots = n + 6
     for lv in range(K):
         for j in range(slots):

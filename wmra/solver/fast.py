@@ -444,7 +444,7 @@ class FastSolver:
         sizes = {"arm": n, "base": 3, "qdot": nv, "level_met": K_, "level_residual": K_,
                  "level_damping": K_, "singular": 1, "scale": 1, "ee_pos": 3, "ee_rot": 9,
                  "platform_z": 1, "manip_arm": 1, "manip_ee": 1, "manip_stack": 1,
-                 "level_scale": K_, "held": K_ * (n + 6)}  # fmt: skip
+                 "level_scale": K_, "level_manip": K_, "held": K_ * (n + 6)}  # fmt: skip
         layout, p = {}, 0
         for name, size in sizes.items():
             layout[name] = slice(p, p + size)
@@ -619,10 +619,13 @@ class FastSolver:
 
     def log_values(
         self,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, np.ndarray, np.ndarray]:
+    ) -> tuple[
+        np.ndarray, np.ndarray, np.ndarray, float, float, np.ndarray, np.ndarray, np.ndarray
+    ]:
         """What a run log keeps of the last step, cheaply: per level met (1/0), residual
         ‖ṙ − J q̇‖ and damping, then singular (1/0), the uniform scale, per level the task
-        scale and what held it (K × (n + 6), :func:`wmra.solver.report.held_codes`).
+        scale, the manipulability its damping read and what held it (K × (n + 6),
+        :func:`wmra.solver.report.held_codes`).
         """
         o, r, K_ = self._o, self._starts, self._K
         rdot = o["desired"]
@@ -638,7 +641,7 @@ class FastSolver:
         level_scale = o["term_scale"][:K_].copy()
         level_scale[0] = o["scale"][0]
         return (met, residual, damping, float(np.any(damping > 0.0)), float(o["scale"][0]),
-                level_scale, self._held())  # fmt: skip
+                level_scale, o["info"][1::3].copy(), self._held())  # fmt: skip
 
     def _held(self) -> np.ndarray:
         """The last step's saturated rows per level as ``held`` codes (K × (n + 6))."""

@@ -144,8 +144,11 @@ class LevelReport:
 
         Each cause that acted, in this order: its task scaled (by the bounds that held
         it, naming them, or by the speed caps under ``bounds="seed"``), its SR damping on
-        near a singularity, fewer directions than rows left to it (by the levels above,
-        or a singular Jacobian); else the residual it was left with.
+        near a singularity (of the level's Jacobian as it is solved: projected, and
+        weighted by any joint-limit weights, which near a limit can damp a level whose
+        kinematics are far from singular; :func:`wmra.scenarios.why_not_met` tells the
+        two apart over a run), fewer directions than rows left to it (by the levels
+        above, or a singular Jacobian); else the residual it was left with.
         """
         if self.met:
             return "met"
