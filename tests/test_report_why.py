@@ -325,3 +325,35 @@ def test_why_tells_the_joint_limit_weights_from_a_singularity():
         damped == weighted).all()  # fmt: skip
     (line,) = why_not_met(run("wmra-spherical", "ee-first-all", progress=False).log)
     assert "damped near a singularity on " in line and "joint-limit weights" not in line
+
+
+def test_a_step_damped_by_the_joint_limit_weights_says_so_on_both_paths():
+    """The TIAGo start above at t = 28 s: level 1's weighted manipulability 5e-4, 0.25
+    without the weights (its Jacobian in the solver's space, the track basis at κ̄). A
+    stack without the weighting has no such value, and its damping is off there."""
+    from bench.robustness import case_robot, make_start
+
+    start = make_start(16, "tiago", "track", "perturb-25", 12)
+    result = run("tiago-track", robot=case_robot("tiago", "track"), arm_deg=start.arm_deg,
+                 progress=False)  # fmt: skip
+    setup, robot, log = result.setup, result.setup.robot, result.log
+    k = 560
+    state = setup.constraint.state_at(robot, log["arm"][k - 1], float(log["track_s"][k - 1]))
+    setup.set_targets(k)
+    kin = robot.forward(state)
+    prev = log["qdot"][k - 1]
+    _, ref = solve(robot, kin, setup.stack, dt=DT, previous=prev)
+    fast = _fast_report(robot, setup.stack, state, previous=prev)
+    for report in (ref, fast):
+        level = report.levels[0]
+        assert level.damping > 0 and level.unweighted_manipulability > 100 * level.manipulability
+        assert level.why == (f"damped by the joint-limit weights (w = {level.manipulability:.2g}"
+                             f", {level.unweighted_manipulability:.2g} without them)")  # fmt: skip
+    assert fast.levels[0].unweighted_manipulability == pytest.approx(
+        ref.levels[0].unweighted_manipulability, rel=1e-9)  # fmt: skip
+    assert ref.levels[0].unweighted_manipulability == pytest.approx(0.254, abs=1e-3)
+    bare = Stack(setup.stack.levels, basis=setup.stack.basis, limits=setup.stack.limits,
+                 bounds="sns")  # fmt: skip
+    _, plain = solve(robot, kin, bare, dt=DT, previous=prev)
+    assert plain.levels[0].unweighted_manipulability is None
+    assert "joint-limit weights" not in plain.levels[0].why

@@ -14,7 +14,7 @@ from collections import Counter
 
 import numpy as np
 
-from ..solver.report import held_labels
+from ..solver.report import WEIGHTS_RATIO, held_labels
 from .log import RunLog
 
 __all__ = ["why_not_met"]
@@ -24,11 +24,6 @@ def _joint_names(log: RunLog) -> tuple[str, ...]:
     names = log.meta.get("arm_joints")
     n = int(log.meta["n"])
     return tuple(names) if names else tuple(f"joint_{i + 1}" for i in range(n))
-
-
-#: a damped step's level manipulability this far below the tool's own is the joint-limit
-#: weights' doing, not the kinematics'
-WEIGHTS_RATIO = 100.0
 
 
 def _damped(log: RunLog, lv: int, rows: np.ndarray) -> list[str]:

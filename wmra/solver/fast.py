@@ -43,7 +43,7 @@ import pinocchio as pin
 
 from ..bases.track import TrackConstraint
 from ..errors import InvalidValueError, UnsupportedStackError, choices
-from ..robot import MobileManipulator, State
+from ..robot import MobileManipulator, State, manipulability
 from . import _kernels as K  # noqa: N812 - the kernels' namespace
 from .chain import compile_chain
 from .compile_watch import COMPILE_SECONDS, LOADED, compile_notice
@@ -148,6 +148,7 @@ class FastSolver:
         self._warm_step = self._warm_rollout = False
         self._rest = np.zeros(nv)  # the previous velocity when none is given
         self._bounds_at = (np.zeros(robot.n), self._rest, -1.0)  # the last step's (arm, prev, dt)
+        self._s = 0.0  # the last step's arc length on a track [m]
 
     @property
     def tasks(self) -> tuple:
@@ -321,7 +322,7 @@ class FastSolver:
                 )
         tk, tf = self._no_track
         if self.track is not None:  # s, κ and dκ/ds at the state (the kernel takes κ̄)
-            s = self.stack.basis.arclength(state)
+            s = self._s = self.stack.basis.arclength(state)
             _, _, heading, kappa, dkappa = self.track.eval(s)
             base = np.array([base[0], base[1], heading, s, kappa, dkappa])
             tk, tf = self.track.tk, self.track.tf
@@ -659,6 +660,18 @@ class FastSolver:
                 joints[down, j] = -code[below]
         return held
 
+    def _solver_rows(self, rows: slice) -> np.ndarray:
+        """The last step's task rows ``rows`` of the stack in the solver's space: on a track
+        the Ṡ column with the basis's φ̇ = κ̄ Ṡ folded in (κ̄ over the step's travel, as
+        the kernel took it), the φ̇ column dropped.
+        """
+        J = self._J[rows]
+        if self.track is None:
+            return J.copy()
+        n = self.robot.n
+        kappa = self.track.mean_curvature(self._s, float(self._o["track"][0]))
+        return np.column_stack([J[:, :n], J[:, n] + kappa * J[:, n + 1]])
+
     def report(self, dt: float | None = None) -> SolveReport:
         """The last :meth:`step` as the :class:`SolveReport` ``solve`` returns (without
         the objective's gradient, which the kernel does not keep).
@@ -676,6 +689,7 @@ class FastSolver:
                                   prev)  # fmt: skip
         labels = [(j, *k) for j, k in zip(self.robot.arm_joints, kinds, strict=True)]
         labels += [(name, "", "") for name in ROW_ORDER]  # the kernel's fixed slots
+        weighted = bool(np.any(res.weights != 1.0))
         levels = []
         for i, lv in enumerate(self.stack.active_levels):
             rows = slice(r[i], r[i + 1])
@@ -692,6 +706,9 @@ class FastSolver:
                     rank=res.rank[i],
                     scale=res.scale if i == 0 else res.term_scale[i],
                     saturated=saturated_labels(self.robot, side[i], labels),
+                    unweighted_manipulability=(
+                        manipulability(self._solver_rows(rows)) if i == 0 and weighted else None
+                    ),
                 )
             )
         uses_obj = self.stack.uses_objective

@@ -8,12 +8,24 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ROW_ORDER", "LevelReport", "SolveReport", "held_codes", "held_labels"]
+__all__ = [
+    "ROW_ORDER",
+    "WEIGHTS_RATIO",
+    "LevelReport",
+    "SolveReport",
+    "held_codes",
+    "held_labels",
+]
 
 #: The bound rows after the arm joints, in this order in the report's saturated rows on
 #: both paths (then any other limit's rows in row order) and in a run log's ``held``.
 ROW_ORDER = ("left wheel speed", "right wheel speed", "platform acceleration",
              "platform yaw acceleration", "track extent", "arm manipulability")  # fmt: skip
+
+#: A damped level whose manipulability is this far below its Jacobian's own without the
+#: joint weights is damped by the joint-limit weights (a joint near its limit), not by
+#: a singularity of the kinematics.
+WEIGHTS_RATIO = 100.0
 
 #: A joint's bound kinds as :func:`held_codes` writes them (the codes of
 #: :data:`wmra.limits.rate_bounds.BOUND_KINDS`).
@@ -77,6 +89,10 @@ class LevelReport:
             joint's acceleration, speed or position bound), ``"left wheel speed
             (lower)"``, ``"platform yaw acceleration (upper)"``, ``"track extent
             (upper)"``, ``"arm manipulability (lower)"``.
+        unweighted_manipulability: Level 1 under joint weights (a weighting): the
+            manipulability of its Jacobian without them (None otherwise). Far above
+            ``manipulability`` (:data:`WEIGHTS_RATIO`), the weights of a joint near its
+            limit, not the kinematics, are what its damping read.
     """
 
     name: str
@@ -91,6 +107,7 @@ class LevelReport:
     met: bool
     scale: float = 1.0
     saturated: tuple[str, ...] = ()
+    unweighted_manipulability: float | None = None
 
     @classmethod
     def of(
@@ -107,6 +124,7 @@ class LevelReport:
         rank: int,
         scale: float,
         saturated: tuple[str, ...] = (),
+        unweighted_manipulability: float | None = None,
     ) -> LevelReport:
         """The report of ``level`` (a :class:`~wmra.solver.stack.Level`): its units from
         its tasks, the predicted error after a step of ``dt`` [s], and met as
@@ -126,6 +144,9 @@ class LevelReport:
             met=residual <= tolerance * (1.0 + float(np.linalg.norm(desired))),
             scale=float(scale),
             saturated=tuple(saturated),
+            unweighted_manipulability=(
+                None if unweighted_manipulability is None else float(unweighted_manipulability)
+            ),
         )
 
     @property
@@ -144,11 +165,11 @@ class LevelReport:
 
         Each cause that acted, in this order: its task scaled (by the bounds that held
         it, naming them, or by the speed caps under ``bounds="seed"``), its SR damping on
-        near a singularity (of the level's Jacobian as it is solved: projected, and
-        weighted by any joint-limit weights, which near a limit can damp a level whose
-        kinematics are far from singular; :func:`wmra.scenarios.why_not_met` tells the
-        two apart over a run), fewer directions than rows left to it (by the levels
-        above, or a singular Jacobian); else the residual it was left with.
+        near a singularity (of the level's Jacobian as it is solved: projected and
+        weighted), or by the joint-limit weights where its Jacobian without them is far
+        from singular (:attr:`unweighted_manipulability`, level 1), fewer directions
+        than rows left to it (by the levels above, or a singular Jacobian); else the
+        residual it was left with.
         """
         if self.met:
             return "met"
@@ -160,7 +181,12 @@ class LevelReport:
             )
             causes.append(f"scaled to {self.scale:.3g} by {by}")
         if self.damping > 0.0:
-            causes.append(f"damped near a singularity (w = {self.manipulability:.2g})")
+            w, free = self.manipulability, self.unweighted_manipulability
+            if free is not None and free > WEIGHTS_RATIO * w:
+                causes.append(f"damped by the joint-limit weights (w = {w:.2g}, {free:.2g} "
+                              "without them)")  # fmt: skip
+            else:
+                causes.append(f"damped near a singularity (w = {w:.2g})")
         if self.rank < m:
             causes.append(f"{self.rank} of its {m} directions left by the levels above")
         if not causes:

@@ -52,7 +52,7 @@ from ..limits import (
 )
 from ..limits.rate_bounds import BOUND_KINDS
 from ..objectives.manipulability import arm_jacobian_derivative
-from ..robot import Kinematics, MobileManipulator, State
+from ..robot import Kinematics, MobileManipulator, State, manipulability
 from ..tasks.end_effector import EndEffectorTask, predict_position, second_order_rows, tool_gap
 from . import core, sns
 from ._track_eval import next_travel
@@ -639,6 +639,9 @@ def _solve_in(
                 rank=int(rank),
                 scale=scale if i == 0 else float(term_scale[i]),
                 saturated=saturated_labels(robot, side[i], labels) if use_sns else (),
+                unweighted_manipulability=(
+                    manipulability(J) if i == 0 and np.any(weights != 1.0) else None
+                ),
             )
         )
     report = SolveReport(
