@@ -72,7 +72,7 @@ import wmra
 from wmra.limits.joint_acceleration import DEFAULT_RAMP
 from wmra.limits.platform_acceleration import DEFAULT_LINEAR, DEFAULT_YAW
 from wmra.robot import MobileManipulator
-from wmra.scenarios import Setup, build, get_scenario, run, scenario_robot
+from wmra.scenarios import Setup, build, get_scenario, run, scenario_robot, why_not_met
 from wmra.sweep import StartConditions, perturb_start, random_start
 from wmra.sweep.points import MAX_ATTEMPTS, start_probe
 
@@ -556,6 +556,8 @@ def run_job(job: Job) -> dict:
         row["solver"] = result.log.meta["solver"]
         row.update({k: result.metrics.get(k) for k in METRICS})
         row.update(run_record(result.log.arrays, result.setup))
+        if not row["within_1mm"]:  # the run's own reports: why its levels were not met
+            row["why"] = " | ".join(why_not_met(result.log, top=2))
     except Exception as exc:
         row["error"] = f"{type(exc).__name__}: {exc}"
     row["wall_s"] = time.perf_counter() - t0

@@ -37,6 +37,9 @@ def test_smallest_run_writes_rows_and_a_paired_summary(rb, tmp_path, capsys):
         assert r["error"] is None, r["error"]
         assert r["within_1mm"] == (r["err_max"] <= 1e-3)
         assert (r["class"] is None) == r["within_1mm"]
+        # a failed run says why in its reports' words (a level not met on some step)
+        assert ("why" in r) == (not r["within_1mm"])
+        assert r.get("why", "level ").startswith("level ")
         assert r["limit_crossing_rows"] >= 0 and 0.0 <= r["scale_min"] <= 1.0
     # one group per start set and policy, and one per policy over all sets
     assert len(summary) == (len(rb.SETS) + 1) * len(rb.POLICIES)
@@ -57,6 +60,22 @@ def test_smallest_run_writes_rows_and_a_paired_summary(rb, tmp_path, capsys):
         else:
             assert s["paired"] == s["runs"]
             assert s["worse_than_seed_by_1mm"] + s["better_than_seed_by_1mm"] <= s["paired"]
+
+
+def test_a_failed_run_says_why_in_its_reports_words(rb, tmp_path):
+    """PMM track's first ±25° start loses the tool under sns (level 1 scaled to 0 by the
+    bounds, the stretched 3R arm): its row carries why_not_met's line, counted from its
+    own log; a run within 1 mm has none."""
+    out = tmp_path / "r.json"
+    argv = ["--n", "1", "--robots", "pmm", "--kinds", "track", "--sets", "nominal,perturb-25",
+            "--policies", "sns", "--json", str(out)]  # fmt: skip
+    assert rb.main(argv) == 0
+    rows = {r["start_set"]: r for r in json.loads(out.read_text(encoding="utf-8"))["rows"]}
+    assert "why" not in rows["nominal"] and rows["nominal"]["within_1mm"]
+    why = rows["perturb-25"]["why"]
+    assert not rows["perturb-25"]["within_1mm"]
+    assert why.startswith("level 1 ee: not met on ") and "scaled on " in why
+    assert "held most by " in why and why.count(" on ") >= 3
 
 
 def test_a_seed_gives_the_same_starts_and_random_starts_meet_their_rules(rb):
