@@ -139,13 +139,19 @@ def joint_rate_bounds(q, prev, caps, q_lo, q_hi, use_positions, accel, dt, lo, h
 def joint_rate_sources(q, prev, caps, q_lo, q_hi, use_positions, accel, dt):
     """What sets each joint's lower and upper rate bound: two integer arrays of
     :data:`BOUND_KINDS` codes (the arguments as :func:`joint_rate_bounds`'), for the solve
-    report (plain Python: it runs once per report, not per step).
+    report's saturated rows.
     """
-    n = len(q)
-    src = np.zeros((2, n), dtype=np.int64)
-    for i in range(n):
-        _, _, src[0, i], src[1, i] = joint_rate_interval(
-            float(q[i]), float(prev[i]), float(caps[i]), float(q_lo[i]), float(q_hi[i]),
-            bool(use_positions), float(accel[i]), float(dt),
-        )  # fmt: skip
-    return src[0], src[1]
+    lo, hi = np.zeros(len(q), dtype=np.int64), np.zeros(len(q), dtype=np.int64)
+    _joint_rate_sources(np.asarray(q, float), np.asarray(prev, float), np.asarray(caps, float),
+                        np.asarray(q_lo, float), np.asarray(q_hi, float), bool(use_positions),
+                        np.asarray(accel, float), float(dt), lo, hi)  # fmt: skip
+    return lo, hi
+
+
+@njit(cache=True)
+def _joint_rate_sources(q, prev, caps, q_lo, q_hi, use_positions, accel, dt, lo, hi):
+    """:func:`joint_rate_sources` into ``lo``, ``hi`` (one compiled call for every joint)."""
+    for i in range(q.size):
+        _, _, lo[i], hi[i] = joint_rate_interval(
+            q[i], prev[i], caps[i], q_lo[i], q_hi[i], use_positions, accel[i], dt
+        )

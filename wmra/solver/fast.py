@@ -52,7 +52,7 @@ from .fast_plan import ancestors, compile_stack, task_target
 from .fast_result import FastResult
 from .plan import pack
 from .report import ROW_ORDER, LevelReport, SolveReport
-from .solve import joint_bound_kinds, saturated_labels
+from .solve import joint_bound_codes, joint_bound_kinds, saturated_labels
 from .stack import Stack
 
 __all__ = [
@@ -649,15 +649,11 @@ class FastSolver:
         n = self.robot.n
         held = self._o["saturated"].reshape(self._K, -1).copy()
         joints = held[:, :n]
-        if np.any(joints):
+        if np.any(joints):  # ±1 → ±code of the bound that set that side (as the kernel's)
             arm, prev, dt_ = self._bounds_at
-            kinds = joint_bound_kinds(self.robot, self.stack.limits, arm,
-                                      dt_ if dt_ > 0 else None, prev)  # fmt: skip
-            code = {"acceleration": 1.0, "speed": 2.0, "position": 3.0, "unbounded": 1.0}
-            for j, (below, above) in enumerate(kinds):
-                up, down = joints[:, j] > 0, joints[:, j] < 0
-                joints[up, j] = code[above]
-                joints[down, j] = -code[below]
+            below, above = joint_bound_codes(self.robot, self.stack.limits, arm,
+                                             dt_ if dt_ > 0 else None, prev)  # fmt: skip
+            joints *= np.where(joints > 0, above, below)
         return held
 
     def _solver_rows(self, rows: slice) -> np.ndarray:

@@ -8,6 +8,8 @@ from typing import Any
 
 import numpy as np
 
+from ..limits.rate_bounds import BOUND_KINDS
+
 __all__ = [
     "ROW_ORDER",
     "WEIGHTS_RATIO",
@@ -27,9 +29,9 @@ ROW_ORDER = ("left wheel speed", "right wheel speed", "platform acceleration",
 #: a singularity of the kinematics.
 WEIGHTS_RATIO = 100.0
 
-#: A joint's bound kinds as :func:`held_codes` writes them (the codes of
-#: :data:`wmra.limits.rate_bounds.BOUND_KINDS`).
-_KIND_CODES = {"acceleration": 1, "speed": 2, "position": 3}
+#: A joint's bound kinds as :func:`held_codes` writes them: their codes in
+#: :data:`wmra.limits.rate_bounds.BOUND_KINDS`.
+_KIND_CODES = {kind: code for code, kind in enumerate(BOUND_KINDS) if code}
 
 
 def held_codes(arm_joints: tuple[str, ...], saturated: tuple[str, ...]) -> np.ndarray:

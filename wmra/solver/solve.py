@@ -60,7 +60,7 @@ from .report import ROW_ORDER, LevelReport, SolveReport
 from .stack import Level, SRDamping, Stack
 
 __all__ = [
-    "ROW_ORDER",
+    "joint_bound_codes",
     "joint_bound_kinds",
     "joint_rows",
     "saturated_labels",
@@ -224,7 +224,17 @@ def joint_rows(
     arm joint (:func:`wmra.limits.joint_rate_bounds`: the intersection, positions braking
     at the acceleration bound).
     """
-    inputs = _joint_inputs(robot, limits)
+    return _joint_rows(robot, _joint_inputs(robot, limits), state, dt, previous)
+
+
+def _joint_rows(
+    robot: MobileManipulator,
+    inputs: tuple[np.ndarray, np.ndarray, np.ndarray, bool, np.ndarray] | None,
+    state: State,
+    dt: float | None,
+    previous: np.ndarray,
+) -> LimitRows:
+    """:func:`joint_rows` from the limits already combined (:func:`_joint_inputs`)."""
     if inputs is None:
         return LimitRows.empty(robot.nv)
     caps, q_lo, q_hi, use_positions, acc = inputs
@@ -234,16 +244,16 @@ def joint_rows(
     return LimitRows.arm(robot, lo, hi)
 
 
-def joint_bound_kinds(
+def joint_bound_codes(
     robot: MobileManipulator,
     limits: tuple[Limit, ...],
     arm: np.ndarray,
     dt: float | None,
     previous: np.ndarray,
-) -> list[tuple[str, str]]:
-    """What sets each arm joint's (lower, upper) rate bound of :func:`joint_rows`:
-    ``"acceleration"``, ``"speed"``, ``"position"`` or ``"unbounded"``
-    (:data:`wmra.limits.rate_bounds.BOUND_KINDS`).
+) -> tuple[np.ndarray, np.ndarray]:
+    """What sets each arm joint's (lower, upper) rate bound of :func:`joint_rows`, as
+    codes of :data:`wmra.limits.rate_bounds.BOUND_KINDS` (0 unbounded, 1 acceleration,
+    2 speed, 3 position).
 
     Args:
         robot: The robot.
@@ -252,12 +262,35 @@ def joint_bound_kinds(
         dt: Control period [s] (None: none).
         previous: The previous velocity [rad/s, m/s, rad/s] (nv, or at least n).
     """
-    inputs = _joint_inputs(robot, limits)
+    return _bound_codes(robot, _joint_inputs(robot, limits), arm, dt, previous)
+
+
+def _bound_codes(
+    robot: MobileManipulator,
+    inputs: tuple[np.ndarray, np.ndarray, np.ndarray, bool, np.ndarray] | None,
+    arm: np.ndarray,
+    dt: float | None,
+    previous: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`joint_bound_codes` from the limits already combined (:func:`_joint_inputs`)."""
     if inputs is None:
-        return [("unbounded", "unbounded")] * robot.n
+        return np.zeros(robot.n, dtype=np.int64), np.zeros(robot.n, dtype=np.int64)
     caps, q_lo, q_hi, use_positions, acc = inputs
-    lo, hi = joint_rate_sources(arm, np.asarray(previous, float)[: robot.n], caps, q_lo, q_hi,
-                                use_positions, acc, -1.0 if dt is None else float(dt))  # fmt: skip
+    return joint_rate_sources(arm, np.asarray(previous, float)[: robot.n], caps, q_lo, q_hi,
+                              use_positions, acc, -1.0 if dt is None else float(dt))  # fmt: skip
+
+
+def joint_bound_kinds(
+    robot: MobileManipulator,
+    limits: tuple[Limit, ...],
+    arm: np.ndarray,
+    dt: float | None,
+    previous: np.ndarray,
+) -> list[tuple[str, str]]:
+    """:func:`joint_bound_codes` by name: ``"acceleration"``, ``"speed"``, ``"position"``
+    or ``"unbounded"`` per joint (lower, upper); the arguments are its.
+    """
+    lo, hi = joint_bound_codes(robot, limits, arm, dt, previous)
     return [(BOUND_KINDS[a], BOUND_KINDS[b]) for a, b in zip(lo.tolist(), hi.tolist(), strict=True)]
 
 
@@ -283,8 +316,9 @@ def _bound_rows(
     M = (np.eye(robot.nv) if B is None else B) * inv_sqrt_w[None, :]
     state = kin.state
     # the joint kinds combined: never crossed (rate_bounds' precedence), so hard
+    joint_inputs = _joint_inputs(robot, stack.limits)  # combined once for rows and labels
     rows: list[tuple[Limit | None, LimitRows]] = [
-        (None, joint_rows(robot, stack.limits, state, dt, previous))
+        (None, _joint_rows(robot, joint_inputs, state, dt, previous))
     ]
     for lim in stack.limits:
         if isinstance(lim, JOINT_KINDS):
@@ -306,8 +340,9 @@ def _bound_rows(
                                        dtype=np.int64) for lim, r in rows])  # fmt: skip
     if stack.bounds != "sns":  # labels and soft rows matter to saturation only
         return A @ M, lo, hi, [], np.zeros(0, bool), row_from
-    kinds = dict(zip(robot.arm_joints, joint_bound_kinds(robot, stack.limits, state.arm, dt,
-                                                          previous), strict=True))  # fmt: skip
+    below, above = _bound_codes(robot, joint_inputs, state.arm, dt, previous)
+    kinds = {name: (BOUND_KINDS[a], BOUND_KINDS[b])
+             for name, a, b in zip(robot.arm_joints, below, above, strict=True)}  # fmt: skip
     labels = []
     for lim, r in rows:
         for i in range(r.A.shape[0]):
