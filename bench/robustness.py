@@ -72,7 +72,16 @@ import wmra
 from wmra.limits.joint_acceleration import DEFAULT_RAMP
 from wmra.limits.platform_acceleration import DEFAULT_LINEAR, DEFAULT_YAW
 from wmra.robot import MobileManipulator
-from wmra.scenarios import Setup, build, get_scenario, run, scenario_robot, why_not_met
+from wmra.scenarios import (
+    CAUSES,
+    Setup,
+    build,
+    get_scenario,
+    level_cause,
+    run,
+    scenario_robot,
+    why_not_met,
+)
 from wmra.sweep import StartConditions, perturb_start, random_start
 from wmra.sweep.points import MAX_ATTEMPTS, start_probe
 
@@ -558,6 +567,8 @@ def run_job(job: Job) -> dict:
         row.update(run_record(result.log.arrays, result.setup))
         if not row["within_1mm"]:  # the run's own reports: why its levels were not met
             row["why"] = " | ".join(why_not_met(result.log, top=2))
+            k1 = row["first_row_over_1mm"]  # and what held level 1 as the tool fell behind
+            row["cause"] = level_cause(result.log, np.arange(max(1, k1 - WINDOW), k1 + 1))
     except Exception as exc:
         row["error"] = f"{type(exc).__name__}: {exc}"
     row["wall_s"] = time.perf_counter() - t0
@@ -610,6 +621,7 @@ def summarize(rows: Sequence[dict]) -> list[dict]:
         ok = _ok(group)
         errs = [r["err_max"] for r in ok]
         classes = {c: sum(r.get("class") == c for r in group) for c in CLASSES}
+        causes = {c: sum(r.get("cause") == c for r in group) for c in CAUSES}
         s: dict[str, Any] = {
             "robot": key[0],
             "kind": key[1],
@@ -653,6 +665,7 @@ def summarize(rows: Sequence[dict]) -> list[dict]:
             "runs_failed_recovered": sum(bool(r.get("recovered")) for r in ok),
             "runs_chase": sum(bool(r.get("chase")) for r in ok),
             "classes": {c: k for c, k in classes.items() if k},
+            "causes": {c: k for c, k in causes.items() if k},
             "wall_s_total": sum(r.get("wall_s", 0.0) for r in group),
         }
         if key[3] != "seed":

@@ -40,6 +40,9 @@ def test_smallest_run_writes_rows_and_a_paired_summary(rb, tmp_path, capsys):
         # a failed run says why in its reports' words (a level not met on some step)
         assert ("why" in r) == (not r["within_1mm"])
         assert r.get("why", "level ").startswith("level ")
+        # and what held level 1 most as the tool first fell behind
+        assert ("cause" in r) == (not r["within_1mm"])
+        assert r.get("cause", "met") in rb.CAUSES
         assert r["limit_crossing_rows"] >= 0 and 0.0 <= r["scale_min"] <= 1.0
     # one group per start set and policy, and one per policy over all sets
     assert len(summary) == (len(rb.SETS) + 1) * len(rb.POLICIES)
@@ -55,6 +58,7 @@ def test_smallest_run_writes_rows_and_a_paired_summary(rb, tmp_path, capsys):
                       or (s["start_set"] == "all" and r["start_set"] in rb.POOLED))]  # fmt: skip
         assert s["within_nominal_bound"] == sum(r["err_max"] <= bound for r in group)
         assert s["within_nominal_bound"] >= s["within_1mm"]
+        assert sum(s["causes"].values()) == s["runs"] - s["within_1mm"]
         if s["policy"] == "seed":
             assert "paired" not in s
         else:
@@ -76,6 +80,26 @@ def test_a_failed_run_says_why_in_its_reports_words(rb, tmp_path):
     assert not rows["perturb-25"]["within_1mm"]
     assert why.startswith("level 1 ee: not met on ") and "scaled on " in why
     assert "held most by " in why and why.count(" on ") >= 3
+    # its cause: the bound family that held level 1 most in the rows up to the first
+    # over 1 mm, recounted here from the run's own log
+    row = rows["perturb-25"]
+    start = rb.make_start(16, "pmm", "track", "perturb-25", 0)
+    log = rb.run("pmm-track", "mm", robot=rb.case_robot("pmm", "track"),
+                 arm_deg=start.arm_deg, **rb.POLICIES["sns"]).log  # fmt: skip
+    k1 = row["first_row_over_1mm"]
+    count = {}
+    for k in range(max(1, k1 - rb.WINDOW), k1 + 1):
+        if log["level_met"][k, 0] < 0.5 and log["level_scale"][k, 0] < 1:
+            fams = set()
+            for i, code in enumerate(log["held"][k, 0]):
+                if code:
+                    fams.add(("joint " + ("", "acceleration", "speed", "position")[int(abs(code))])
+                             if i < 3 else ("wheel speed", "wheel speed", "platform acceleration",
+                             "platform yaw acceleration", "track extent",
+                             "arm manipulability")[i - 3])  # fmt: skip
+            for f in fams:
+                count[f] = count.get(f, 0) + 1
+    assert count and row["cause"] == max(count, key=lambda c: (count[c], -rb.CAUSES.index(c)))
 
 
 def test_a_seed_gives_the_same_starts_and_random_starts_meet_their_rules(rb):

@@ -357,3 +357,72 @@ def test_a_step_damped_by_the_joint_limit_weights_says_so_on_both_paths():
     _, plain = solve(robot, kin, bare, dt=DT, previous=prev)
     assert plain.levels[0].unweighted_manipulability is None
     assert "joint-limit weights" not in plain.levels[0].why
+
+
+def _cause_log(met, scale, held, damping, manip_ee, level_manip, *, bounds="sns"):
+    """A two-joint run log of one level ("ee", under joint-limit avoidance): row 0 the
+    start, then one row per step."""
+    from wmra.scenarios import RunLog
+
+    k = len(met)
+    arrays = {
+        "level_met": np.array(met, float)[:, None],
+        "level_scale": np.array(scale, float)[:, None],
+        "held": np.array(held, float)[:, None, :],
+        "level_damping": np.array(damping, float)[:, None],
+        "manip_ee": np.array(manip_ee, float),
+        "level_manip": np.array(level_manip, float)[:, None],
+        "t": 0.05 * np.arange(k),
+    }
+    meta = {"n": 2, "bounds": bounds, "levels": ["ee"], "config": {"avoid_limits": True}}
+    return RunLog(arrays, meta)
+
+
+def test_level_cause_names_the_bound_family_that_held_a_level_most():
+    from wmra.errors import InvalidValueError
+    from wmra.scenarios import CAUSES, level_cause
+
+    z = [0.0] * 8  # slots: 2 joints, then ROW_ORDER (wheels, platform acc., yaw, extent, floor)
+    acc_j2 = [0, -1, 0, 0, 0, 0, 0, 0]  # joint 2 at its acceleration bound (lower)
+    pos_j1 = [3, 0, 0, 0, 0, 0, 0, 0]  # joint 1 at its position bound (upper)
+    plat = [0, 0, 0, 0, 1, 0, 0, 0]  # the platform's acceleration (upper)
+    wheels = [0, 0, 1, -1, 0, 0, 0, 0]  # both wheels: counted once, as "wheel speed"
+    rows = [  # met, scale, held, damping, manip_ee, level_manip
+        (1, 1, z, 0, 0.2, 0.2),  # row 0: the start
+        (0, 0.5, acc_j2, 0, 0.2, 0.2),
+        (0, 0.4, [-1, 2, 0, 0, 1, 0, 0, 0], 0, 0.2, 0.2),  # joint acc. + speed, platform
+        (0, 0.3, plat, 0, 0.2, 0.2),
+        (1, 1, acc_j2, 0, 0.2, 0.2),  # met: not counted, whatever its codes
+        (0, 0.2, pos_j1, 0, 0.2, 0.2),
+        (0, 1, z, 0.05, 0.3, 1e-3),  # damped, weighted (0.3 > 100 × 1e-3)
+        (0, 1, z, 0.05, 0.3, 0.01),  # damped near a singularity
+        (0, 1, z, 0.05, 0.3, 0.02),
+        (0, 1, z, 0.0, 0.3, 0.3),  # neither scaled nor damped: no directions left
+        (0, 0.9, wheels, 0, 0.2, 0.2),
+        (0, 0.9, z, 0, 0.2, 0.2),  # scaled, but by no row the log slots
+    ]
+    log = _cause_log(*zip(*rows, strict=True))
+    assert level_cause(log, [1, 2, 3]) == "joint acceleration"  # 2 against 2 platform: tie
+    assert level_cause(log, [3, 4]) == "platform acceleration"
+    assert level_cause(log, [4]) == "met" and level_cause(log, []) == "met"
+    assert level_cause(log, [5]) == "joint position"
+    assert level_cause(log, [6]) == "joint-limit weights"
+    assert level_cause(log, [6, 7, 8]) == "singularity"
+    assert level_cause(log, [9]) == "rank"
+    assert level_cause(log, [10]) == "wheel speed"
+    assert level_cause(log, [11]) == "other bound"
+    assert level_cause(log, [2, 3, 5]) == "platform acceleration"  # 2 against 1 and 1
+    assert all(level_cause(log, [k]) in CAUSES for k in range(1, len(rows)))
+    # the seed policy's uniform factor: the speed caps, whatever the codes say
+    seed = _cause_log(*zip(*rows, strict=True), bounds="seed")
+    assert level_cause(seed, [1, 2, 3, 5]) == "speed caps"
+    assert level_cause(seed, [6, 7, 8]) == "singularity"
+    # without joint-limit avoidance the damping is a singularity's
+    log.meta["config"] = {"avoid_limits": False}
+    assert level_cause(log, [6]) == "singularity"
+    with pytest.raises(InvalidValueError, match="row 0 is the start"):
+        level_cause(log, [0, 1])
+    with pytest.raises(InvalidValueError, match="rows must lie in 1 to 11"):
+        level_cause(log, [12])
+    with pytest.raises(InvalidValueError, match="valid 0 to 0"):
+        level_cause(log, [1], level=1)

@@ -6,9 +6,10 @@ from .library import SCENARIOS, get_scenario, scenario_names
 from .log import LogError, LogWriter, RunLog
 from .metrics import METRIC_KEYS, compute_metrics, count_reversals, metrics_table
 from .runner import RunResult, log_fields, run
-from .why import why_not_met
+from .why import CAUSES, level_cause, why_not_met
 
 __all__ = [
+    "CAUSES",
     "METRIC_KEYS",
     "SCENARIOS",
     "Gains",
@@ -24,6 +25,7 @@ __all__ = [
     "compute_metrics",
     "count_reversals",
     "get_scenario",
+    "level_cause",
     "log_fields",
     "metrics_table",
     "run",
