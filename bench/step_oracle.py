@@ -4,7 +4,8 @@ Usage::
 
     python -m bench.step_oracle [--n 5] [--seed 16] [--sets nominal,perturb-25]
                                 [--robots wmra,tiago,pmm] [--kinds spherical,track,pick-place]
-                                [--policies sns,seed] [--max-steps N] [--json FILE|-]
+                                [--policies sns,seed] [--max-steps N] [--workers 1]
+                                [--rows FILE] [--json FILE|-]
 
 The default runs the nominal start and 5 starts perturbed by ±25° of (wmra, spherical),
 (wmra, track), (tiago, track), (pmm, track) and (wmra, pick-place) under both policies:
@@ -41,6 +42,11 @@ comparison then uses the form from u₀, where s = 0 is always feasible).
 ``rank_deficient`` counts compared steps where J lost rank (ṙ is then projected onto
 range J, as the solver's least-norm step does).
 
+``--workers N`` runs N processes (the runs come back in the same order, so the output
+does not depend on N). ``--rows FILE`` appends each run's counts to FILE as one JSON
+line as soon as it finishes; an interrupted command (Ctrl-C) keeps those lines, writes
+the summary of the finished runs (``meta.interrupted``) and exits with 130.
+
 Starts are :mod:`bench.robustness`'s (``make_start``, seed 16 by default), on its robots
 (``case_robot``). The table goes to stdout, the progress bar to stderr.
 """
@@ -49,7 +55,9 @@ from __future__ import annotations
 
 import argparse
 import copy
+import json
 import math
+import multiprocessing
 import platform
 import sys
 import time
@@ -595,6 +603,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--kinds", default=None, help="default: the brief's five cases")
     parser.add_argument("--policies", default="sns,seed")
     parser.add_argument("--max-steps", type=int, default=None, help="steps per run at most")
+    parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    parser.add_argument(
+        "--rows",
+        metavar="FILE",
+        help="append each run's counts to FILE as a JSON line as it finishes (kept if "
+        "the command is interrupted)",
+    )
     parser.add_argument("--json", metavar="FILE|-")
     args = parser.parse_args(argv)
     sets = _csv(args.sets, SETS, "start sets")
@@ -607,6 +622,8 @@ def main(argv: list[str] | None = None) -> int:
         cases = [(rb, kd) for rb in robots for kd in kinds if (rb, kd) in CASES]
     if args.n < 1:
         raise SystemExit("--n must be ≥ 1")
+    if args.workers < 1:
+        raise SystemExit("--workers must be ≥ 1")
     jobs = [
         (rb, kd, st, i, pol)
         for rb, kd in cases
@@ -616,13 +633,7 @@ def main(argv: list[str] | None = None) -> int:
     ]
     git_start = _git_state()
     t0 = time.perf_counter()
-    rows: list[RunCounts] = []
-    bar = tqdm(total=len(jobs), desc="step oracle", unit="run", file=sys.stderr)
-    for rb, kd, st, i, pol in jobs:
-        bar.set_postfix_str(f"{rb}/{kd} {st}#{i} {pol}")
-        rows.append(run_case(rb, kd, st, i, pol, seed=args.seed, max_steps=args.max_steps))
-        bar.update()
-    bar.close()
+    rows, interrupted = _run_jobs(jobs, args)
     wall = time.perf_counter() - t0
     summary = summarize(rows)
     steps = sum(r.steps for r in rows)
@@ -650,6 +661,8 @@ def main(argv: list[str] | None = None) -> int:
             "policies": policies,
             "cases": [f"{rb}/{kd}" for rb, kd in cases],
             "wall_s": wall,
+            "workers": args.workers,
+            "interrupted": interrupted,
             "full_set_estimate": estimate,
             "machine": platform.processor() or platform.machine(),
             "python": platform.python_version(),
@@ -661,7 +674,57 @@ def main(argv: list[str] | None = None) -> int:
         "runs": [asdict(r) for r in rows],
     }
     write_json(args.json, doc)
+    if interrupted:
+        out.write(f"interrupted: {len(rows)} of {len(jobs)} runs compared\n")
+        return 130
     return 0
+
+
+def _job(job: tuple[str, str, str, int, str, int, int | None]) -> RunCounts:
+    """One run of :func:`main`'s jobs (a module-level function, for the pool)."""
+    rb, kd, st, i, pol, seed, max_steps = job
+    return run_case(rb, kd, st, i, pol, seed=seed, max_steps=max_steps)
+
+
+def _run_jobs(
+    jobs: list[tuple[str, str, str, int, str]], args: argparse.Namespace
+) -> tuple[list[RunCounts], bool]:
+    """Run the jobs (in ``args.workers`` processes), each run's counts appended to
+    ``args.rows`` as it finishes; returns them in the jobs' order, and whether a
+    KeyboardInterrupt cut the work short (then only the finished runs).
+    """
+    order = {job: k for k, job in enumerate(jobs)}
+    full = [(*job, args.seed, args.max_steps) for job in jobs]
+    rows: list[RunCounts] = []
+    bar = tqdm(total=len(jobs), desc="step oracle", unit="run", file=sys.stderr)
+    sink = open(args.rows, "a", encoding="utf-8") if args.rows else None
+    interrupted = False
+
+    def done(row: RunCounts) -> None:
+        rows.append(row)
+        if sink is not None:
+            sink.write(json.dumps(asdict(row), sort_keys=True) + "\n")
+            sink.flush()
+        bar.set_postfix_str(f"{row.robot}/{row.kind} {row.start_set}#{row.index} {row.policy}")
+        bar.update()
+
+    try:
+        if args.workers > 1:
+            ctx = multiprocessing.get_context("spawn" if sys.platform == "darwin" else "fork")
+            with ctx.Pool(args.workers) as pool:
+                for row in pool.imap_unordered(_job, full, chunksize=1):
+                    done(row)
+        else:
+            for job in full:
+                done(_job(job))
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        bar.close()
+        if sink is not None:
+            sink.close()
+    rows.sort(key=lambda r: order[r.robot, r.kind, r.start_set, r.index, r.policy])
+    return rows, interrupted
 
 
 if __name__ == "__main__":

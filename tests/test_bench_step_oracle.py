@@ -93,3 +93,43 @@ def test_a_blocking_row_independent_only_to_round_off_is_not_saturated(so):
     assert r.error is None and r.steps == 520
     assert r.violations_full == 0 and r.violations_partial == 0, r.violations
     assert r.worst_ds <= 1e-6 and r.scaled_oracle >= 100
+
+
+def test_workers_and_the_rows_file_give_the_runs_of_one_process(so, tmp_path, monkeypatch):
+    """Two processes give the same counts in the same order as one; each run's line is
+    in the rows file as it finishes; an interrupted command keeps the finished runs."""
+    import json
+
+    argv = ["--n", "1", "--robots", "pmm", "--kinds", "track", "--sets", "nominal,perturb-25",
+            "--policies", "sns", "--max-steps", "40"]  # fmt: skip
+    one, two, lines = tmp_path / "one.json", tmp_path / "two.json", tmp_path / "rows.jsonl"
+    assert so.main([*argv, "--json", str(one)]) == 0
+    assert so.main([*argv, "--workers", "2", "--rows", str(lines), "--json", str(two)]) == 0
+    timing = ("oracle_s", "solve_s")
+
+    def counts(runs):
+        return [{k: v for k, v in r.items() if k not in timing} for r in runs]
+
+    a, b = (json.loads(p.read_text(encoding="utf-8")) for p in (one, two))
+    assert [r["start_set"] for r in b["runs"]] == ["nominal", "perturb-25"]
+    assert counts(a["runs"]) == counts(b["runs"]) and a["runs"][0]["steps"] == 40
+    assert b["meta"]["workers"] == 2 and b["meta"]["interrupted"] is False
+    rows = [json.loads(line) for line in lines.read_text(encoding="utf-8").splitlines()]
+    assert sorted(counts(rows), key=lambda r: r["start_set"]) == counts(b["runs"])
+    # interrupted after the first run: that run is kept, summarised, and the exit is 130
+    real = so.run_case
+    calls = []
+
+    def flaky(*args, **kwargs):
+        if calls:
+            raise KeyboardInterrupt
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(so, "run_case", flaky)
+    cut, cut_rows = tmp_path / "cut.json", tmp_path / "cut.jsonl"
+    assert so.main([*argv, "--rows", str(cut_rows), "--json", str(cut)]) == 130
+    doc = json.loads(cut.read_text(encoding="utf-8"))
+    assert doc["meta"]["interrupted"] is True and len(doc["runs"]) == 1
+    assert doc["summary"][0]["runs"] == 1
+    assert len(cut_rows.read_text(encoding="utf-8").splitlines()) == 1
