@@ -133,6 +133,10 @@ def test_both_paths_name_the_bound_that_held_each_joint(robots, name):
         fast = FastSolver(robot, stack)
         np.testing.assert_allclose(fast.step(state, DT, previous=prev), qdot, atol=1e-9)
         assert fast.report(DT).levels[0].saturated == report.levels[0].saturated
+        # the solver's own held row: the labels' codes, on both paths
+        held = held_codes(robot.arm_joints, report.levels[0].saturated)
+        np.testing.assert_array_equal(report.levels[0].held, held)
+        np.testing.assert_array_equal(fast.report(DT).levels[0].held, held)
         checked += _check_named_bounds(robot, report, qdot, prev, caps, accel)
         kinds |= {lab.rsplit(" ", 2)[1] for lab in report.levels[0].saturated}
     assert checked >= 20
@@ -228,6 +232,24 @@ def test_held_codes_and_labels_round_trip(wmra_robot):
     assert held[3] == 1 and held[0] == -3 and held[6] == -2 and held[7] == 1
     assert held[10] == -1 and held[12] == -1 and np.count_nonzero(held) == 6
     assert set(held_labels(joints, held)) == set(saturated[:-1])  # a user's row has no slot
+    # the solver's rows give the same codes without the labels' text
+    from wmra.solver.solve import held_row
+
+    labels = [(j, "acceleration", "position") for j in joints]
+    labels[6] = (joints[6], "speed", "speed")
+    labels += [("left wheel speed", "", ""), ("platform yaw acceleration", "", ""),
+               ("arm manipulability", "", ""), ("some user limit", "", "")]  # fmt: skip
+    side = np.zeros(len(labels))  # rows 0-6 the joints, then wheel, yaw, floor, user
+    side[[3, 8]] = 1  # joint 4 at its upper end (position), the yaw acceleration's upper
+    side[[0, 6, 7, 9, 10]] = -1
+    out = held_row(wmra_robot, side, labels)
+    assert out[3] == 3 and out[0] == -1 and out[6] == -2  # position, acceleration, speed
+    assert out[7] == -1 and out[10] == 1 and out[12] == -1  # left wheel, yaw, floor slots
+    assert np.count_nonzero(out) == 6  # the user's row has no slot
+    assert set(held_labels(joints, out)) == {
+        f"{joints[3]} position (upper)", f"{joints[0]} acceleration (lower)",
+        f"{joints[6]} speed (lower)", "left wheel speed (lower)",
+        "platform yaw acceleration (upper)", "arm manipulability (lower)"}  # fmt: skip
 
 
 @pytest.fixture(scope="module")

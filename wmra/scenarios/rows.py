@@ -11,13 +11,20 @@ import pinocchio as pin
 
 from .. import __version__
 from ..robot import Kinematics, MobileManipulator, State, manipulability
-from ..solver.report import SolveReport, held_codes
+from ..solver.report import LevelReport, SolveReport, held_codes
 from ..solver.solve import stack_jacobian
 from ..trajectories.dual import spherical_targets
 from .build import Setup
 from .stepper import LogValues
 
 __all__ = ["log_fields", "log_row", "rows_block", "run_meta"]
+
+
+def _held(joints: tuple[str, ...], level: LevelReport) -> np.ndarray:
+    """A level's ``held`` row: the solver's own (:attr:`LevelReport.held`), else made
+    from its saturated rows' labels (a report made without it).
+    """
+    return held_codes(joints, level.saturated) if level.held is None else level.held
 
 
 def log_fields(robot: MobileManipulator, levels: int) -> dict[str, tuple[int, ...]]:
@@ -93,9 +100,7 @@ def log_row(
             report.scale,
             np.array([lv.scale for lv in report.levels]),
             np.array([lv.manipulability for lv in report.levels]),
-            np.array([held_codes(joints, lv.saturated) for lv in report.levels]).reshape(
-                levels, slots
-            ),
+            np.array([_held(joints, lv) for lv in report.levels]).reshape(levels, slots),
         )
     return _row(
         setup, k, state, T.translation, T.rotation, float(kin.T_world_platform.translation[2]),

@@ -52,7 +52,7 @@ from .fast_plan import ancestors, compile_stack, task_target
 from .fast_result import FastResult
 from .plan import pack
 from .report import ROW_ORDER, LevelReport, SolveReport
-from .solve import joint_bound_codes, joint_bound_kinds, saturated_labels
+from .solve import held_row, joint_bound_codes, joint_bound_kinds, saturated_labels
 from .stack import Stack
 
 __all__ = [
@@ -702,6 +702,7 @@ class FastSolver:
                     rank=res.rank[i],
                     scale=res.scale if i == 0 else res.term_scale[i],
                     saturated=saturated_labels(self.robot, side[i], labels),
+                    held=held_row(self.robot, side[i], labels),
                     unweighted_manipulability=(
                         manipulability(self._solver_rows(rows)) if i == 0 and weighted else None
                     ),

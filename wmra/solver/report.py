@@ -95,6 +95,10 @@ class LevelReport:
             manipulability of its Jacobian without them (None otherwise). Far above
             ``manipulability`` (:data:`WEIGHTS_RATIO`), the weights of a joint near its
             limit, not the kinematics, are what its damping read.
+        held: ``saturated`` as a run log's ``held`` row (:func:`held_codes`' layout,
+            n + 6 slots), made by the solver from the rows themselves
+            (:func:`wmra.solver.solve.held_row`); None under ``"seed"`` or in a report
+            made without it.
     """
 
     name: str
@@ -110,6 +114,7 @@ class LevelReport:
     scale: float = 1.0
     saturated: tuple[str, ...] = ()
     unweighted_manipulability: float | None = None
+    held: np.ndarray | None = None
 
     @classmethod
     def of(
@@ -127,6 +132,7 @@ class LevelReport:
         scale: float,
         saturated: tuple[str, ...] = (),
         unweighted_manipulability: float | None = None,
+        held: np.ndarray | None = None,
     ) -> LevelReport:
         """The report of ``level`` (a :class:`~wmra.solver.stack.Level`): its units from
         its tasks, the predicted error after a step of ``dt`` [s], and met as
@@ -149,6 +155,7 @@ class LevelReport:
             unweighted_manipulability=(
                 None if unweighted_manipulability is None else float(unweighted_manipulability)
             ),
+            held=None if held is None else np.asarray(held, dtype=float),
         )
 
     @property

@@ -60,6 +60,7 @@ from .report import ROW_ORDER, LevelReport, SolveReport
 from .stack import Level, SRDamping, Stack
 
 __all__ = [
+    "held_row",
     "joint_bound_codes",
     "joint_bound_kinds",
     "joint_rows",
@@ -375,6 +376,32 @@ def saturated_labels(
     return tuple(sorted(found, key=found.__getitem__))
 
 
+def held_row(
+    robot: MobileManipulator, side: np.ndarray, labels: list[tuple[str, str, str]]
+) -> np.ndarray:
+    """The rows at a bound after one level as a run log's ``held`` row
+    (:func:`wmra.solver.report.held_codes`' layout, from the rows' own (name, below,
+    above) rather than their labels): one slot per arm joint, then per :data:`ROW_ORDER`
+    name; 0 inside, ±k at the upper / lower bound, on a joint k the code of the bound
+    that set that side (:data:`wmra.limits.rate_bounds.BOUND_KINDS`: 1 acceleration, 2
+    speed, 3 position), else 1. Rows of other limits are left out.
+
+    Args:
+        robot: The robot.
+        side: Per bound row +1 / −1 at its upper / lower bound, 0 inside.
+        labels: Per bound row (name, what sets its lower bound, its upper bound), as
+            :func:`saturated_labels` takes them.
+    """
+    slots = {name: k for k, name in enumerate((*robot.arm_joints, *ROW_ORDER))}
+    out = np.zeros(len(slots))
+    for i in np.flatnonzero(side).tolist():
+        name, below, above = labels[i]
+        if name in slots:
+            kind = above if side[i] > 0 else below
+            out[slots[name]] = np.sign(side[i]) * (BOUND_KINDS.index(kind) if kind else 1)
+    return out
+
+
 def row_label(label: tuple[str, str, str], side: int) -> str:
     """A bound row's label at a side (+1 upper, −1 lower): its name, what sets that bound
     if known, and the side, e.g. ``"elbow acceleration (upper)"``, ``"left wheel speed
@@ -674,6 +701,7 @@ def _solve_in(
                 rank=int(rank),
                 scale=scale if i == 0 else float(term_scale[i]),
                 saturated=saturated_labels(robot, side[i], labels) if use_sns else (),
+                held=held_row(robot, side[i], labels) if use_sns else None,
                 unweighted_manipulability=(
                     manipulability(J) if i == 0 and np.any(weights != 1.0) else None
                 ),
