@@ -362,6 +362,10 @@ def no_heavy_command(monkeypatch):
          "--time-scale: must be a finite number in (0, 350], got '-3'"),
         (["hw", "run", "wmra-spherical", "--emulate", "--time-scale", "0"],
          "--time-scale: must be a finite number in (0, 350], got '0'"),
+        (["hw", "run", "wmra-spherical", "--emulate", "--max-tool-error", "0"],
+         "--max-tool-error: must be a finite number in (0, 10000] [mm], got '0'"),
+        (["hw", "run", "wmra-spherical", "--emulate", "--max-tool-error", "inf"],
+         "--max-tool-error: must be a finite number in (0, 10000] [mm], got 'inf'"),
         (["hw", "run", "wmra-spherical", "--emulate", "--time-scale", "nan"],
          "--time-scale: must be a finite number in (0, 350], got 'nan'"),
         (["hw", "run", "wmra-spherical", "--emulate", "--time-scale", "-inf"],
@@ -453,6 +457,7 @@ def test_every_numeric_option_is_found():
         ("odometry obstacle", "--seeds"),
         ("hw emulator", "--axes"), ("hw emulator", "--port"), ("hw run", "--time-scale"),
         ("hw run", "--heartbeat-timeout"), ("hw run", "--exchange-timeout"),
+        ("hw run", "--max-tool-error"),
         ("hw check", "--heartbeat-timeout"), ("hw check", "--timeout"),
         ("view", "--fps"), ("view", "--duration"),
         ("sweep", "--starts"), ("sweep", "--seeds"), ("sweep", "--margin"),
@@ -592,3 +597,30 @@ def test_run_both_policies_side_by_side(capsys, tmp_path):
     code, out, _ = run(capsys, "run", "pmm-spherical", "--variant", "ee-first-12",
                        "--bounds", "both")  # fmt: skip
     assert code == 0 and "ee-first-12 seed" in out and "ee-first-12 sns" in out
+
+
+def test_hw_run_stops_when_the_tool_passes_max_tool_error(capsys, tmp_path):
+    """A limit tighter than the emulated drives follow the simulation (0.2 mm; they
+    part by up to 0.36 mm): the run stops every axis, exits 2 with one line saying when
+    and why, and keeps its log."""
+    from wmra.cli.hw import _TOOL_ERROR_DEFAULT
+    from wmra.hw.loop import DEFAULT_MAX_TOOL_ERROR
+    from wmra.scenarios import RunLog
+    from wmra.scenarios import run as sim_run
+
+    assert _TOOL_ERROR_DEFAULT == DEFAULT_MAX_TOOL_ERROR * 1e3  # the CLI's mm, the loop's m
+    log = tmp_path / "hw.npz"
+    with pytest.raises(SystemExit) as info:
+        main(["hw", "run", "wmra-spherical", "--emulate", "--quiet", "--max-tool-error", "0.2",
+              "--log", str(log)])  # fmt: skip
+    assert info.value.code == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    (line,) = err.strip().splitlines()
+    assert line.startswith("wmra: error: tracking lost at t = ") and "(limit 0.2 mm)" in line
+    assert " mm from its reference " in line  # the simulation's tool, not the waypoint
+    saved = RunLog.load(log)
+    assert not saved.complete and saved.meta["faults"][0].startswith("TrackingError: ")
+    sim = sim_run("wmra-spherical", second_order=False, progress=False).log
+    e = np.linalg.norm(saved["ee_pos"] - sim["ee_pos"][: saved.rows], axis=1)
+    assert e[-1] > 2e-4 >= e[:-1].max()

@@ -611,3 +611,80 @@ def test_sigterm_in_a_session_stops_and_raises(wmra_robot):
         time.sleep(1.0)  # interrupted by the handler
     assert stops and sup.state == "faulted"
     assert signal.getsignal(signal.SIGTERM) is not None  # the previous handler is back
+
+
+def test_a_stalled_wheel_stops_the_run_within_a_period_and_says_why(tmp_path):
+    """The left wheel's drive dies (its axis holds still whatever it is told): each
+    period the solver gives the platform motion the wheel does not make, and the tool
+    falls behind its path. The loop stops every axis in the period the tool passes
+    max_tool_error, keeps the log, and the error says why the levels were not met. A
+    stalled arm joint instead is taken over by the others: no stop."""
+    import numpy as np
+
+    from wmra.hw import TrackingError
+    from wmra.hw.loop import DEFAULT_MAX_TOOL_ERROR, run_hardware
+    from wmra.scenarios import RunLog, build, get_scenario, run, why_not_met
+
+    setup = build(get_scenario("wmra-spherical").with_variant("ee-first-all"))
+    rig, arm, wheels = _rig()
+    log_path = tmp_path / "hw.npz"
+    try:
+        wheels.faults.stalled = {"A"}  # the left wheel
+        with pytest.raises(TrackingError) as info:
+            run_hardware(setup, rig, log_path=log_path, max_tool_error=DEFAULT_MAX_TOOL_ERROR)
+        exc = info.value
+        assert exc.limit == DEFAULT_MAX_TOOL_ERROR == 0.05
+        # caught in the period it passed the limit: the tool moves < 5 mm per period here
+        assert exc.limit < exc.error < exc.limit + 0.005
+        assert str(exc).startswith(f"tracking lost at t = {exc.t:.4g} s: the tool "
+                                   f"{1e3 * exc.error:.1f} mm from its waypoint")  # fmt: skip
+        assert arm.log[-1] == "ST" and wheels.log[-1] == "ST"
+        rig.clock.advance(0.2)  # the wheels ramp down from their faster speed
+        assert max(abs(v) for v in arm.speeds().values()) < 1.0  # [counts/s]
+        assert max(abs(v) for v in wheels.speeds().values()) < 1.0
+    finally:
+        arm.close()
+        wheels.close()
+    log = RunLog.load(log_path)
+    assert not log.complete and log.meta["faults"] == [f"TrackingError: {exc}"]
+    assert exc.why == why_not_met(log) and exc.why[0].startswith("level 1 ")
+    err = np.linalg.norm(log["ee_pos"] - log["ee_pos_des"], axis=1)
+    assert err[-1] == pytest.approx(exc.error) and np.all(err[:-1] <= exc.limit)
+    assert log["t"][-1] == pytest.approx(exc.t) and 0.0 < exc.t < 5.0
+    # without the stop (the default) the run goes on, further and further off
+    rig, arm, wheels = _rig()
+    try:
+        wheels.faults.stalled = {"A"}
+        hw = run_hardware(setup, rig, max_steps=200)
+        err = np.linalg.norm(hw.log["ee_pos"] - hw.log["ee_pos_des"], axis=1)
+        assert hw.log.complete and err.max() > 4 * exc.limit
+        with pytest.raises(InvalidValueError, match="max_tool_error must be a finite distance"):
+            run_hardware(setup, rig, max_tool_error=0.0)
+        with pytest.raises(InvalidValueError, match=r"reference must be 1211 finite tool"):
+            run_hardware(setup, rig, max_tool_error=0.05, reference=np.zeros((10, 3)))
+    finally:
+        arm.close()
+        wheels.close()
+    # platform-first: the tool gives way by design (0.25 m off its waypoints in the
+    # simulation), so measured against the simulation's tool the run goes to its end
+    pf = build(get_scenario("wmra-spherical").with_variant("platform-first-all"))
+    sim = run("wmra-spherical", "platform-first-all", progress=False)
+    assert sim.metrics["ee_pos_err_max"] > 0.2
+    rig, arm, wheels = _rig()
+    try:
+        hw = run_hardware(pf, rig, max_tool_error=DEFAULT_MAX_TOOL_ERROR,
+                          reference=sim.log["ee_pos"])  # fmt: skip
+        assert hw.log.complete and hw.faults == []
+    finally:
+        arm.close()
+        wheels.close()
+    # a stalled elbow: the other joints and the platform take its part, the tool stays on
+    rig, arm, wheels = _rig()
+    try:
+        arm.faults.stalled = {"B"}  # joint 2
+        hw = run_hardware(setup, rig, max_steps=400, max_tool_error=DEFAULT_MAX_TOOL_ERROR)
+    finally:
+        arm.close()
+        wheels.close()
+    err = np.linalg.norm(hw.log["ee_pos"] - hw.log["ee_pos_des"], axis=1)
+    assert hw.faults == [] and err.max() < DEFAULT_MAX_TOOL_ERROR

@@ -32,6 +32,10 @@ _TIME_SCALE = _real(0.0, 350.0, lo_open=True)
 #: the heartbeat timeout (at least 3 periods: checked by the loop) and exchange timeouts
 _HEARTBEAT = _real(0.0, 60.0, lo_open=True, unit="s")
 _EXCHANGE = _real(0.0, 60.0, lo_open=True, unit="s")
+#: the tool's distance from the simulation's at which hw run stops [mm, at this edge]; the
+#: default is wmra.hw.loop.DEFAULT_MAX_TOOL_ERROR's (not imported here: hw loads lazily)
+_TOOL_ERROR = _real(0.0, 10_000.0, lo_open=True, unit="mm")
+_TOOL_ERROR_DEFAULT = 50.0
 
 
 def _address(text: str, what: str) -> tuple[str, int]:
@@ -244,6 +248,8 @@ def _cmd_hw_run(args: argparse.Namespace) -> int:
             progress=not args.quiet,
             heartbeat_timeout=args.heartbeat_timeout,
             exchange_timeout=args.exchange_timeout,
+            max_tool_error=args.max_tool_error * 1e-3,
+            reference=sim.log["ee_pos"],  # the hardware's tool against the model's
         )
     finally:
         for client in (rig.arm, rig.wheels):
@@ -316,6 +322,14 @@ def _add_hw_run(hw_sub: argparse._SubParsersAction[_Parser]) -> None:
         metavar="S",
         help=f"time allowed for each exchange, {_EXCHANGE.range} (default: 3 periods, at "
         "least 50 ms)",
+    )
+    hwrun.add_argument(
+        "--max-tool-error",
+        type=_TOOL_ERROR,
+        default=_TOOL_ERROR_DEFAULT,
+        metavar="MM",
+        help="stop every axis and end the run when the tool parts this far from the "
+        f"simulation's, {_TOOL_ERROR.range} (default {_TOOL_ERROR_DEFAULT:g})",
     )
     hwrun.add_argument(
         "--bounds",

@@ -7,7 +7,7 @@ imported by the core library.
 
 from .clock import Clock, VirtualClock, WallClock
 from .emulator import AxisState, GalilEmulator, LockstepLink
-from .errors import GalilCommandError, HardwareError, LinkBrokenError
+from .errors import GalilCommandError, HardwareError, LinkBrokenError, TrackingError
 from .galil import AXES, LIMITS, GalilClient
 from .heartbeat import HEARTBEAT_TIMEOUT, Heartbeat, HeartbeatError, heartbeat_program
 from .link import Link, SocketLink
@@ -34,6 +34,7 @@ __all__ = [
     "SocketLink",
     "Supervisor",
     "SupervisorFaultError",
+    "TrackingError",
     "VirtualClock",
     "WallClock",
     "Wmra2Mapping",

@@ -118,6 +118,7 @@ class Faults:
     split: bool = False  # send replies one byte per TCP segment
     unsolicited: bool = False  # high-bit bytes before every reply
     force_error: dict[str, int] = field(default_factory=dict)  # command → TC code
+    stalled: set[str] = field(default_factory=set)  # axes whose drive holds them still
 
 
 @dataclass
@@ -269,7 +270,10 @@ class GalilEmulator:
         self._steps = target
         dt = _STEP
         k = 1.0 - math.exp(-dt / self.lag) if self.lag > 0 else 1.0
-        for ax in self.axes.values():
+        for name, ax in self.axes.items():
+            if name in self.faults.stalled:  # a jammed joint or a dead drive: it stays put
+                ax.velocity = 0.0
+                continue
             for _ in range(steps):
                 target_speed = ax.jog if ax.moving else 0.0
                 if ax.profile != target_speed:

@@ -56,20 +56,23 @@ from tqdm import tqdm
 from ..base import integrate_odometry
 from ..errors import InvalidValueError
 from ..limits import joint_accelerations, platform_accelerations
-from ..robot import State
+from ..robot import Kinematics, State
 from ..scenarios.build import Setup
 from ..scenarios.log import LogWriter, RunLog
 from ..scenarios.metrics import compute_metrics
 from ..scenarios.rows import log_fields, log_row, run_meta
 from ..scenarios.runner import stepper_for
+from ..scenarios.why import why_not_met
 from .clock import Clock, VirtualClock, WallClock
 from .emulator import GalilEmulator
+from .errors import TrackingError
 from .galil import GalilClient
 from .heartbeat import HEARTBEAT_TIMEOUT, Heartbeat
 from .supervisor import Supervisor
 from .wmra2 import Wmra2Mapping
 
 __all__ = [
+    "DEFAULT_MAX_TOOL_ERROR",
     "EXCHANGE_FLOOR",
     "EXCHANGE_PERIODS",
     "HardwareResult",
@@ -80,6 +83,12 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
+
+#: ``wmra hw run`` stops a run whose tool parts this far from the simulation's [m]: the
+#: emulated WMRA-II runs of the dissertation's scenarios stay within a few millimetres
+#: of it (6 mm at most), so 5 cm apart means the hardware no longer does what the model
+#: does (a drive that does not follow, a slipping wheel)
+DEFAULT_MAX_TOOL_ERROR = 0.05
 
 #: The loop's exchange timeout, in periods
 EXCHANGE_PERIODS = 3.0
@@ -241,6 +250,8 @@ def run_hardware(
     heartbeat_timeout: float = HEARTBEAT_TIMEOUT,
     exchange_timeout: float | None = None,
     max_steps: int | None = None,
+    max_tool_error: float | None = None,
+    reference: np.ndarray | None = None,
 ) -> HardwareResult:
     """Run a built scenario on the controllers.
 
@@ -264,10 +275,21 @@ def run_hardware(
             :func:`exchange_timeout_for` the period: 3 periods, at least 50 ms); the
             clients' own timeouts are restored afterwards.
         max_steps: Run only this many periods (None: the whole trajectory).
+        max_tool_error: Stop the run when the tool, as the encoders place it, is further
+            than this from where it should be [m] (None: never; ``wmra hw run`` gives
+            :data:`DEFAULT_MAX_TOOL_ERROR` with the simulation as ``reference``). The axes
+            are stopped at once and :class:`~wmra.hw.errors.TrackingError` says why the
+            levels were not met.
+        reference: Where the tool should be at each waypoint [m], (waypoints, 3): e.g.
+            the simulation's ``ee_pos`` (a scenario whose tool gives way by design, such
+            as a platform-first one, then stops only where the hardware parts from the
+            model). None: the waypoints themselves.
 
     Raises:
         HeartbeatError: A controller refused or did not start the heartbeat program
             (nothing has moved), or its program stopped the axes during the run.
+        TrackingError: The tool passed ``max_tool_error`` (the log is kept up to that
+            period, ``complete`` false).
     """
     if not 0.0 < time_scale < float("inf"):
         raise InvalidValueError(f"time_scale must be a finite number > 0, got {time_scale}")
@@ -289,6 +311,17 @@ def run_hardware(
     steps = len(traj) - 1 if max_steps is None else int(max_steps)
     if max_steps is not None and not 1 <= steps <= len(traj) - 1:
         raise InvalidValueError(f"max_steps must be in [1, {len(traj) - 1}], got {max_steps}")
+    if max_tool_error is not None and not 0.0 < float(max_tool_error) < math.inf:
+        raise InvalidValueError(
+            f"max_tool_error must be a finite distance > 0 m or None, got {max_tool_error}"
+        )
+    if reference is not None:
+        reference = np.asarray(reference, dtype=float)
+        if reference.shape != (len(traj), 3) or not np.all(np.isfinite(reference)):
+            raise InvalidValueError(
+                f"reference must be {len(traj)} finite tool positions (one per waypoint, "
+                f"shape ({len(traj)}, 3)), got shape {reference.shape}"
+            )
     faults: list[str] = []
 
     def stop(reason: str) -> None:
@@ -325,10 +358,33 @@ def run_hardware(
     try:
         return _run(
             setup, rig, heartbeats, supervisor, stepper, faults, timeout, time_scale, accel,
-            steps, log_path, progress,
+            steps, log_path, progress, (max_tool_error, reference),
         )  # fmt: skip
     finally:
         rig.arm.timeout, rig.wheels.timeout = saved
+
+
+def _check_tracking(
+    setup: Setup,
+    k: int,
+    kin: Kinematics,
+    tracking: tuple[float | None, np.ndarray | None],
+    writer: LogWriter,
+    rig: HardwareRig,
+) -> None:
+    """Stop every axis and raise :class:`TrackingError` if the tool is further than the
+    limit [m] from where it should be at waypoint ``k``: the reference's row k, else the
+    waypoint (the log's ``ee_pos`` against ``ee_pos_des``).
+    """
+    limit, reference = tracking
+    if limit is None:
+        return
+    target = setup.trajectory.ee_position[k] if reference is None else reference[k]
+    error = float(np.linalg.norm(kin.T_world_ee.translation - target))
+    if error > limit:
+        rig.stop_all("tracking lost")  # now; the session records the fault as it ends
+        raise TrackingError(error, limit, k * setup.scenario.dt, why_not_met(writer.snapshot()),
+                            "its waypoint" if reference is None else "its reference")  # fmt: skip
 
 
 def _start(
@@ -386,6 +442,7 @@ def _run(
     steps: int,
     log_path: str | Path | None,
     progress: bool,
+    tracking: tuple[float | None, np.ndarray | None],
 ) -> HardwareResult:
     robot, m, clock = setup.robot, rig.mapping, rig.clock
     dt, period = setup.scenario.dt, setup.scenario.dt / time_scale
@@ -440,6 +497,7 @@ def _run(
                 kin = robot.forward(state)
                 writer.append(log_row(setup, k, state, kin, applied, report, values=values))
                 bar.update()
+                _check_tracking(setup, k, kin, tracking, writer, rig)
         completed = True
         loop_time = clock.now() - t_start
         for hb in heartbeats:  # a clean exit: the axes are stopped, the watchdog ends
