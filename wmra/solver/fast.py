@@ -43,6 +43,7 @@ import pinocchio as pin
 
 from ..bases.track import TrackConstraint
 from ..errors import InvalidValueError, UnsupportedStackError, choices
+from ..limits.rate_bounds import BOUND_KINDS
 from ..robot import MobileManipulator, State, manipulability
 from . import _kernels as K  # noqa: N812 - the kernels' namespace
 from .chain import compile_chain
@@ -52,7 +53,7 @@ from .fast_plan import ancestors, compile_stack, task_target
 from .fast_result import FastResult
 from .plan import pack
 from .report import ROW_ORDER, LevelReport, SolveReport
-from .solve import held_row, joint_bound_codes, joint_bound_kinds, saturated_labels
+from .solve import joint_bound_codes, saturated_labels
 from .stack import Stack
 
 __all__ = [
@@ -644,15 +645,24 @@ class FastSolver:
         return (met, residual, damping, float(np.any(damping > 0.0)), float(o["scale"][0]),
                 level_scale, o["info"][1::3].copy(), self._held())  # fmt: skip
 
-    def _held(self) -> np.ndarray:
-        """The last step's saturated rows per level as ``held`` codes (K × (n + 6))."""
+    def _bound_codes(self) -> tuple[np.ndarray, np.ndarray]:
+        """What set each arm joint's (lower, upper) rate bound in the last step
+        (:func:`wmra.solver.solve.joint_bound_codes` at its arm, previous velocity and
+        period).
+        """
+        arm, prev, dt_ = self._bounds_at
+        return joint_bound_codes(self.robot, self.stack.limits, arm, dt_ if dt_ > 0 else None,
+                                 prev)  # fmt: skip
+
+    def _held(self, codes: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """The last step's saturated rows per level as ``held`` codes (K × (n + 6));
+        ``codes``: :meth:`_bound_codes` if the caller has them.
+        """
         n = self.robot.n
         held = self._o["saturated"].reshape(self._K, -1).copy()
         joints = held[:, :n]
         if np.any(joints):  # ±1 → ±code of the bound that set that side (as the kernel's)
-            arm, prev, dt_ = self._bounds_at
-            below, above = joint_bound_codes(self.robot, self.stack.limits, arm,
-                                             dt_ if dt_ > 0 else None, prev)  # fmt: skip
+            below, above = self._bound_codes() if codes is None else codes
             joints *= np.where(joints > 0, above, below)
         return held
 
@@ -680,10 +690,10 @@ class FastSolver:
         r = res.level_rows
         tol = self.stack.tolerance
         side = self._o["saturated"].reshape(self._K, -1)
-        arm, prev, dt_ = self._bounds_at
-        kinds = joint_bound_kinds(self.robot, self.stack.limits, arm, dt_ if dt_ > 0 else None,
-                                  prev)  # fmt: skip
-        labels = [(j, *k) for j, k in zip(self.robot.arm_joints, kinds, strict=True)]
+        codes = self._bound_codes()
+        held = self._held(codes)
+        labels = [(j, BOUND_KINDS[a], BOUND_KINDS[b])
+                  for j, a, b in zip(self.robot.arm_joints, *codes, strict=True)]  # fmt: skip
         labels += [(name, "", "") for name in ROW_ORDER]  # the kernel's fixed slots
         weighted = bool(np.any(res.weights != 1.0))
         levels = []
@@ -702,7 +712,7 @@ class FastSolver:
                     rank=res.rank[i],
                     scale=res.scale if i == 0 else res.term_scale[i],
                     saturated=saturated_labels(self.robot, side[i], labels),
-                    held=held_row(self.robot, side[i], labels),
+                    held=held[i],
                     unweighted_manipulability=(
                         manipulability(self._solver_rows(rows)) if i == 0 and weighted else None
                     ),
