@@ -299,14 +299,15 @@ def make_start(seed: int, robot_name: str, kind: str, start_set: str, index: int
         return start_probe(robot, base, rows, arm)
 
     if start_set == "nominal":
-        arm = np.radians(nominal_arm_deg(robot_name, kind))
+        arm = robot.arm_from_edge_units(nominal_arm_deg(robot_name, kind))
         z, w = probe(arm)
         return Start(tuple(nominal_arm_deg(robot_name, kind)), 1, z, w)
     if start_set in PERTURB_DEG:
-        arm0 = np.radians(nominal_arm_deg(robot_name, kind))
-        arm = perturb_start(rng, robot, arm0, math.radians(PERTURB_DEG[start_set]))
+        arm0 = robot.arm_from_edge_units(nominal_arm_deg(robot_name, kind))
+        amp = robot.arm_from_edge_units(np.full(robot.n, PERTURB_DEG[start_set]))
+        arm = perturb_start(rng, robot, arm0, amp)
         z, w = probe(arm)
-        return Start(tuple(np.degrees(arm).tolist()), 1, z, w)
+        return Start(tuple(robot.arm_to_edge_units(arm).tolist()), 1, z, w)
     if start_set != "random":
         raise ValueError(f"unknown start set {start_set!r}; valid: {', '.join(SETS)}")
     conditions = StartConditions(RANDOM_MARGIN, MIN_MANIP, MIN_TOOL_HEIGHT)
@@ -315,7 +316,7 @@ def make_start(seed: int, robot_name: str, kind: str, start_set: str, index: int
     if got is None:
         return Start(None, MAX_ATTEMPTS, None, None, f"no start found in {MAX_ATTEMPTS} draws")
     arm, attempts, z, w = got
-    return Start(tuple(np.degrees(arm).tolist()), attempts, z, w)
+    return Start(tuple(robot.arm_to_edge_units(arm).tolist()), attempts, z, w)
 
 
 # ------------------------------------------------------------------------------------ runs

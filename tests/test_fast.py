@@ -578,49 +578,12 @@ def test_targets_gains_and_feedforward_are_read_at_every_step(wmra_robot):
         check_fast(robot, state, stack, f"change {change}", fast=fast)
 
 
-_MIXED_URDF = """<?xml version="1.0"?>
-<robot name="mixed">
-  <link name="base_footprint"/>
-  <link name="l1"/><link name="l2"/><link name="l3"/><link name="l4"/><link name="ee_link"/>
-  <joint name="j1" type="revolute">
-    <parent link="base_footprint"/><child link="l1"/>
-    <origin xyz="0.1 -0.05 0.4" rpy="0.1 -0.2 0.3"/><axis xyz="0.3 -0.5 0.8"/>
-    <limit lower="-2" upper="2" effort="1" velocity="1"/>
-  </joint>
-  <joint name="j2" type="prismatic">
-    <parent link="l1"/><child link="l2"/>
-    <origin xyz="0 0.1 0.2" rpy="0.5 0 0"/><axis xyz="0 0 1"/>
-    <limit lower="-0.2" upper="0.3" effort="1" velocity="1"/>
-  </joint>
-  <joint name="j3" type="continuous">
-    <parent link="l2"/><child link="l3"/>
-    <origin xyz="0.2 0 0" rpy="0 0.4 -0.1"/><axis xyz="0 1 0"/>
-  </joint>
-  <joint name="j4" type="prismatic">
-    <parent link="l3"/><child link="l4"/>
-    <origin xyz="0 0 0.15"/><axis xyz="0.6 0 0.8"/>
-    <limit lower="-0.1" upper="0.1" effort="1" velocity="1"/>
-  </joint>
-  <joint name="j5" type="continuous">
-    <parent link="l4"/><child link="ee_link"/>
-    <origin xyz="0.1 0.02 -0.03" rpy="-0.3 0.2 0.9"/><axis xyz="1 1 0"/>
-  </joint>
-</robot>
-"""
-
-
-def test_compiled_kinematics_match_pinocchio(robots, tmp_path):
+def test_compiled_kinematics_match_pinocchio(robots, mixed):
     import pinocchio as pin
 
     from wmra.solver import _kernels as K  # noqa: N812 - the kernels' namespace
     from wmra.solver.chain import compile_chain
 
-    path = tmp_path / "mixed.urdf"
-    path.write_text(_MIXED_URDF)
-    mixed = wmra.MobileManipulator.from_urdf(
-        path, ee_frame="ee_link", arm_joints=["j1", "j2", "j3", "j4", "j5"],
-        wheel_radius=0.1, wheel_separation=0.5, platform_frame="l1",
-    )  # fmt: skip
     kinds = {mixed.model.joints[j].shortname() for j in mixed._joint_ids}
     # unaligned revolute and prismatic, aligned prismatic and continuous, unaligned continuous
     assert kinds == {
@@ -658,6 +621,57 @@ def test_compiled_kinematics_match_pinocchio(robots, tmp_path):
         check_fast(mixed, state, stack, kinematics, fast=fast)
     with pytest.raises(wmra.InvalidValueError, match="valid choices"):
         FastSolver(mixed, stack, kinematics="numba")
+
+
+def test_prismatic_joints_arm_gradient_and_floor_on_the_fast_path(mixed):
+    """On an arm with prismatic joints the fast path covers the arm objective's analytic
+    gradient and the manipulability floor: the step equals the oracle's (its gradient by
+    finite differences), free and on a track, and the kernel's floor row equals the
+    general path's (whose gradient test_jacobians checks by finite differences)."""
+    import importlib
+
+    from wmra.limits import ManipulabilityLimit
+    from wmra.solver import _kernels
+    from wmra.solver.plan import unpack
+
+    general = importlib.import_module("wmra.solver.solve")
+    robot = mixed
+    rows = ("x", "y", "z", "wx")
+    rng = np.random.default_rng(12)
+    track = TrackConstraint(SineTrack(0.0, 0.6, 2.5, -3.0, 6.0), "point")  # the oracle's κ(s)
+    for basis in (None, track):
+        for _ in range(4):
+            state = robot.random_state(rng)
+            if basis is not None:
+                state = basis.state_at(robot, state.arm, 1.3)
+            kin = robot.forward(state)
+            T = kin.T_world_ee.homogeneous.copy()
+            T[:3, 3] += rng.normal(scale=0.01, size=3)
+            obj = ManipulabilityObjective("arm", gain=4.0, rows=rows)
+            ee = EndEffectorTask(T, rows=("x", "y", "z"), gain=1 / DT)
+            stack = Stack([Level(ee, SRDamping(0.1, 0.001))], objective=obj, basis=basis)
+            check_fast(robot, state, stack, f"arm objective, basis {basis}")
+            g_fd = oracle.gradient(robot, state, stack)
+            assert min(abs(g_fd[1]), abs(g_fd[3])) > 1e-3  # the prismatic j2 and j4 move w
+            limits = [*default_limits(max_joint_acceleration="default"),
+                      ManipulabilityLimit(0.01, rows=rows)]  # fmt: skip
+            floored = Stack([Level(ee)], objective=obj, basis=basis, bounds="sns",
+                            limits=limits)  # fmt: skip
+            fast = FastSolver(robot, floored)
+            p = unpack(fast._ip, fast._fp)
+            kin = robot.forward(state)  # check_fast ran forward() since
+            B = None if basis is None else basis.basis(kin)
+            dim = robot.nv if B is None else robot.nv - 1
+            isw = np.ones(dim)
+            prev = rng.uniform(-0.1, 0.1, robot.nv)
+            A1, lo1, _, labels, _, _ = general._bound_rows(robot, kin, floored, B, isw, DT, prev)
+            kappa = 0.0 if B is None else float(B[-1, -1])
+            J_ee = np.ascontiguousarray(kin.J_world_ee)
+            w, g = _kernels._floor_gradient(J_ee, p, fast._anc, dim, kappa)
+            assert labels[-1][0] == "arm manipulability" and w > 0
+            np.testing.assert_allclose(g, A1[-1], rtol=0, atol=1e-10)
+            qdot, _ = solve(robot, kin, floored, dt=DT, previous=prev)
+            np.testing.assert_allclose(fast.step(state, DT, previous=prev), qdot, atol=1e-9)
 
 
 SEGMENTS = [Line(1.0), Arc(0.8, np.pi / 3), Arc(1.2, -np.pi / 2), Line(2.0)]

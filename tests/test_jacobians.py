@@ -351,18 +351,20 @@ def test_check_jacobians_reports_a_wrong_jacobian(wmra_robot, monkeypatch):
         wmra.check_jacobians(wmra_robot, ["no_such_frame"])
 
 
-@pytest.mark.parametrize("name", ROBOTS)
+@pytest.mark.parametrize("name", [*ROBOTS, "mixed"])
 @pytest.mark.parametrize("rows", [("x", "y", "z", "wx", "wy", "wz"), ("x", "z")])
-def test_manipulability_limit_row_is_the_gradient_of_w(robots, name, rows):
+def test_manipulability_limit_row_is_the_gradient_of_w(robots, mixed, name, rows):
     """The ManipulabilityLimit's row is ∇w_arm over [θ̇.., Ṡ, φ̇], against central
     differences of w stepped through the robot's integrate (x without y: the heading
-    column is not zero)."""
+    column is not zero); on the mixed robot its prismatic joints' entries too."""
     from wmra.limits import ManipulabilityLimit
     from wmra.robot import manipulability
 
     if name == "pmm" and "z" in rows:
         rows = ("x", "y") if len(rows) == 6 else ("x",)
-    robot = robots[name]
+    if name == "mixed" and len(rows) == 6:
+        rows = ("x", "y", "z", "wx")  # five arm joints
+    robot = mixed if name == "mixed" else robots[name]
     rng = np.random.default_rng(31)
     lim = ManipulabilityLimit(1e-3, rows=rows, recovery=0.5)
     idx = [("x", "y", "z", "wx", "wy", "wz").index(r) for r in rows]

@@ -12,8 +12,6 @@ import math
 import sys
 from typing import Any
 
-import numpy as np
-
 from ..errors import WmraError
 from ..models import load_robot, robot_names
 from ._options import _Parser
@@ -41,7 +39,7 @@ def _fk_document(robot_name: str, arm_deg: list[float] | None, base: list[float]
         )
     if len(base) != 3:
         raise WmraError(f"--base needs X,Y,PHI_DEG (3 values), got {len(base)}")
-    arm = robot.home if arm_deg is None else np.deg2rad(arm_deg)
+    arm = robot.home if arm_deg is None else robot.arm_from_edge_units(arm_deg)
     state = robot.state(arm, [base[0], base[1], math.radians(base[2])])
     kin = robot.forward(state)
     T = kin.T_world_ee
@@ -50,6 +48,7 @@ def _fk_document(robot_name: str, arm_deg: list[float] | None, base: list[float]
         "robot": robot_name,
         "dof": robot.nv,
         "arm_joints": list(robot.arm_joints),
+        "arm_units": ["m" if u == "mm" else "rad" for u in robot.edge_units],
         "arm": state.arm.tolist(),
         "ee": {"position": T.translation.tolist(), "rotation": T.rotation.tolist()},
         "platform": {"x": state.x, "y": state.y, "phi": state.phi},
@@ -62,8 +61,11 @@ def _fk_document(robot_name: str, arm_deg: list[float] | None, base: list[float]
 def _print_table(doc: dict[str, Any]) -> None:
     out = sys.stdout.write
     out(f"robot {doc['robot']}: {doc['dof']} DoF ({len(doc['arm'])} arm joints + S, phi)\n")
-    arm = ", ".join(f"{math.degrees(a):.2f}" for a in doc["arm"])
-    out(f"arm joints [deg]: {arm}\n")
+    factor = {"rad": 180 / math.pi, "m": 1e3}  # SI to the edge units, [deg] and [mm]
+    pairs = zip(doc["arm"], doc["arm_units"], strict=True)
+    arm = ", ".join(f"{a * factor[u]:.2f}" for a, u in pairs)
+    units = "deg" if set(doc["arm_units"]) == {"rad"} else "deg; mm for a prismatic joint"
+    out(f"arm joints [{units}]: {arm}\n")
     p = doc["platform"]
     phi_deg = math.degrees(p["phi"])
     out(f"platform: x = {p['x']:.4f} m, y = {p['y']:.4f} m, phi = {phi_deg:.2f} deg\n")

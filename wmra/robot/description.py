@@ -21,7 +21,7 @@ import pinocchio as pin
 from ..base import DiffDrive
 from ..errors import InvalidValueError, JointError, ModelError, choices
 
-__all__ = ["ROOT_JOINT_NAME", "load_description"]
+__all__ = ["ROOT_JOINT_NAME", "edge_factors", "edge_unit", "load_description"]
 
 logger = logging.getLogger(__name__)
 
@@ -36,6 +36,25 @@ _CONTINUOUS = {
     "JointModelRevoluteUnboundedUnaligned",
 }
 _PRISMATIC = {"JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned"}
+
+
+def edge_unit(kind: str) -> str:
+    """A joint's unit at the edges (files, command line, plots): ``"mm"`` for a
+    prismatic joint, ``"deg"`` for a revolute or continuous one.
+    """
+    return "mm" if kind == "prismatic" else "deg"
+
+
+def edge_factors(kinds: Sequence[str], to_si: bool) -> np.ndarray:
+    """Per joint, the factor from its edge unit to SI ([deg] → [rad], [mm] → [m]) or
+    back; the products are those of ``np.radians`` and ``np.degrees``, to the last bit.
+
+    Args:
+        kinds: The joints' types (``MobileManipulator.joint_kinds``).
+        to_si: Edge units to SI, else SI to edge units.
+    """
+    rad, mm = (math.pi / 180, 1e-3) if to_si else (180 / math.pi, 1e3)
+    return np.array([mm if edge_unit(k) == "mm" else rad for k in kinds])
 
 
 def load_description(path: str | Path, xacro_args: Mapping[str, str] | None = None) -> str:

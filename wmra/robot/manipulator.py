@@ -32,6 +32,8 @@ from .description import (
     _drive_from_urdf,
     _joint_kind,
     _lock_joints,
+    edge_factors,
+    edge_unit,
     load_description,
 )
 from .kinematics import Kinematics
@@ -358,6 +360,38 @@ class MobileManipulator:
         state = State(self.home if arm is None else arm, base)
         self._check_state(state)
         return state
+
+    @property
+    def edge_units(self) -> tuple[str, ...]:
+        """Each arm joint's unit at the edges (scenario files, the command line, plots):
+        ``"deg"`` for a revolute or continuous joint, ``"mm"`` for a prismatic one.
+        """
+        return tuple(edge_unit(k) for k in self._kinds)
+
+    def arm_from_edge_units(self, values: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Arm positions given at the edges, [deg] (or [mm] for a prismatic joint, see
+        :attr:`edge_units`), in SI: [rad] (or [m]).
+
+        Raises:
+            DimensionError: Not one finite value per arm joint.
+        """
+        v = np.asarray(values, dtype=float)
+        if v.shape != (self.n,) or not np.all(np.isfinite(v)):
+            raise DimensionError(
+                f"arm positions need {self.n} finite values, one per joint "
+                f"({self._edge_names()}), got {np.asarray(values).tolist()!r}"
+            )
+        return v * edge_factors(self._kinds, to_si=True)
+
+    def arm_to_edge_units(self, arm: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Arm positions [rad] (or [m]) in the edges' units, [deg] (or [mm]); the inverse
+        of :meth:`arm_from_edge_units` (also for an array of rows, one joint per column).
+        """
+        return np.asarray(arm, dtype=float) * edge_factors(self._kinds, to_si=False)
+
+    def _edge_names(self) -> str:
+        pairs = zip(self.arm_joints, self.edge_units, strict=True)
+        return ", ".join(f"{j} [{u}]" for j, u in pairs)
 
     def random_state(self, rng: np.random.Generator, base_range: float = 2.0) -> State:
         """A uniformly random state within the joint limits (for tests and sampling).

@@ -107,7 +107,8 @@ class Scenario:
         robot: Robot name (:func:`wmra.models.robot_names`).
         title: One-line description.
         chapter: Where the dissertation reports it.
-        arm_deg: Initial arm joint positions [deg] (converted at the edge).
+        arm_deg: Initial arm joint positions [deg], or [mm] for a prismatic joint
+            (converted at the edge, :meth:`MobileManipulator.arm_from_edge_units`).
         ee: End-effector path (starts at the initial end-effector position).
         track: Platform path / track (starts at the platform's initial position).
         platform_xy: Initial platform position [m]; its heading is the track tangent.

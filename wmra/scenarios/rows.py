@@ -224,6 +224,7 @@ def run_meta(setup: Setup) -> dict[str, Any]:
         "robot": sc.robot,
         "n": robot.n,
         "arm_joints": list(robot.arm_joints),
+        "joint_kinds": list(robot.joint_kinds),
         "dt": sc.dt,
         "steps": setup.trajectory.steps,
         "levels": [lv.name for lv in setup.stack.active_levels],

@@ -59,10 +59,13 @@ def _manip_dual(G, X):
 @njit(cache=True)
 def arm_gradient(J_ee, rows, n, anc, dim, use_basis, kappa):
     """w and ∇w (over the solver's dim directions) of the arm manipulability √det(J Jᵀ),
-    J = J_ee[rows, :n], revolute joints.
+    J = J_ee[rows, :n].
 
     ∂J_i/∂q_k = [ω_k × v_i ; ω_k × ω_i] when joint k is joint i or one of its ancestors,
-    else [ω_i × v_k ; 0] (v, ω the columns' linear and angular parts). The platform's
+    else [ω_i × v_k ; 0] (v, ω the columns' linear and angular parts). A prismatic
+    column has ω = 0 and v its axis, so the same two forms hold for it: it translates
+    its descendants rigidly, which moves none of their columns, and its own column
+    does not depend on the joints after it. The platform's
     translation leaves the world-aligned J unchanged; its heading turns it about z,
     ∂J/∂φ = diag(E_z, E_z) J with E_z = [e_z]×, which moves w unless the rows are closed
     under that turn (x with y, wx with wy); on a track the Ṡ direction turns it by κ.

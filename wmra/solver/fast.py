@@ -11,8 +11,9 @@ calls per step, and on this project's machines that costs 0.4–1 ms
   :class:`SegmentTrack`;
 - SR, constant or no damping;
 - weighted-least-norm joint-limit avoidance;
-- gradient projection of the manipulability, analytic: of the arm (revolute arm joints),
-  of the end-effector or of the stack (end-effector, platform and progress rows);
+- gradient projection of the manipulability, analytic: of the arm, of the end-effector
+  or of the stack (end-effector, platform and progress rows), with revolute and
+  prismatic joints;
 - the speed caps and the position-limit bound.
 
 Per step it makes one call into a compiled kernel (:mod:`wmra.solver._kernels`), which

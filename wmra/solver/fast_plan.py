@@ -91,8 +91,6 @@ def compiled_limits(
     floors = [lim for lim in stack.limits if isinstance(lim, ManipulabilityLimit)]
     if len(floors) > 1:
         raise UnsupportedStackError("the fast path covers one ManipulabilityLimit per stack")
-    if floors and any(k == "prismatic" for k in robot.joint_kinds):
-        raise UnsupportedStackError("the compiled manipulability floor needs revolute arm joints")
     caps, wheel_cap = stack.joint_caps(robot), stack.wheel_cap(robot)
     inner = position_range(stack.limits, robot)
     positions = inner is not None
@@ -164,8 +162,6 @@ def _measure(robot: MobileManipulator, stack: Stack, gradient_rows: list[int]) -
     if obj.method != "analytic":
         raise UnsupportedStackError(f"objective {obj!r}: only the analytic gradient is covered")
     measure = {"arm": K.ARM, "ee": K.EE_MEASURE, "stack": K.STACK}[obj.measure]
-    if measure == K.ARM and any(k == "prismatic" for k in robot.joint_kinds):
-        raise UnsupportedStackError("the analytic arm gradient needs revolute arm joints")
     if measure == K.STACK and -2 in gradient_rows:
         raise UnsupportedStackError(
             "the 'stack' manipulability over rows without an end-effector Hessian "

@@ -46,7 +46,7 @@ __all__ = [
 #: draws per random start before giving up
 MAX_ATTEMPTS = 2000
 #: perturbed starts are clipped this far inside the joint limits [rad]
-CLIP_INSIDE = 1e-3
+CLIP_INSIDE = 1e-3  # [rad], [m] for a prismatic joint
 #: fields a grid cannot sweep (the start has --starts; the rest are not run parameters)
 NOT_SWEPT = (
     "name",
@@ -186,10 +186,14 @@ def random_start(
 
 
 def perturb_start(
-    rng: np.random.Generator, robot: MobileManipulator, arm0: np.ndarray, amplitude: float
+    rng: np.random.Generator,
+    robot: MobileManipulator,
+    arm0: np.ndarray,
+    amplitude: float | np.ndarray,
 ) -> np.ndarray:
-    """``arm0`` plus a uniform ±``amplitude`` [rad] per joint, clipped inside the limits
-    by :data:`CLIP_INSIDE` [rad].
+    """``arm0`` plus a uniform ±``amplitude`` per joint [rad, or m for a prismatic joint;
+    one value for all joints or one per joint], clipped inside the limits by
+    :data:`CLIP_INSIDE` [rad or m].
     """
     lo, hi = _finite_limits(robot)
     d = rng.uniform(-amplitude, amplitude, robot.n)
@@ -232,7 +236,7 @@ def random_starts(
                 f"{conditions.margin}, manipulability >= {conditions.min_manipulability} and "
                 f"the tool >= {conditions.min_height} m high; lower them"
             )
-        points.append(Point(f"start-{i:04d}", {"arm_deg": _deg(got[0])}))
+        points.append(Point(f"start-{i:04d}", {"arm_deg": _edge(robot, got[0])}))
     return points
 
 
@@ -244,22 +248,21 @@ def perturbed_starts(
     seed: int = 0,
     robot: MobileManipulator | None = None,
 ) -> list[Point]:
-    """``n`` starts: the scenario's ``arm_deg`` plus a uniform ±``around_deg`` [deg] per
-    joint (clipped inside the limits), points ``around-0000`` ….
+    """``n`` starts: the scenario's ``arm_deg`` plus a uniform ±``around_deg`` per joint
+    [deg], [mm] for a prismatic joint (clipped inside the limits), points
+    ``around-0000`` ….
     """
     _check_count(n)
     if not (math.isfinite(around_deg) and around_deg > 0):
-        raise InvalidValueError(f"--around must be > 0 [deg], got {around_deg!r}")
+        raise InvalidValueError(f"--around must be > 0 [deg, mm], got {around_deg!r}")
     robot = robot if robot is not None else _start_frame(scenario, None)[0]
-    arm0 = np.radians(scenario.arm_deg)
-    amp = math.radians(around_deg)
-    return [
-        Point(
-            f"around-{i:04d}",
-            {"arm_deg": _deg(perturb_start(start_rng(seed, "around", i), robot, arm0, amp))},
-        )
-        for i in range(n)
-    ]
+    arm0 = robot.arm_from_edge_units(scenario.arm_deg)
+    amp = robot.arm_from_edge_units(np.full(robot.n, float(around_deg)))
+    points = []
+    for i in range(n):
+        arm = perturb_start(start_rng(seed, "around", i), robot, arm0, amp)
+        points.append(Point(f"around-{i:04d}", {"arm_deg": _edge(robot, arm)}))
+    return points
 
 
 def seed_points(n: int, first: int = 0) -> list[Point]:
@@ -275,8 +278,9 @@ def _check_count(n: int) -> None:
         raise InvalidValueError(f"the number of points must be an integer >= 1, got {n!r}")
 
 
-def _deg(arm: np.ndarray) -> tuple[float, ...]:
-    return tuple(float(x) for x in np.degrees(arm))
+def _edge(robot: MobileManipulator, arm: np.ndarray) -> tuple[float, ...]:
+    """A start as a scenario's ``arm_deg``: [deg], [mm] for a prismatic joint."""
+    return tuple(float(x) for x in robot.arm_to_edge_units(arm))
 
 
 # ----------------------------------------------------------------------------- overrides

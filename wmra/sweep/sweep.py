@@ -140,8 +140,9 @@ class Sweep:
             n: Number of starts.
             variant: The variant (default: the scenario's).
             seed: Seed of the starts (>= 0).
-            around: Perturb the scenario's own start by up to ±``around`` [deg] per
-                joint; None: uniform random starts under ``conditions``.
+            around: Perturb the scenario's own start by up to ±``around`` per joint, [deg]
+                ([mm] for a prismatic joint); None: uniform random starts under
+                ``conditions``.
             conditions: What a random start must meet (:class:`StartConditions`).
             robot: A robot other than the scenario's (e.g. from a URDF).
             overrides: Scenario fields set for every point (dotted names).

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..errors import InvalidValueError, choices
 from ..limits.joint_acceleration import DEFAULT_RAMP
+from ..robot.description import edge_factors
 from ..scenarios.log import RunLog
 
 __all__ = ["MEASURES", "plot_hardware", "plot_policies", "plot_run", "plot_variants"]
@@ -159,16 +160,20 @@ def plot_run(log: RunLog, path: str | Path, frames: int = 12) -> Path:
         title="platform speed",
     )
     ax = axes[2, 1]
-    lower, upper = np.degrees(log.meta["lower"]), np.degrees(log.meta["upper"])
-    arm = np.degrees(log["arm"])
+    # [deg], [mm] for a prismatic joint (a log from before joint_kinds: all revolute)
+    kinds = log.meta.get("joint_kinds", ["revolute"] * n)
+    to_edge = edge_factors(kinds, to_si=False)
+    lower = np.asarray(log.meta["lower"], dtype=float) * to_edge
+    upper = np.asarray(log.meta["upper"], dtype=float) * to_edge
+    arm = log["arm"] * to_edge
     for i in range(n):
         (line,) = ax.plot(x, arm[:, i], lw=1.2, label=f"joint {i + 1}")
         for lim in (lower[i], upper[i]):
-            if np.isfinite(lim) and abs(lim) < 400:
+            if np.isfinite(lim) and kinds[i] != "continuous":
                 ax.axhline(lim, color=line.get_color(), ls="--", lw=0.6)
     ax.set(
         xlabel="end-effector path parameter [m]",
-        ylabel="joint angle [deg]",
+        ylabel="joint angle [deg]" if "prismatic" not in kinds else "joint position [deg, mm]",
         title="joints (dashed: limits)",
     )
     ax.legend(fontsize=7, ncol=2)
