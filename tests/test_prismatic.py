@@ -112,3 +112,25 @@ def test_the_run_figure_draws_a_lift_in_millimetres(tiago_torso, monkeypatch, tm
     np.testing.assert_allclose(lines[0].get_ydata(), 1e3 * log["arm"][:, 0], rtol=1e-15)
     assert [ln.get_ydata()[0] for ln in lines[1:3]] == pytest.approx([0.0, 350.0])
     np.testing.assert_allclose(lines[3].get_ydata(), np.degrees(log["arm"][:, 1]), rtol=1e-15)
+
+
+def test_a_urdf_joint_without_a_velocity_limit_is_named_at_load(mixed, caplog, tmp_path):
+    """URDF velocity 0 (or none: continuous joints without a <limit>) leaves a joint
+    uncapped; loading says which joints, once, and a fully limited robot says nothing."""
+    import logging
+
+    from conftest import MIXED_URDF
+
+    path = tmp_path / "mixed.urdf"
+    path.write_text(MIXED_URDF.replace('velocity="1"/>', 'velocity="0"/>', 1))  # j1's
+    kwargs = dict(ee_frame="ee_link", arm_joints=["j1", "j2", "j3", "j4", "j5"],
+                  wheel_radius=0.1, wheel_separation=0.5, platform_frame="l1")  # fmt: skip
+    with caplog.at_level(logging.WARNING, logger="wmra.robot.manipulator"):
+        robot = wmra.MobileManipulator.from_urdf(path, **kwargs)
+    assert np.isinf(robot.velocity_limit[[0, 2, 4]]).all() and robot.velocity_limit[1] == 1.0
+    (record,) = caplog.records
+    assert "no velocity limit in the URDF for j1, j3, j5" in record.getMessage()
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="wmra.robot.manipulator"):
+        wmra.load_robot("tiago")
+    assert not caplog.records

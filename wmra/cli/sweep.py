@@ -191,7 +191,7 @@ def add_sweep(sub: argparse._SubParsersAction[_Parser]) -> None:
         type=_positive("deg"),
         default=None,
         metavar="DEG",
-        help="perturb the scenario's own start by up to +-DEG per joint",
+        help="perturb the scenario's own start by up to +-DEG per joint (mm for a prismatic one)",
     )
     st.add_argument(
         "--min-manipulability",

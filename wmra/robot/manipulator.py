@@ -10,6 +10,7 @@ the :class:`~wmra.robot.Kinematics` of one state.
 from __future__ import annotations
 
 import copy
+import logging
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -40,6 +41,8 @@ from .kinematics import Kinematics
 from .state import State
 
 __all__ = ["MobileManipulator"]
+
+logger = logging.getLogger(__name__)
 
 
 class MobileManipulator:
@@ -216,7 +219,7 @@ class MobileManipulator:
             counts_per_rev=counts_per_rev,
         )
         model = _lock_joints(full, arm_joints, locked)
-        return cls(
+        robot = cls(
             model,
             ee_frame=ee_frame,
             arm_joints=arm_joints,
@@ -228,6 +231,17 @@ class MobileManipulator:
             package_dirs=package_dirs if package_dirs is not None else [path.parent],
             home=home,
         )
+        pairs = zip(robot.arm_joints, robot.velocity_limit, strict=True)
+        uncapped = [j for j, v in pairs if not math.isfinite(v)]
+        if uncapped:  # "urdf" caps and the default acceleration bounds (v / ramp) follow
+            logger.warning(
+                "%s: no velocity limit in the URDF for %s (0 or none): their speed and "
+                "acceleration are unbounded unless the stack's limits give numbers "
+                "(JointSpeedLimit, JointAccelerationLimit)",
+                path.name,
+                ", ".join(uncapped),
+            )
+        return robot
 
     def with_joint_limits(
         self, lower: Sequence[float] | np.ndarray, upper: Sequence[float] | np.ndarray
