@@ -43,8 +43,11 @@ def random_problem(rng):
     return J, rdot, starts, A, lo, hi
 
 
-def run_sns(J, rdot, starts, A, lo, hi, row_from=None, in_place=False):
+def run_sns(J, rdot, starts, A, lo, hi, row_from=None, in_place=False, give_way=None):
+    """sns_levels without damping; ``give_way`` (prev_u, inertia) of level 1's give-way
+    (default: none)."""
     d, K, R = J.shape[1], starts.size - 1, A.shape[0]
+    prev_u, inertia = (np.zeros(d), np.zeros(d)) if give_way is None else give_way
     row_from = np.zeros(R, dtype=np.int64) if row_from is None else row_from
     u, N = np.empty(d), np.empty((d, d))
     partial, info = np.zeros((K + 1, d)), np.zeros((K, 3))
@@ -53,7 +56,8 @@ def run_sns(J, rdot, starts, A, lo, hi, row_from=None, in_place=False):
     soft = np.zeros(R, dtype=np.bool_)
     status, _ = sns.sns_levels(J, rdot, starts, none, np.zeros(K), np.zeros(K), np.ones(d), A,
                                lo if in_place else lo.copy(), hi if in_place else hi.copy(),
-                               soft, partial, info, scales, side, u, N, row_from)  # fmt: skip
+                               soft, partial, info, scales, side, u, N, row_from, prev_u,
+                               inertia)  # fmt: skip
     ok = status == sns.MET
     return ok, u, partial, scales
 
@@ -299,10 +303,10 @@ def test_no_needless_scaling_over_whole_runs(monkeypatch, name, variant, scaled_
     steps = []
     original = solve_module._sns
 
-    def recording(J, rdot, starts, damping, isw, bounds):
+    def recording(J, rdot, starts, damping, isw, bounds, give_way):
         first = bounds[4] == 0  # level 1's rows (a lower level's own limits do not bind it)
         A, lo, hi, soft = (b[first].copy() for b in bounds[:4])
-        out = original(J, rdot, starts, damping, isw, bounds)
+        out = original(J, rdot, starts, damping, isw, bounds, give_way)
         steps.append((J.copy(), rdot.copy(), starts.copy(), damping, isw.copy(), A, lo, hi,
                       soft, out[4][0], out[6]))  # fmt: skip
         return out
@@ -370,3 +374,45 @@ def test_an_ill_conditioned_level_cannot_leave_the_bounds(solver):
     robot, a = r.setup.robot, r.log.arrays
     assert np.abs(a["wheel_speed"]).max() <= robot.drive.max_wheel_speed + 1e-9
     assert np.abs(a["qdot"][:, robot.n :]).max() < 5.0  # m/s, rad/s
+
+
+def test_level_one_gives_way_keeping_a_variable_near_its_previous_rate():
+    """With inertia μ on variable i, level 1's give-way (its task out of reach) is the
+    minimiser of ½‖J u − ṙ‖² + ½ε‖u‖² + ½μ (u_i − p_i)² within the bounds (KKT, the
+    multipliers by NNLS; ε = 1e-6 without damping, u from 0 since 0 is inside): u_i moves
+    toward p_i, and a level that fits, or μ = 0, is as without it."""
+    rng = np.random.default_rng(21)
+    engaged = 0
+    for _ in range(200):
+        m, d = int(rng.integers(1, 4)), int(rng.integers(3, 7))
+        J = rng.normal(size=(m, d))
+        rdot = rng.normal(size=m) * rng.choice([0.3, 5.0])
+        A = np.eye(d)
+        lo, hi = -rng.uniform(0.05, 1.0, d), rng.uniform(0.05, 1.0, d)
+        starts = np.array([0, m])
+        i = int(rng.integers(0, d))
+        p = np.zeros(d)
+        p[i] = rng.uniform(lo[i], hi[i])
+        mu = np.zeros(d)
+        mu[i] = float(rng.choice([0.5, 8.0, 50.0]))
+        ok0, u0, _, s0 = run_sns(J, rdot, starts, A, lo, hi)
+        ok, u, _, s = run_sns(J, rdot, starts, A, lo, hi, give_way=(p, mu))
+        _, u_off, _, _ = run_sns(J, rdot, starts, A, lo, hi, give_way=(p, np.zeros(d)))
+        assert ok and ok0 and s[0] == s0[0]  # the scale is the programme's either way
+        np.testing.assert_array_equal(u_off, u0)
+        assert np.all(u <= hi + 1e-9) and np.all(u >= lo - 1e-9)
+        if s0[0] >= 1.0 - 1e-9:  # the level fits: no give-way
+            np.testing.assert_array_equal(u, u0)
+            continue
+        engaged += 1
+        grad = J.T @ (J @ u - rdot) + 1e-6 * u
+        grad[i] += mu[i] * (u[i] - p[i])
+        up, down = u >= hi - 1e-7, u <= lo + 1e-7
+        normals = np.vstack([A[up], -A[down]]).T
+        scale = 1 + np.linalg.norm(J.T @ rdot)
+        if normals.shape[1] == 0:
+            assert np.linalg.norm(grad) <= 1e-7 * scale
+        else:
+            assert nnls(np.ascontiguousarray(normals), -grad)[1] <= 1e-6 * scale
+        assert abs(u[i] - p[i]) <= abs(u0[i] - p[i]) + 1e-9
+    assert engaged >= 60

@@ -11,11 +11,16 @@ from ..errors import InvalidValueError, choices
 from ..robot import Kinematics, MobileManipulator, State
 from ..trajectories.track import Track
 
-__all__ = ["CURVATURES", "TrackConstraint"]
+__all__ = ["CURVATURES", "GIVE_WAY_INERTIA", "TrackConstraint"]
 
 #: How :meth:`TrackConstraint.basis` reads the curvature: at the platform's point, or
 #: averaged over the travel the step is predicted to make.
 CURVATURES = ("period", "point")
+
+#: The default weight of the platform's change of speed in level 1's give-way on a track
+#: (:class:`TrackConstraint`): 8 took the rocking track runs of ``bench.robustness`` from
+#: 70 to 18 (4: 23, 16: 16, with larger losses of the failed runs' tools).
+GIVE_WAY_INERTIA = 8.0
 
 #: A predicted travel shorter than this [m] reads the curvature at the point.
 _MIN_TRAVEL = 1e-12
@@ -55,14 +60,37 @@ class TrackConstraint:
       (:func:`wmra.solver._track_eval.next_travel`). Without a period or a previous
       velocity, or at rest, it is κ(s).
 
+    How level 1 gives way on the track (``give_way_inertia`` μ): when the bounds scale
+    level 1 (its task out of reach this period), the saturation-in-the-null-space policy
+    moves on to the task velocity nearest the asked one that the bounds allow,
+    min ‖Ĵ x − r‖² + k ‖x‖² (:func:`wmra.solver.sns.closest_inside`). On a track the
+    platform's one rate Ṡ also turns it (φ̇ = κ Ṡ), and with the arm stretched that turn
+    is often the only way left to move the tool sideways: the nearest velocity then
+    swings Ṡ from one end of its acceleration bound to the other, period after period
+    (the platform rocking at ±1 m/s², about 1 Hz, in 70 of 750 track runs of
+    ``bench.robustness``). μ (Ṡ − Ṡ⁻)² added to that distance (Ṡ⁻ the previous
+    period's speed) makes the give-way keep the platform's speed unless changing it
+    closes √μ times as much task velocity: measured, the rocking track runs 70 → 18 at
+    μ = 8 with every run's share within 1 mm as before (docs/robustness.md). It acts
+    only under ``bounds="sns"`` with the platform's acceleration bounded
+    (:class:`wmra.limits.PlatformAccelerationLimit`, there by default) and a period;
+    the scale s itself and a level that fits are unchanged. 0 turns it off.
+
     Args:
         track: The platform's track.
         curvature: ``"period"`` or ``"point"`` (above).
         travel_solves: Under ``"period"``, the most solves of one step's travel search
             (≥ 1; 1: the previous speed's travel only).
+        give_way_inertia: μ ≥ 0 (above) [(task velocity)² per (m/s)² of Ṡ's change].
     """
 
-    def __init__(self, track: Track, curvature: str = "period", travel_solves: int = 8) -> None:
+    def __init__(
+        self,
+        track: Track,
+        curvature: str = "period",
+        travel_solves: int = 8,
+        give_way_inertia: float = GIVE_WAY_INERTIA,
+    ) -> None:
         if not isinstance(track, Track):
             raise InvalidValueError(
                 f"TrackConstraint needs a wmra Track, got {type(track).__name__}"
@@ -80,9 +108,15 @@ class TrackConstraint:
                 f"travel_solves must be an integer >= 1 (1: the previous speed's travel only), "
                 f"got {travel_solves!r}"
             )
+        mu = give_way_inertia
+        if isinstance(mu, bool) or not isinstance(mu, int | float) or not (0 <= mu < math.inf):
+            raise InvalidValueError(
+                f"give_way_inertia must be a finite number >= 0 (0: off), got {mu!r}"
+            )
         self.track = track
         self.curvature = curvature
         self.travel_solves = int(travel_solves)
+        self.give_way_inertia = float(mu)
 
     def arclength(self, state: State) -> float:
         """Arc length s [m] of the platform on the track."""
@@ -189,5 +223,5 @@ class TrackConstraint:
     def __repr__(self) -> str:
         return (
             f"TrackConstraint(track={self.track!r}, curvature={self.curvature!r}, "
-            f"travel_solves={self.travel_solves})"
+            f"travel_solves={self.travel_solves}, give_way_inertia={self.give_way_inertia})"
         )

@@ -234,7 +234,9 @@ def build(scenario: Scenario, robot: MobileManipulator | None = None) -> Setup:
         stack = Stack(levels, objective=objective, weighting=jla, terms=sc.terms, **bounds)
         setup_kw["spherical_task"] = sph_task
     else:
-        constraint = TrackConstraint(track, sc.curvature, sc.track_travel_solves)
+        constraint = TrackConstraint(
+            track, sc.curvature, sc.track_travel_solves, sc.track_give_way_inertia
+        )
         setup_kw["constraint"] = constraint
         first: list = [ee_task]
         if sc.translation == "predefined":

@@ -8,7 +8,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..bases.track import CURVATURES
+from ..bases.track import CURVATURES, GIVE_WAY_INERTIA
 from ..errors import InvalidValueError, choices
 from ..limits.joint_acceleration import DEFAULT_RAMP
 from ..solver.stack import BOUNDS
@@ -162,6 +162,9 @@ class Scenario:
         track_travel_solves: Under "period", the most solves of a step's travel search
             (``TrackConstraint(travel_solves=...)``; 1: the previous speed's travel
             only, no search).
+        track_give_way_inertia: The weight of the platform's change of speed in level
+            1's give-way on the track (``TrackConstraint(give_way_inertia=...)``, acting
+            under "sns" with the acceleration bounds; 0: off).
         gains: :class:`Gains`.
         platform_timing: "x" (the platform advances by the end-effector's x step) or
             "uniform" (equal arc-length steps over the whole track).
@@ -199,6 +202,7 @@ class Scenario:
     manipulability_floor_level: int = 1
     track_curvature: str = "auto"
     track_travel_solves: int = 8
+    track_give_way_inertia: float = GIVE_WAY_INERTIA
     second_order: bool | str = "auto"
     gains: Gains = field(default_factory=Gains)
     platform_timing: str = "x"
@@ -232,6 +236,12 @@ class Scenario:
             raise InvalidValueError(
                 f"scenario {self.name!r}: track_travel_solves must be an integer >= 1 "
                 f"(1: no travel search), got {tts!r}"
+            )
+        mu = self.track_give_way_inertia
+        if isinstance(mu, bool) or not isinstance(mu, int | float) or not (0 <= mu < math.inf):
+            raise InvalidValueError(
+                f"scenario {self.name!r}: track_give_way_inertia must be a finite number >= 0 "
+                f"(0: off), got {mu!r}"
             )
         if self.ramp != "auto" and not (
             isinstance(self.ramp, (int, float))

@@ -226,7 +226,7 @@ def compile_stack(robot: MobileManipulator, stack: Stack, use_basis: bool) -> Co
         track_solves=(stack.basis.travel_solves
                       if use_basis and stack.basis.curvature == "period" else 0),
         manip_from=stack.first_level(floor) if floor is not None else 0,
-        second_order=stack.second_order,
+        second_order=stack.second_order, give_way_inertia=stack.give_way_inertia,
     )  # fmt: skip
     pairs = lambda b: tuple(itertools.pairwise(b))  # noqa: E731
     return CompiledStack(

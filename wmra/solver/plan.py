@@ -74,6 +74,8 @@ class Plan(NamedTuple):
             (:meth:`wmra.solver.Stack.first_level`; 0: every level).
         second_order: The tool's second-order error fed forward
             (``Stack(second_order=True)``).
+        give_way_inertia: The weight of the platform's change of speed in level 1's
+            give-way (:attr:`wmra.solver.Stack.give_way_inertia`; 0: none).
     """
 
     nv: int
@@ -118,6 +120,7 @@ class Plan(NamedTuple):
     track_solves: int
     manip_from: int
     second_order: bool
+    give_way_inertia: float
 
 
 #: the integer header: the six sizes, then the five flags and the measure, then the
@@ -146,11 +149,11 @@ def pack(plan: Plan) -> tuple[np.ndarray, np.ndarray]:
     floats.append(np.asarray(plan.wheel_matrix, dtype=float).reshape(4))
     floats += [np.asarray(getattr(plan, f), dtype=float).reshape(-1) for f in _FLOAT_SEGMENTS]
     floats.append(np.array([plan.manip_floor, plan.manip_recovery, plan.extent_length,
-                            plan.extent_decel], dtype=float))  # fmt: skip
+                            plan.extent_decel, plan.give_way_inertia], dtype=float))  # fmt: skip
     ip, fp = np.concatenate(ints), np.concatenate(floats)
     nv, n, K, M, T, m, mr = *head[:6], head[12]
     if ip.size != _IP_HEADER + 3 * T + 2 * K + M + m + 3 + 2 * nv + mr or fp.size != (
-        _FP_HEADER + 2 * K + 6 * n + 6
+        _FP_HEADER + 2 * K + 6 * n + 7
     ):
         raise ValueError("plan arrays do not match the plan's sizes")  # a bug, not input
     return ip, fp
@@ -179,7 +182,7 @@ def unpack(ip, fp):
     rot_cols = ip[o + nv : o + 2 * nv]
     manip_rows = ip[o + 2 * nv : o + 2 * nv + ip[12]]
     f = _FP_HEADER
-    g = f + 2 * K + 6 * n + 2  # the manipulability floor's two floats, the extent's two
+    g = f + 2 * K + 6 * n + 2  # the floor's two floats, the extent's two, the give-way's
     return Plan(
         nv, n, K, M, T, m, ip[6] != 0, ip[7] != 0, ip[8] != 0, ip[9] != 0, ip[10] != 0,
         ip[11],
@@ -190,4 +193,5 @@ def unpack(ip, fp):
         fp[f + 2 * K + 3 * n : f + 2 * K + 4 * n], fp[f + 2 * K + 4 * n : f + 2 * K + 5 * n],
         fp[f + 2 * K + 5 * n : f + 2 * K + 6 * n], fp[f + 2 * K + 6 * n : f + 2 * K + 6 * n + 2],
         fp[g], fp[g + 1], manip_rows, fp[g + 2], fp[g + 3], ip[13], ip[14], ip[15] != 0,
+        fp[g + 4],
     )  # fmt: skip

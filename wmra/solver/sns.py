@@ -346,7 +346,7 @@ def scale_level(T, tau, G, glo, ghi, side, y):
 
 @njit(cache=True)
 def sns_levels(J, rdot, starts, dkind, da, db, isw, A, lo, hi, soft, partial, info, scales, side,
-               u, N, row_from):  # fmt: skip
+               u, N, row_from, prev_u, inertia):  # fmt: skip
     """The prioritised solve of :func:`wmra.solver.core.prioritised` with every level
     saturated in the null space under lo ≤ A u ≤ hi (rows in the solver's variables u).
 
@@ -361,6 +361,12 @@ def sns_levels(J, rdot, starts, dkind, da, db, isw, A, lo, hi, soft, partial, in
     levels above do not see it, and where they left it outside its bounds they are eased
     to its value there (in lo and hi), so that the lower levels do not take it further
     out (a priority level's inequality, ``Level(limits=...)``).
+
+    ``inertia[i]`` μ_i ≥ 0 weighs variable i's change from ``prev_u[i]`` (the previous
+    period's velocity in the solver's variables) in level 1's give-way: the nearest task
+    velocity inside the bounds then minimises ‖Ĵ x − r‖² + k ‖x‖² + Σ μ_i (u_i + x_i −
+    prev_u_i)² (:func:`_give_way`; on a track the platform's Ṡ,
+    ``TrackConstraint.give_way_inertia``). All zero: none.
     """
     dim = isw.size
     K = starts.size - 1
@@ -406,7 +412,8 @@ def sns_levels(J, rdot, starts, dkind, da, db, isw, A, lo, hi, soft, partial, in
             for i in range(dim):
                 u[i] = cand[i]
         else:
-            scales[lv] = _saturate(A, lo_k, hi_k, N, V, rank, du, lv == 0, side[lv], u, Jh, r, k)
+            scales[lv] = _saturate(A, lo_k, hi_k, N, V, rank, du, lv == 0, side[lv], u, Jh, r, k,
+                                   prev_u, inertia)  # fmt: skip
         _mark_at_bound(A, lo_k, hi_k, u, side[lv])
         for i in range(dim):
             for j in range(dim):
@@ -429,7 +436,7 @@ def _mark_at_bound(A, lo, hi, u, side):
 
 
 @njit(cache=True)
-def _saturate(A, lo, hi, N, V, rank, du, first, side, u, Jh, r, k):
+def _saturate(A, lo, hi, N, V, rank, du, first, side, u, Jh, r, k, prev_u, inertia):
     """One level under the bounds: u += x, x from :func:`scale_level` with the task rows
     T = V[:rank] (an orthonormal basis of the level's row space, inside range N),
     τ = T du and the bound rows projected onto range N (G = A N): every direction the
@@ -464,6 +471,9 @@ def _saturate(A, lo, hi, N, V, rank, du, first, side, u, Jh, r, k):
         Jh: The level's projected Jacobian Ĵ.
         r: Its residual ṙ − J u.
         k: Its SR damping (added to Ĵ Ĵᵀ's diagonal).
+        prev_u: The previous period's velocity (solver variables).
+        inertia: Each variable's weight μ_i of its change from ``prev_u`` in level 1's
+            give-way (:func:`_give_way`).
     """
     dim = u.size
     if rank == 0:
@@ -481,7 +491,11 @@ def _saturate(A, lo, hi, N, V, rank, du, first, side, u, Jh, r, k):
     x = np.empty(dim)
     s, _, _ = scale_level(T, tau, G, glo, ghi, side, x)
     if s < 1.0 - 1e-9:  # what the scaled task leaves: the nearest task velocity inside
-        closest_inside(Jh, r, G, glo, ghi, x, N, first, k)
+        if first:
+            T_g, r_g = _give_way(Jh, r, u, prev_u, inertia)
+            closest_inside(T_g, r_g, G, glo, ghi, x, N, first, k)
+        else:
+            closest_inside(Jh, r, G, glo, ghi, x, N, first, k)
     if not first:
         # x is in range N but for round-off, which an ill-conditioned set of rows can
         # amplify: project it, and check it against the bounds' own rows (A, not A N)
@@ -494,3 +508,34 @@ def _saturate(A, lo, hi, N, V, rank, du, first, side, u, Jh, r, k):
     for i in range(dim):
         u[i] += x[i]
     return s
+
+
+@njit(cache=True)
+def _give_way(Jh, r, u, prev_u, inertia):
+    """Level 1's give-way as a least-squares problem ‖T x − τ‖² for
+    :func:`closest_inside`: the level's rows (Ĵ, r), and for each variable i with
+    μ_i = ``inertia[i]`` > 0 a row √μ_i e_iᵀ with target √μ_i (prev_u_i − u_i), so that
+    the distance includes μ_i (u_i + x_i − prev_u_i)², the variable's change from the
+    previous period (x is the increment on u). (Ĵ, r) themselves when every μ_i is 0.
+    """
+    m, dim = Jh.shape
+    extra = 0
+    for i in range(dim):
+        if inertia[i] > 0.0:
+            extra += 1
+    if extra == 0:
+        return Jh, r
+    T = np.zeros((m + extra, dim))
+    tau = np.empty(m + extra)
+    for a in range(m):
+        tau[a] = r[a]
+        for c in range(dim):
+            T[a, c] = Jh[a, c]
+    a = m
+    for i in range(dim):
+        if inertia[i] > 0.0:
+            w = math.sqrt(inertia[i])
+            T[a, i] = w
+            tau[a] = w * (prev_u[i] - u[i])
+            a += 1
+    return T, tau

@@ -419,11 +419,13 @@ def _sns(
     damping: tuple[np.ndarray, np.ndarray, np.ndarray],
     inv_sqrt_w: np.ndarray,
     bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    give_way: tuple[np.ndarray, np.ndarray],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     """:func:`wmra.solver.sns.sns_levels` on the stacked levels: (u, N, info, partial,
     scales, side, relaxation); ``bounds`` is (A, lo, hi, soft, row_from) of
     :func:`_bound_rows`; lo and hi widened (or eased, for a level's rows) in place where
-    they had to be.
+    they had to be; ``give_way`` is (prev_u, inertia), the previous velocity in the
+    solver's variables and each variable's weight of its change in level 1's give-way.
     """
     A, lo, hi, soft, row_from = bounds
     if not row_from.any():  # every row binds every level: sns_levels' short form
@@ -435,7 +437,8 @@ def _sns(
     kinds, a, b = damping
     _, relaxation = sns.sns_levels(J, rdot, starts, kinds, a, b, inv_sqrt_w,
                                    np.ascontiguousarray(A), lo, hi, soft, partial, info,
-                                   scales, side, u, N, row_from)  # fmt: skip
+                                   scales, side, u, N, row_from,
+                                   *give_way)  # fmt: skip
     return u, N, info, partial, scales, side, float(relaxation)
 
 
@@ -648,8 +651,19 @@ def _solve_in(
     term_scale = np.ones(K + 1)
     relaxation, side = 1.0, np.zeros((K, lo.size), dtype=np.int64)
     if use_sns:  # every level saturated in the null space (wmra.solver.sns)
+        # level 1's give-way keeps the platform's speed on a track (TrackConstraint)
+        inertia = np.zeros(dim)
+        if B is not None and dt is not None:
+            inertia[robot.n] = stack.give_way_inertia
+        prev_u = prev[:dim] / inv_sqrt_w  # q̇ = B (W^-½ u); B's first n + 1 rows are I
         u, N, info, partial, scales, side, relaxation = _sns(
-            J_all, rdot_all, starts, damping, inv_sqrt_w, (A, lo, hi, soft, row_from)
+            J_all,
+            rdot_all,
+            starts,
+            damping,
+            inv_sqrt_w,
+            (A, lo, hi, soft, row_from),
+            (prev_u, inertia),
         )
         term_scale[:K] = scales
         if relaxation > 1.0:

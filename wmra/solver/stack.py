@@ -24,6 +24,7 @@ from ..limits import (
     TrackExtentLimit,
     WheelSpeedLimit,
     joint_caps,
+    platform_accelerations,
     wheel_cap,
 )
 from ..limits.platform_acceleration import DEFAULT_LINEAR, DEFAULT_YAW
@@ -352,6 +353,19 @@ class Stack:
     def tasks(self) -> tuple[Task, ...]:
         """All tasks of all levels, in priority order."""
         return tuple(t for lv in self.levels for t in lv.tasks)
+
+    @property
+    def give_way_inertia(self) -> float:
+        """The weight μ of the platform's change of speed in level 1's give-way
+        (:class:`TrackConstraint`'s ``give_way_inertia``) where it acts: under
+        ``bounds="sns"`` on a track, with the platform's forward acceleration bounded;
+        else 0. One home for both paths (the general solve and the kernel's plan).
+        """
+        if self.bounds != "sns" or not isinstance(self.basis, TrackConstraint):
+            return 0.0
+        if not math.isfinite(platform_accelerations(self.limits)[0]):
+            return 0.0
+        return self.basis.give_way_inertia
 
     def joint_caps(self, robot: MobileManipulator) -> np.ndarray:
         """Arm speed caps [rad/s] of all :class:`JointSpeedLimit` limits (inf where none)."""
