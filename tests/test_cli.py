@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -108,7 +109,8 @@ def test_run_says_why_a_level_was_not_met(capsys):
     assert code == 0
     why = [line for line in out.splitlines() if line.startswith("level 1 ")]
     assert len(why) == 1 and "not met on 810 of 810 steps" in why[0]
-    assert "held most by platform acceleration (upper)" in why[0]
+    # upper and lower in near-equal counts: the platform at either end of its bound
+    assert re.search(r"held most by platform acceleration \((upper|lower)\) on \d+", why[0])
     code, out, _ = run(capsys, "run", "pmm-track", "--variant", "mm")
     assert code == 0 and "not met on" not in out  # every step met every level
 

@@ -264,8 +264,14 @@ def predefined_runs():
 def test_both_paths_log_what_held_each_level(predefined_runs):
     fast, ref = (r.log for r in predefined_runs)
     np.testing.assert_array_equal(fast["held"], ref["held"])
-    np.testing.assert_allclose(fast["level_scale"], ref["level_scale"], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(fast["level_manip"], ref["level_manip"], rtol=1e-9, atol=1e-12)
+    # the paths' kinematics differ by round-off (1e-15); since level 1's give-way keeps
+    # the platform's speed (TrackConstraint.give_way_inertia) the arms part by up to
+    # 1e-9 rad in this run (w down to 1.3e-5), its scales, the optima of a programme on
+    # that near-singular Jacobian, by up to 3.2e-7 and the manipulabilities by 1.4e-11
+    # (1e-9 and 1e-12 before the inertia)
+    np.testing.assert_allclose(fast["arm"], ref["arm"], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(fast["level_scale"], ref["level_scale"], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(fast["level_manip"], ref["level_manip"], rtol=1e-9, atol=1e-10)
     assert np.count_nonzero(fast["held"]) > 300 and (fast["level_scale"][1:] < 1).sum() > 100
 
 
