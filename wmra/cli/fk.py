@@ -12,8 +12,11 @@ import math
 import sys
 from typing import Any
 
+import numpy as np
+
 from ..errors import WmraError
 from ..models import load_robot, robot_names
+from ..robot.description import edge_factors
 from ._options import _Parser
 
 __all__ = ["add_fk"]
@@ -61,9 +64,9 @@ def _fk_document(robot_name: str, arm_deg: list[float] | None, base: list[float]
 def _print_table(doc: dict[str, Any]) -> None:
     out = sys.stdout.write
     out(f"robot {doc['robot']}: {doc['dof']} DoF ({len(doc['arm'])} arm joints + S, phi)\n")
-    factor = {"rad": 180 / math.pi, "m": 1e3}  # SI to the edge units, [deg] and [mm]
-    pairs = zip(doc["arm"], doc["arm_units"], strict=True)
-    arm = ", ".join(f"{a * factor[u]:.2f}" for a, u in pairs)
+    kinds = ["prismatic" if u == "m" else "revolute" for u in doc["arm_units"]]
+    edge = np.asarray(doc["arm"]) * edge_factors(kinds, to_si=False)  # [deg], [mm]
+    arm = ", ".join(f"{a:.2f}" for a in edge)
     units = "deg" if set(doc["arm_units"]) == {"rad"} else "deg; mm for a prismatic joint"
     out(f"arm joints [{units}]: {arm}\n")
     p = doc["platform"]

@@ -441,10 +441,10 @@ def _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, kappa, dkappa, s_now, out
         row_from = np.zeros(R if staged else 0, dtype=np.int64)
         if staged:
             row_from[R - 1] = p.manip_from
-        # level 1's give-way keeps the platform's speed on a track (TrackConstraint)
+        # level 1's give-way keeps the platform's speed on a track (the plan's
+        # give_way_inertia, Stack.give_way_inertia: 0 elsewhere)
         inertia = np.zeros(dim)
-        if use_basis:
-            inertia[n] = p.give_way_inertia
+        inertia[n] = p.give_way_inertia
         prev_u = np.empty(dim)  # q̇ = B (W^-½ u); B's first n + 1 rows are I
         for i in range(dim):
             prev_u[i] = prev[i] / isw[i]

@@ -491,11 +491,8 @@ def _saturate(A, lo, hi, N, V, rank, du, first, side, u, Jh, r, k, prev_u, inert
     x = np.empty(dim)
     s, _, _ = scale_level(T, tau, G, glo, ghi, side, x)
     if s < 1.0 - 1e-9:  # what the scaled task leaves: the nearest task velocity inside
-        if first:
-            T_g, r_g = _give_way(Jh, r, u, prev_u, inertia)
-            closest_inside(T_g, r_g, G, glo, ghi, x, N, first, k)
-        else:
-            closest_inside(Jh, r, G, glo, ghi, x, N, first, k)
+        T_g, r_g = _give_way(Jh, r, u, prev_u, inertia) if first else (Jh, r)
+        closest_inside(T_g, r_g, G, glo, ghi, x, N, first, k)
     if not first:
         # x is in range N but for round-off, which an ill-conditioned set of rows can
         # amplify: project it, and check it against the bounds' own rows (A, not A N)

@@ -651,10 +651,10 @@ def _solve_in(
     term_scale = np.ones(K + 1)
     relaxation, side = 1.0, np.zeros((K, lo.size), dtype=np.int64)
     if use_sns:  # every level saturated in the null space (wmra.solver.sns)
-        # level 1's give-way keeps the platform's speed on a track (TrackConstraint)
+        # level 1's give-way keeps the platform's speed on a track (Stack.give_way_inertia:
+        # 0 elsewhere); it weighs the change from the previous period, so needs a period
         inertia = np.zeros(dim)
-        if B is not None and dt is not None:
-            inertia[robot.n] = stack.give_way_inertia
+        inertia[robot.n] = stack.give_way_inertia if dt is not None else 0.0
         prev_u = prev[:dim] / inv_sqrt_w  # q̇ = B (W^-½ u); B's first n + 1 rows are I
         u, N, info, partial, scales, side, relaxation = _sns(
             J_all,

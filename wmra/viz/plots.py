@@ -169,7 +169,7 @@ def plot_run(log: RunLog, path: str | Path, frames: int = 12) -> Path:
     for i in range(n):
         (line,) = ax.plot(x, arm[:, i], lw=1.2, label=f"joint {i + 1}")
         for lim in (lower[i], upper[i]):
-            if np.isfinite(lim) and kinds[i] != "continuous":
+            if np.isfinite(lim):  # a continuous joint's are infinite
                 ax.axhline(lim, color=line.get_color(), ls="--", lw=0.6)
     ax.set(
         xlabel="end-effector path parameter [m]",
