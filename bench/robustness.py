@@ -86,8 +86,12 @@ from wmra.sweep import StartConditions, perturb_start, random_start
 from wmra.sweep.points import MAX_ATTEMPTS, start_probe
 
 from ._io import write_json
+from .mounted import MOUNTS, mounted_robot
 
 ROBOTS = ("pmm", "wmra", "tiago", "srs7")
+#: example-robot-data's arms on a synthetic base (:mod:`bench.mounted`), run with --robots
+MOUNTED = tuple(MOUNTS)
+ALL_ROBOTS = ROBOTS + MOUNTED
 KINDS = ("spherical", "track", "pick-place")
 SETS = ("nominal", "perturb-10", "perturb-25", "random")
 #: the sets pooled as "all" in the summary (the nominal start is one reference run)
@@ -108,7 +112,10 @@ CASES: dict[tuple[str, str], tuple[str, str]] = {
     ("tiago", "track"): ("tiago-track", "mm"),
     ("srs7", "spherical"): ("tiago-spherical", "ee-first-all"),
     ("srs7", "track"): ("tiago-track", "mm"),
-}
+    **{(name, kind): case for name in MOUNTS for kind, case in (
+        ("spherical", ("tiago-spherical", "ee-first-all")), ("track", ("tiago-track", "mm")),
+        ("pick-place", ("wmra-pick-place", "mm")))},
+}  # fmt: skip
 PERTURB_DEG = {"perturb-10": 10.0, "perturb-25": 25.0}
 RANDOM_MARGIN = 0.30  # share of each joint's range left out at each end
 MIN_TOOL_HEIGHT = 0.35  # [m] above the floor (world z = 0)
@@ -243,6 +250,8 @@ _ROBOTS: dict[tuple[str, str], MobileManipulator] = {}
 
 def case_robot(robot: str, kind: str) -> MobileManipulator:
     """The robot of a case, with its scenario's joint limits (loaded once per process)."""
+    if robot in MOUNTS:  # its own limits in every case
+        return mounted_robot(robot)
     sc = get_scenario(CASES[robot, kind][0])
     key = (robot, sc.joint_limits)
     if key not in _ROBOTS:
@@ -251,8 +260,33 @@ def case_robot(robot: str, kind: str) -> MobileManipulator:
 
 
 def nominal_arm_deg(robot: str, kind: str) -> tuple[float, ...]:
-    """The start of a case [deg]: its scenario's, or srs7's own."""
+    """The start of a case [deg]: its scenario's, srs7's own, or a mounted arm's
+    (:func:`mounted_home`).
+    """
+    if robot in MOUNTS:
+        return mounted_home(robot, kind)
     return SRS7_ARM_DEG if robot == "srs7" else get_scenario(CASES[robot, kind][0]).arm_deg
+
+
+@functools.cache
+def mounted_home(robot: str, kind: str) -> tuple[float, ...]:
+    """A mounted arm's start of a case [deg]: the first random start (the ``random``
+    set's rules) from a generator of its own, (0, robot, scenario, "home", 0), the
+    conditions checked at the scenario's platform start.
+    """
+    scenario, variant = CASES[robot, kind]
+    rob = mounted_robot(robot)
+    finite = np.isfinite(rob.lower) & np.isfinite(rob.upper)
+    mid = np.zeros(rob.n)  # any start: the platform's pose is what the probe needs
+    mid[finite] = (rob.lower[finite] + rob.upper[finite]) / 2
+    sc = get_scenario(scenario).with_variant(variant, arm_deg=tuple(rob.arm_to_edge_units(mid)))
+    setup = build(sc, rob)
+    conditions = StartConditions(RANDOM_MARGIN, MIN_MANIP, MIN_TOOL_HEIGHT)
+    got = random_start(start_rng(0, robot, scenario, "home", 0), rob, setup.state0.base.copy(),
+                       setup.ee_task.row_index, conditions, True, MAX_ATTEMPTS)  # fmt: skip
+    if got is None:
+        raise RuntimeError(f"no start of {robot}/{kind} in {MAX_ATTEMPTS} draws")
+    return tuple(rob.arm_to_edge_units(got[0]).tolist())
 
 
 # ---------------------------------------------------------------------------------- starts
@@ -525,7 +559,7 @@ class Job:
 def sort_key(row: dict) -> tuple:
     """Rows in a stable order, whatever the workers did first."""
     return (
-        ROBOTS.index(row["robot"]),
+        ALL_ROBOTS.index(row["robot"]),
         KINDS.index(row["kind"]),
         SETS.index(row["start_set"]),
         row["index"],
@@ -612,7 +646,7 @@ def summarize(rows: Sequence[dict]) -> list[dict]:
     for key in sorted(
         groups,
         key=lambda k: (
-            ROBOTS.index(k[0]),
+            ALL_ROBOTS.index(k[0]),
             KINDS.index(k[1]),
             order.index(k[2]),
             list(POLICIES).index(k[3]),
@@ -960,7 +994,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--n", type=int, default=50, help="starts per set (default 50)")
     parser.add_argument("--seed", type=int, default=16, help="seed of the starts (default 16)")
-    parser.add_argument("--robots", default=",".join(ROBOTS))
+    parser.add_argument(
+        "--robots",
+        default=",".join(ROBOTS),
+        help=f"comma list of {', '.join(ALL_ROBOTS)} (default {','.join(ROBOTS)}; the "
+        "others are example-robot-data's arms on a synthetic base, bench/mounted.py)",
+    )
     parser.add_argument("--kinds", default=",".join(KINDS))
     parser.add_argument("--sets", default=",".join(SETS))
     parser.add_argument("--policies", default=",".join(POLICIES))
@@ -991,7 +1030,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.rows is not None and not args.rows.endswith(".csv.gz"):
         raise SystemExit(f"--rows {args.rows!r}: the rows file must end in .csv.gz")
-    robots = _csv(args.robots, ROBOTS, "robots")
+    robots = _csv(args.robots, ALL_ROBOTS, "robots")
     kinds = _csv(args.kinds, KINDS, "kinds")
     sets = _csv(args.sets, SETS, "start sets")
     policies = _csv(args.policies, list(POLICIES), "policies")
@@ -1060,6 +1099,18 @@ def main(argv: list[str] | None = None) -> int:
             "cases": {f"{rb}/{kd}": list(CASES[rb, kd]) for rb, kd in cases},
             "not_defined": not_defined,
             "srs7_urdf": "bench.robustness.srs7_urdf()",
+            "mounted": {
+                rb: {
+                    "urdf": MOUNTS[rb].urdf,
+                    "mount_xyz": MOUNTS[rb].xyz,
+                    "mount_rpy": MOUNTS[rb].rpy,
+                    "home_deg": {
+                        kd: list(mounted_home(rb, kd)) for kd in kinds if (rb, kd) in CASES
+                    },
+                }
+                for rb in robots
+                if rb in MOUNTS
+            },
             "srs7_arm_deg": list(SRS7_ARM_DEG),
             "random_start": {
                 "margin": RANDOM_MARGIN,

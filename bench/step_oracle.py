@@ -80,11 +80,13 @@ from wmra.solver.solve import (
     damping_kinds,
     row_label,
     solve,
+    turn_cap,
 )
 from wmra.solver.stack import Stack
 
 from ._io import write_json
 from .robustness import (
+    ALL_ROBOTS,
     CASES,
     KINDS,
     POLICIES,
@@ -262,8 +264,9 @@ def step_problem(
     if stack.bounds != "sns":  # _bound_rows labels rows under "sns" only; same rows
         labelled = copy.copy(stack)
         labelled.bounds = "sns"
+    s_cap = turn_cap(stack, robot, kin.state, dt, previous)  # on a track: its turns ahead
     A, lo, hi, labels, soft, row_from = _bound_rows(
-        robot, kin, labelled, B, inv_sqrt_w, dt, previous
+        robot, kin, labelled, B, inv_sqrt_w, dt, previous, s_cap
     )
     first = row_from == 0  # level 1's rows (a lower level's own limits do not bind it)
     A, lo, hi, soft = np.ascontiguousarray(A[first]), lo[first], hi[first], soft[first]
@@ -535,7 +538,8 @@ def summarize(rows: list[RunCounts]) -> list[dict[str, Any]]:
         s["solve_ms_per_step"] = 1e3 * sum(r.solve_s for r in rs) / steps
         out.append(s)
     order = {p: i for i, p in enumerate(POLICIES)}
-    out.sort(key=lambda s: (ROBOTS.index(s["robot"]), KINDS.index(s["kind"]), order[s["policy"]]))
+    out.sort(key=lambda s: (ALL_ROBOTS.index(s["robot"]), KINDS.index(s["kind"]),
+                            order[s["policy"]]))  # fmt: skip
     return out
 
 
@@ -581,13 +585,14 @@ def _steps_of(robot_name: str, kind: str) -> int:
 
 
 def full_set_estimate(ms_per_step: float, n: int = 50) -> dict[str, Any]:
-    """Runs, steps and the single-core time [s] of the whole robustness set (every case,
-    the four start sets with ``n`` starts each but one nominal, every policy) at
-    ``ms_per_step`` [ms] per step (solve + oracle).
+    """Runs, steps and the single-core time [s] of the whole robustness set (every case of
+    its default robots, the four start sets with ``n`` starts each but one nominal, every
+    policy) at ``ms_per_step`` [ms] per step (solve + oracle).
     """
     runs_per_case = (1 + 3 * n) * len(POLICIES)
-    steps = sum(_steps_of(rb, kd) * runs_per_case for rb, kd in CASES)
-    return {"runs": runs_per_case * len(CASES), "steps": steps,
+    cases = [(rb, kd) for rb, kd in CASES if rb in ROBOTS]  # its default set
+    steps = sum(_steps_of(rb, kd) * runs_per_case for rb, kd in cases)
+    return {"runs": runs_per_case * len(cases), "steps": steps,
             "seconds": steps * ms_per_step / 1e3}  # fmt: skip
 
 
@@ -617,7 +622,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.robots is None and args.kinds is None:
         cases = list(DEFAULT_CASES)
     else:
-        robots = _csv(args.robots or ",".join(ROBOTS), ROBOTS, "robots")
+        robots = _csv(args.robots or ",".join(ROBOTS), ALL_ROBOTS, "robots")
         kinds = _csv(args.kinds or ",".join(KINDS), KINDS, "kinds")
         cases = [(rb, kd) for rb in robots for kd in kinds if (rb, kd) in CASES]
     if args.n < 1:

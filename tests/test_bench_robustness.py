@@ -188,3 +188,40 @@ def test_the_record_reads_the_platform_s_columns(rb):
     m = r.metrics
     assert rec["platform_lin_acc_max"] == pytest.approx(m["platform_acc_max"], rel=1e-12)
     assert rec["platform_yaw_acc_max"] == pytest.approx(m["platform_yaw_acc_max"], rel=1e-12)
+
+
+def test_the_mounted_arms_are_their_urdfs_on_the_synthetic_base(rb):
+    """example-robot-data's arms on the synthetic base (bench/mounted.py): their own
+    joints, limits and velocity limits, the base's wheels capped, Jacobians that match
+    finite differences, and a start that meets the random set's rules."""
+    import wmra
+    from bench.mounted import MOUNTS, WHEEL, mounted_robot
+
+    panda = mounted_robot("panda")
+    assert panda.arm_joints == MOUNTS["panda"].arm_joints and panda.n == 7
+    np.testing.assert_allclose(panda.upper[3], -0.0698)  # the Panda's elbow never reaches 0
+    np.testing.assert_allclose(panda.velocity_limit[4:], 2.61)
+    assert panda.drive.max_wheel_speed == WHEEL[2]
+    assert wmra.check_jacobians(panda).ok
+    kinova = mounted_robot("kinova")
+    assert kinova.joint_kinds.count("continuous") == 3
+    home = np.radians(rb.mounted_home("kinova", "spherical"))
+    lo, hi = kinova.lower, kinova.upper
+    span = np.where(np.isfinite(hi - lo), hi - lo, 0.0)
+    inside = np.isinf(lo) | ((home >= lo + rb.RANDOM_MARGIN * span - 1e-9)
+                             & (home <= hi - rb.RANDOM_MARGIN * span + 1e-9))  # fmt: skip
+    assert inside.all()
+    assert rb.mounted_home("kinova", "spherical") == rb.mounted_home("kinova", "spherical")
+
+
+def test_a_mounted_arm_runs_through_the_benchmark(rb, tmp_path, capsys):
+    out = tmp_path / "arms.json"
+    argv = ["--n", "1", "--robots", "z1", "--kinds", "spherical", "--sets", "nominal,random",
+            "--policies", "sns", "--json", str(out)]  # fmt: skip
+    assert rb.main(argv) == 0
+    assert "| z1 | spherical | random | sns |" in capsys.readouterr().out
+    doc = json.loads(out.read_text(encoding="utf-8"))
+    assert [r["error"] for r in doc["rows"]] == [None, None]
+    assert doc["meta"]["mounted"]["z1"]["urdf"] == "z1_description/urdf/z1.urdf"
+    with pytest.raises(SystemExit, match="unknown robots"):
+        rb.main(["--robots", "baxter"])

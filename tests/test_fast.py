@@ -880,7 +880,7 @@ def test_manipulability_floor_rows_are_the_general_paths(robots):
                 w, g = _kernels._floor_gradient(J_ee, p, fast._anc, dim, kappa)
                 s_now = 0.0 if track is None else 2.2  # (no extent in these limits)
                 A2, lo2, hi2 = _kernels._bound_rows(
-                    state.arm.copy(), prev, 0.05, p, isw, dim, kappa, s_now, w, g
+                    state.arm.copy(), prev, 0.05, p, isw, dim, kappa, s_now, np.inf, w, g
                 )
                 assert labels[-1] == ("arm manipulability", "", "") and soft[-1]
                 np.testing.assert_allclose(A2, A1, rtol=0, atol=1e-10)

@@ -18,13 +18,16 @@ from .joint_position import JointPositionLimit
 from .joint_speed import JointSpeedLimit
 from .limit import Limit
 from .platform_acceleration import PlatformAccelerationLimit
+from .platform_speed import PlatformSpeedLimit
 from .wheel_speed import WheelSpeedLimit
 
 __all__ = [
     "JOINT_KINDS",
+    "PLATFORM_KINDS",
     "joint_accelerations",
     "joint_caps",
     "platform_accelerations",
+    "platform_speeds",
     "position_range",
     "wheel_cap",
 ]
@@ -32,6 +35,10 @@ __all__ = [
 #: The limits that bound each arm joint on its own; a stack combines them into one
 #: interval per joint (:func:`wmra.limits.rate_bounds.joint_rate_bounds`).
 JOINT_KINDS = (JointSpeedLimit, JointPositionLimit, JointAccelerationLimit)
+#: The limits that bound the platform's forward speed and yaw rate on their own; a
+#: stack combines them into one interval per rate
+#: (:func:`wmra.limits.rate_bounds.platform_rate_interval`).
+PLATFORM_KINDS = (PlatformAccelerationLimit, PlatformSpeedLimit)
 
 
 def joint_caps(limits: Iterable[Limit], robot: MobileManipulator) -> np.ndarray:
@@ -87,5 +94,16 @@ def platform_accelerations(limits: Iterable[Limit]) -> tuple[float, float]:
     lin, yaw = math.inf, math.inf
     for lim in limits:
         if isinstance(lim, PlatformAccelerationLimit):
+            lin, yaw = min(lin, lim.linear), min(yaw, lim.yaw)
+    return lin, yaw
+
+
+def platform_speeds(limits: Iterable[Limit]) -> tuple[float, float]:
+    """The tightest (forward [m/s], yaw [rad/s]) caps of the :class:`PlatformSpeedLimit`
+    limits (inf if none).
+    """
+    lin, yaw = math.inf, math.inf
+    for lim in limits:
+        if isinstance(lim, PlatformSpeedLimit):
             lin, yaw = min(lin, lim.linear), min(yaw, lim.yaw)
     return lin, yaw

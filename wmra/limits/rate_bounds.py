@@ -35,12 +35,19 @@ from .._jit import njit
 
 __all__ = [
     "BOUND_KINDS",
+    "TURN_SAMPLES",
     "braking_rate",
+    "braking_speed",
     "joint_rate_bounds",
     "joint_rate_interval",
     "joint_rate_sources",
     "meet",
+    "platform_rate_interval",
+    "platform_rate_sources",
     "position_rate_bounds",
+    "turn_point",
+    "turn_reach",
+    "turn_speed_cap",
 ]
 
 #: What sets an end of a joint's rate interval (:func:`joint_rate_sources`' codes index
@@ -60,6 +67,66 @@ def braking_rate(distance, accel, dt):
         return distance / dt
     ad = accel * dt
     return -ad + math.sqrt(ad * ad + 2.0 * accel * distance)
+
+
+@njit(cache=True, inline="always")
+def braking_speed(target, distance, accel, dt):
+    """The largest speed v [m/s] now that reaches a point ``distance`` [m] ahead at no
+    more than ``target`` [m/s], braking at ``accel`` [m/s²] after a period ``dt`` [s] at
+    v: within the period (distance ≤ target dt) v = target; else v dt + (v² −
+    target²) / (2 accel) ≤ distance, v = −a dt + √((a dt)² + target² + 2 a distance)
+    (the two meet at distance = target dt; :func:`braking_rate` is target 0).
+    """
+    if distance <= target * dt:
+        return target
+    ad = accel * dt
+    return -ad + math.sqrt(ad * ad + target * target + 2.0 * accel * distance)
+
+
+#: Points of the track ahead whose curvature bounds the platform's speed along it
+#: (:func:`turn_speed_cap`)
+TURN_SAMPLES = 12
+
+
+@njit(cache=True, inline="always")
+def turn_reach(speed, accel, dt):
+    """How far along its track [m] (signed as ``speed`` [m/s]) the platform's turns can
+    still call for braking: the distance it needs to stop from the fastest it may go
+    this period, (|v| + a dt)² / (2 a) + (|v| + a dt) dt.
+    """
+    v = abs(speed) + accel * dt
+    return math.copysign(v * v / (2.0 * accel) + v * dt, speed)
+
+
+@njit(cache=True, inline="always")
+def turn_point(s, reach, j):
+    """Arc length [m] of sample ``j`` (0 … :data:`TURN_SAMPLES` − 1) of the track ahead:
+    s + reach (j + 1) / TURN_SAMPLES.
+    """
+    return s + reach * (j + 1) / TURN_SAMPLES
+
+
+@njit(cache=True, inline="always")
+def turn_speed_cap(kappas, reach, yaw_cap, accel, dt):
+    """The platform's speed cap along its track [m/s] from the turns ahead (inf: none).
+
+    At the curvature κ_j of sample j (:func:`turn_point`, ``kappas``), |κ_j| v ≤ ω
+    (``yaw_cap`` [rad/s]) allows v_j = ω / |κ_j|; the platform must reach it braking at
+    ``accel`` [m/s²], so now v ≤ :func:`braking_speed` (v_j, d_j, accel, dt), with d_j
+    the distance of the sample before (j |reach| / TURN_SAMPLES): a turn that starts
+    between two samples is braked for as if it started at the first, so the cap is never
+    looser than the exact one for turns longer than a sample's spacing. The cap is the
+    least over the samples. The platform's yaw rate row holds |κ̄ Ṡ| ≤ ω where it is;
+    this one slows it before a turn it could not take at ω (without it, the two rows
+    cross where the curvature rises, and both are widened).
+    """
+    cap = math.inf
+    for j in range(kappas.size):
+        k = abs(kappas[j])
+        if k > 0.0:
+            d = abs(reach) * j / TURN_SAMPLES
+            cap = min(cap, braking_speed(yaw_cap / k, d, accel, dt))
+    return cap
 
 
 @njit(cache=True, inline="always")
@@ -134,6 +201,29 @@ def joint_rate_bounds(q, prev, caps, q_lo, q_hi, use_positions, accel, dt, lo, h
         lo[i], hi[i], _, _ = joint_rate_interval(
             q[i], prev[i], caps[i], q_lo[i], q_hi[i], use_positions, accel[i], dt
         )
+
+
+@njit(cache=True, inline="always")
+def platform_rate_interval(prev, cap, accel, dt):
+    """The platform's forward speed [m/s] or yaw rate [rad/s] interval (lo, hi) and what
+    sets each end: its acceleration bound ``accel`` around ``prev`` over ``dt`` [s] and
+    its speed cap ``cap`` (:class:`~wmra.limits.PlatformAccelerationLimit`,
+    :class:`~wmra.limits.PlatformSpeedLimit`), met as a joint's acceleration and speed
+    (:func:`joint_rate_interval` without position limits).
+    """
+    return joint_rate_interval(0.0, prev, cap, -math.inf, math.inf, False, accel, dt)
+
+
+def platform_rate_sources(prev, caps, accel, dt):
+    """What sets the platform's (forward, yaw) rate bounds: (lower, upper) integer arrays
+    of :data:`BOUND_KINDS` codes (:func:`platform_rate_interval` per rate; ``prev``,
+    ``caps``, ``accel`` two each, ``dt`` ≤ 0: none).
+    """
+    lo, hi = np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.int64)
+    for c in range(2):
+        _, _, lo[c], hi[c] = platform_rate_interval(float(prev[c]), float(caps[c]),
+                                                    float(accel[c]), float(dt))  # fmt: skip
+    return lo, hi
 
 
 def joint_rate_sources(q, prev, caps, q_lo, q_hi, use_positions, accel, dt):

@@ -139,6 +139,8 @@ def _bounds(
     keywords = dict(KEYWORD_DEFAULTS)
     if not sc.accelerations:
         keywords.update(max_joint_acceleration=None, max_platform_acceleration=None)
+    yaw = sc.platform_yaw_rate
+    keywords["max_platform_speed"] = None if yaw is None else (math.inf, float(yaw))
     every_level = _floor(sc) if floor else None
     if every_level is not None:
         limits = (*default_limits(**keywords, basis=basis), every_level)

@@ -11,6 +11,7 @@ from typing import Any
 from ..bases.track import CURVATURES, GIVE_WAY_INERTIA
 from ..errors import InvalidValueError, choices
 from ..limits.joint_acceleration import DEFAULT_RAMP
+from ..limits.platform_speed import DEFAULT_YAW_RATE
 from ..solver.stack import BOUNDS
 from ..trajectories.segments import Arc, Line
 
@@ -137,6 +138,9 @@ class Scenario:
         accelerations: Under "sns", also bound the joint and platform accelerations
             (:class:`~wmra.limits.JointAccelerationLimit`,
             :class:`~wmra.limits.PlatformAccelerationLimit` with their defaults).
+        platform_yaw_rate: Under "sns", the platform's yaw rate cap [rad/s]
+            (:class:`~wmra.limits.PlatformSpeedLimit`, default 1.0: a seated person's
+            comfort, whether or not ``accelerations`` are bounded); None: none.
         ramp: Speed ramp of the sampled trajectories [s]: the desired speed rises from
             rest over this time at the start and falls back to rest at the end
             (:func:`wmra.trajectories.ramp_parameters`, rounded to whole periods);
@@ -197,6 +201,7 @@ class Scenario:
     avoid_limits: bool = True
     bounds: str = "sns"
     accelerations: bool = True
+    platform_yaw_rate: float | None = DEFAULT_YAW_RATE
     ramp: float | str = "auto"
     manipulability_floor: float | None = None
     manipulability_floor_level: int = 1
@@ -259,6 +264,14 @@ class Scenario:
         ):  # fmt: skip
             raise InvalidValueError(
                 f"scenario {self.name!r}: gains.catch_up must be 'auto', None or > 0, got {cu!r}"
+            )
+        yaw = self.platform_yaw_rate
+        if yaw is not None and not (
+            isinstance(yaw, (int, float)) and not isinstance(yaw, bool) and yaw > 0
+        ):
+            raise InvalidValueError(
+                f"scenario {self.name!r}: platform_yaw_rate must be None or > 0 [rad/s], "
+                f"got {yaw!r}"
             )
         floor = self.manipulability_floor
         if floor is not None and not (

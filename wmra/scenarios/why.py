@@ -17,14 +17,14 @@ import numpy as np
 
 from ..errors import InvalidValueError
 from ..limits.rate_bounds import BOUND_KINDS
-from ..solver.report import ROW_ORDER, WEIGHTS_RATIO, held_labels
+from ..solver.report import KIND_ROWS, ROW_ORDER, WEIGHTS_RATIO, held_labels
 from .log import RunLog
 
 __all__ = ["CAUSES", "level_cause", "why_not_met"]
 
 #: What :func:`level_cause` names, in the order that breaks a tie: the bound families
 #: that scaled a level under sns (a joint's acceleration, speed or position bound; the
-#: wheels' speed caps; the platform's acceleration; the track's extent; the
+#: wheels' speed caps; the platform's acceleration or speed cap; the track's extent; the
 #: manipulability floor; a limit of the user's own), the speed caps of the seed
 #: policy's uniform factor, the SR damping (by the joint-limit weights or near a
 #: singularity of the kinematics), no directions left ("rank"), and "met" (the level
@@ -33,7 +33,11 @@ __all__ = ["CAUSES", "level_cause", "why_not_met"]
 CAUSES = (
     *(f"joint {kind}" for kind in BOUND_KINDS[1:]),
     "wheel speed",
-    *ROW_ORDER[2:],
+    "platform acceleration",
+    "platform yaw acceleration",
+    "platform speed",
+    "platform yaw speed",
+    *ROW_ORDER[4:],
     "other bound",
     "speed caps",
     "joint-limit weights",
@@ -150,7 +154,10 @@ def _families(n: int, held: np.ndarray) -> set[str]:
             out.add(f"joint {BOUND_KINDS[int(abs(held[i]))]}")
         else:
             name = ROW_ORDER[i - n]
-            out.add("wheel speed" if name.endswith("wheel speed") else name)
+            if name in KIND_ROWS:  # the platform's rates: by the bound that held them
+                out.add(f"{name} {BOUND_KINDS[int(abs(held[i]))]}")
+            else:
+                out.add("wheel speed" if name.endswith("wheel speed") else name)
     return out
 
 

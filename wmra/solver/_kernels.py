@@ -17,9 +17,14 @@ import numpy as np
 
 from .._jit import HAVE_NUMBA, drop_stale_cache, njit
 from ..limits import rate_bounds
+from ..limits.rate_bounds import TURN_SAMPLES as _TURN_SAMPLES
 from ..limits.rate_bounds import joint_rate_bounds as _joint_rate_bounds
 from ..limits.rate_bounds import joint_rate_interval as _joint_rate_interval
+from ..limits.rate_bounds import platform_rate_interval as _platform_rate_interval
 from ..limits.rate_bounds import position_rate_bounds as _position_rate_bounds
+from ..limits.rate_bounds import turn_point as _turn_point
+from ..limits.rate_bounds import turn_reach as _turn_reach
+from ..limits.rate_bounds import turn_speed_cap as _turn_speed_cap
 from ..tasks import end_effector, platform, pointing, spherical, task, track_progress
 from ..tasks.end_effector import end_effector_rows, predict_position, second_order_rows, tool_gap
 from ..tasks.platform import PLATFORM_TARGET, platform_rows
@@ -72,6 +77,7 @@ __all__ = [
     "run_kernel",
     "step_kernel",
     "track_eval",
+    "turn_cap_on_track",
 ]
 
 # task kinds, and the number of target values each reads from ``tgt``
@@ -137,13 +143,15 @@ def step_kernel(J_ee_pin, J_p_pin, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip,
 
 
 @njit(cache=True, inline="always")
-def _bound_rows(arm, prev, dt, p, isw, dim, kappa, s_now, floor_w, floor_g):
+def _bound_rows(arm, prev, dt, p, isw, dim, kappa, s_now, s_cap, floor_w, floor_g):
     """The plan's limits as lo ≤ A u ≤ hi on the solver's u: one row per arm joint (its
     speed cap, acceleration and, with dt > 0, position limits braking at that
     acceleration: :func:`wmra.limits.joint_rate_bounds`), the left and right wheel, the
-    platform's speed and yaw rate (their acceleration bounds around ``prev``), with a
+    platform's speed and yaw rate (their acceleration bounds around ``prev`` and their
+    caps: :func:`wmra.limits.rate_bounds.platform_rate_interval`), with a
     track extent the rate along the track at arc length ``s_now`` [m]
-    (:class:`wmra.limits.TrackExtentLimit`), and with a manipulability floor its row
+    (:class:`wmra.limits.TrackExtentLimit`) and the speed ``s_cap`` [m/s] its turns ahead
+    allow (:func:`_turn_cap`, with the forward cap), and with a manipulability floor its row
     ∇w · q̇ ≥ −(w − w_min)/τ (:class:`wmra.limits.ManipulabilityLimit`; w, ∇w:
     ``floor_w``, ``floor_g``, from :func:`_floor_gradient`); unbounded rows keep ±inf.
     """
@@ -172,9 +180,11 @@ def _bound_rows(arm, prev, dt, p, isw, dim, kappa, s_now, floor_w, floor_g):
         A[n + 3, n] = kappa * isw[n]
     else:
         A[n + 3, n + 1] = isw[n + 1]
-    for c in range(2):
-        step = p.platform_accel[c] * dt if dt > 0.0 else math.inf
-        lo[n + 2 + c], hi[n + 2 + c] = prev[n + c] - step, prev[n + c] + step
+    for c in range(2):  # the acceleration bound around the previous rate, then the cap
+        cap = min(p.platform_caps[0], s_cap) if c == 0 else p.platform_caps[1]
+        lo[n + 2 + c], hi[n + 2 + c], _, _ = _platform_rate_interval(
+            prev[n + c], cap, p.platform_accel[c], dt
+        )
     r = n + 4
     if extent:  # Ṡ, braking before either end (the same rows as TrackExtentLimit's)
         A[r, n] = isw[n]
@@ -188,6 +198,34 @@ def _bound_rows(arm, prev, dt, p, isw, dim, kappa, s_now, floor_w, floor_g):
             A[r, j] = floor_g[j] * isw[j]
         lo[r], hi[r] = -(floor_w - p.manip_floor) / p.manip_recovery, math.inf
     return A, lo, hi
+
+
+@njit(cache=True, inline="always")
+def _turn_cap(tk, tf, s, prev, dt, p):
+    """On a track, the platform's speed cap along it [m/s] from the turns ahead that its
+    yaw rate cap and linear acceleration bound call for braking for
+    (:func:`wmra.limits.rate_bounds.turn_speed_cap` on the curvature at the samples
+    ``turn_point``); inf without a track, a period, either bound or motion.
+    """
+    if not p.use_basis:
+        return math.inf
+    return turn_cap_on_track(tk, tf, s, prev[p.n], p.platform_caps[1], p.platform_accel[0], dt)
+
+
+@njit(cache=True)
+def turn_cap_on_track(tk, tf, s, speed, yaw_cap, accel, dt):
+    """:func:`_turn_cap` on the compiled track ``tk``, ``tf`` at arc length ``s`` [m], the
+    previous speed along it [m/s], the yaw rate cap [rad/s], the linear acceleration
+    bound [m/s²] and the period [s] (also for :class:`~wmra.solver.fast.FastSolver`'s
+    report).
+    """
+    if dt <= 0.0 or speed == 0.0 or not (math.isfinite(yaw_cap) and math.isfinite(accel)):
+        return math.inf
+    reach = _turn_reach(speed, accel, dt)
+    kappas = np.empty(_TURN_SAMPLES)
+    for j in range(_TURN_SAMPLES):
+        kappas[j] = track_eval(tk, tf, _turn_point(s, reach, j))[3]
+    return _turn_speed_cap(kappas, reach, yaw_cap, accel, dt)
 
 
 @njit(cache=True, inline="always")
@@ -305,11 +343,12 @@ def _solve(J_ee, J_p, T_ee, T_p, arm, base, prev, tgt, gff, dt, ip, fp, anc, tk,
                 r0, r1 = p.task_rows[t], p.task_rows[t + 1]
                 second_order_rows(p.row_param[r0:r1], delta, dt, rdot[r0:r1])
     if not p.use_basis:
-        ok = _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, 0.0, 0.0, 0.0, out)
+        ok = _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, 0.0, 0.0, 0.0, math.inf, out)
     else:
         s, heading, kappa, dkappa = base[3], base[2], base[4], base[5]
         if p.track_solves == 0 or dt <= 0.0:  # κ(s), no search
-            ok = _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, kappa, dkappa, s, out)
+            s_cap = _turn_cap(tk, tf, s, prev, dt, p)
+            ok = _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, kappa, dkappa, s, s_cap, out)
             if ok and dt > 0.0:
                 track[1] = heading_gap(tk, tf, s, out[n] * dt, kappa, heading, kappa)
         else:
@@ -331,8 +370,9 @@ def _travel_search(J, e, rdot, J_ee, arm, prev, dt, p, anc, tk, tf, base, out):
     n = p.n
     s, heading, kappa, dkappa = base[3], base[2], base[4], base[5]
     travel = prev[n] * dt
+    s_cap = _turn_cap(tk, tf, s, prev, dt, p)
     kbar = mean_curvature(tk, tf, s, travel, heading, kappa)
-    if not _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, kbar, dkappa, s, out):
+    if not _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, kbar, dkappa, s, s_cap, out):
         return False
     memo = np.full(4, np.nan)
     solves = 1
@@ -344,7 +384,7 @@ def _travel_search(J, e, rdot, J_ee, arm, prev, dt, p, anc, tk, tf, base, out):
             break
         travel = nxt
         kbar = mean_curvature(tk, tf, s, travel, heading, kappa)
-        if not _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, kbar, dkappa, s, out):
+        if not _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, kbar, dkappa, s, s_cap, out):
             return False
         solves += 1
         if stop:  # the search's best travel, solved again
@@ -388,10 +428,11 @@ def _task_rows(J_ee, J_p, T_ee, T_p, base, tgt, gff, dt, p, J):
 
 
 @njit(cache=True)
-def _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, kappa, dkappa, s_now, out):
+def _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, kappa, dkappa, s_now, s_cap, out):
     """The priority solve under the bounds from the task rows (:func:`_task_rows`), on
     a track in the basis holding ``kappa`` [1/m] (dκ/ds ``dkappa`` [1/m²] and the arc
-    length ``s_now`` [m] at the platform), into ``out``; True when q̇ is finite.
+    length ``s_now`` [m] at the platform; ``s_cap`` [m/s] the speed its turns ahead
+    allow, :func:`_turn_cap`, inf elsewhere), into ``out``; True when q̇ is finite.
     """
     nv, n, K, M = p.nv, p.n, p.levels, p.rows
     use_jla, use_obj, use_basis, use_sns = p.use_weighting, p.use_objective, p.use_basis, \
@@ -425,7 +466,7 @@ def _solve_in(J, e, rdot, J_ee, arm, prev, dt, p, anc, kappa, dkappa, s_now, out
         if not use_sns:
             _prioritised(Js, rdot, lstart, dkind, da, db, isw, partial, info, u, N)
     floor_w, floor_g = _floor_gradient(J_ee, p, anc, dim, kappa)
-    A, lo, hi = _bound_rows(arm, prev, dt, p, isw, dim, kappa, s_now, floor_w, floor_g)
+    A, lo, hi = _bound_rows(arm, prev, dt, p, isw, dim, kappa, s_now, s_cap, floor_w, floor_g)
     has_extent = p.extent_length > 0.0
     R = lo.size
     term_scale = np.ones(K + 1)
@@ -540,14 +581,16 @@ def row_size(n: int, nv: int, K: int) -> int:
 
 
 @njit(cache=True, inline="always")
-def _held_row(out, arm, prev, dt, p, r, o):
+def _held_row(out, arm, prev, dt, p, r, o, tk, tf, s):
     """Per level its task scale into ``r[o : o + K]``, its manipulability (of the
     level's weighted, projected Jacobian, as its SR damping reads it) into the next K,
     then the rows that held it into the next K × (n + 6) (the slots of ``out``'s
     "saturated"): 0 inside, ±1 at the upper
-    / lower bound, on an arm joint ±k with k the bound that set it (1 acceleration, 2
-    speed, 3 position: :func:`wmra.limits.rate_bounds.joint_rate_interval` at the
-    step's ``arm`` and ``prev``, as :func:`_bound_rows` bounded it).
+    / lower bound, on an arm joint or a platform rate ±k with k the bound that set it (1
+    acceleration, 2 speed, 3 position: :func:`wmra.limits.rate_bounds.joint_rate_interval`
+    and ``platform_rate_interval`` at the step's ``arm``, ``prev`` and on a track its arc
+    length ``s`` [m] on the compiled track ``tk``, ``tf``, as :func:`_bound_rows` bounded
+    it).
     """
     n, nv, K, M = p.n, p.nv, p.levels, p.rows
     o_scale = nv + 3 * M + 3 * K  # out_layout's term_scale, then scale
@@ -565,6 +608,14 @@ def _held_row(out, arm, prev, dt, p, r, o):
                 _, _, below, above = _joint_rate_interval(arm[j], prev[j], p.caps[j], p.q_lo[j],
                                                           p.q_hi[j], p.use_positions, p.accel[j],
                                                           dt)  # fmt: skip
+                code = float(above if side > 0.0 else below)
+            elif side != 0.0 and n + 2 <= j < n + 4:  # the platform's rates: which bound
+                c = j - n - 2
+                cap = p.platform_caps[1]
+                if c == 0:  # the forward cap, and on a track the turns ahead (_bound_rows)
+                    cap = min(p.platform_caps[0], _turn_cap(tk, tf, s, prev, dt, p))
+                _, _, below, above = _platform_rate_interval(prev[n + c], cap,
+                                                             p.platform_accel[c], dt)  # fmt: skip
                 code = float(above if side > 0.0 else below)
             r[o + K + lv * slots + j] = side * code
 
@@ -642,7 +693,10 @@ def run_kernel(k0, k1, arm, base, targets, gff, speeds, dt, tol, log_rows, ip, f
         if not finite:
             return k
         r = rows[k]
-        _held_row(out, arm, prev, dt, plan, r, o_kin + 16)  # before the arm moves on
+        s_step = base[3] if plan.use_basis else 0.0
+        _held_row(
+            out, arm, prev, dt, plan, r, o_kin + 16, tk, tf, s_step
+        )  # before the arm moves on
         for i in range(n):
             arm[i] += out[i] * dt
         if use_basis:  # along the track (TrackConstraint.integrate)

@@ -53,8 +53,8 @@ from .compiled_track import COMPILED_TRACKS, compile_track
 from .fast_plan import ancestors, compile_stack, task_target
 from .fast_result import FastResult
 from .plan import pack
-from .report import ROW_ORDER, LevelReport, SolveReport
-from .solve import joint_bound_codes, saturated_labels
+from .report import KIND_ROWS, ROW_ORDER, LevelReport, SolveReport
+from .solve import joint_bound_codes, platform_bound_codes, saturated_labels
 from .stack import Stack
 
 __all__ = [
@@ -647,13 +647,22 @@ class FastSolver:
                 level_scale, o["info"][1::3].copy(), self._held())  # fmt: skip
 
     def _bound_codes(self) -> tuple[np.ndarray, np.ndarray]:
-        """What set each arm joint's (lower, upper) rate bound in the last step
-        (:func:`wmra.solver.solve.joint_bound_codes` at its arm, previous velocity and
-        period).
+        """What set each arm joint's, then the platform's two rates', (lower, upper) rate
+        bound in the last step (:func:`wmra.solver.solve.joint_bound_codes` and
+        :func:`~wmra.solver.solve.platform_bound_codes` at its arm, previous velocity and
+        period; n + 2 codes each).
         """
         arm, prev, dt_ = self._bounds_at
-        return joint_bound_codes(self.robot, self.stack.limits, arm, dt_ if dt_ > 0 else None,
-                                 prev)  # fmt: skip
+        dt = dt_ if dt_ > 0 else None
+        below, above = joint_bound_codes(self.robot, self.stack.limits, arm, dt, prev)
+        s_cap = math.inf
+        if self.track is not None:  # the turns ahead, as the kernel read them
+            caps, accel = self.plan.platform_caps, self.plan.platform_accel
+            s_cap = K.turn_cap_on_track(self.track.tk, self.track.tf, float(self._s),
+                                        float(prev[self.robot.n]), float(caps[1]),
+                                        float(accel[0]), float(dt_))  # fmt: skip
+        p_below, p_above = platform_bound_codes(self.stack, self.robot, dt, prev, s_cap)
+        return np.concatenate([below, p_below]), np.concatenate([above, p_above])
 
     def _held(self, codes: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """The last step's saturated rows per level as ``held`` codes (K × (n + 6));
@@ -661,10 +670,11 @@ class FastSolver:
         """
         n = self.robot.n
         held = self._o["saturated"].reshape(self._K, -1).copy()
-        joints = held[:, :n]
-        if np.any(joints):  # ±1 → ±code of the bound that set that side (as the kernel's)
+        kinds = np.r_[0:n, n + 2 : n + 4]  # the joints', then the platform rates' slots
+        coded = held[:, kinds]
+        if np.any(coded):  # ±1 → ±code of the bound that set that side (as the kernel's)
             below, above = self._bound_codes() if codes is None else codes
-            joints *= np.where(joints > 0, above, below)
+            held[:, kinds] = coded * np.where(coded > 0, above, below)
         return held
 
     def _solver_rows(self, rows: slice) -> np.ndarray:
@@ -693,9 +703,11 @@ class FastSolver:
         side = self._o["saturated"].reshape(self._K, -1)
         codes = self._bound_codes()
         held = self._held(codes)
-        labels = [(j, BOUND_KINDS[a], BOUND_KINDS[b])
-                  for j, a, b in zip(self.robot.arm_joints, *codes, strict=True)]  # fmt: skip
-        labels += [(name, "", "") for name in ROW_ORDER]  # the kernel's fixed slots
+        names = (*self.robot.arm_joints, *KIND_ROWS)
+        kinds = {j: (BOUND_KINDS[a], BOUND_KINDS[b])
+                 for j, a, b in zip(names, *codes, strict=True)}  # fmt: skip
+        labels = [(j, *kinds[j]) for j in self.robot.arm_joints]
+        labels += [(name, *kinds.get(name, ("", ""))) for name in ROW_ORDER]  # fixed slots
         weighted = bool(np.any(res.weights != 1.0))
         levels = []
         for i, lv in enumerate(self.stack.active_levels):

@@ -22,10 +22,12 @@ from ..limits import (
     JointSpeedLimit,
     ManipulabilityLimit,
     PlatformAccelerationLimit,
+    PlatformSpeedLimit,
     TrackExtentLimit,
     WheelSpeedLimit,
     joint_accelerations,
     platform_accelerations,
+    platform_speeds,
     position_range,
 )
 from ..robot import MobileManipulator
@@ -67,7 +69,8 @@ def compiled_limits(
     do in :func:`~wmra.solver.solve`.
     """
     covered = (JointSpeedLimit, JointPositionLimit, JointAccelerationLimit, WheelSpeedLimit,
-               PlatformAccelerationLimit, ManipulabilityLimit, TrackExtentLimit)  # fmt: skip
+               PlatformAccelerationLimit, PlatformSpeedLimit, ManipulabilityLimit,
+               TrackExtentLimit)  # fmt: skip
     for lim in stack.limits:
         if not isinstance(lim, covered):
             raise UnsupportedStackError(
@@ -218,6 +221,7 @@ def compile_stack(robot: MobileManipulator, stack: Stack, use_basis: bool) -> Co
         weight_lo=np.asarray(lo, float), weight_hi=np.asarray(hi, float),
         accel=joint_accelerations(stack.limits, robot),
         platform_accel=np.array(platform_accelerations(stack.limits)),
+        platform_caps=np.array(platform_speeds(stack.limits)),
         manip_floor=floor.minimum if floor is not None else 0.0,
         manip_recovery=floor.recovery if floor is not None else 1.0,
         manip_rows=ints(floor.row_index if floor is not None else []),

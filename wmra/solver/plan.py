@@ -60,6 +60,7 @@ class Plan(NamedTuple):
         weight_hi: The weighting's upper limits [rad], (n,).
         accel: Arm acceleration bounds [rad/s²] (inf: none), (n,).
         platform_accel: Platform (linear [m/s²], yaw [rad/s²]) bounds (inf: none), (2,).
+        platform_caps: Platform (forward [m/s], yaw [rad/s]) speed caps (inf: none), (2,).
         manip_floor: The arm manipulability floor
             (:class:`~wmra.limits.ManipulabilityLimit`; 0: none).
         manip_recovery: Its recovery time τ [s].
@@ -112,6 +113,7 @@ class Plan(NamedTuple):
     weight_hi: np.ndarray
     accel: np.ndarray
     platform_accel: np.ndarray
+    platform_caps: np.ndarray
     manip_floor: float
     manip_recovery: float
     manip_rows: np.ndarray
@@ -133,7 +135,7 @@ _FP_HEADER = 7
 _INT_SEGMENTS = ("kinds", "task_rows", "level_rows", "row_param", "damping_kind",
                  "objective_rows", "target_start", "v_cols", "rot_cols", "manip_rows")  # fmt: skip
 _FLOAT_SEGMENTS = ("damping_a", "damping_b", "caps", "q_lo", "q_hi", "weight_lo", "weight_hi",
-                   "accel", "platform_accel")  # fmt: skip
+                   "accel", "platform_accel", "platform_caps")  # fmt: skip
 
 
 def pack(plan: Plan) -> tuple[np.ndarray, np.ndarray]:
@@ -153,7 +155,7 @@ def pack(plan: Plan) -> tuple[np.ndarray, np.ndarray]:
     ip, fp = np.concatenate(ints), np.concatenate(floats)
     nv, n, K, M, T, m, mr = *head[:6], head[12]
     if ip.size != _IP_HEADER + 3 * T + 2 * K + M + m + 3 + 2 * nv + mr or fp.size != (
-        _FP_HEADER + 2 * K + 6 * n + 7
+        _FP_HEADER + 2 * K + 6 * n + 9
     ):
         raise ValueError("plan arrays do not match the plan's sizes")  # a bug, not input
     return ip, fp
@@ -182,7 +184,7 @@ def unpack(ip, fp):
     rot_cols = ip[o + nv : o + 2 * nv]
     manip_rows = ip[o + 2 * nv : o + 2 * nv + ip[12]]
     f = _FP_HEADER
-    g = f + 2 * K + 6 * n + 2  # the floor's two floats, the extent's two, the give-way's
+    g = f + 2 * K + 6 * n + 4  # the floor's two floats, the extent's two, the give-way's
     return Plan(
         nv, n, K, M, T, m, ip[6] != 0, ip[7] != 0, ip[8] != 0, ip[9] != 0, ip[10] != 0,
         ip[11],
@@ -192,6 +194,6 @@ def unpack(ip, fp):
         fp[f + 2 * K + n : f + 2 * K + 2 * n], fp[f + 2 * K + 2 * n : f + 2 * K + 3 * n],
         fp[f + 2 * K + 3 * n : f + 2 * K + 4 * n], fp[f + 2 * K + 4 * n : f + 2 * K + 5 * n],
         fp[f + 2 * K + 5 * n : f + 2 * K + 6 * n], fp[f + 2 * K + 6 * n : f + 2 * K + 6 * n + 2],
-        fp[g], fp[g + 1], manip_rows, fp[g + 2], fp[g + 3], ip[13], ip[14], ip[15] != 0,
-        fp[g + 4],
+        fp[f + 2 * K + 6 * n + 2 : g], fp[g], fp[g + 1], manip_rows, fp[g + 2], fp[g + 3],
+        ip[13], ip[14], ip[15] != 0, fp[g + 4],
     )  # fmt: skip

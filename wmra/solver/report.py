@@ -11,6 +11,7 @@ import numpy as np
 from ..limits.rate_bounds import BOUND_KINDS
 
 __all__ = [
+    "KIND_ROWS",
     "ROW_ORDER",
     "WEIGHTS_RATIO",
     "LevelReport",
@@ -21,8 +22,13 @@ __all__ = [
 
 #: The bound rows after the arm joints, in this order in the report's saturated rows on
 #: both paths (then any other limit's rows in row order) and in a run log's ``held``.
-ROW_ORDER = ("left wheel speed", "right wheel speed", "platform acceleration",
-             "platform yaw acceleration", "track extent", "arm manipulability")  # fmt: skip
+#: "platform" and "platform yaw" are its forward speed and yaw rate rows, each bounded
+#: by its acceleration or its speed cap (labelled like a joint's: "platform yaw
+#: acceleration (upper)", "platform yaw speed (lower)").
+ROW_ORDER = ("left wheel speed", "right wheel speed", "platform", "platform yaw",
+             "track extent", "arm manipulability")  # fmt: skip
+#: The slots of ``ROW_ORDER`` whose code says which bound held them, as an arm joint's
+KIND_ROWS = ("platform", "platform yaw")
 
 #: A damped level whose manipulability is this far below its Jacobian's own without the
 #: joint weights is damped by the joint-limit weights (a joint near its limit), not by
@@ -37,8 +43,9 @@ _KIND_CODES = {kind: code for code, kind in enumerate(BOUND_KINDS) if code}
 def held_codes(arm_joints: tuple[str, ...], saturated: tuple[str, ...]) -> np.ndarray:
     """A level's saturated rows (:attr:`LevelReport.saturated`) as a run log's ``held``
     row: one slot per arm joint then per :data:`ROW_ORDER` name, 0 inside, +k / −k at the
-    upper / lower bound, k on an arm joint the bound that held it (1 acceleration, 2
-    speed, 3 position), else 1. Rows of other limits are left out.
+    upper / lower bound, k on an arm joint or a :data:`KIND_ROWS` slot the bound that
+    held it (1 acceleration, 2 speed, 3 position), else 1. Rows of other limits are left
+    out.
     """
     slots = {name: i for i, name in enumerate((*arm_joints, *ROW_ORDER))}
     out = np.zeros(len(slots))
@@ -62,7 +69,7 @@ def held_labels(arm_joints: tuple[str, ...], held: np.ndarray) -> tuple[str, ...
     for i in np.flatnonzero(held).tolist():
         code = held[i]
         side = "(upper)" if code > 0 else "(lower)"
-        kind = kinds.get(int(abs(code))) if i < len(arm_joints) else None
+        kind = kinds.get(int(abs(code))) if i < len(arm_joints) or names[i] in KIND_ROWS else None
         out.append(f"{names[i]} {kind} {side}" if kind else f"{names[i]} {side}")
     return tuple(out)
 
@@ -89,7 +96,8 @@ class LevelReport:
         saturated: What the level held at a bound (``bounds="sns"``): labels of the
             limit rows, each naming the bound, e.g. ``"elbow acceleration (upper)"`` (a
             joint's acceleration, speed or position bound), ``"left wheel speed
-            (lower)"``, ``"platform yaw acceleration (upper)"``, ``"track extent
+            (lower)"``, ``"platform yaw acceleration (upper)"`` (or ``"platform yaw
+            speed (upper)"``, its cap), ``"track extent
             (upper)"``, ``"arm manipulability (lower)"``.
         unweighted_manipulability: Level 1 under joint weights (a weighting): the
             manipulability of its Jacobian without them (None otherwise). Far above

@@ -35,6 +35,7 @@ from __future__ import annotations
 import functools
 import inspect
 import logging
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -42,13 +43,21 @@ import numpy as np
 from ..errors import DimensionError, InvalidValueError
 from ..limits import (
     JOINT_KINDS,
+    PLATFORM_KINDS,
+    TURN_SAMPLES,
     Limit,
     LimitRows,
     joint_accelerations,
     joint_caps,
     joint_rate_bounds,
     joint_rate_sources,
+    platform_accelerations,
+    platform_rate_interval,
+    platform_speeds,
     position_range,
+    turn_point,
+    turn_reach,
+    turn_speed_cap,
 )
 from ..limits.rate_bounds import BOUND_KINDS
 from ..objectives.manipulability import arm_jacobian_derivative
@@ -56,7 +65,7 @@ from ..robot import Kinematics, MobileManipulator, State, manipulability
 from ..tasks.end_effector import EndEffectorTask, predict_position, second_order_rows, tool_gap
 from . import core, sns
 from ._track_eval import next_travel
-from .report import ROW_ORDER, LevelReport, SolveReport
+from .report import KIND_ROWS, ROW_ORDER, LevelReport, SolveReport
 from .stack import Level, SRDamping, Stack
 
 __all__ = [
@@ -245,6 +254,107 @@ def _joint_rows(
     return LimitRows.arm(robot, lo, hi)
 
 
+#: The names of the platform's two combined rows (forward speed, yaw rate), as
+#: :data:`wmra.solver.report.ROW_ORDER` slots them
+PLATFORM_ROWS = ("platform", "platform yaw")
+
+
+def _platform_inputs(stack: Stack) -> tuple[np.ndarray, np.ndarray] | None:
+    """The stack-wide platform kinds combined: (caps [m/s, rad/s], accelerations [m/s²,
+    rad/s²]) of its :data:`wmra.limits.PLATFORM_KINDS` binding every level (the tightest
+    of each); None without one. A level's own platform limits stay rows of their own.
+    """
+    kinds = [lim for lim in stack.limits
+             if isinstance(lim, PLATFORM_KINDS) and stack.first_level(lim) == 0]  # fmt: skip
+    if not kinds:
+        return None
+    return np.array(platform_speeds(kinds)), np.array(platform_accelerations(kinds))
+
+
+def platform_rows(
+    robot: MobileManipulator,
+    inputs: tuple[np.ndarray, np.ndarray],
+    dt: float | None,
+    previous: np.ndarray,
+    s_cap: float = math.inf,
+) -> tuple[LimitRows, np.ndarray, np.ndarray]:
+    """The platform's speed caps and acceleration bounds as one row per rate (Ṡ [m/s], φ̇
+    [rad/s]; :func:`wmra.limits.rate_bounds.platform_rate_interval`: the acceleration
+    bound around the previous rate, the cap where it is the tighter), the rows bounded on
+    neither side left out, and what sets each rate's (lower, upper) end
+    (:data:`BOUND_KINDS` codes, both rates).
+
+    Args:
+        robot: The robot.
+        inputs: (caps, accelerations) of :func:`_platform_inputs`.
+        dt: Control period [s] (None: none; then only the caps bound).
+        previous: The previous velocity [rad/s, m/s, rad/s] (nv).
+        s_cap: On a track, the forward speed its turns ahead allow [m/s]
+            (:func:`turn_cap`; inf: none).
+    """
+    caps, acc = inputs
+    n, period = robot.n, -1.0 if dt is None else float(dt)
+    lo, hi = np.empty(2), np.empty(2)
+    below, above = np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.int64)
+    for c in range(2):
+        cap = min(float(caps[0]), s_cap) if c == 0 else float(caps[1])
+        lo[c], hi[c], below[c], above[c] = platform_rate_interval(
+            float(previous[n + c]), cap, float(acc[c]), period
+        )
+    keep = np.isfinite(lo) | np.isfinite(hi)
+    A = np.eye(2, robot.nv, n)[keep]
+    names = tuple(name for name, k in zip(PLATFORM_ROWS, keep.tolist(), strict=True) if k)
+    return LimitRows(A, lo[keep], hi[keep], names), below, above
+
+
+def platform_bound_codes(
+    stack: Stack,
+    robot: MobileManipulator,
+    dt: float | None,
+    previous: np.ndarray,
+    s_cap: float = math.inf,
+) -> tuple[np.ndarray, np.ndarray]:
+    """What sets the platform's (forward, yaw) rate rows' (lower, upper) ends, as
+    :data:`BOUND_KINDS` codes (0 unbounded, 1 acceleration, 2 speed), both rates always
+    (``s_cap`` as :func:`platform_rows` takes it).
+    """
+    inputs = _platform_inputs(stack)
+    if inputs is None:
+        return np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.int64)
+    _, below, above = platform_rows(robot, inputs, dt, previous, s_cap)
+    return below, above
+
+
+def turn_cap(
+    stack: Stack, robot: MobileManipulator, state: State, dt: float | None, previous: np.ndarray
+) -> float:
+    """On a track basis, the platform's speed cap along it [m/s] from the turns ahead
+    that its yaw rate cap and linear acceleration bound call for braking for
+    (:func:`wmra.limits.rate_bounds.turn_speed_cap` on the track's curvature at the
+    samples ``turn_point``, as the fast path's kernel reads them); inf without a track,
+    a period, either bound or motion.
+
+    Args:
+        stack: The stack (its basis and platform limits).
+        robot: The robot.
+        state: The state (the platform's arc length on the track).
+        dt: Control period [s].
+        previous: The previous velocity [rad/s, m/s, rad/s] (nv).
+    """
+    inputs = _platform_inputs(stack)
+    speed = float(previous[robot.n])
+    if stack.basis is None or inputs is None or dt is None or dt <= 0.0 or speed == 0.0:
+        return math.inf
+    yaw, accel = float(inputs[0][1]), float(inputs[1][0])
+    if not (math.isfinite(yaw) and math.isfinite(accel)):
+        return math.inf
+    reach = turn_reach(speed, accel, float(dt))
+    s = stack.basis.arclength(state)
+    track = stack.basis.track
+    kappas = np.array([track.curvature(turn_point(s, reach, j)) for j in range(TURN_SAMPLES)])
+    return float(turn_speed_cap(kappas, reach, yaw, accel, float(dt)))
+
+
 def joint_bound_codes(
     robot: MobileManipulator,
     limits: tuple[Limit, ...],
@@ -303,6 +413,7 @@ def _bound_rows(
     inv_sqrt_w: np.ndarray,
     dt: float | None,
     previous: np.ndarray,
+    s_cap: float = math.inf,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[str, str, str]], np.ndarray,
            np.ndarray]:  # fmt: skip
     """The stack's limits as lo <= A u <= hi on u (q̇ = B W^-1/2 u), with row labels
@@ -318,11 +429,21 @@ def _bound_rows(
     state = kin.state
     # the joint kinds combined: never crossed (rate_bounds' precedence), so hard
     joint_inputs = _joint_inputs(robot, stack.limits)  # combined once for rows and labels
-    rows: list[tuple[Limit | None, LimitRows]] = [
+    rows: list[tuple[Limit | str | None, LimitRows]] = [
         (None, _joint_rows(robot, joint_inputs, state, dt, previous))
     ]
+    # the stack-wide platform kinds combined, where the first of them stands
+    platform_inputs = _platform_inputs(stack)
+    platform_codes = (np.zeros(0, np.int64), np.zeros(0, np.int64))
     for lim in stack.limits:
         if isinstance(lim, JOINT_KINDS):
+            continue
+        if isinstance(lim, PLATFORM_KINDS) and stack.first_level(lim) == 0:
+            if platform_inputs is not None:
+                plat, *codes = platform_rows(robot, platform_inputs, dt, previous, s_cap)
+                rows.append(("platform", plat))
+                platform_codes = (codes[0], codes[1])
+                platform_inputs = None  # once
             continue
         if _takes_kinematics(type(lim)):  # a limit of the kinematics (manipulability)
             rows.append((lim, lim.rows(robot, state, dt, previous, kin=kin)))
@@ -337,8 +458,9 @@ def _bound_rows(
     A = np.vstack([r.A for _, r in rows]) if len(rows) > 1 else rows[0][1].A
     lo = np.concatenate([r.lo for _, r in rows]) if len(rows) > 1 else rows[0][1].lo
     hi = np.concatenate([r.hi for _, r in rows]) if len(rows) > 1 else rows[0][1].hi
-    row_from = np.concatenate([np.full(r.A.shape[0], 0 if lim is None else stack.first_level(lim),
-                                       dtype=np.int64) for lim, r in rows])  # fmt: skip
+    row_from = np.concatenate([np.full(r.A.shape[0], 0 if lim is None or isinstance(lim, str)
+                                       else stack.first_level(lim), dtype=np.int64)
+                               for lim, r in rows])  # fmt: skip
     if stack.bounds != "sns":  # labels and soft rows matter to saturation only
         return A @ M, lo, hi, [], np.zeros(0, bool), row_from
     below, above = _bound_codes(robot, joint_inputs, state.arm, dt, previous)
@@ -347,10 +469,17 @@ def _bound_rows(
     labels = []
     for lim, r in rows:
         for i in range(r.A.shape[0]):
-            name = r.label(i, "joint" if lim is None else lim.name)
-            labels.append((name, *kinds[name]) if lim is None else (name, "", ""))
-    soft = np.concatenate([np.full(r.A.shape[0], bool(lim is not None and lim.soft))
-                           for lim, r in rows])  # fmt: skip
+            if lim is None:
+                labels.append((r.labels[i], *kinds[r.labels[i]]))
+            elif isinstance(lim, str):  # the platform's rows: acceleration or speed
+                c = PLATFORM_ROWS.index(r.labels[i])
+                below_c, above_c = platform_codes[0][c], platform_codes[1][c]
+                labels.append((r.labels[i], BOUND_KINDS[below_c], BOUND_KINDS[above_c]))
+            else:
+                labels.append((r.label(i, lim.name), "", ""))
+    # the platform's rows are soft, as its acceleration bounds and speed caps are
+    soft = np.concatenate([np.full(r.A.shape[0], isinstance(lim, str) or bool(
+        lim is not None and lim.soft)) for lim, r in rows])  # fmt: skip
     return A @ M, lo, hi, labels, soft, row_from
 
 
@@ -396,8 +525,12 @@ def held_row(
     out = np.zeros(len(slots))
     for i in np.flatnonzero(side).tolist():
         name, below, above = labels[i]
+        kind = above if side[i] > 0 else below
+        if name not in slots:  # a row of its own named with its kind ("platform speed")
+            head, _, tail = name.rpartition(" ")
+            if head in KIND_ROWS and tail in BOUND_KINDS[1:]:
+                name, kind = head, tail
         if name in slots:
-            kind = above if side[i] > 0 else below
             out[slots[name]] = np.sign(side[i]) * (BOUND_KINDS.index(kind) if kind else 1)
     return out
 
@@ -587,7 +720,8 @@ def _solve_on(
         return (*_solve_in(robot, kin, stack, terms, None, dt, prev), {})
     travel = track.travel(robot, dt, prev)
     B = track.basis(kin, travel)
-    qdot, report = _solve_in(robot, kin, stack, terms, B, dt, prev)
+    s_cap = turn_cap(stack, robot, kin.state, dt, prev)  # once per step: the state's
+    qdot, report = _solve_in(robot, kin, stack, terms, B, dt, prev, s_cap)
     if dt is None:
         return qdot, report, {"travel": travel}
     s, n = track.arclength(kin.state), robot.n
@@ -601,7 +735,7 @@ def _solve_on(
         if stop and nxt == travel:
             break
         travel, B = nxt, track.basis(kin, nxt)
-        qdot, report = _solve_in(robot, kin, stack, terms, B, dt, prev)
+        qdot, report = _solve_in(robot, kin, stack, terms, B, dt, prev, s_cap)
         solves += 1
         if stop:  # the search's best travel, solved again
             gap = track.heading_gap(s, B[n + 1, n], float(qdot[n]) * dt)
@@ -617,8 +751,11 @@ def _solve_in(
     B: np.ndarray | None,
     dt: float | None,
     prev: np.ndarray,
+    s_cap: float = math.inf,
 ) -> tuple[np.ndarray, SolveReport]:
-    """:func:`solve` in the basis B (None: none), the levels' (e, J, ṙ) given."""
+    """:func:`solve` in the basis B (None: none), the levels' (e, J, ṙ) given; on a
+    track ``s_cap`` [m/s] the speed its turns ahead allow (:func:`turn_cap`).
+    """
     levels = stack.active_levels
     dim = robot.nv if B is None else B.shape[1]
     errors = [e for e, _, _ in terms]
@@ -646,7 +783,8 @@ def _solve_in(
     inv_sqrt_w = 1.0 / np.sqrt(weights)
     K = len(levels)
     n_terms = K
-    A, lo, hi, labels, soft, row_from = _bound_rows(robot, kin, stack, B, inv_sqrt_w, dt, prev)
+    A, lo, hi, labels, soft, row_from = _bound_rows(robot, kin, stack, B, inv_sqrt_w, dt, prev,
+                                                    s_cap)  # fmt: skip
     A = np.ascontiguousarray(A)
     term_scale = np.ones(K + 1)
     relaxation, side = 1.0, np.zeros((K, lo.size), dtype=np.int64)

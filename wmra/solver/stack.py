@@ -21,6 +21,7 @@ from ..limits import (
     Limit,
     ManipulabilityLimit,
     PlatformAccelerationLimit,
+    PlatformSpeedLimit,
     TrackExtentLimit,
     WheelSpeedLimit,
     joint_caps,
@@ -28,6 +29,7 @@ from ..limits import (
     wheel_cap,
 )
 from ..limits.platform_acceleration import DEFAULT_LINEAR, DEFAULT_YAW
+from ..limits.platform_speed import DEFAULT_YAW_RATE
 from ..objectives.manipulability import ManipulabilityObjective
 from ..robot import MobileManipulator, State
 from ..tasks.task import Task
@@ -138,6 +140,7 @@ KEYWORD_DEFAULTS: Mapping[str, Any] = MappingProxyType(
         "position_limits": True,
         "max_joint_acceleration": "default",
         "max_platform_acceleration": (DEFAULT_LINEAR, DEFAULT_YAW),
+        "max_platform_speed": (math.inf, DEFAULT_YAW_RATE),
     }
 )
 
@@ -149,6 +152,7 @@ def default_limits(
     max_joint_acceleration: float | Sequence[float] | str | None = None,
     max_platform_acceleration: tuple[float, float] | None = None,
     basis: TrackConstraint | None = None,
+    max_platform_speed: tuple[float, float] | None = None,
 ) -> tuple[Limit, ...]:
     """The limits a :class:`Stack` gets from its keywords (None: that limit left out).
 
@@ -167,6 +171,8 @@ def default_limits(
         out.append(WheelSpeedLimit(max_wheel_speed))
     if max_platform_acceleration is not None:
         out.append(PlatformAccelerationLimit(*max_platform_acceleration))
+    if max_platform_speed is not None:
+        out.append(PlatformSpeedLimit(*max_platform_speed))
     if basis is not None and position_limits:
         linear = math.inf if max_platform_acceleration is None else max_platform_acceleration[0]
         out.append(TrackExtentLimit(basis, linear))
@@ -208,6 +214,11 @@ class Stack:
             (:class:`~wmra.limits.JointAccelerationLimit`), a number, n numbers or None.
         max_platform_acceleration: Without ``limits`` and under ``bounds="sns"``:
             (linear [m/s²], yaw [rad/s²]) bounds of the platform, or None.
+        max_platform_speed: Without ``limits`` and under ``bounds="sns"``: (forward
+            [m/s], yaw [rad/s]) caps of the platform
+            (:class:`~wmra.limits.PlatformSpeedLimit`; inf: none), or None. The default
+            caps the yaw rate at 1 rad/s, a seated person's comfort; the wheels' cap
+            bounds the forward speed.
         bounds: How the limits are met: ``"sns"`` (saturation in the null space,
             :mod:`wmra.solver.sns`: per level the bounded joints are saturated and the
             rest re-solved; the level's task is scaled only when no joint set can do it)
@@ -243,6 +254,7 @@ class Stack:
         bounds: str = "seed",
         max_joint_acceleration: float | Sequence[float] | str | None = "default",
         max_platform_acceleration: tuple[float, float] | None = (DEFAULT_LINEAR, DEFAULT_YAW),
+        max_platform_speed: tuple[float, float] | None = (math.inf, DEFAULT_YAW_RATE),
         second_order: bool = False,
     ) -> None:
         if not isinstance(second_order, bool | np.bool_):
@@ -278,6 +290,7 @@ class Stack:
             "position_limits": position_limits,
             "max_joint_acceleration": max_joint_acceleration,
             "max_platform_acceleration": max_platform_acceleration,
+            "max_platform_speed": max_platform_speed,
         }
         if limits is None:
             sns = bounds == "sns"  # the seed policy has no acceleration bounds
@@ -288,6 +301,7 @@ class Stack:
                 max_joint_acceleration if sns else None,
                 max_platform_acceleration if sns else None,
                 basis if sns else None,  # the seed policy as the dissertation has it
+                max_platform_speed if sns else None,
             )
         else:
             changed = [k for k, v in keywords.items() if v != KEYWORD_DEFAULTS[k]]
