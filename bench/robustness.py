@@ -13,7 +13,10 @@ spherical-rotational-spherical arm on a differential base, built here from a URD
 would be. Kinds: the robot's spherical scenario (``ee-first-all``), its track scenario
 (``mm``) and pick-and-place (``wmra-pick-place`` ``mm``, defined for the WMRA only). The
 synthetic robot runs TIAGo's two scenarios with ``robot=`` and its own start
-(:data:`SRS7_ARM_DEG`).
+(:data:`SRS7_ARM_DEG`). ``--robots`` also takes :data:`MOUNTED`: example-robot-data's
+Panda, UR5, xArm7, Kinova and Z1 arms on a synthetic differential base
+(:mod:`bench.mounted`), not in the default set, on TIAGo's two scenarios and the
+pick-and-place, each case from a start of its own (:func:`mounted_home`).
 
 Start sets, each start drawn from its own generator, seeded by (``--seed``, robot,
 scenario, set, index) through numpy's ``SeedSequence`` (the same seed gives the same
