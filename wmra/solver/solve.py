@@ -73,9 +73,12 @@ __all__ = [
     "joint_bound_codes",
     "joint_bound_kinds",
     "joint_rows",
+    "platform_bound_codes",
+    "platform_rows",
     "saturated_labels",
     "solve",
     "stack_jacobian",
+    "turn_cap",
 ]
 
 
