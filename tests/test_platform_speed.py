@@ -188,3 +188,44 @@ def test_both_paths_brake_for_the_same_turns(scenario, pmm, wmra_robot):
     prev = np.zeros(robot.nv)
     prev[n] = 0.6
     assert turn_cap(off.stack, robot, off.state0, DT, prev) == math.inf
+
+
+@pytest.mark.parametrize("scenario", ["pmm-track", "tiago-track", "wmra-pick-place"])
+def test_turns_out_of_reach_are_skipped_without_changing_a_row(scenario, pmm, tiago, wmra_robot):
+    """A track's |κ| bound (both evaluators alike) holds at every sampled point, and where
+    it says no turn can bind this period the sampled cap leaves the row as it is: the
+    skip changes nothing but the cost."""
+    from wmra.limits import TURN_SAMPLES, turn_point, turn_reach, turn_speed_cap
+    from wmra.scenarios import build
+    from wmra.solver import _track_eval
+    from wmra.solver.compiled_track import compile_track
+    from wmra.solver.solve import _platform_inputs, platform_rows
+
+    robot = {"pmm-track": pmm, "tiago-track": tiago}.get(scenario, wmra_robot)
+    setup = build(get_scenario(scenario).with_variant("mm"), robot)
+    track, compiled = setup.stack.basis.track, compile_track(setup.stack.basis.track)
+    kmax = track.max_curvature()
+    assert kmax == _track_eval.max_curvature(compiled.tk, compiled.tf) > 0
+    grid = np.linspace(0.0, track.length, 3001)
+    assert max(abs(track.curvature(float(s))) for s in grid) <= kmax * (1 + 1e-12)
+    inputs = _platform_inputs(setup.stack)
+    assert inputs is not None
+    n, a, omega = robot.n, 1.0, 1.0
+    rng = np.random.default_rng(3)
+    skipped = 0
+    for _ in range(200):
+        s, v = rng.uniform(0.0, track.length), rng.uniform(-1.2, 1.2)
+        if (abs(v) + a * DT) * kmax > omega:
+            continue
+        skipped += 1
+        reach = turn_reach(v, a, DT)
+        kappas = np.array([track.curvature(turn_point(s, reach, j)) for j in range(TURN_SAMPLES)])
+        cap = turn_speed_cap(kappas, reach, omega, a, DT)
+        prev = np.zeros(robot.nv)
+        prev[n] = v
+        full, b1, a1 = platform_rows(robot, inputs, DT, prev, cap)
+        skip, b2, a2 = platform_rows(robot, inputs, DT, prev)
+        np.testing.assert_array_equal(full.lo, skip.lo)
+        np.testing.assert_array_equal(full.hi, skip.hi)
+        np.testing.assert_array_equal(np.r_[b1, a1], np.r_[b2, a2])
+    assert skipped >= 20

@@ -38,6 +38,7 @@ from .rate_bounds import (
     turn_point,
     turn_reach,
     turn_speed_cap,
+    turns_out_of_reach,
 )
 from .track_extent import TrackExtentLimit
 from .wheel_speed import WheelSpeedLimit
@@ -76,5 +77,6 @@ __all__ = [
     "turn_point",
     "turn_reach",
     "turn_speed_cap",
+    "turns_out_of_reach",
     "wheel_cap",
 ]

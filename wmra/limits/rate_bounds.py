@@ -48,6 +48,7 @@ __all__ = [
     "turn_point",
     "turn_reach",
     "turn_speed_cap",
+    "turns_out_of_reach",
 ]
 
 #: What sets an end of a joint's rate interval (:func:`joint_rate_sources`' codes index
@@ -96,6 +97,17 @@ def turn_reach(speed, accel, dt):
     """
     v = abs(speed) + accel * dt
     return math.copysign(v * v / (2.0 * accel) + v * dt, speed)
+
+
+@njit(cache=True, inline="always")
+def turns_out_of_reach(max_curvature, speed, yaw_cap, accel, dt):
+    """Whether no turn of a track whose |κ| never exceeds ``max_curvature`` [1/m] can bind
+    this period: at the fastest the platform may go, |v| + a dt [m/s], it turns at most
+    at ω (``yaw_cap`` [rad/s]), and :func:`turn_speed_cap` is never below ω / κ_max
+    (a braking speed is never below its target), so the cap would leave the acceleration
+    bound's interval as it is. Saves the samples on most steps, bitwise the same.
+    """
+    return (abs(speed) + accel * dt) * max_curvature <= yaw_cap
 
 
 @njit(cache=True, inline="always")

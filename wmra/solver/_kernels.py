@@ -25,6 +25,7 @@ from ..limits.rate_bounds import position_rate_bounds as _position_rate_bounds
 from ..limits.rate_bounds import turn_point as _turn_point
 from ..limits.rate_bounds import turn_reach as _turn_reach
 from ..limits.rate_bounds import turn_speed_cap as _turn_speed_cap
+from ..limits.rate_bounds import turns_out_of_reach as _turns_out_of_reach
 from ..tasks import end_effector, platform, pointing, spherical, task, track_progress
 from ..tasks.end_effector import end_effector_rows, predict_position, second_order_rows, tool_gap
 from ..tasks.platform import PLATFORM_TARGET, platform_rows
@@ -39,7 +40,7 @@ from ._fk import fk as _fk
 from ._gradients import arm_gradient as _arm_gradient
 from ._gradients import manipulability as _manip
 from ._gradients import measure_gradient as _measure_gradient
-from ._track_eval import heading_gap, mean_curvature, next_travel, track_eval
+from ._track_eval import heading_gap, max_curvature, mean_curvature, next_travel, track_eval
 from .core import give_way as _give_way
 from .core import joint_limit_weights as _joint_limit_weights
 from .core import mv as _mv
@@ -220,6 +221,8 @@ def turn_cap_on_track(tk, tf, s, speed, yaw_cap, accel, dt):
     report).
     """
     if dt <= 0.0 or speed == 0.0 or not (math.isfinite(yaw_cap) and math.isfinite(accel)):
+        return math.inf
+    if _turns_out_of_reach(max_curvature(tk, tf), speed, yaw_cap, accel, dt):
         return math.inf
     reach = _turn_reach(speed, accel, dt)
     kappas = np.empty(_TURN_SAMPLES)

@@ -16,6 +16,7 @@ __all__ = [
     "TRACK_SEGMENTS",
     "TRACK_SINE",
     "heading_gap",
+    "max_curvature",
     "mean_curvature",
     "next_travel",
     "track_eval",
@@ -108,6 +109,21 @@ def _sine_x_of_s(tf, nk, s):
         if abs(step) < 1e-14:
             break
     return x
+
+
+@njit(cache=True)
+def max_curvature(tk, tf):
+    """An upper bound of |κ| over a compiled track [1/m], as the track's
+    ``max_curvature``: a sine track's |a| ω², a segment track's tightest 1/radius.
+    """
+    if tk[0] == TRACK_SINE:
+        return abs(tf[4]) * tf[5] * tf[5]
+    out = 0.0
+    for j in range(tk[1]):
+        r = tf[1 + SEGMENT_FLOATS * j + 5]
+        if r > 0.0:
+            out = max(out, 1.0 / r)
+    return out
 
 
 @njit(cache=True)

@@ -58,6 +58,7 @@ from ..limits import (
     turn_point,
     turn_reach,
     turn_speed_cap,
+    turns_out_of_reach,
 )
 from ..limits.rate_bounds import BOUND_KINDS
 from ..objectives.manipulability import arm_jacobian_derivative
@@ -351,9 +352,11 @@ def turn_cap(
     yaw, accel = float(inputs[0][1]), float(inputs[1][0])
     if not (math.isfinite(yaw) and math.isfinite(accel)):
         return math.inf
+    track = stack.basis.track
+    if turns_out_of_reach(track.max_curvature(), speed, yaw, accel, float(dt)):
+        return math.inf
     reach = turn_reach(speed, accel, float(dt))
     s = stack.basis.arclength(state)
-    track = stack.basis.track
     kappas = np.array([track.curvature(turn_point(s, reach, j)) for j in range(TURN_SAMPLES)])
     return float(turn_speed_cap(kappas, reach, yaw, accel, float(dt)))
 

@@ -109,6 +109,10 @@ class SegmentTrack(Track):
     def curvature_rate(self, s: float) -> float:
         return 0.0
 
+    def max_curvature(self) -> float:
+        """The tightest arc's 1/radius [1/m] (0 on lines alone)."""
+        return max((1.0 / p[5] for p in self._planar if p[5] > 0.0), default=0.0)
+
     def arclength_of(self, x: float, y: float) -> float:
         """Arc length of the nearest point, projecting exactly onto every segment."""
         x, y = float(x), float(y)

@@ -45,6 +45,12 @@ class Track(ABC):
     def curvature_rate(self, s: float) -> float:
         """dκ/ds [1/m²] at arc length s [m]."""
 
+    def max_curvature(self) -> float:
+        """An upper bound of |κ| over the track [1/m] (inf: none known; a track may give
+        one, which lets the solver skip braking for turns it cannot reach).
+        """
+        return math.inf
+
     @abstractmethod
     def arclength_of(self, x: float, y: float) -> float:
         """Arc length [m] of the track point nearest to (x, y) [m]."""
@@ -251,6 +257,10 @@ class SineTrack(GraphTrack):
         self.d, self.a, self.w = float(d), float(a), math.pi / float(f)
         self.half_period = float(f)
         super().__init__(x_start, x_end)
+
+    def max_curvature(self) -> float:
+        """|κ| = |f''| / (1 + f'²)^(3/2) ≤ |a| ω² [1/m] (at f' = 0)."""
+        return abs(self.a) * self.w * self.w
 
     def f(self, x):
         return self.d + self.a * np.sin(self.w * x)
