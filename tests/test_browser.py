@@ -114,6 +114,14 @@ def test_robot_is_drawn_inside_its_projected_area(browser, wmra_robot):
     assert with_robot[drawn].mean() < 200
 
 
+def _ctrl_c_default() -> None:
+    """In the child before exec: SIGINT at its default, so Python turns it into
+    KeyboardInterrupt (Ctrl-C) even when the suite was started in the background, whose
+    processes inherit SIGINT ignored (and a Python started so ignores it too).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_wmra_view_serves_a_logged_run(browser, tmp_path, scenario_run):
     log = scenario_run("pmm-track", "mm").log
     path = log.save(tmp_path / "run.npz")
@@ -123,6 +131,7 @@ def test_wmra_view_serves_a_logged_run(browser, tmp_path, scenario_run):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         env=env,
+        preexec_fn=_ctrl_c_default,  # POSIX, as the signals this test sends
         text=True,
     )
     try:
