@@ -43,7 +43,6 @@ __all__ = [
     "joint_rate_sources",
     "meet",
     "platform_rate_interval",
-    "platform_rate_sources",
     "position_rate_bounds",
     "turn_point",
     "turn_reach",
@@ -224,18 +223,6 @@ def platform_rate_interval(prev, cap, accel, dt):
     (:func:`joint_rate_interval` without position limits).
     """
     return joint_rate_interval(0.0, prev, cap, -math.inf, math.inf, False, accel, dt)
-
-
-def platform_rate_sources(prev, caps, accel, dt):
-    """What sets the platform's (forward, yaw) rate bounds: (lower, upper) integer arrays
-    of :data:`BOUND_KINDS` codes (:func:`platform_rate_interval` per rate; ``prev``,
-    ``caps``, ``accel`` two each, ``dt`` ≤ 0: none).
-    """
-    lo, hi = np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.int64)
-    for c in range(2):
-        _, _, lo[c], hi[c] = platform_rate_interval(float(prev[c]), float(caps[c]),
-                                                    float(accel[c]), float(dt))  # fmt: skip
-    return lo, hi
 
 
 def joint_rate_sources(q, prev, caps, q_lo, q_hi, use_positions, accel, dt):

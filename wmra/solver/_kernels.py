@@ -603,6 +603,7 @@ def _held_row(out, arm, prev, dt, p, r, o, tk, tf, s):
         r[o + K + lv] = out[nv + 3 * M + 3 * lv + 1]  # out_layout's info: (k, w, rank)
     o += K
     slots = n + 6
+    s_cap = -1.0  # the turns ahead's cap, read once when a level holds the forward rate
     for lv in range(K):
         for j in range(slots):
             side = out[o_side + lv * (nv + 4) + j]
@@ -616,7 +617,9 @@ def _held_row(out, arm, prev, dt, p, r, o, tk, tf, s):
                 c = j - n - 2
                 cap = p.platform_caps[1]
                 if c == 0:  # the forward cap, and on a track the turns ahead (_bound_rows)
-                    cap = min(p.platform_caps[0], _turn_cap(tk, tf, s, prev, dt, p))
+                    if s_cap < 0.0:
+                        s_cap = _turn_cap(tk, tf, s, prev, dt, p)
+                    cap = min(p.platform_caps[0], s_cap)
                 _, _, below, above = _platform_rate_interval(prev[n + c], cap,
                                                              p.platform_accel[c], dt)  # fmt: skip
                 code = float(above if side > 0.0 else below)
