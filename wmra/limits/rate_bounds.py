@@ -41,6 +41,7 @@ __all__ = [
     "joint_rate_bounds",
     "joint_rate_interval",
     "joint_rate_sources",
+    "junction_speed_cap",
     "meet",
     "platform_rate_interval",
     "position_rate_bounds",
@@ -137,6 +138,35 @@ def turn_speed_cap(kappas, reach, yaw_cap, accel, dt):
         if k > 0.0:
             d = abs(reach) * j / TURN_SAMPLES
             cap = min(cap, braking_speed(yaw_cap / k, d, accel, dt))
+    return cap
+
+
+@njit(cache=True)
+def junction_speed_cap(jump_s, jump_dk, s, speed, yaw_accel, accel, dt):
+    """The platform's speed cap along its track [m/s] from the curvature jumps ahead (inf:
+    none within reach, at rest, or without a period or either acceleration bound).
+
+    On a track the yaw rate is φ̇ = κ Ṡ, so where the curvature jumps by Δκ (a line
+    meeting an arc: ``jump_s`` [m], ``jump_dk`` [1/m], :meth:`Track.curvature_jumps`)
+    the yaw rate changes by Δκ Ṡ within the period that crosses it, whatever the
+    platform does. Its yaw acceleration bound α (``yaw_accel`` [rad/s²]) then holds only
+    at |Ṡ| ≤ α dt / |Δκ|, which the platform must reach braking at ``accel`` [m/s²]:
+    :func:`braking_speed` (α dt / |Δκ|, d, accel, dt) for each jump at a distance d
+    ahead in the direction of motion up to :func:`turn_reach`, and for one the last
+    period's travel behind (a period averaging the curvature over its travel, as
+    ``TrackConstraint(curvature="period")`` does, may have crossed only part of it).
+    Without it the two rows cannot both hold at the jump and both are widened (measured
+    on the pick-and-place: 2.24 m/s² and 3.36 rad/s² at 0.27 m/s).
+    """
+    if dt <= 0.0 or speed == 0.0 or not (math.isfinite(yaw_accel) and math.isfinite(accel)):
+        return math.inf
+    reach = abs(turn_reach(speed, accel, dt))
+    behind = abs(speed) * dt
+    cap = math.inf
+    for j in range(jump_s.size):
+        d = jump_s[j] - s if speed > 0.0 else s - jump_s[j]
+        if -behind <= d <= reach and jump_dk[j] != 0.0:
+            cap = min(cap, braking_speed(yaw_accel * dt / abs(jump_dk[j]), d, accel, dt))
     return cap
 
 

@@ -20,6 +20,7 @@ from ..limits import rate_bounds
 from ..limits.rate_bounds import TURN_SAMPLES as _TURN_SAMPLES
 from ..limits.rate_bounds import joint_rate_bounds as _joint_rate_bounds
 from ..limits.rate_bounds import joint_rate_interval as _joint_rate_interval
+from ..limits.rate_bounds import junction_speed_cap as _junction_speed_cap
 from ..limits.rate_bounds import platform_rate_interval as _platform_rate_interval
 from ..limits.rate_bounds import position_rate_bounds as _position_rate_bounds
 from ..limits.rate_bounds import turn_point as _turn_point
@@ -40,7 +41,14 @@ from ._fk import fk as _fk
 from ._gradients import arm_gradient as _arm_gradient
 from ._gradients import manipulability as _manip
 from ._gradients import measure_gradient as _measure_gradient
-from ._track_eval import heading_gap, max_curvature, mean_curvature, next_travel, track_eval
+from ._track_eval import (
+    curvature_jumps,
+    heading_gap,
+    max_curvature,
+    mean_curvature,
+    next_travel,
+    track_eval,
+)
 from .core import give_way as _give_way
 from .core import joint_limit_weights as _joint_limit_weights
 from .core import mv as _mv
@@ -203,32 +211,39 @@ def _bound_rows(arm, prev, dt, p, isw, dim, kappa, s_now, s_cap, floor_w, floor_
 
 @njit(cache=True, inline="always")
 def _turn_cap(tk, tf, s, prev, dt, p):
-    """On a track, the platform's speed cap along it [m/s] from the turns ahead that its
-    yaw rate cap and linear acceleration bound call for braking for
-    (:func:`wmra.limits.rate_bounds.turn_speed_cap` on the curvature at the samples
-    ``turn_point``); inf without a track, a period, either bound or motion.
+    """On a track, the platform's speed cap along it [m/s] from the turns ahead
+    (:func:`turn_cap_on_track`); inf without a track.
     """
     if not p.use_basis:
         return math.inf
-    return turn_cap_on_track(tk, tf, s, prev[p.n], p.platform_caps[1], p.platform_accel[0], dt)
+    return turn_cap_on_track(tk, tf, s, prev[p.n], p.platform_caps[1], p.platform_accel[1],
+                             p.platform_accel[0], dt)  # fmt: skip
 
 
 @njit(cache=True)
-def turn_cap_on_track(tk, tf, s, speed, yaw_cap, accel, dt):
-    """:func:`_turn_cap` on the compiled track ``tk``, ``tf`` at arc length ``s`` [m], the
-    previous speed along it [m/s], the yaw rate cap [rad/s], the linear acceleration
-    bound [m/s²] and the period [s] (also for :class:`~wmra.solver.fast.FastSolver`'s
-    report).
+def turn_cap_on_track(tk, tf, s, speed, yaw_cap, yaw_accel, accel, dt):
+    """The platform's speed cap along the compiled track ``tk``, ``tf`` [m/s] at arc
+    length ``s`` [m] from the turns ahead: the least of what its yaw rate cap
+    (``yaw_cap`` [rad/s]; :func:`wmra.limits.rate_bounds.turn_speed_cap` on the
+    curvature at the samples ``turn_point``) and its yaw acceleration bound at the
+    curvature jumps (``yaw_accel`` [rad/s²]; :func:`~wmra.limits.rate_bounds.
+    junction_speed_cap`) call for braking at ``accel`` [m/s²], from the previous speed
+    along it ``speed`` [m/s] over the period ``dt`` [s]; inf without a period, the
+    bounds or motion (also for :class:`~wmra.solver.fast.FastSolver`'s report).
     """
-    if dt <= 0.0 or speed == 0.0 or not (math.isfinite(yaw_cap) and math.isfinite(accel)):
+    if dt <= 0.0 or speed == 0.0 or not math.isfinite(accel):
         return math.inf
+    jump_s, jump_dk = curvature_jumps(tk, tf)
+    cap = _junction_speed_cap(jump_s, jump_dk, s, speed, yaw_accel, accel, dt)
+    if not math.isfinite(yaw_cap):
+        return cap
     if _turns_out_of_reach(max_curvature(tk, tf), speed, yaw_cap, accel, dt):
-        return math.inf
+        return cap
     reach = _turn_reach(speed, accel, dt)
     kappas = np.empty(_TURN_SAMPLES)
     for j in range(_TURN_SAMPLES):
         kappas[j] = track_eval(tk, tf, _turn_point(s, reach, j))[3]
-    return _turn_speed_cap(kappas, reach, yaw_cap, accel, dt)
+    return min(cap, _turn_speed_cap(kappas, reach, yaw_cap, accel, dt))
 
 
 @njit(cache=True, inline="always")

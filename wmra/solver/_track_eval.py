@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .._jit import njit
 
 __all__ = [
@@ -15,6 +17,7 @@ __all__ = [
     "SEGMENT_FLOATS",
     "TRACK_SEGMENTS",
     "TRACK_SINE",
+    "curvature_jumps",
     "heading_gap",
     "max_curvature",
     "mean_curvature",
@@ -124,6 +127,32 @@ def max_curvature(tk, tf):
         if r > 0.0:
             out = max(out, 1.0 / r)
     return out
+
+
+@njit(cache=True)
+def curvature_jumps(tk, tf):
+    """Where a compiled track's curvature jumps, as the track's ``curvature_jumps``:
+    (arc lengths [m], κ after − κ before [1/m]); none on a sine track.
+    """
+    if tk[0] == TRACK_SINE:
+        return np.zeros(0), np.zeros(0)
+    n = tk[1]
+    kappa = np.zeros(n)
+    for j in range(n):
+        o = 1 + SEGMENT_FLOATS * j
+        if tf[o + 5] > 0.0:
+            kappa[j] = tf[o + 6] / tf[o + 5]
+    count = 0
+    for j in range(1, n):
+        if kappa[j] != kappa[j - 1]:
+            count += 1
+    at, dk = np.empty(count), np.empty(count)
+    c = 0
+    for j in range(1, n):
+        if kappa[j] != kappa[j - 1]:
+            at[c], dk[c] = tf[1 + SEGMENT_FLOATS * j], kappa[j] - kappa[j - 1]
+            c += 1
+    return at, dk
 
 
 @njit(cache=True)

@@ -660,7 +660,8 @@ class FastSolver:
             caps, accel = self.plan.platform_caps, self.plan.platform_accel
             s_cap = K.turn_cap_on_track(self.track.tk, self.track.tf, float(self._s),
                                         float(prev[self.robot.n]), float(caps[1]),
-                                        float(accel[0]), float(dt_))  # fmt: skip
+                                        float(accel[1]), float(accel[0]),
+                                        float(dt_))  # fmt: skip
         p_below, p_above = platform_bound_codes(self.stack, self.robot, dt, prev, s_cap)
         return np.concatenate([below, p_below]), np.concatenate([above, p_above])
 

@@ -51,6 +51,7 @@ from ..limits import (
     joint_caps,
     joint_rate_bounds,
     joint_rate_sources,
+    junction_speed_cap,
     platform_accelerations,
     platform_rate_interval,
     platform_speeds,
@@ -332,11 +333,12 @@ def platform_bound_codes(
 def turn_cap(
     stack: Stack, robot: MobileManipulator, state: State, dt: float | None, previous: np.ndarray
 ) -> float:
-    """On a track basis, the platform's speed cap along it [m/s] from the turns ahead
-    that its yaw rate cap and linear acceleration bound call for braking for
-    (:func:`wmra.limits.rate_bounds.turn_speed_cap` on the track's curvature at the
-    samples ``turn_point``, as the fast path's kernel reads them); inf without a track,
-    a period, either bound or motion.
+    """On a track basis, the platform's speed cap along it [m/s] from the turns ahead: the
+    least of what its yaw rate cap (:func:`wmra.limits.rate_bounds.turn_speed_cap` on the
+    track's curvature at the samples ``turn_point``) and its yaw acceleration bound at the
+    track's curvature jumps (:func:`~wmra.limits.rate_bounds.junction_speed_cap`) call
+    for braking at its linear acceleration bound, as the fast path's kernel reads them;
+    inf without a track, a period, the bounds or motion.
 
     Args:
         stack: The stack (its basis and platform limits).
@@ -349,16 +351,21 @@ def turn_cap(
     speed = float(previous[robot.n])
     if stack.basis is None or inputs is None or dt is None or dt <= 0.0 or speed == 0.0:
         return math.inf
-    yaw, accel = float(inputs[0][1]), float(inputs[1][0])
-    if not (math.isfinite(yaw) and math.isfinite(accel)):
+    yaw, yaw_accel, accel = float(inputs[0][1]), float(inputs[1][1]), float(inputs[1][0])
+    if not math.isfinite(accel):
         return math.inf
     track = stack.basis.track
-    if turns_out_of_reach(track.max_curvature(), speed, yaw, accel, float(dt)):
-        return math.inf
-    reach = turn_reach(speed, accel, float(dt))
     s = stack.basis.arclength(state)
+    jump_s, jump_dk = track.curvature_jumps()
+    cap = float(junction_speed_cap(np.asarray(jump_s, dtype=float),
+                                   np.asarray(jump_dk, dtype=float), s, speed, yaw_accel,
+                                   accel, float(dt)))  # fmt: skip
+    if not math.isfinite(yaw) or turns_out_of_reach(track.max_curvature(), speed, yaw, accel,
+                                                    float(dt)):  # fmt: skip
+        return cap
+    reach = turn_reach(speed, accel, float(dt))
     kappas = np.array([track.curvature(turn_point(s, reach, j)) for j in range(TURN_SAMPLES)])
-    return float(turn_speed_cap(kappas, reach, yaw, accel, float(dt)))
+    return min(cap, float(turn_speed_cap(kappas, reach, yaw, accel, float(dt))))
 
 
 def joint_bound_codes(

@@ -109,6 +109,15 @@ class SegmentTrack(Track):
     def curvature_rate(self, s: float) -> float:
         return 0.0
 
+    def curvature_jumps(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each joint of two pieces whose curvatures differ: (its arc length [m], the
+        change κ_after − κ_before [1/m]).
+        """
+        kappa = [p[6] / p[5] if p[5] > 0.0 else 0.0 for p in self._planar]
+        at = [k for k in range(1, len(kappa)) if kappa[k] != kappa[k - 1]]
+        return (np.array([self._planar[k][0] for k in at], dtype=float),
+                np.array([kappa[k] - kappa[k - 1] for k in at], dtype=float))  # fmt: skip
+
     def max_curvature(self) -> float:
         """The tightest arc's 1/radius [1/m] (0 on lines alone)."""
         return max((1.0 / p[5] for p in self._planar if p[5] > 0.0), default=0.0)

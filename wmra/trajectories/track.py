@@ -51,6 +51,15 @@ class Track(ABC):
         """
         return math.inf
 
+    def curvature_jumps(self) -> tuple[np.ndarray, np.ndarray]:
+        """Where the curvature jumps: (arc lengths [m], κ after − κ before [1/m]), in
+        order of s; none by default (a curvature continuous along the track). A track
+        whose curvature jumps (a line meeting an arc) lists them, so that the solver
+        slows the platform before it, where its yaw rate must change at once
+        (:func:`wmra.limits.rate_bounds.junction_speed_cap`).
+        """
+        return np.zeros(0), np.zeros(0)
+
     @abstractmethod
     def arclength_of(self, x: float, y: float) -> float:
         """Arc length [m] of the track point nearest to (x, y) [m]."""
