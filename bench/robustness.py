@@ -931,6 +931,32 @@ def _blas() -> list[dict[str, Any]] | None:
     ]
 
 
+def _numpy_simd() -> list[str] | None:
+    """The SIMD targets numpy dispatches to here (what ``numpy.show_runtime`` calls
+    found): on an AVX-512 machine numpy's own sin, cos, exp … round differently from
+    the AVX2 ones, which a singular passage carries to millimetres. None if numpy does
+    not say.
+    """
+    try:
+        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    except ImportError:
+        return None
+    return [f for f in __cpu_dispatch__ if __cpu_features__.get(f)]
+
+
+def numerics() -> dict[str, Any]:
+    """What decides the rows' last bits besides the code and the seed: the BLAS kernels
+    and numpy's SIMD targets, and the variables that pin them (``OPENBLAS_CORETYPE``,
+    ``NPY_DISABLE_CPU_FEATURES``; docs/robustness.md, *How to run it*).
+    """
+    return {
+        "blas": _blas(),
+        "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE"),
+        "numpy_simd": _numpy_simd(),
+        "npy_disable_cpu_features": os.environ.get("NPY_DISABLE_CPU_FEATURES"),
+    }
+
+
 def _git_state() -> dict[str, Any] | None:
     """The checkout's commit, its uncommitted library files and a hash of their diff
     (read-only git calls), to tell which library the rows measured.
@@ -1132,8 +1158,7 @@ def main(argv: list[str] | None = None) -> int:
             "wmra": wmra.__version__,
             # OpenBLAS picks its kernels by the CPU, and their last bits differ: the rows
             # are bitwise reproducible with the same kernels (OPENBLAS_CORETYPE)
-            "blas": _blas(),
-            "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE"),
+            **numerics(),
             "git": git_start,
             # the tree changed while the runs ran: the rows may mix library versions
             "git_changed_during_run": _library(_git_state()) != _library(git_start),

@@ -96,6 +96,7 @@ from .robustness import (
     _library,
     case_robot,
     make_start,
+    numerics,
 )
 
 #: ``f(step, scale) -> scale``: what the comparison reads instead of the solver's scale
@@ -671,6 +672,7 @@ def main(argv: list[str] | None = None) -> int:
             "full_set_estimate": estimate,
             "machine": platform.processor() or platform.machine(),
             "python": platform.python_version(),
+            **numerics(),
             "git": git_start,
             # the tree changed while the runs ran: the rows may mix library versions
             "git_changed_during_run": _library(_git_state()) != _library(git_start),

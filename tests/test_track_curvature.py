@@ -189,15 +189,16 @@ def test_scenarios_choose_by_policy():
 def test_pick_and_place_junctions(scenario_run):
     """wmra-pick-place under sns: the tool's one-period spikes where the track's curvature
     jumps go with the step's own travel (0.008 mm worst on the nominal start, against
-    0.39 mm with the previous speed's travel and 1.02 mm with κ(s)); both paths give the
-    same run; seed keeps the dissertation's κ(s) (1.43 mm)."""
+    0.39 mm with the previous speed's travel and 0.92 mm with κ(s), 1.02 mm before the
+    platform braked for the jumps); both paths give the same run; seed keeps the
+    dissertation's κ(s) (1.43 mm)."""
     period = scenario_run("wmra-pick-place")
     predicted = scenario_run("wmra-pick-place", track_travel_solves=1)
     point = scenario_run("wmra-pick-place", track_curvature="point")
     seed = scenario_run("wmra-pick-place", bounds="seed")
     assert period.metrics["ee_pos_err_max"] < 0.02e-3
     assert 0.3e-3 < predicted.metrics["ee_pos_err_max"] < 0.45e-3
-    assert point.metrics["ee_pos_err_max"] > 0.95e-3
+    assert 0.85e-3 < point.metrics["ee_pos_err_max"] < 0.97e-3
     assert seed.metrics["ee_pos_err_max"] == pytest.approx(1.434e-3, abs=5e-6)
     reference = scenario_run("wmra-pick-place", solver="reference")
     assert reference.metrics["ee_pos_err_max"] == pytest.approx(

@@ -41,6 +41,7 @@ __all__ = [
     "joint_rate_bounds",
     "joint_rate_interval",
     "joint_rate_sources",
+    "jump_speed_bound",
     "junction_speed_cap",
     "meet",
     "platform_rate_interval",
@@ -141,6 +142,21 @@ def turn_speed_cap(kappas, reach, yaw_cap, accel, dt):
     return cap
 
 
+@njit(cache=True, inline="always")
+def jump_speed_bound(s_jump, dk, s, speed, yaw_accel, accel, dt):
+    """The speed [m/s] one curvature jump (at arc length ``s_jump`` [m], by ``dk`` [1/m])
+    allows the platform now, at arc length ``s`` [m] with the previous speed ``speed``
+    [m/s]: :func:`braking_speed` (α dt / |Δκ|, d, accel, dt) for a jump at a distance d
+    ahead in the direction of motion up to :func:`turn_reach`, or one that the last
+    period's travel has crossed in part (d ≥ −|speed| dt); inf for any other
+    (:func:`junction_speed_cap` has the why).
+    """
+    d = s_jump - s if speed > 0.0 else s - s_jump
+    if dk == 0.0 or d < -abs(speed) * dt or d > abs(turn_reach(speed, accel, dt)):
+        return math.inf
+    return braking_speed(yaw_accel * dt / abs(dk), d, accel, dt)
+
+
 @njit(cache=True)
 def junction_speed_cap(jump_s, jump_dk, s, speed, yaw_accel, accel, dt):
     """The platform's speed cap along its track [m/s] from the curvature jumps ahead (inf:
@@ -151,22 +167,17 @@ def junction_speed_cap(jump_s, jump_dk, s, speed, yaw_accel, accel, dt):
     the yaw rate changes by Δκ Ṡ within the period that crosses it, whatever the
     platform does. Its yaw acceleration bound α (``yaw_accel`` [rad/s²]) then holds only
     at |Ṡ| ≤ α dt / |Δκ|, which the platform must reach braking at ``accel`` [m/s²]:
-    :func:`braking_speed` (α dt / |Δκ|, d, accel, dt) for each jump at a distance d
-    ahead in the direction of motion up to :func:`turn_reach`, and for one the last
-    period's travel behind (a period averaging the curvature over its travel, as
-    ``TrackConstraint(curvature="period")`` does, may have crossed only part of it).
-    Without it the two rows cannot both hold at the jump and both are widened (measured
-    on the pick-and-place: 2.24 m/s² and 3.36 rad/s² at 0.27 m/s).
+    the least of :func:`jump_speed_bound` over the jumps. A jump the last period's
+    travel has crossed in part still counts: a period averaging the curvature over its
+    travel, as ``TrackConstraint(curvature="period")`` does, may have taken only part
+    of it. Without the cap the two rows cannot both hold at the jump and both are
+    widened (measured on the pick-and-place: 2.24 m/s² and 3.36 rad/s² at 0.27 m/s).
     """
     if dt <= 0.0 or speed == 0.0 or not (math.isfinite(yaw_accel) and math.isfinite(accel)):
         return math.inf
-    reach = abs(turn_reach(speed, accel, dt))
-    behind = abs(speed) * dt
     cap = math.inf
     for j in range(jump_s.size):
-        d = jump_s[j] - s if speed > 0.0 else s - jump_s[j]
-        if -behind <= d <= reach and jump_dk[j] != 0.0:
-            cap = min(cap, braking_speed(yaw_accel * dt / abs(jump_dk[j]), d, accel, dt))
+        cap = min(cap, jump_speed_bound(jump_s[j], jump_dk[j], s, speed, yaw_accel, accel, dt))
     return cap
 
 

@@ -20,7 +20,7 @@ from ..limits import rate_bounds
 from ..limits.rate_bounds import TURN_SAMPLES as _TURN_SAMPLES
 from ..limits.rate_bounds import joint_rate_bounds as _joint_rate_bounds
 from ..limits.rate_bounds import joint_rate_interval as _joint_rate_interval
-from ..limits.rate_bounds import junction_speed_cap as _junction_speed_cap
+from ..limits.rate_bounds import jump_speed_bound as _jump_speed_bound
 from ..limits.rate_bounds import platform_rate_interval as _platform_rate_interval
 from ..limits.rate_bounds import position_rate_bounds as _position_rate_bounds
 from ..limits.rate_bounds import turn_point as _turn_point
@@ -42,11 +42,13 @@ from ._gradients import arm_gradient as _arm_gradient
 from ._gradients import manipulability as _manip
 from ._gradients import measure_gradient as _measure_gradient
 from ._track_eval import (
-    curvature_jumps,
+    TRACK_SINE,
     heading_gap,
     max_curvature,
     mean_curvature,
     next_travel,
+    piece_curvature,
+    piece_start,
     track_eval,
 )
 from .core import give_way as _give_way
@@ -233,8 +235,7 @@ def turn_cap_on_track(tk, tf, s, speed, yaw_cap, yaw_accel, accel, dt):
     """
     if dt <= 0.0 or speed == 0.0 or not math.isfinite(accel):
         return math.inf
-    jump_s, jump_dk = curvature_jumps(tk, tf)
-    cap = _junction_speed_cap(jump_s, jump_dk, s, speed, yaw_accel, accel, dt)
+    cap = _junction_cap(tk, tf, s, speed, yaw_accel, accel, dt)
     if not math.isfinite(yaw_cap):
         return cap
     if _turns_out_of_reach(max_curvature(tk, tf), speed, yaw_cap, accel, dt):
@@ -244,6 +245,25 @@ def turn_cap_on_track(tk, tf, s, speed, yaw_cap, yaw_accel, accel, dt):
     for j in range(_TURN_SAMPLES):
         kappas[j] = track_eval(tk, tf, _turn_point(s, reach, j))[3]
     return min(cap, _turn_speed_cap(kappas, reach, yaw_cap, accel, dt))
+
+
+@njit(cache=True, inline="always")
+def _junction_cap(tk, tf, s, speed, yaw_accel, accel, dt):
+    """:func:`wmra.limits.rate_bounds.junction_speed_cap` on a compiled track: the least
+    :func:`~wmra.limits.rate_bounds.jump_speed_bound` over the joints of its pieces
+    whose curvatures differ, read in place (the track's ``curvature_jumps``, without
+    building the list each step); inf on a sine track or without the yaw acceleration
+    bound.
+    """
+    if tk[0] == TRACK_SINE or not math.isfinite(yaw_accel):
+        return math.inf
+    cap = math.inf
+    for j in range(1, tk[1]):
+        dk = piece_curvature(tf, j) - piece_curvature(tf, j - 1)
+        if dk != 0.0:
+            cap = min(cap, _jump_speed_bound(piece_start(tf, j), dk, s, speed, yaw_accel,
+                                             accel, dt))  # fmt: skip
+    return cap
 
 
 @njit(cache=True, inline="always")

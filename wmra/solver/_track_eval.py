@@ -22,6 +22,8 @@ __all__ = [
     "max_curvature",
     "mean_curvature",
     "next_travel",
+    "piece_curvature",
+    "piece_start",
     "track_eval",
 ]
 
@@ -129,6 +131,19 @@ def max_curvature(tk, tf):
     return out
 
 
+@njit(cache=True, inline="always")
+def piece_curvature(tf, j):
+    """Piece j's curvature on a compiled segment track [1/m] (sign / radius, 0 on a line)."""
+    o = 1 + SEGMENT_FLOATS * j
+    return tf[o + 6] / tf[o + 5] if tf[o + 5] > 0.0 else 0.0
+
+
+@njit(cache=True, inline="always")
+def piece_start(tf, j):
+    """Arc length [m] where piece j of a compiled segment track starts."""
+    return tf[1 + SEGMENT_FLOATS * j]
+
+
 @njit(cache=True)
 def curvature_jumps(tk, tf):
     """Where a compiled track's curvature jumps, as the track's ``curvature_jumps``:
@@ -136,21 +151,16 @@ def curvature_jumps(tk, tf):
     """
     if tk[0] == TRACK_SINE:
         return np.zeros(0), np.zeros(0)
-    n = tk[1]
-    kappa = np.zeros(n)
-    for j in range(n):
-        o = 1 + SEGMENT_FLOATS * j
-        if tf[o + 5] > 0.0:
-            kappa[j] = tf[o + 6] / tf[o + 5]
     count = 0
-    for j in range(1, n):
-        if kappa[j] != kappa[j - 1]:
+    for j in range(1, tk[1]):
+        if piece_curvature(tf, j) != piece_curvature(tf, j - 1):
             count += 1
     at, dk = np.empty(count), np.empty(count)
     c = 0
-    for j in range(1, n):
-        if kappa[j] != kappa[j - 1]:
-            at[c], dk[c] = tf[1 + SEGMENT_FLOATS * j], kappa[j] - kappa[j - 1]
+    for j in range(1, tk[1]):
+        k0, k1 = piece_curvature(tf, j - 1), piece_curvature(tf, j)
+        if k1 != k0:
+            at[c], dk[c] = piece_start(tf, j), k1 - k0
             c += 1
     return at, dk
 
