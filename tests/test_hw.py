@@ -688,3 +688,46 @@ def test_a_stalled_wheel_stops_the_run_within_a_period_and_says_why(tmp_path):
         wheels.close()
     err = np.linalg.norm(hw.log["ee_pos"] - hw.log["ee_pos_des"], axis=1)
     assert hw.faults == [] and err.max() < DEFAULT_MAX_TOOL_ERROR
+
+
+def test_the_platform_caps_hold_at_the_supervisor_too(wmra_robot):
+    """A command that spins the platform at 3 rad/s (a controller that ignores its yaw
+    rate cap) leaves the supervisor at the stack's 1 rad/s, the whole command scaled by
+    one factor; the slew limit's blends keep it; an explicit cap overrides; a bad cap is
+    refused."""
+    import math
+
+    import numpy as np
+
+    from wmra.hw import Supervisor
+    from wmra.limits import PlatformSpeedLimit
+
+    drive = wmra_robot.drive
+    state = wmra_robot.state(wmra_robot.home, [0, 0, 0])
+    sup = Supervisor(wmra_robot, lambda r: None, limits=[PlatformSpeedLimit(yaw=1.0)],
+                     max_joint_accel=1e6, max_wheel_accel=1e6)  # fmt: skip
+    assert sup.platform_caps == (math.inf, 1.0)
+    sup.arm()
+    qdot = np.r_[0.3, 0, 0, 0, 0, 0, 0, 0.2, 3.0]
+    arm, wheels = sup.command(qdot, state, 0.05)
+    v, w = drive.platform_rates(*wheels)
+    assert w == pytest.approx(1.0) and v == pytest.approx(0.2 / 3)
+    assert arm[0] == pytest.approx(0.1)  # the arm by the same factor: direction kept
+    # under the slew limit the command ramps toward the capped one and never passes it
+    slow = Supervisor(wmra_robot, lambda r: None, limits=[PlatformSpeedLimit(yaw=1.0)],
+                      max_wheel_accel=20.0)  # fmt: skip
+    slow.arm()
+    yaw = [drive.platform_rates(*slow.command(qdot, state, 0.05)[1])[1] for _ in range(40)]
+    assert max(yaw) <= 1.0 + 1e-12 and yaw[-1] == pytest.approx(1.0)
+    assert np.all(np.diff(yaw) >= -1e-12)
+    own = Supervisor(wmra_robot, lambda r: None, platform_caps=(0.1, math.inf),
+                     max_joint_accel=1e6, max_wheel_accel=1e6)  # fmt: skip
+    own.arm()
+    _, wheels = own.command(np.r_[0, 0, 0, 0, 0, 0, 0, 0.5, 0.2], state, 0.05)
+    assert drive.platform_rates(*wheels) == pytest.approx((0.1, 0.04))
+    free = Supervisor(wmra_robot, lambda r: None, max_joint_accel=1e6, max_wheel_accel=1e6)
+    free.arm()
+    _, wheels = free.command(np.r_[0, 0, 0, 0, 0, 0, 0, 0.0, 3.0], state, 0.05)
+    assert drive.platform_rates(*wheels)[1] == pytest.approx(3.0)  # no cap: none applied
+    with pytest.raises(InvalidValueError, match="platform caps"):
+        Supervisor(wmra_robot, lambda r: None, platform_caps=(0.0, 1.0))

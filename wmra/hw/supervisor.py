@@ -9,8 +9,10 @@ latched until an explicit :meth:`Supervisor.rearm`. Each command:
    stop, at ``max_joint_accel``, ``limit_margin`` short of the limit (v h + v²/2a ≤
    room over the horizon h of this period and the command's latency); at the margin
    that rate is 0, motion away is allowed, and the bound holds after step 4 too;
-3. is scaled by one factor so every joint rate and wheel rate respects its cap (the
-   direction of the command is kept);
+3. is scaled by one factor so every joint rate, wheel rate and the platform's forward
+   speed and yaw rate respect their caps (the direction of the command is kept; the
+   platform's caps are the solver's :class:`~wmra.limits.PlatformSpeedLimit`, under
+   sns 1 rad/s of yaw);
 4. is slew-limited: its change from the previous command is scaled so no component
    changes faster than ``max_joint_accel`` / ``max_wheel_accel``.
 
@@ -30,7 +32,14 @@ from collections.abc import Callable, Iterator, Sequence
 
 import numpy as np
 
-from ..limits import Limit, joint_accelerations, platform_accelerations, position_range
+from ..errors import InvalidValueError
+from ..limits import (
+    Limit,
+    joint_accelerations,
+    platform_accelerations,
+    platform_speeds,
+    position_range,
+)
 from ..limits import joint_caps as limit_joint_caps
 from ..limits import wheel_cap as limit_wheel_cap
 from ..robot import MobileManipulator, State
@@ -90,6 +99,8 @@ class Supervisor:
             in any case: limits only tighten them.
         joint_caps: Arm rate caps [rad/s], overriding ``limits``'.
         wheel_cap: Wheel rate cap [rad/s], overriding ``limits``'.
+        platform_caps: The platform's (forward [m/s], yaw [rad/s]) caps, overriding the
+            tightest :class:`~wmra.limits.PlatformSpeedLimit` of ``limits`` (inf: none).
         max_joint_accel: Largest change of a joint rate [rad/s²], one or per joint. None:
             the tightest :class:`~wmra.limits.JointAccelerationLimit` of ``limits`` (so the
             slew limit agrees with the solver's bounds), else 5.
@@ -113,6 +124,7 @@ class Supervisor:
         limits: Sequence[Limit] | None = None,
         joint_caps: np.ndarray | None = None,
         wheel_cap: float | None = None,
+        platform_caps: tuple[float, float] | None = None,
         max_joint_accel: float | Sequence[float] | None = None,
         max_wheel_accel: float | None = None,
         limit_margin: float = math.radians(1.0),
@@ -139,6 +151,12 @@ class Supervisor:
             )
         self.joint_caps = caps if joint_caps is None else np.asarray(joint_caps, float)
         self.wheel_cap = float(wheel) if wheel_cap is None else float(wheel_cap)
+        lin, yaw = platform_speeds(limits) if platform_caps is None else platform_caps
+        if not (float(lin) > 0 and float(yaw) > 0):
+            raise InvalidValueError(
+                f"platform caps must be > 0 [m/s, rad/s] (inf: none), got {lin} and {yaw}"
+            )
+        self.platform_caps = (float(lin), float(yaw))
         self.max_joint_accel, self.max_wheel_accel = _slew_limits(
             robot, limits, max_joint_accel, max_wheel_accel
         )
@@ -212,9 +230,11 @@ class Supervisor:
         wheels = np.array(self.robot.drive.wheel_rates(qdot[n], qdot[n + 1]))
         cmd = np.concatenate([arm, wheels])
         caps = np.concatenate([self.joint_caps, [self.wheel_cap, self.wheel_cap]])
-        # 3. one factor for the caps
+        # 3. one factor for the caps (the platform's: its rates scale with the wheels')
         with np.errstate(divide="ignore"):
-            ratio = np.max(np.abs(cmd) / caps)
+            ratio = max(np.max(np.abs(cmd) / caps),
+                        abs(qdot[n]) / self.platform_caps[0],
+                        abs(qdot[n + 1]) / self.platform_caps[1])  # fmt: skip
         if ratio > 1.0:
             cmd = cmd / ratio
         # 4. slew limit on the change
